@@ -1,0 +1,36 @@
+//! The `rollmap` subcommands.
+
+mod run;
+mod tire;
+
+use clap::{Parser, Subcommand};
+
+/// rollmap: vehicle soil-trip rollover simulations (flying-floor sled test into
+/// a sand bed) with a TMeasy tire and soft-soil model, in two fidelities.
+///
+/// Units are SI unless an option says otherwise (km/h and degrees are named as such).
+#[derive(Parser)]
+#[command(name = "rollmap", version, about, long_about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run one soil trip and print its outcome (optionally write trace CSV and plot).
+    Run(run::RunArgs),
+    /// Find the critical sled speed of one cell by bisection.
+    Critical(run::CriticalArgs),
+    /// Tire characteristics of a vehicle's tire data: F_x(s_x), F_y(s_y), combined slip.
+    Tire(tire::TireArgs),
+}
+
+pub fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run(a) => run::run(a),
+        Command::Critical(a) => run::critical(a),
+        Command::Tire(a) => tire::tire(a),
+    }
+}

@@ -1,0 +1,287 @@
+//! Full model: spatial multibody vehicle (model.md "Full model", scenario.md).
+//!
+//! Chassis with 6 degrees of freedom (unit quaternion, angular velocity in the
+//! chassis frame), four corners with suspension travel along the chassis z
+//! axis, wheel spin, per-wheel TMeasy with combined slip and per-wheel soft
+//! soil, chassis-to-ground contact points.
+//!
+//! Mass model (a documented simplification): the wheels move with the chassis
+//! in the chassis x-y plane, so the translational mass is diag(m, m, m_c) in
+//! the chassis frame (m total, m_c = m - 4 m_w) and the file's whole-vehicle
+//! inertia is the chassis inertia; along the guide each wheel is its own body
+//! of mass m_w, driven by tire load, suspension force and the acceleration of
+//! its attachment point.
+//!
+//! `shaders/full.wgsl` mirrors this file function by function, in this order.
+
+use super::chassis_contact::chassis_point_force;
+use super::implicit::implicit_scale;
+use super::params::VehicleParams;
+use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
+use super::soil::{advance_deformation, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
+use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
+use super::Observation;
+use crate::real::Real;
+use nalgebra::Vector3;
+
+/// Below this cosine of the wheel's tilt against the road the wheel lies on
+/// its side and has no tire contact (the chassis points take over).
+const MIN_WHEEL_COS: f64 = 0.2;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FullState<T> {
+    /// CoG position and velocity, ground frame [m, m/s].
+    pub pos: Vector3<T>,
+    pub vel: Vector3<T>,
+    /// Orientation chassis -> ground, (x, y, z, w).
+    pub q: Quat<T>,
+    /// Angular velocity, chassis frame [rad/s].
+    pub omega: Vector3<T>,
+    /// Wheel-centre z in the chassis frame [m] and its rate, per corner.
+    pub wz: [T; 4],
+    pub wz_dot: [T; 4],
+    /// Wheel spin Omega [rad/s].
+    pub spin: [T; 4],
+    /// Soil deformation z_S under each wheel [m].
+    pub z_s: [T; 4],
+}
+
+/// Accelerations and first-order rates of one evaluation.
+#[derive(Clone, Copy, Debug)]
+pub struct FullRates<T: Real> {
+    /// CoG acceleration, ground frame [m/s^2].
+    pub acc: Vector3<T>,
+    /// Angular acceleration, chassis frame [rad/s^2].
+    pub alpha: Vector3<T>,
+    pub wz_ddot: [T; 4],
+    pub spin_dot: [T; 4],
+    pub soil: [SoilContact<T>; 4],
+}
+
+/// What one wheel's contact (tire + soil) does to the vehicle.
+#[derive(Clone, Copy, Debug)]
+pub struct WheelContact<T: Real> {
+    /// Total contact force on the wheel, ground frame [N].
+    pub force: Vector3<T>,
+    /// Its moment about the CoG, ground frame [N m].
+    pub moment: Vector3<T>,
+    /// Contact point relative to the CoG, ground frame [m].
+    pub arm: Vector3<T>,
+    /// Torque about the wheel axle: -r_D F_x + M_y [N m].
+    pub spin_torque: T,
+    pub soil: SoilContact<T>,
+}
+
+impl<T: Real> Default for FullRates<T> {
+    fn default() -> Self {
+        FullRates {
+            acc: Vector3::zeros(),
+            alpha: Vector3::zeros(),
+            wz_ddot: [T::zero(); 4],
+            spin_dot: [T::zero(); 4],
+            soil: [SoilContact::default(); 4],
+        }
+    }
+}
+
+impl<T: Real> Default for WheelContact<T> {
+    fn default() -> Self {
+        WheelContact {
+            force: Vector3::zeros(),
+            moment: Vector3::zeros(),
+            arm: Vector3::zeros(),
+            spin_torque: T::zero(),
+            soil: SoilContact::default(),
+        }
+    }
+}
+
+/// Scenario start (scenario.md): chassis level at its static height, wheels
+/// on the soil surface at their static deflections, the whole vehicle moving
+/// with the sled speed in the ground direction of the yaw orientation psi
+/// (psi = 0: towards its right side), no spin.
+pub fn full_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> FullState<T> {
+    // The chassis heads along ground X; psi turns the sled direction.
+    let q = quat_identity();
+    let dir_chassis = Vector3::new(yaw.sin(), -yaw.cos(), T::zero());
+    FullState {
+        pos: Vector3::new(T::zero(), T::zero(), p.chassis_cog_height),
+        vel: quat_rotate(&q, &dir_chassis) * speed,
+        q,
+        omega: Vector3::zeros(),
+        wz: std::array::from_fn(|i| p.corners[i].z0),
+        wz_dot: [T::zero(); 4],
+        spin: [T::zero(); 4],
+        z_s: [T::zero(); 4],
+    }
+}
+
+/// T1-T7 and S1-S4 at corner `i`: contact geometry on the (soil-lowered)
+/// road, wheel load, slips, combined tire force, soil shear at its depth.
+pub fn wheel_contact<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, i: usize, h: T) -> WheelContact<T> {
+    let c = &p.corners[i];
+    let t = &p.tire;
+    let r = Vector3::new(c.x, c.y, st.wz[i]);
+    let rg = quat_rotate(&st.q, &r);
+    let centre = st.pos + rg;
+    let omega_g = quat_rotate(&st.q, &st.omega);
+    let ez_g = quat_rotate(&st.q, &Vector3::z());
+    let v_centre = st.vel + omega_g.cross(&rg) + ez_g * st.wz_dot[i];
+    // Contact frame: e_n the road normal, e_x the wheel heading in the road plane.
+    let e_n = Vector3::z();
+    let e_yr = quat_rotate(&st.q, &Vector3::y());
+    let ex_raw = e_yr.cross(&e_n);
+    let ex_len = ex_raw.norm();
+    let e_x = ex_raw / ex_len.max(T::c(1e-9));
+    let e_zr = e_x.cross(&e_yr);
+    let cos_g = e_zr.z;
+    let mut out = WheelContact::default();
+    if cos_g < T::c(MIN_WHEEL_COS) {
+        out.soil = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], -T::one(), T::zero());
+        return out;
+    }
+    // Deflection against the undeformed surface Z = 0 along the wheel plane.
+    let dz_geo = t.r0 - centre.z / cos_g;
+    let dz_geo_rate = -v_centre.z / cos_g;
+    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], dz_geo, dz_geo_rate); // S1, S2, T5
+    out.soil = sc;
+    if sc.fz <= T::zero() {
+        return out;
+    }
+    let z_s = st.z_s[i];
+    let r_s = (centre.z + z_s) / cos_g;
+    let contact = centre - e_zr * r_s;
+    let arm = contact - st.pos;
+    let e_y = e_n.cross(&e_x);
+    let v_c = st.vel + omega_g.cross(&arm) + ez_g * st.wz_dot[i];
+    let (vx, vy) = (v_c.dot(&e_x), v_c.dot(&e_y));
+    let r_d = dynamic_radius(t, sc.dz); // T6
+    let q_load = sc.fz / t.fz_nom;
+    let cx = curve_at_load(&t.x, q_load); // T2
+    let cy = curve_at_load(&t.y, q_load);
+    let (sx, sy, v_t) = slips(vx, vy, st.spin[i], r_d, t.v_n); // T1
+    let f = combined_force(sx, sy, &cx, &cy); // T3, T4
+    let (fsx, fsy, ks) = shear_force(soil, z_s, sc.fz, t.fz_nom, vx, vy); // S3
+                                                                          // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
+                                                                          // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
+    let inv_spin = r_d * r_d / p.wheel_spin_inertia;
+    let scale_x = implicit_scale(h * (f.kx / v_t * (c.inv_m_x + inv_spin) + ks * c.inv_m_x));
+    let scale_y = implicit_scale(h * (f.ky / v_t + ks) * c.inv_m_y);
+    let (fx, fy) = (f.fx * scale_x, f.fy * scale_y);
+    let (fsx, fsy) = (fsx * scale_x, fsy * scale_y);
+    let mz = aligning_torque(t, sy, fy, cy.ss); // T7
+    let my = rolling_resistance(t, sc.fz, st.spin[i]);
+    let (depth_x, depth_y) = shear_depths(z_s); // S4
+    let f_tire = e_x * fx + e_y * fy + e_n * sc.fz;
+    let f_soil_x = e_x * fsx;
+    let f_soil_y = e_y * fsy;
+    out.force = f_tire + f_soil_x + f_soil_y;
+    out.moment = arm.cross(&f_tire) + (arm - e_n * depth_x).cross(&f_soil_x) + (arm - e_n * depth_y).cross(&f_soil_y) + e_n * mz;
+    out.arm = arm;
+    out.spin_torque = -r_d * fx + my;
+    out
+}
+
+/// Suspension force at corner `i` along chassis z (on the chassis +, on the
+/// wheel -): preload + coil spring + damper + bump/rebound stops + anti-roll bar.
+pub fn suspension_force<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, i: usize) -> T {
+    let c = &p.corners[i];
+    let travel = st.wz[i] - c.z0; // compression positive
+    let mut f = c.preload + p.spring * travel + p.damper * st.wz_dot[i];
+    if travel > p.bump_travel {
+        f += p.stop_stiffness * (travel - p.bump_travel);
+    } else if travel < -p.rebound_travel {
+        f += p.stop_stiffness * (travel + p.rebound_travel);
+    }
+    // Anti-roll bar couples the left/right travel of the axle (corners 0-1, 2-3).
+    let other = i ^ 1;
+    f + c.arb * (travel - (st.wz[other] - p.corners[other].z0))
+}
+
+/// Accelerations of every degree of freedom and the soil rates.
+pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, h: T) -> FullRates<T> {
+    let ez_g = quat_rotate(&st.q, &Vector3::z());
+    let e_yr = quat_rotate(&st.q, &Vector3::y());
+    let omega_g = quat_rotate(&st.q, &st.omega);
+    let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
+    let mut force = Vector3::zeros();
+    let mut moment = Vector3::zeros();
+    let mut wheels = [WheelContact::default(); 4];
+    let mut susp = [T::zero(); 4];
+    for i in 0..4 {
+        let wc = wheel_contact(p, soil, st, i, h);
+        let c = &p.corners[i];
+        let rg = quat_rotate(&st.q, &Vector3::new(c.x, c.y, st.wz[i]));
+        let fs = suspension_force(p, st, i);
+        // Along the guide the contact force goes into the wheel's own equation;
+        // across it, straight into the chassis.
+        let f_along = wc.force.dot(&ez_g);
+        let g_perp = (g_vec - ez_g * g_vec.dot(&ez_g)) * p.wheel_mass;
+        force += wc.force - ez_g * f_along + ez_g * fs;
+        moment += wc.moment - wc.arm.cross(&(ez_g * f_along)) + rg.cross(&(ez_g * fs)) + rg.cross(&g_perp);
+        // The wheel's spin takes its share of the angular momentum.
+        moment -= e_yr * wc.spin_torque;
+        wheels[i] = wc;
+        susp[i] = fs;
+    }
+    for j in 0..p.n_points {
+        let rp = quat_rotate(&st.q, &p.points[j]);
+        let z = st.pos.z + rp.z;
+        let v = st.vel + omega_g.cross(&rp);
+        let f = chassis_point_force(p, z, &v, h);
+        force += f;
+        moment += rp.cross(&f);
+    }
+    // Translational mass diag(m, m, m_c) in the chassis frame.
+    let f_c = quat_rotate_inv(&st.q, &force);
+    let g_c = quat_rotate_inv(&st.q, &g_vec);
+    let acc_c = Vector3::new(f_c.x / p.mass + g_c.x, f_c.y / p.mass + g_c.y, f_c.z / p.mass_chassis + g_c.z);
+    let acc = quat_rotate(&st.q, &acc_c);
+    let tau = quat_rotate_inv(&st.q, &moment);
+    let alpha = angular_acceleration(&p.inertia, &st.omega, &tau);
+    let alpha_g = quat_rotate(&st.q, &alpha);
+    let mut rates = FullRates { acc, alpha, ..Default::default() };
+    for i in 0..4 {
+        let c = &p.corners[i];
+        let rg = quat_rotate(&st.q, &Vector3::new(c.x, c.y, st.wz[i]));
+        let a_att = acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
+        rates.wz_ddot[i] = (wheels[i].force.dot(&ez_g) - susp[i]) / p.wheel_mass + (g_vec - a_att).dot(&ez_g);
+        rates.spin_dot[i] = wheels[i].spin_torque / p.wheel_spin_inertia;
+        rates.soil[i] = wheels[i].soil;
+    }
+    rates
+}
+
+/// One step of the integrator (model.md "Integration"): semi-implicit Euler
+/// for the bodies (velocities first, then positions; the quaternion by the
+/// exponential map), linearly-implicit Euler for the soil deformation.
+pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, h: T) -> FullRates<T> {
+    let r = full_rates(p, soil, st, h);
+    st.vel += r.acc * h;
+    st.omega += r.alpha * h;
+    for i in 0..4 {
+        st.wz_dot[i] += r.wz_ddot[i] * h;
+        st.spin[i] += r.spin_dot[i] * h;
+    }
+    st.pos += st.vel * h;
+    st.q = quat_integrate(&st.q, &st.omega, h);
+    for i in 0..4 {
+        st.wz[i] += st.wz_dot[i] * h;
+        st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
+    }
+    r
+}
+
+/// Outputs of the state: roll angle, sensors (model.md "Sensors"), bounds check.
+pub fn full_observe<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, r: &FullRates<T>) -> Observation<T> {
+    let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
+    let ps = &p.sensor_position;
+    let acc = quat_rotate_inv(&st.q, &(r.acc - g_vec)) + r.alpha.cross(ps) + st.omega.cross(&st.omega.cross(ps));
+    let mut finite = st.pos.iter().chain(st.vel.iter()).chain(st.q.iter()).chain(st.omega.iter()).all(|x| x.finite());
+    for i in 0..4 {
+        finite &= st.wz[i].finite() && st.wz_dot[i].finite() && st.spin[i].finite() && st.z_s[i].finite();
+    }
+    let travel_ok = (0..4).all(|i| (st.wz[i] - p.corners[i].z0).abs() < T::c(0.5));
+    let physical = st.vel.norm() < T::c(100.0) && st.omega.norm() < T::c(500.0) && st.pos.z.abs() < T::c(10.0) && travel_ok;
+    Observation { phi: roll_angle(&st.q), gyro: st.omega, acc, speed: st.vel.norm(), lateral: st.pos.y, diverged: !(finite && physical) }
+}

@@ -1,0 +1,34 @@
+//! The CPU reference implementation of the physics, one concept per file.
+//! Generic over f32/f64 ([`crate::real::Real`]).
+
+pub mod chassis_contact;
+pub mod full;
+pub mod implicit;
+pub mod params;
+pub mod rigid_body;
+pub mod simplified;
+pub mod soil;
+pub mod tmeasy;
+
+use nalgebra::Vector3;
+
+/// Most chassis contact points a vehicle file may list (fixed so that GPU
+/// buffers have a fixed layout).
+pub const MAX_CHASSIS_POINTS: usize = 16;
+
+/// What the scenario reads off a model after each step.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<T> {
+    /// Roll angle [rad].
+    pub phi: T,
+    /// Gyro: angular velocity in the chassis frame [rad/s].
+    pub gyro: Vector3<T>,
+    /// Accelerometer: specific force at the IMU, chassis frame [m/s^2].
+    pub acc: Vector3<T>,
+    /// Speed of the CoG [m/s].
+    pub speed: T,
+    /// Lateral (ground Y) position of the CoG [m].
+    pub lateral: T,
+    /// Non-finite state or a state outside physical bounds.
+    pub diverged: bool,
+}

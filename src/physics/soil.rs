@@ -1,0 +1,173 @@
+//! Soft-soil extension of the tire contact (model.md S1-S4, the paper's section 4.2).
+//!
+//! The soil under a wheel is a spring c_S and damper d_S in series with the
+//! tire's vertical spring-damper (S1, S2); its shear force grows with the
+//! deformation (S3) and acts below the contact point (S4).
+
+use crate::real::Real;
+
+/// Soil parameters of one bed (the study and calibration variables).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoilParams<T> {
+    /// Rigid ground: no soil deformation and no soil shear (c_S -> infinity).
+    pub rigid: bool,
+    /// Soil stiffness c_S [N/m].
+    pub c_s: T,
+    /// Soil damping d_S [N s/m].
+    pub d_s: T,
+    /// Shear number mu_SN [-].
+    pub mu_sn: T,
+    /// Regularisation speed of the shear direction (S3) [m/s].
+    pub v_eps: T,
+}
+
+/// Vertical state of one tire-soil contact after S1/S2.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SoilContact<T> {
+    /// Wheel load F_z [N] (>= 0).
+    pub fz: T,
+    /// Tire deflection against the deformed surface dz = dz_geo - z_S [m].
+    pub dz: T,
+    /// Rate of the soil deformation dz_S/dt [m/s].
+    pub zs_rate: T,
+    /// Rate constant lambda of the z_S mode [1/s] for the linearly-implicit update.
+    pub lambda: T,
+}
+
+/// S1 + S2 (+ T5): load and soil-deformation rate of one wheel.
+///
+/// `dz_geo` is the tire deflection against the undeformed surface, `dz_geo_rate`
+/// its rate. Tire stiffness a1 + 2 a2 dz, damping d_z. With the tire damping,
+/// S1 becomes an algebraic loop that is solved in closed form:
+/// z_S' = (a1 dz + a2 dz^2 + d_z dz_geo' - c_S z_S) / (d_S + d_z).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T, dz_geo: T, dz_geo_rate: T) -> SoilContact<T> {
+    let zero = T::zero();
+    if soil.rigid {
+        // T5 against rigid ground.
+        let fz = if dz_geo > zero { (a1 * dz_geo + a2 * dz_geo * dz_geo + d_z * dz_geo_rate).max(zero) } else { zero };
+        return SoilContact { fz, dz: dz_geo, zs_rate: zero, lambda: zero };
+    }
+    let dz = dz_geo - z_s; // S2
+                           // Unloaded soil springs back elastically (S1 with F_z = 0).
+    let relax = SoilContact { fz: zero, dz, zs_rate: -soil.c_s * z_s / soil.d_s, lambda: soil.c_s / soil.d_s };
+    if dz <= zero {
+        return relax;
+    }
+    let tire_spring = a1 * dz + a2 * dz * dz;
+    let zs_rate = (tire_spring + d_z * dz_geo_rate - soil.c_s * z_s) / (soil.d_s + d_z);
+    let fz = soil.c_s * z_s + soil.d_s * zs_rate; // S1
+    if fz <= zero {
+        return relax;
+    }
+    let c_z = a1 + T::c(2.0) * a2 * dz;
+    SoilContact { fz, dz, zs_rate, lambda: (soil.c_s + c_z) / (soil.d_s + d_z) }
+}
+
+/// Step of the stiff z_S mode, kept non-negative. The mode is linear in z_S
+/// with rate constant lambda, so it is integrated exactly for frozen inputs:
+/// z_S += f (1 - exp(-h lambda)) / lambda (the linearly-implicit form
+/// h f / (1 + h lambda) of model.md to first order, without its O(h) lag).
+#[inline]
+pub fn advance_deformation<T: Real>(z_s: T, c: &SoilContact<T>, h: T) -> T {
+    let x = h * c.lambda;
+    let gain = if x > T::c(1e-6) { (T::one() - (-x).exp()) / c.lambda } else { h };
+    (z_s + c.zs_rate * gain).max(T::zero())
+}
+
+/// S3: soil shear force in the contact plane, (F_Sx, F_Sy) and its secant
+/// slope |F_S| / sqrt(|v_t|^2 + v_eps^2) [N s/m] for the implicit treatment.
+/// mu_S = mu_SN c_S z_S / F_zN; the direction opposes the contact-point
+/// velocity (v_x, v_y), regularised near standstill.
+#[inline]
+pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: T, vy: T) -> (T, T, T) {
+    if soil.rigid {
+        return (T::zero(), T::zero(), T::zero());
+    }
+    let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom;
+    let f_s = mu_s * fz;
+    let k = f_s / (vx * vx + vy * vy + soil.v_eps * soil.v_eps).sqrt();
+    (-k * vx, -k * vy, k)
+}
+
+/// S4: depths below the contact point at which the soil force acts:
+/// (longitudinal z_S/2, lateral 2 z_S/3).
+#[inline]
+pub fn shear_depths<T: Real>(z_s: T) -> (T, T) {
+    (z_s * T::c(0.5), z_s * T::c(2.0 / 3.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sand() -> SoilParams<f64> {
+        SoilParams { rigid: false, c_s: 4000.0, d_s: 500.0, mu_sn: 0.05, v_eps: 0.01 }
+    }
+
+    #[test]
+    fn constant_load_reaches_fz_over_cs_with_time_constant_ds_over_cs() {
+        // A dead load on the soil: a very soft tire spring (1 N/m) pre-deflected
+        // by 40 m carries F_z = 40 N whatever the sinkage, so d_S z_S' = F_z - c_S z_S.
+        let s = sand();
+        let fz = 40.0;
+        let (a1, a2, dzd) = (1.0, 0.0, 0.0);
+        let h = 2.5e-4;
+        let tau = s.d_s / s.c_s;
+        let (mut z_s, mut t) = (0.0, 0.0);
+        let mut z_at_tau = None;
+        while t < 10.0 * tau {
+            let dz_geo = z_s + fz / a1;
+            let c = soil_contact(&s, a1, a2, dzd, z_s, dz_geo, 0.0);
+            assert!((c.fz - (s.c_s * z_s + s.d_s * c.zs_rate)).abs() < 1e-9);
+            z_s = advance_deformation(z_s, &c, h);
+            t += h;
+            if z_at_tau.is_none() && t >= tau - 1e-12 {
+                z_at_tau = Some(z_s);
+            }
+        }
+        let z_inf = fz / s.c_s;
+        assert!((z_s - z_inf).abs() / z_inf < 1e-3, "z_S = {z_s}, want {z_inf}");
+        let frac = z_at_tau.unwrap() / z_inf;
+        let want = 1.0 - (-1.0f64).exp();
+        assert!((frac - want).abs() < 0.005, "z_S(tau)/z_inf = {frac}, want {want}");
+    }
+
+    #[test]
+    fn shear_is_zero_at_zero_sinkage_and_opposes_sliding() {
+        let s = sand();
+        let (fx, fy, _) = shear_force(&s, 0.0, 40.0, 40.0, 1.0, -2.0);
+        assert_eq!((fx, fy), (0.0, 0.0));
+        let (fx, fy, k) = shear_force(&s, 0.01, 40.0, 40.0, 1.0, -2.0);
+        assert!(fx < 0.0 && fy > 0.0 && k > 0.0);
+        // Anti-parallel to the velocity.
+        assert!((fx * -2.0 - fy * 1.0).abs() < 1e-12);
+        // Steady state: F_S = mu_SN F_z^2 / F_zN once c_S z_S = F_z.
+        let z = 40.0 / s.c_s;
+        let (fx, fy, _) = shear_force(&s, z, 40.0, 40.0, 0.0, -100.0);
+        assert!((fx.hypot(fy) - s.mu_sn * 40.0).abs() < 1e-6);
+        assert_eq!(shear_force(&SoilParams { rigid: true, ..s }, z, 40.0, 40.0, 0.0, 1.0).1, 0.0);
+    }
+
+    #[test]
+    fn unloaded_soil_springs_back_and_never_goes_negative() {
+        let s = sand();
+        let c = soil_contact(&s, 1e4, 0.0, 20.0, 0.01, -0.01, 0.0);
+        assert_eq!(c.fz, 0.0);
+        assert!(c.zs_rate < 0.0);
+        let mut z = 0.01;
+        for _ in 0..100_000 {
+            let c = soil_contact(&s, 1e4, 0.0, 20.0, z, -0.01, 0.0);
+            z = advance_deformation(z, &c, 1e-3);
+            assert!(z >= 0.0);
+        }
+        assert!(z < 1e-9);
+    }
+
+    #[test]
+    fn shear_depths_follow_s4() {
+        let (dx, dy) = shear_depths(0.03f64);
+        assert!((dx - 0.015).abs() < 1e-15 && (dy - 0.02).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,278 @@
+//! The flying-floor soil trip (scenario.md): initial state, the run loop with
+//! its end conditions, run outcomes, sampled traces, and the critical sled
+//! speed of one cell by bisection.
+
+use crate::physics::full::{full_initial_state, full_observe, full_step, FullState};
+use crate::physics::params::VehicleParams;
+use crate::physics::simplified::{simplified_initial_state, simplified_observe, simplified_step, SimplifiedState};
+use crate::physics::soil::SoilParams;
+use crate::physics::Observation;
+use crate::real::Real;
+use serde::Serialize;
+
+/// Vehicle-model fidelity (scenario.md "The two fidelities").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// Roll-plane model: lateral, vertical, roll of one rigid body.
+    Simplified,
+    /// Spatial multibody model: chassis 6 DOF, four suspended, spinning wheels.
+    Full,
+}
+
+impl ModelKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Simplified => "simplified",
+            ModelKind::Full => "full",
+        }
+    }
+}
+
+/// Integration and scenario settings (not physical parameters of the vehicle or soil).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Integration {
+    /// Fixed step h [s].
+    pub dt_s: f64,
+    /// End of the run [s].
+    pub t_end_s: f64,
+    /// Roll angle that counts as rollover [deg].
+    pub phi_roll_deg: f64,
+    /// Trace sampling interval [s].
+    pub trace_dt_s: f64,
+    /// Rest: |v| below this [m/s] ...
+    pub rest_speed_mps: f64,
+    /// ... and |omega| below this [rad/s] ...
+    pub rest_omega_radps: f64,
+    /// ... for this long [s].
+    pub rest_time_s: f64,
+}
+
+impl Default for Integration {
+    fn default() -> Self {
+        Integration {
+            dt_s: 2.5e-4,
+            t_end_s: 1.5,
+            phi_roll_deg: 90.0,
+            trace_dt_s: 1e-3,
+            rest_speed_mps: 0.01,
+            rest_omega_radps: 0.05,
+            rest_time_s: 0.1,
+        }
+    }
+}
+
+/// Why a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    RolledOver,
+    AtRest,
+    EndTime,
+    Diverged,
+}
+
+/// Outcomes of one run (scenario.md "Outcomes of one run").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Outcome {
+    pub rolled_over: bool,
+    /// Roll angle of largest magnitude, signed [deg].
+    pub phi_max_deg: f64,
+    pub t_phi_max_s: f64,
+    pub t_rollover_s: Option<f64>,
+    /// Largest |gyro x| [rad/s].
+    pub peak_roll_rate_radps: f64,
+    /// Lateral (ground Y) travel of the CoG [m].
+    pub lateral_slide_m: f64,
+    pub final_speed_mps: f64,
+    pub t_end_s: f64,
+    pub end: EndReason,
+    pub diverged: bool,
+}
+
+/// One trace sample: time, states and IMU signals.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct TraceRow {
+    pub t_s: f64,
+    pub roll_deg: f64,
+    pub gyro_x_radps: f64,
+    pub gyro_y_radps: f64,
+    pub gyro_z_radps: f64,
+    pub acc_x_mps2: f64,
+    pub acc_y_mps2: f64,
+    pub acc_z_mps2: f64,
+    pub speed_mps: f64,
+    pub lateral_m: f64,
+}
+
+/// A model instance that can be stepped: the two fidelities behind one face.
+enum Instance<'a, T: Real> {
+    Simplified(&'a VehicleParams<T>, &'a SoilParams<T>, SimplifiedState<T>),
+    Full(&'a VehicleParams<T>, &'a SoilParams<T>, Box<FullState<T>>),
+}
+
+impl<T: Real> Instance<'_, T> {
+    fn step(&mut self, h: T) -> Observation<T> {
+        match self {
+            Instance::Simplified(p, s, st) => {
+                let r = simplified_step(p, s, st, h);
+                simplified_observe(p, st, &r)
+            }
+            Instance::Full(p, s, st) => {
+                let r = full_step(p, s, st, h);
+                full_observe(p, st, &r)
+            }
+        }
+    }
+}
+
+/// Runs one soil trip at sled speed `speed_mps` and yaw orientation `yaw_rad`.
+/// Returns the outcomes and, when `trace` is set, the sampled trace.
+pub fn run<T: Real>(
+    model: ModelKind,
+    vp: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    speed_mps: f64,
+    yaw_rad: f64,
+    integ: &Integration,
+    trace: bool,
+) -> (Outcome, Vec<TraceRow>) {
+    let (v, psi) = (T::c(speed_mps), T::c(yaw_rad));
+    let mut inst = match model {
+        ModelKind::Simplified => Instance::Simplified(vp, soil, simplified_initial_state(vp, v, psi)),
+        ModelKind::Full => Instance::Full(vp, soil, Box::new(full_initial_state(vp, v, psi))),
+    };
+    let h = T::c(integ.dt_s);
+    let n_steps = (integ.t_end_s / integ.dt_s).round() as usize;
+    let trace_every = ((integ.trace_dt_s / integ.dt_s).round() as usize).max(1);
+    let phi_roll = integ.phi_roll_deg.to_radians();
+    let mut rows = Vec::new();
+    let mut out = Outcome {
+        rolled_over: false,
+        phi_max_deg: 0.0,
+        t_phi_max_s: 0.0,
+        t_rollover_s: None,
+        peak_roll_rate_radps: 0.0,
+        lateral_slide_m: 0.0,
+        final_speed_mps: speed_mps,
+        t_end_s: 0.0,
+        end: EndReason::EndTime,
+        diverged: false,
+    };
+    let mut rest_since: Option<f64> = None;
+    let mut y0 = None;
+    for k in 1..=n_steps {
+        let t = k as f64 * integ.dt_s;
+        let o = inst.step(h);
+        out.t_end_s = t;
+        if o.diverged {
+            out.diverged = true;
+            out.end = EndReason::Diverged;
+            break;
+        }
+        let phi = o.phi.f64();
+        let y0v = *y0.get_or_insert(0.0);
+        out.lateral_slide_m = o.lateral.f64() - y0v;
+        out.final_speed_mps = o.speed.f64();
+        if phi.abs() > out.phi_max_deg.abs().to_radians() {
+            out.phi_max_deg = phi.to_degrees();
+            out.t_phi_max_s = t;
+        }
+        out.peak_roll_rate_radps = out.peak_roll_rate_radps.max(o.gyro.x.f64().abs());
+        if trace && k % trace_every == 0 {
+            rows.push(trace_row(t, &o));
+        }
+        if phi.abs() >= phi_roll {
+            out.rolled_over = true;
+            out.t_rollover_s = Some(t);
+            out.end = EndReason::RolledOver;
+            break;
+        }
+        let resting = o.speed.f64() < integ.rest_speed_mps && o.gyro.norm().f64() < integ.rest_omega_radps;
+        rest_since = if resting { rest_since.or(Some(t)) } else { None };
+        if rest_since.is_some_and(|t0| t - t0 >= integ.rest_time_s) {
+            out.end = EndReason::AtRest;
+            break;
+        }
+    }
+    (out, rows)
+}
+
+fn trace_row<T: Real>(t: f64, o: &Observation<T>) -> TraceRow {
+    TraceRow {
+        t_s: t,
+        roll_deg: o.phi.f64().to_degrees(),
+        gyro_x_radps: o.gyro.x.f64(),
+        gyro_y_radps: o.gyro.y.f64(),
+        gyro_z_radps: o.gyro.z.f64(),
+        acc_x_mps2: o.acc.x.f64(),
+        acc_y_mps2: o.acc.y.f64(),
+        acc_z_mps2: o.acc.z.f64(),
+        speed_mps: o.speed.f64(),
+        lateral_m: o.lateral.f64(),
+    }
+}
+
+/// Result of a critical-speed search in one cell (scenario.md "The rollover-threshold map").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Critical {
+    /// Smallest rolling speed found, within the resolution [m/s].
+    Threshold {
+        v_crit_mps: f64,
+    },
+    NoneInRange,
+    RollsAtMin,
+    Diverged {
+        speed_mps: f64,
+    },
+}
+
+/// Bisection for the smallest sled speed in [lo, hi] at which the vehicle
+/// rolls over, to resolution `tol` (assumes a monotone response; the study
+/// search adds a ladder that detects when it is not).
+#[allow(clippy::too_many_arguments)]
+pub fn critical_speed<T: Real>(
+    model: ModelKind,
+    vp: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    yaw_rad: f64,
+    lo: f64,
+    hi: f64,
+    tol: f64,
+    integ: &Integration,
+) -> Critical {
+    let rolls = |v: f64| {
+        let (o, _) = run(model, vp, soil, v, yaw_rad, integ, false);
+        (o.rolled_over, o.diverged)
+    };
+    match rolls(lo) {
+        (_, true) => return Critical::Diverged { speed_mps: lo },
+        (true, _) => return Critical::RollsAtMin,
+        _ => {}
+    }
+    match rolls(hi) {
+        (_, true) => return Critical::Diverged { speed_mps: hi },
+        (false, _) => return Critical::NoneInRange,
+        _ => {}
+    }
+    let (mut a, mut b) = (lo, hi);
+    while b - a > tol {
+        let m = 0.5 * (a + b);
+        match rolls(m) {
+            (_, true) => return Critical::Diverged { speed_mps: m },
+            (true, _) => b = m,
+            (false, _) => a = m,
+        }
+    }
+    Critical::Threshold { v_crit_mps: b }
+}
+
+/// The critical sliding velocity of a rigid vehicle tripped instantaneously at
+/// its outer contact line (model.md "Reference figures"):
+/// v_c = sqrt(2 g (L - h) I_R / (M h^2)), L = sqrt(h^2 + (s/2)^2), I_R = I_x + M L^2.
+pub fn rigid_trip_speed(mass: f64, inertia_xx: f64, cog_height: f64, track: f64, g: f64) -> f64 {
+    let l = (cog_height * cog_height + 0.25 * track * track).sqrt();
+    let i_r = inertia_xx + mass * l * l;
+    (2.0 * g * (l - cog_height) * i_r / (mass * cog_height * cog_height)).sqrt()
+}

@@ -1,0 +1,146 @@
+//! The command line, as a user calls it: the issue's acceptance commands,
+//! outputs, help texts, bad input, and the README's example commands.
+
+use std::process::{Command, Output};
+
+fn rollmap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rollmap")).args(args).output().expect("rollmap runs")
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let o = rollmap(args);
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+#[test]
+fn run_json_reports_the_paper_outcomes() {
+    let j = json(&["run", "--model", "full", "--speed-kmh", "24", "--yaw-deg", "0", "--json"]);
+    assert_eq!(j["rolled_over"], true);
+    assert_eq!(j["model"], "full");
+    for key in ["phi_max_deg", "t_phi_max_s", "t_rollover_s", "peak_roll_rate_radps"] {
+        assert!(j[key].is_number(), "{key}: {}", j[key]);
+    }
+    assert_eq!(j["diverged"], false);
+    let j = json(&["run", "--model", "full", "--speed-kmh", "20", "--yaw-deg", "0", "--json"]);
+    assert_eq!(j["rolled_over"], false);
+    assert!(j["t_rollover_s"].is_null());
+    // --speed-mps is the same speed.
+    let a = json(&["run", "--speed-mps", "5", "--json"]);
+    let b = json(&["run", "--speed-kmh", "18", "--json"]);
+    assert_eq!(a["phi_max_deg"], b["phi_max_deg"]);
+}
+
+#[test]
+fn run_out_writes_trace_csv_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let o = rollmap(&["run", "--model", "simplified", "--speed-kmh", "24", "--out", d]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("trace.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in ["t_s", "roll_deg", "gyro_x_radps", "acc_y_mps2", "acc_z_mps2"] {
+        assert!(header.split(',').any(|c| c == col), "missing {col} in {header}");
+    }
+    assert!(csv.lines().count() > 100);
+    let png = std::fs::read(dir.path().join("roll.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // Nothing half-written left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn tire_writes_the_characteristic_csv_and_png() {
+    let o = rollmap(&["tire", "--csv", "--load-n", "40,80"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let header = text.lines().next().unwrap();
+    for col in ["fz_n", "sx", "sy", "fx_n", "fy_n"] {
+        assert!(header.split(',').any(|c| c == col), "missing {col} in {header}");
+    }
+    // The pure lateral curve at 40 N reaches the Table 2 maximum of 35 N.
+    let fy_max = text
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with("pure_y,40.0,"))
+        .map(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    assert!((fy_max - 35.0).abs() < 0.05, "max F_y at 40 N: {fy_max}");
+    let dir = tempfile::tempdir().unwrap();
+    let o = rollmap(&["tire", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success());
+    assert!(dir.path().join("tire.png").is_file() && dir.path().join("tire.csv").is_file());
+}
+
+#[test]
+fn help_explains_every_subcommand_with_units() {
+    let o = rollmap(&["--help"]);
+    let top = String::from_utf8(o.stdout).unwrap();
+    for sub in ["run", "critical", "tire"] {
+        assert!(top.contains(sub), "{sub} missing from --help");
+        let o = rollmap(&[sub, "--help"]);
+        assert!(o.status.success());
+        let text = String::from_utf8(o.stdout).unwrap();
+        assert!(text.contains("[N]") || text.contains("[m/s]") || text.contains("[deg]"), "{sub} --help names no units");
+    }
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let o = rollmap(args);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(needle), "{args:?}: stderr lacks `{needle}`: {err}");
+}
+
+#[test]
+fn bad_cli_values_give_a_clear_error_and_non_zero_exit() {
+    fails_with(&["run", "--speed-kmh", "-5"], "sled speed");
+    fails_with(&["run", "--speed-kmh", "24", "--dt-s", "0"], "--dt-s");
+    fails_with(&["run", "--speed-kmh", "24", "--yaw-deg", "400"], "--yaw-deg");
+    fails_with(&["run", "--speed-kmh", "24", "--soil", "c_s=-3"], "c_s_npm");
+    fails_with(&["run", "--speed-kmh", "24", "--vehicle", "no-such-car"], "no-such-car");
+    fails_with(&["run", "--speed-kmh", "24", "--speed-mps", "3"], "cannot be used with");
+    fails_with(&["run"], "--speed-kmh");
+    fails_with(&["tire", "--load-n", "0"], "--load-n");
+    fails_with(&["critical", "--from-mps", "5", "--to-mps", "2"], "--from-mps");
+}
+
+#[test]
+fn bad_vehicle_file_on_the_command_line_names_file_and_field() {
+    let text = std::fs::read_to_string(rollmap::data::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("broken-car.toml");
+    std::fs::write(&f, text.replace("unloaded_radius_m = 0.07", "unloaded_radius_m = -0.07")).unwrap();
+    fails_with(&["run", "--speed-kmh", "24", "--vehicle", f.to_str().unwrap()], "broken-car.toml: field `tire.unloaded_radius_m`");
+}
+
+/// Every `rollmap ...` line in README.md's shell blocks runs and exits 0
+/// (the README's examples cannot rot).
+#[test]
+fn readme_example_commands_run() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let mut in_block = false;
+    let mut n = 0;
+    let tmp = tempfile::tempdir().unwrap();
+    for line in readme.lines() {
+        if line.starts_with("```") {
+            in_block = line.starts_with("```sh");
+            continue;
+        }
+        let Some(cmd) = line.trim().strip_prefix("rollmap ") else { continue };
+        if !in_block {
+            continue;
+        }
+        let cmd = cmd.replace("out/", &format!("{}/", tmp.path().display()));
+        let args: Vec<&str> = cmd.split_whitespace().collect();
+        let o = rollmap(&args);
+        assert!(o.status.success(), "README: rollmap {cmd}: {}", String::from_utf8_lossy(&o.stderr));
+        n += 1;
+    }
+    assert!(n >= 3, "found only {n} README example commands");
+}

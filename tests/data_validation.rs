@@ -1,0 +1,87 @@
+//! Bad vehicle and soil files are refused with a message naming file and field.
+
+mod common;
+use rollmap::data::{DataError, SoilFile, VehicleFile};
+use std::path::Path;
+
+fn vehicle_text() -> String {
+    std::fs::read_to_string(rollmap::data::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap()
+}
+
+fn load_modified(find: &str, replace: &str) -> Result<VehicleFile, DataError> {
+    let text = vehicle_text();
+    assert!(text.contains(find), "test fixture: `{find}` not in scaled-suv.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("bad.toml");
+    std::fs::write(&file, text.replacen(find, replace, 1)).unwrap();
+    VehicleFile::load(file.to_str().unwrap())
+}
+
+#[test]
+fn the_shipped_vehicle_loads_by_name() {
+    let v = common::suv();
+    assert_eq!(v.name, "scaled-suv");
+    assert_eq!(v.tire.lateral.fm_n, [35.0, 60.0]);
+}
+
+#[test]
+fn negative_stiffness_names_the_field_and_file() {
+    let e = load_modified("spring_npm = 1200.0", "spring_npm = -1200.0").unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("suspension.spring_npm") && e.contains("> 0"), "{e}");
+}
+
+#[test]
+fn zero_track_is_refused() {
+    let e = load_modified("track_m = 0.321", "track_m = 0.0").unwrap_err().to_string();
+    assert!(e.contains("geometry.track_m"), "{e}");
+}
+
+#[test]
+fn inconsistent_tire_data_is_refused() {
+    let e = load_modified("fs_n = [34.0, 59.0]", "fs_n = [40.0, 59.0]").unwrap_err().to_string();
+    assert!(e.contains("tire.lateral.fs_n[0]") && e.contains("maximum force"), "{e}");
+}
+
+#[test]
+fn unknown_and_missing_fields_are_parse_errors_with_a_line() {
+    let e = load_modified("mass_kg = 16.0", "mass_kgg = 16.0").unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("mass_kgg") && e.contains("line"), "{e}");
+    let e = load_modified("cog_height_m = 0.136", "cog_height_m = \"high\"").unwrap_err().to_string();
+    assert!(e.contains("cog_height_m") && e.contains("line"), "{e}");
+}
+
+#[test]
+fn unknown_vehicle_name_lists_the_known_ones() {
+    let e = VehicleFile::load("no-such-car").unwrap_err().to_string();
+    assert!(e.contains("no-such-car") && e.contains("scaled-suv"), "{e}");
+}
+
+#[test]
+fn soil_specs_are_validated() {
+    let base = common::sandbed();
+    let s = SoilFile::parse_spec("c_s=8000,mu_sn=0.02", &base).unwrap();
+    assert_eq!((s.c_s_npm, s.d_s_nspm, s.mu_sn), (8000.0, base.d_s_nspm, 0.02));
+    for (spec, needle) in [
+        ("c_s=-1", "c_s_npm"),
+        ("d_s=0", "d_s_nspm"),
+        ("mu_sn=-0.1", "mu_sn"),
+        ("c_s=abc", "not a number"),
+        ("stiff=3", "unknown key"),
+        ("sand", "neither"),
+    ] {
+        let e = SoilFile::parse_spec(spec, &base).unwrap_err().to_string();
+        assert!(e.contains(spec) && e.contains(needle), "{spec}: {e}");
+    }
+    assert!(SoilFile::parse_spec("rigid", &base).unwrap().rigid);
+}
+
+#[test]
+fn bad_soil_file_names_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("soil.toml");
+    std::fs::write(&f, "c_s_npm = 4000.0\nd_s_nspm = -5.0\nmu_sn = 0.01\n").unwrap();
+    let e = SoilFile::load_file(&f).unwrap_err().to_string();
+    assert!(e.contains("soil.toml") && e.contains("d_s_nspm"), "{e}");
+    let e = SoilFile::load_file(Path::new("/nonexistent/soil.toml")).unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/soil.toml") && e.contains("cannot read"), "{e}");
+}

@@ -1,0 +1,74 @@
+//! The paper's soil-trip outcome on the default soil (issue: physics core,
+//! item 5) and the step-size convergence of the default cell.
+
+mod common;
+use rollmap::scenario::{critical_speed, run, Critical, Integration, ModelKind};
+
+fn kmh(v: f64) -> f64 {
+    v / 3.6
+}
+
+#[test]
+fn full_model_rolls_over_at_24_kmh_and_not_at_20_kmh() {
+    let p = common::params::<f64>(&common::suv());
+    let s = common::soil::<f64>(&common::sandbed());
+    let integ = Integration::default();
+    let (o24, _) = run(ModelKind::Full, &p, &s, kmh(24.0), 0.0, &integ, false);
+    assert!(o24.rolled_over && !o24.diverged, "24 km/h: {o24:?}");
+    let (o20, trace) = run(ModelKind::Full, &p, &s, kmh(20.0), 0.0, &integ, true);
+    assert!(!o20.rolled_over && !o20.diverged, "20 km/h: {o20:?}");
+    // It reaches its maximum roll angle (to the right side, positive) and rolls back.
+    assert!(o20.phi_max_deg > 10.0 && o20.phi_max_deg < 80.0, "phi_max {}", o20.phi_max_deg);
+    let last = trace.last().unwrap();
+    assert!(o20.t_phi_max_s < last.t_s - 0.2, "maximum at the end of the run: {o20:?}");
+    let after: Vec<f64> = trace.iter().filter(|r| r.t_s > o20.t_phi_max_s).map(|r| r.roll_deg).collect();
+    let min_after = after.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(min_after < 0.25 * o20.phi_max_deg, "did not roll back: min after the maximum {min_after} deg");
+}
+
+#[test]
+fn simplified_model_on_the_same_runs() {
+    // Documented in README whatever it is: the roll-plane model with a rigid
+    // suspension does not roll over on this soil at either speed.
+    let p = common::params::<f64>(&common::suv());
+    let s = common::soil::<f64>(&common::sandbed());
+    let integ = Integration::default();
+    for v in [20.0, 24.0] {
+        let (o, _) = run(ModelKind::Simplified, &p, &s, kmh(v), 0.0, &integ, false);
+        println!("simplified at {v} km/h: rolled_over {}, phi_max {:.1} deg at {:.3} s", o.rolled_over, o.phi_max_deg, o.t_phi_max_s);
+        assert!(!o.diverged);
+        assert!(!o.rolled_over, "the simplified model now rolls at {v} km/h: update README");
+    }
+}
+
+#[test]
+fn paper_cell_threshold_lies_between_20_and_24_kmh_and_halving_the_step_changes_it_by_under_1_percent() {
+    let p = common::params::<f64>(&common::suv());
+    let s = common::soil::<f64>(&common::sandbed());
+    let base = Integration::default();
+    let half = Integration { dt_s: base.dt_s / 2.0, ..base };
+    let vc = |integ: &Integration| match critical_speed(ModelKind::Full, &p, &s, 0.0, 3.0, 10.0, 0.002, integ) {
+        Critical::Threshold { v_crit_mps } => v_crit_mps,
+        other => panic!("no threshold: {other:?}"),
+    };
+    let (v1, v2) = (vc(&base), vc(&half));
+    let change = (v1 - v2).abs() / v2;
+    println!("default cell: v_crit {v1:.4} m/s at h = {}, {v2:.4} m/s at h/2: change {:.2}%", base.dt_s, 100.0 * change);
+    assert!(v1 > kmh(20.0) && v1 <= kmh(24.0), "v_crit {v1} m/s not in (20, 24] km/h");
+    assert!(change < 0.01, "step halving changed v_crit by {:.2}%", 100.0 * change);
+}
+
+#[test]
+fn f32_and_f64_agree_on_the_paper_runs() {
+    let p32 = common::params::<f32>(&common::suv());
+    let s32 = common::soil::<f32>(&common::sandbed());
+    let p64 = common::params::<f64>(&common::suv());
+    let s64 = common::soil::<f64>(&common::sandbed());
+    let integ = Integration::default();
+    for v in [20.0, 24.0] {
+        let (a, _) = run(ModelKind::Full, &p32, &s32, kmh(v), 0.0, &integ, false);
+        let (b, _) = run(ModelKind::Full, &p64, &s64, kmh(v), 0.0, &integ, false);
+        assert_eq!(a.rolled_over, b.rolled_over, "{v} km/h: f32 {a:?} vs f64 {b:?}");
+        assert!((a.phi_max_deg - b.phi_max_deg).abs() < 2.0, "{v} km/h: phi_max f32 {} f64 {}", a.phi_max_deg, b.phi_max_deg);
+    }
+}
