@@ -8,7 +8,9 @@
 //! - [`tire_curves`]: tire characteristic sweeps for checking a tire data set;
 //! - [`plot`]: PNG pictures.
 
+pub mod crosscheck;
 pub mod data;
+pub mod engine;
 pub mod output;
 pub mod physics;
 pub mod plot;

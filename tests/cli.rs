@@ -144,3 +144,24 @@ fn readme_example_commands_run() {
     }
     assert!(n >= 3, "found only {n} README example commands");
 }
+
+#[test]
+fn crosscheck_and_bench_json_have_the_documented_keys() {
+    let j = json(&["crosscheck", "--n", "40", "--json"]);
+    for key in ["adapter", "n", "outcome_agreement", "near_threshold", "max_phi_max_err_deg"] {
+        assert!(!j[key].is_null(), "crosscheck --json lacks {key}");
+    }
+    assert_eq!(j["n"], 40);
+    let j = json(&["bench", "--sizes", "128", "--t-end-s", "0.02", "--json"]);
+    assert!(j["adapter"].is_string());
+    let results = j["results"].as_array().unwrap();
+    assert_eq!(results.len(), 4, "two models x two backends");
+    for r in results {
+        for key in ["model", "backend", "n", "instance_steps_per_s"] {
+            assert!(!r[key].is_null(), "bench result lacks {key}: {r}");
+        }
+        assert!(r["instance_steps_per_s"].as_f64().unwrap() > 0.0);
+    }
+    let o = rollmap(&["adapters"]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("chosen:"));
+}

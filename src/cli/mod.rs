@@ -1,5 +1,6 @@
 //! The `rollmap` subcommands.
 
+mod gpu;
 mod run;
 mod tire;
 
@@ -24,6 +25,12 @@ pub enum Command {
     Critical(run::CriticalArgs),
     /// Tire characteristics of a vehicle's tire data: F_x(s_x), F_y(s_y), combined slip.
     Tire(tire::TireArgs),
+    /// List the GPU adapters wgpu sees and the one rollmap would use.
+    Adapters(gpu::AdaptersArgs),
+    /// Cross-check the GPU kernels against the CPU reference (f32 and f64) on random instances.
+    Crosscheck(gpu::CrosscheckArgs),
+    /// Benchmark instance-steps per second of each model on the GPU and CPU paths.
+    Bench(gpu::BenchArgs),
 }
 
 pub fn main() -> anyhow::Result<()> {
@@ -32,5 +39,8 @@ pub fn main() -> anyhow::Result<()> {
         Command::Run(a) => run::run(a),
         Command::Critical(a) => run::critical(a),
         Command::Tire(a) => tire::tire(a),
+        Command::Adapters(a) => gpu::adapters(a),
+        Command::Crosscheck(a) => gpu::crosscheck(a),
+        Command::Bench(a) => gpu::bench(a),
     }
 }

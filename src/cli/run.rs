@@ -64,6 +64,9 @@ pub struct RunArgs {
     /// Print one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Where to run: the CPU reference (f64, or f32 with --f32) or the GPU kernels (f32).
+    #[arg(long, value_enum, default_value_t = crate::cli::gpu::BackendKind::Cpu)]
+    pub backend: crate::cli::gpu::BackendKind,
 }
 
 #[derive(Args, Debug)]
@@ -141,8 +144,22 @@ pub fn run(a: RunArgs) -> Result<()> {
     let v = a.speed.mps()?;
     let yaw = a.cell.yaw_deg.to_radians();
     let trace = a.out.is_some();
-    let (o, rows) =
-        if a.cell.f32 { run_in::<f32>(&cell, a.cell.model, v, yaw, trace) } else { run_in::<f64>(&cell, a.cell.model, v, yaw, trace) };
+    let (o, rows) = if a.backend == crate::cli::gpu::BackendKind::Gpu {
+        let gpu = crate::cli::gpu::open_gpu()?;
+        let batch = rollmap::engine::Batch {
+            model: a.cell.model,
+            vehicle: cell.vehicle.clone(),
+            integ: cell.integ,
+            instances: vec![rollmap::engine::Instance::new(&cell.soil, v, yaw)],
+            trace: if trace { vec![0] } else { vec![] },
+        };
+        let mut r = gpu.run(&batch, None)?;
+        (r.outcomes[0], r.traces.pop().unwrap_or_default())
+    } else if a.cell.f32 {
+        run_in::<f32>(&cell, a.cell.model, v, yaw, trace)
+    } else {
+        run_in::<f64>(&cell, a.cell.model, v, yaw, trace)
+    };
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         rollmap::output::write_csv(&dir.join("trace.csv"), &rows)?;
@@ -169,7 +186,8 @@ pub fn run(a: RunArgs) -> Result<()> {
             "soil": soil_json(&cell.soil),
             "sled_speed_mps": v,
             "yaw_deg": a.cell.yaw_deg,
-            "precision": if a.cell.f32 { "f32" } else { "f64" },
+            "precision": if a.cell.f32 || a.backend == crate::cli::gpu::BackendKind::Gpu { "f32" } else { "f64" },
+            "backend": format!("{:?}", a.backend).to_lowercase(),
             "rolled_over": o.rolled_over,
             "phi_max_deg": o.phi_max_deg,
             "t_phi_max_s": o.t_phi_max_s,

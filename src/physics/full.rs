@@ -26,7 +26,7 @@ use nalgebra::Vector3;
 
 /// Below this cosine of the wheel's tilt against the road the wheel lies on
 /// its side and has no tire contact (the chassis points take over).
-const MIN_WHEEL_COS: f64 = 0.2;
+pub const MIN_WHEEL_COS: f64 = 0.2;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FullState<T> {

@@ -1,0 +1,216 @@
+// Full model, spatial multibody: mirror of src/physics/full.rs, same functions
+// in the same order. Corners: 0 front-left, 1 front-right, 2 rear-left, 3 rear-right.
+
+struct FullState {
+    pos: vec3<f32>,
+    vel: vec3<f32>,
+    q: vec4<f32>,
+    omega: vec3<f32>,
+    wz: vec4<f32>,
+    wz_dot: vec4<f32>,
+    spin: vec4<f32>,
+    z_s: vec4<f32>,
+}
+
+struct FullRates {
+    acc: vec3<f32>,
+    alpha: vec3<f32>,
+    wz_ddot: vec4<f32>,
+    spin_dot: vec4<f32>,
+    soil: array<SoilContact, 4>,
+}
+
+struct WheelContact {
+    force: vec3<f32>,
+    moment: vec3<f32>,
+    arm: vec3<f32>,
+    spin_torque: f32,
+    soil: SoilContact,
+}
+
+fn full_initial_state(speed: f32, yaw: f32) -> FullState {
+    let q = quat_identity();
+    let dir_chassis = vec3<f32>(sin(yaw), -cos(yaw), 0.0);
+    var st: FullState;
+    st.pos = vec3<f32>(0.0, 0.0, vehicle.body.y);
+    st.vel = quat_rotate(q, dir_chassis) * speed;
+    st.q = q;
+    st.omega = vec3<f32>(0.0);
+    st.wz = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
+    st.wz_dot = vec4<f32>(0.0);
+    st.spin = vec4<f32>(0.0);
+    st.z_s = vec4<f32>(0.0);
+    return st;
+}
+
+// T1-T7 and S1-S4 at corner i.
+fn wheel_contact(soil: SoilParams, st: FullState, i: u32, h: f32) -> WheelContact {
+    let ca = vehicle.corner_a[i];
+    let cb = vehicle.corner_b[i];
+    let cc = vehicle.corner_c[i];
+    let fz_nom = vehicle.tire_a.x;
+    let r0 = vehicle.tire_a.y;
+    let a1 = vehicle.tire_a.z;
+    let a2 = vehicle.tire_a.w;
+    let d_z = vehicle.tire_b.x;
+    let r = vec3<f32>(ca.x, ca.y, st.wz[i]);
+    let rg = quat_rotate(st.q, r);
+    let centre = st.pos + rg;
+    let omega_g = quat_rotate(st.q, st.omega);
+    let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
+    let v_centre = st.vel + cross(omega_g, rg) + ez_g * st.wz_dot[i];
+    let e_n = vec3<f32>(0.0, 0.0, 1.0);
+    let e_yr = quat_rotate(st.q, vec3<f32>(0.0, 1.0, 0.0));
+    let ex_raw = cross(e_yr, e_n);
+    let ex_len = length(ex_raw);
+    let e_x = ex_raw / max(ex_len, 1e-9);
+    let e_zr = cross(e_x, e_yr);
+    let cos_g = e_zr.z;
+    var out: WheelContact;
+    out.force = vec3<f32>(0.0);
+    out.moment = vec3<f32>(0.0);
+    out.arm = vec3<f32>(0.0);
+    out.spin_torque = 0.0;
+    if (cos_g < MIN_WHEEL_COS) {
+        out.soil = soil_contact(soil, a1, a2, d_z, st.z_s[i], -1.0, 0.0);
+        return out;
+    }
+    let dz_geo = r0 - centre.z / cos_g;
+    let dz_geo_rate = -v_centre.z / cos_g;
+    let sc = soil_contact(soil, a1, a2, d_z, st.z_s[i], dz_geo, dz_geo_rate); // S1, S2, T5
+    out.soil = sc;
+    if (sc.fz <= 0.0) {
+        return out;
+    }
+    let z_s = st.z_s[i];
+    let r_s = (centre.z + z_s) / cos_g;
+    let contact = centre - e_zr * r_s;
+    let arm = contact - st.pos;
+    let e_y = cross(e_n, e_x);
+    let v_c = st.vel + cross(omega_g, arm) + ez_g * st.wz_dot[i];
+    let vx = dot(v_c, e_x);
+    let vy = dot(v_c, e_y);
+    let r_d = dynamic_radius(sc.dz); // T6
+    let q_load = sc.fz / fz_nom;
+    let cx = curve_at_load(0u, q_load); // T2
+    let cy = curve_at_load(1u, q_load);
+    let sl = slips(vx, vy, st.spin[i], r_d, vehicle.tire_b.y); // T1
+    let v_t = sl.z;
+    let f = combined_force(sl.x, sl.y, cx, cy); // T3, T4
+    let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
+    let ks = sh.z;
+    let inv_spin = r_d * r_d / vehicle.wheel.y;
+    let scale_x = implicit_scale(h * (f.kx / v_t * (cb.w + inv_spin) + ks * cb.w));
+    let scale_y = implicit_scale(h * (f.ky / v_t + ks) * cc.x);
+    let fx = f.fx * scale_x;
+    let fy = f.fy * scale_y;
+    let fsx = sh.x * scale_x;
+    let fsy = sh.y * scale_y;
+    let mz = aligning_torque(sl.y, fy, cy.ss); // T7
+    let my = rolling_resistance(sc.fz, st.spin[i]);
+    let depth = shear_depths(z_s); // S4
+    let f_tire = e_x * fx + e_y * fy + e_n * sc.fz;
+    let f_soil_x = e_x * fsx;
+    let f_soil_y = e_y * fsy;
+    out.force = f_tire + f_soil_x + f_soil_y;
+    out.moment = cross(arm, f_tire) + cross(arm - e_n * depth.x, f_soil_x) + cross(arm - e_n * depth.y, f_soil_y) + e_n * mz;
+    out.arm = arm;
+    out.spin_torque = -r_d * fx + my;
+    return out;
+}
+
+fn suspension_force(st: FullState, i: u32) -> f32 {
+    let ca = vehicle.corner_a[i];
+    let travel = st.wz[i] - ca.z;
+    var f = ca.w + vehicle.susp.x * travel + vehicle.susp.y * st.wz_dot[i];
+    if (travel > vehicle.susp.z) {
+        f += vehicle.susp2.x * (travel - vehicle.susp.z);
+    } else if (travel < -vehicle.susp.w) {
+        f += vehicle.susp2.x * (travel + vehicle.susp.w);
+    }
+    let other = i ^ 1u;
+    return f + vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[other].z));
+}
+
+fn full_rates(soil: SoilParams, st: FullState, h: f32) -> FullRates {
+    let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
+    let e_yr = quat_rotate(st.q, vec3<f32>(0.0, 1.0, 0.0));
+    let omega_g = quat_rotate(st.q, st.omega);
+    let g_vec = vec3<f32>(0.0, 0.0, -vehicle.mass.z);
+    let wheel_mass = vehicle.wheel.x;
+    var force = vec3<f32>(0.0);
+    var moment = vec3<f32>(0.0);
+    var wheels: array<WheelContact, 4>;
+    var susp: vec4<f32>;
+    for (var i = 0u; i < 4u; i++) {
+        let wc = wheel_contact(soil, st, i, h);
+        let ca = vehicle.corner_a[i];
+        let rg = quat_rotate(st.q, vec3<f32>(ca.x, ca.y, st.wz[i]));
+        let fs = suspension_force(st, i);
+        let f_along = dot(wc.force, ez_g);
+        let g_perp = (g_vec - ez_g * dot(g_vec, ez_g)) * wheel_mass;
+        force += wc.force - ez_g * f_along + ez_g * fs;
+        moment += wc.moment - cross(wc.arm, ez_g * f_along) + cross(rg, ez_g * fs) + cross(rg, g_perp);
+        moment -= e_yr * wc.spin_torque;
+        wheels[i] = wc;
+        susp[i] = fs;
+    }
+    let n_points = u32(vehicle.mass.w);
+    for (var j = 0u; j < n_points; j++) {
+        let rp = quat_rotate(st.q, vehicle.points[j].xyz);
+        let z = st.pos.z + rp.z;
+        let v = st.vel + cross(omega_g, rp);
+        let f = chassis_point_force(z, v, h);
+        force += f;
+        moment += cross(rp, f);
+    }
+    let f_c = quat_rotate_inv(st.q, force);
+    let g_c = quat_rotate_inv(st.q, g_vec);
+    let acc_c = vec3<f32>(f_c.x / vehicle.mass.x + g_c.x, f_c.y / vehicle.mass.x + g_c.y, f_c.z / vehicle.mass.y + g_c.z);
+    var rates: FullRates;
+    rates.acc = quat_rotate(st.q, acc_c);
+    let tau = quat_rotate_inv(st.q, moment);
+    rates.alpha = angular_acceleration(st.omega, tau);
+    let alpha_g = quat_rotate(st.q, rates.alpha);
+    for (var i = 0u; i < 4u; i++) {
+        let ca = vehicle.corner_a[i];
+        let rg = quat_rotate(st.q, vec3<f32>(ca.x, ca.y, st.wz[i]));
+        let a_att = rates.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
+        rates.wz_ddot[i] = (dot(wheels[i].force, ez_g) - susp[i]) / wheel_mass + dot(g_vec - a_att, ez_g);
+        rates.spin_dot[i] = wheels[i].spin_torque / vehicle.wheel.y;
+        rates.soil[i] = wheels[i].soil;
+    }
+    return rates;
+}
+
+fn full_step(soil: SoilParams, st: ptr<function, FullState>, h: f32) -> FullRates {
+    let r = full_rates(soil, *st, h);
+    (*st).vel += r.acc * h;
+    (*st).omega += r.alpha * h;
+    (*st).wz_dot += r.wz_ddot * h;
+    (*st).spin += r.spin_dot * h;
+    (*st).pos += (*st).vel * h;
+    (*st).q = quat_integrate((*st).q, (*st).omega, h);
+    (*st).wz += (*st).wz_dot * h;
+    for (var i = 0u; i < 4u; i++) {
+        (*st).z_s[i] = advance_deformation((*st).z_s[i], r.soil[i], h);
+    }
+    return r;
+}
+
+fn all_finite4(v: vec4<f32>) -> bool {
+    return all(abs(v) < vec4<f32>(3.0e38));
+}
+
+fn full_observe(st: FullState, r: FullRates) -> Observation {
+    let g_vec = vec3<f32>(0.0, 0.0, -vehicle.mass.z);
+    let ps = vehicle.sensor.xyz;
+    let acc = quat_rotate_inv(st.q, r.acc - g_vec) + cross(r.alpha, ps) + cross(st.omega, cross(st.omega, ps));
+    let finite = all_finite4(vec4<f32>(st.pos, 0.0)) && all_finite4(vec4<f32>(st.vel, 0.0)) && all_finite4(st.q)
+        && all_finite4(vec4<f32>(st.omega, 0.0)) && all_finite4(st.wz) && all_finite4(st.wz_dot) && all_finite4(st.spin)
+        && all_finite4(st.z_s);
+    let z0 = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
+    let travel_ok = all(abs(st.wz - z0) < vec4<f32>(0.5));
+    let physical = length(st.vel) < 100.0 && length(st.omega) < 500.0 && abs(st.pos.z) < 10.0 && travel_ok;
+    return Observation(roll_angle(st.q), st.omega, acc, length(st.vel), st.pos.y, !(finite && physical));
+}

@@ -1,0 +1,62 @@
+// The soil-trip run loop's bookkeeping: mirror of src/scenario.rs `run`
+// (outcome accumulation and end conditions after each step).
+
+fn instance_soil(p: InstanceParams) -> SoilParams {
+    return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps);
+}
+
+fn new_outcome(speed: f32) -> InstanceOutcome {
+    return InstanceOutcome(STATUS_RUNNING, 0u, 0.0, 0.0, -1.0, 0.0, 0.0, speed, -1.0, 0.0, 0.0, 0.0);
+}
+
+// Records one step's observation; returns true when the run has ended.
+fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
+    (*o).step += 1u;
+    let t = f32((*o).step) * vehicle.scenario.x;
+    if (obs.diverged) {
+        (*o).status = STATUS_DIVERGED;
+        return true;
+    }
+    (*o).lateral = obs.lateral;
+    (*o).final_speed = obs.speed;
+    if (abs(obs.phi) > abs((*o).phi_max)) {
+        (*o).phi_max = obs.phi;
+        (*o).t_phi_max = t;
+    }
+    (*o).peak_roll_rate = max((*o).peak_roll_rate, abs(obs.gyro.x));
+    if (abs(obs.phi) >= vehicle.scenario.y) {
+        (*o).status = STATUS_ROLLED_OVER;
+        (*o).t_rollover = t;
+        return true;
+    }
+    let resting = obs.speed < vehicle.scenario.z && length(obs.gyro) < vehicle.scenario.w;
+    if (resting) {
+        if ((*o).rest_since < 0.0) {
+            (*o).rest_since = t;
+        }
+    } else {
+        (*o).rest_since = -1.0;
+    }
+    if ((*o).rest_since >= 0.0 && t - (*o).rest_since >= vehicle.scenario2.x) {
+        (*o).status = STATUS_AT_REST;
+        return true;
+    }
+    if ((*o).step >= control.total_steps) {
+        (*o).status = STATUS_END_TIME;
+        return true;
+    }
+    return false;
+}
+
+fn record_trace(p: InstanceParams, o: InstanceOutcome, obs: Observation) {
+    if (p.trace_slot < 0 || o.step % control.trace_every != 0u) {
+        return;
+    }
+    let sample = o.step / control.trace_every - 1u;
+    let per_slot = control.total_steps / control.trace_every;
+    if (sample >= per_slot) {
+        return;
+    }
+    let t = f32(o.step) * vehicle.scenario.x;
+    trace[u32(p.trace_slot) * per_slot + sample] = TraceSample(t, obs.phi, obs.gyro.x, obs.gyro.y, obs.gyro.z, obs.acc.x, obs.acc.y, obs.acc.z, obs.speed, obs.lateral);
+}

@@ -1,0 +1,102 @@
+// Shared buffer types of the batch kernels. Their Rust twins are the
+// #[repr(C)] Pod structs of src/engine/layout.rs; tests/gpu_layout.rs
+// compares naga's reflected offsets with Rust's offset_of!. Uniform data uses
+// vec4 fields only, so no implicit padding can differ between the two.
+
+// Vehicle parameters (src/physics/params.rs VehicleParams), one per batch.
+struct Vehicle {
+    mass: vec4<f32>,         // mass, mass_chassis, gravity, n_points
+    inertia: vec4<f32>,      // xx, yy, zz, xz
+    body: vec4<f32>,         // cog_height, chassis_cog_height, track, wheel_base
+    wheel: vec4<f32>,        // wheel_mass, wheel_spin_inertia, contact_inv_m, -
+    susp: vec4<f32>,         // spring, damper, bump_travel, rebound_travel
+    susp2: vec4<f32>,        // stop_stiffness, -, -, -
+    corner_a: array<vec4<f32>, 4>, // x, y, z0, preload
+    corner_b: array<vec4<f32>, 4>, // load0, dz0, arb, inv_m_x
+    corner_c: array<vec4<f32>, 4>, // inv_m_y, -, -, -
+    tire_a: vec4<f32>,       // fz_nom, r0, a1, a2
+    tire_b: vec4<f32>,       // dz (damping), v_n, trail0, f_r
+    curve_df0: vec4<f32>,    // x at F_zN, x at 2 F_zN, y at F_zN, y at 2 F_zN
+    curve_fm: vec4<f32>,
+    curve_sm: vec4<f32>,
+    curve_fs: vec4<f32>,
+    curve_ss: vec4<f32>,
+    contact: vec4<f32>,      // stiffness, damping, friction, v_eps
+    sensor: vec4<f32>,       // IMU position xyz, -
+    scenario: vec4<f32>,     // h, phi_roll [rad], rest_speed, rest_omega
+    scenario2: vec4<f32>,    // rest_time, t_end, -, -
+    points: array<vec4<f32>, MAX_CHASSIS_POINTS>,
+}
+
+// Per-dispatch control.
+struct Control {
+    n_instances: u32,
+    steps_this_dispatch: u32,
+    total_steps: u32,
+    trace_every: u32,
+}
+
+// Per-instance inputs (a cell of the study grid).
+struct InstanceParams {
+    c_s: f32,
+    d_s: f32,
+    mu_sn: f32,
+    v_eps: f32,
+    speed: f32,
+    yaw: f32,
+    rigid: u32,
+    trace_slot: i32,    // -1: no trace
+}
+
+// Per-instance state: the full model's degrees of freedom; the simplified
+// model packs (y, z, phi) in pos, (vy, vz, wx, u) in vel, z_S in z_s.xy.
+struct InstanceState {
+    pos: vec4<f32>,
+    vel: vec4<f32>,
+    q: vec4<f32>,
+    omega: vec4<f32>,
+    wz: vec4<f32>,
+    wz_dot: vec4<f32>,
+    spin: vec4<f32>,
+    z_s: vec4<f32>,
+}
+
+// Per-instance outcome (src/scenario.rs Outcome), accumulated while running.
+struct InstanceOutcome {
+    status: u32,        // STATUS_* constants
+    step: u32,          // steps done
+    phi_max: f32,       // signed, largest magnitude [rad]
+    t_phi_max: f32,
+    t_rollover: f32,    // -1: none
+    peak_roll_rate: f32,
+    lateral: f32,
+    final_speed: f32,
+    rest_since: f32,    // -1: not resting
+    pad0: f32,
+    pad1: f32,
+    pad2: f32,
+}
+
+// One trace sample (src/scenario.rs TraceRow).
+struct TraceSample {
+    t: f32,
+    roll: f32,
+    gyro_x: f32,
+    gyro_y: f32,
+    gyro_z: f32,
+    acc_x: f32,
+    acc_y: f32,
+    acc_z: f32,
+    speed: f32,
+    lateral: f32,
+}
+
+// What the scenario reads off a model after each step (physics/mod.rs Observation).
+struct Observation {
+    phi: f32,
+    gyro: vec3<f32>,
+    acc: vec3<f32>,
+    speed: f32,
+    lateral: f32,
+    diverged: bool,
+}

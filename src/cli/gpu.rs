@@ -1,0 +1,248 @@
+//! `rollmap adapters`, `rollmap crosscheck`, `rollmap bench`: the GPU batch engine's commands.
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use rollmap::crosscheck::{crosscheck_model, sample_instances, ModelReport, Space};
+use rollmap::data::{soil::default_soil, VehicleFile};
+use rollmap::engine::gpu::{describe, list_adapters, GpuEngine};
+use rollmap::engine::layout::BYTES_PER_INSTANCE;
+use rollmap::engine::{Backend, Batch, Progress};
+use rollmap::scenario::{Integration, ModelKind};
+
+/// Where batches run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendKind {
+    /// WGSL kernels (f32) on the best adapter: a real GPU, else the software one (lavapipe).
+    Gpu,
+    /// The CPU reference in f64, parallel over instances.
+    Cpu,
+}
+
+/// Opens the GPU engine and says which adapter it uses, in one log line.
+pub fn open_gpu() -> Result<Backend> {
+    let g = GpuEngine::new().context("opening the GPU backend (no adapter? try `--backend cpu`)")?;
+    eprintln!("rollmap: GPU adapter {}", g.adapter_label());
+    Ok(Backend::Gpu(Box::new(g)))
+}
+
+/// An indicatif bar fed by batch progress: instances finished, instance-steps/s, ETA.
+pub fn progress_bar(total: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} instances, {msg} ETA {eta}").unwrap().progress_chars("=> "),
+    );
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+pub fn feed(bar: &ProgressBar, p: Progress) {
+    bar.set_position(p.finished as u64);
+    bar.set_message(format!("{:.2e} instance-steps/s", p.instance_steps as f64 / p.elapsed_s.max(1e-9)));
+}
+
+#[derive(Args, Debug)]
+pub struct AdaptersArgs {}
+
+pub fn adapters(_: AdaptersArgs) -> Result<()> {
+    let list = list_adapters();
+    if list.is_empty() {
+        println!("wgpu sees no adapter. Install Mesa's software Vulkan driver (bash scripts/setup-system.sh) or use --backend cpu.");
+    }
+    for (i, a) in list.iter().enumerate() {
+        println!("{i}: {} driver {} {}", describe(a), a.driver, a.driver_info);
+    }
+    if !list.is_empty() {
+        let g = GpuEngine::new()?;
+        println!("chosen: {}", g.adapter_label());
+    }
+    Ok(())
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModelChoice {
+    Full,
+    Simplified,
+    Both,
+}
+
+impl ModelChoice {
+    fn models(self) -> Vec<ModelKind> {
+        match self {
+            ModelChoice::Full => vec![ModelKind::Full],
+            ModelChoice::Simplified => vec![ModelKind::Simplified],
+            ModelChoice::Both => vec![ModelKind::Simplified, ModelKind::Full],
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct CrosscheckArgs {
+    /// Which model(s).
+    #[arg(long, value_enum, default_value_t = ModelChoice::Both)]
+    pub model: ModelChoice,
+    /// Number of random instances over the parameter space (c_S 1e3-1e5 N/m, d_S 50-5000 N s/m,
+    /// mu_SN 1e-3-1, sled speed 1-10 m/s, yaw 0-90 deg).
+    #[arg(long, default_value_t = 500)]
+    pub n: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Relative speed margin [-] within which an instance counts as near its own threshold.
+    #[arg(long, default_value_t = 0.02)]
+    pub margin: f64,
+    /// Vehicle: a name known to rollmap or a vehicle file.
+    #[arg(long, default_value = "scaled-suv")]
+    pub vehicle: String,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
+    anyhow::ensure!(a.n > 0 && a.n <= 1_000_000, "--n: must lie in [1, 1000000]");
+    anyhow::ensure!(a.margin > 0.0 && a.margin < 0.5, "--margin: must lie in (0, 0.5)");
+    let vehicle = VehicleFile::load(&a.vehicle)?;
+    let gpu = open_gpu()?;
+    let v_eps = default_soil()?.v_eps_mps;
+    let instances = sample_instances(&Space::default(), a.n, a.seed, v_eps);
+    let mut reports: Vec<ModelReport> = vec![];
+    for model in a.model.models() {
+        let bar = ProgressBar::new_spinner();
+        bar.set_message(format!(
+            "cross-checking the {} model: {} instances on GPU, CPU f32, CPU f64 (x3 for the margin)",
+            model.name(),
+            a.n
+        ));
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        let r = crosscheck_model(&gpu, &vehicle, model, &instances, a.margin, 4)?;
+        bar.finish_and_clear();
+        reports.push(r);
+    }
+    let adapter = gpu.name();
+    let worst = reports.iter().map(|r| r.gpu_vs_cpu_f64.outcome_agreement).fold(1.0, f64::min);
+    if a.json {
+        let near: usize = reports.iter().map(|r| r.near_threshold).sum();
+        let phi = reports.iter().map(|r| r.gpu_vs_cpu_f64.max_phi_max_err_deg).fold(0.0, f64::max);
+        let j = serde_json::json!({
+            "adapter": adapter,
+            "n": a.n,
+            "seed": a.seed,
+            "outcome_agreement": worst,
+            "near_threshold": near,
+            "max_phi_max_err_deg": phi,
+            "space": Space::default(),
+            "models": reports,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("cross-check on {adapter}, {} random instances (seed {}), near-threshold margin {}%", a.n, a.seed, a.margin * 100.0);
+        for r in &reports {
+            println!(
+                "{} model: {} rolled over, {} near their threshold, diverged GPU {} / CPU {}",
+                r.model, r.rolled_over, r.near_threshold, r.diverged_gpu, r.diverged_cpu
+            );
+            for (name, ag) in
+                [("GPU vs CPU f64", &r.gpu_vs_cpu_f64), ("GPU vs CPU f32", &r.gpu_vs_cpu_f32), ("CPU f32 vs f64", &r.cpu_f32_vs_cpu_f64)]
+            {
+                println!(
+                    "  {name}: outcome agreement {:.4} ({} disagree) outside the margin; near-threshold flips {}; max |d phi_max| {:.3} deg, max |d t_rollover| {:.4} s",
+                    ag.outcome_agreement, ag.disagreements, ag.near_threshold_flips, ag.max_phi_max_err_deg, ag.max_t_rollover_err_s
+                );
+            }
+            let t = &r.trace;
+            println!(
+                "  traces GPU vs CPU f32 ({} instances, {} samples, first 0.5 s): roll {:.4} deg (tol {}), gyro x {:.4} rad/s (tol {}), acc y {:.4} m/s^2 (tol {}): {}",
+                t.instances.len(), t.samples, t.max_roll_err_deg, t.tol_roll_deg, t.max_gyro_x_err_radps, t.tol_gyro_x_radps, t.max_acc_y_err_mps2, t.tol_acc_y_mps2,
+                if t.passed { "pass" } else { "FAIL" }
+            );
+        }
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Batch sizes.
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000")]
+    pub sizes: Vec<usize>,
+    /// Simulated time per instance [s] (the benchmark measures steps, not whole runs).
+    #[arg(long, default_value_t = 0.25)]
+    pub t_end_s: f64,
+    /// Which model(s).
+    #[arg(long, value_enum, default_value_t = ModelChoice::Both)]
+    pub model: ModelChoice,
+    /// Skip the CPU path at sizes above this (it is the slow one).
+    #[arg(long, default_value_t = 100_000)]
+    pub cpu_max: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn bench(a: BenchArgs) -> Result<()> {
+    anyhow::ensure!(!a.sizes.is_empty() && a.sizes.iter().all(|&n| n > 0 && n <= 10_000_000), "--sizes: each in [1, 1e7]");
+    anyhow::ensure!(a.t_end_s > 0.0 && a.t_end_s <= 10.0, "--t-end-s: must lie in (0, 10]");
+    let vehicle = VehicleFile::load("scaled-suv")?;
+    let gpu = open_gpu()?;
+    let cpu = Backend::Cpu { f64: false };
+    let integ = Integration { t_end_s: a.t_end_s, ..Default::default() };
+    let v_eps = default_soil()?.v_eps_mps;
+    let mut results = vec![];
+    let mut ratios = vec![];
+    for model in a.model.models() {
+        for &n in &a.sizes {
+            let instances = sample_instances(&Space::default(), n, 7, v_eps);
+            let batch = Batch { model, vehicle: vehicle.clone(), integ, instances, trace: vec![] };
+            let mut rates = vec![];
+            for (name, be) in [("gpu", &gpu), ("cpu", &cpu)] {
+                if name == "cpu" && n > a.cpu_max {
+                    continue;
+                }
+                let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
+                let r = be.run(&batch, Some(&|p| feed(&bar, p)))?;
+                bar.finish_and_clear();
+                rates.push(r.instance_steps_per_s());
+                results.push(serde_json::json!({
+                    "model": model.name(), "backend": name, "backend_detail": be.name(), "n": n,
+                    "instance_steps": r.instance_steps, "elapsed_s": r.elapsed_s, "instance_steps_per_s": r.instance_steps_per_s(),
+                }));
+                if !a.json {
+                    println!(
+                        "{:10} {:4} n={:7}: {:.3e} instance-steps/s ({:.2} s, {})",
+                        model.name(),
+                        name,
+                        n,
+                        r.instance_steps_per_s(),
+                        r.elapsed_s,
+                        be.name()
+                    );
+                }
+            }
+            if rates.len() == 2 {
+                ratios.push(serde_json::json!({"model": model.name(), "n": n, "gpu_over_cpu": rates[0] / rates[1]}));
+                if !a.json {
+                    println!("{:10} n={:7}: GPU/CPU ratio {:.2}", model.name(), n, rates[0] / rates[1]);
+                }
+            }
+        }
+    }
+    if a.json {
+        let j = serde_json::json!({
+            "adapter": gpu.name(),
+            "cpu": cpu.name(),
+            "bytes_per_instance": BYTES_PER_INSTANCE,
+            "steps_per_instance": batch_steps(&integ),
+            "results": results,
+            "ratios": ratios,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("adapter {}; device memory per instance {BYTES_PER_INSTANCE} bytes (parameters, state, outcome)", gpu.name());
+    }
+    Ok(())
+}
+
+fn batch_steps(i: &Integration) -> u64 {
+    (i.t_end_s / i.dt_s).round() as u64
+}

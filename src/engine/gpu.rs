@@ -1,0 +1,396 @@
+//! The GPU path of the batch API (wgpu): adapter choice, pipelines, and the
+//! chunked dispatch loop. Instance parameters, state and outcomes live in
+//! storage buffers, the vehicle in a uniform buffer; one dispatch advances
+//! every running instance up to `steps_this_dispatch` steps with the state in
+//! registers, and only outcome summaries (and requested traces) come back.
+
+use super::layout::*;
+use super::shaders::{kernel_source, validate};
+use super::{Batch, BatchResult, Progress, ProgressFn};
+use crate::physics::params::VehicleParams;
+use crate::scenario::{EndReason, ModelKind, Outcome, TraceRow};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter found (wgpu sees none: no Vulkan/Metal/DX12/GL driver). Install Mesa's software Vulkan driver (`bash scripts/setup-system.sh`: mesa-vulkan-drivers, libvulkan1) or use `--backend cpu`")]
+    NoAdapter,
+    #[error("adapter {adapter}: cannot open a device: {message}")]
+    RequestDevice { adapter: String, message: String },
+    #[error("adapter {adapter}: {message}")]
+    Device { adapter: String, message: String },
+    #[error("{0}")]
+    Shader(String),
+}
+
+/// How an adapter is described in logs and outputs.
+pub fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+/// Vulkan, Metal, DX12 (the GL backend adds nothing for compute and its EGL
+/// probe prints noise on headless machines); `WGPU_BACKEND` overrides.
+fn instance() -> wgpu::Instance {
+    let desc = wgpu::InstanceDescriptor { backends: wgpu::Backends::PRIMARY, ..wgpu::InstanceDescriptor::new_without_display_handle() };
+    wgpu::Instance::new(desc.with_env())
+}
+
+/// Every adapter wgpu sees.
+pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
+    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::all())).iter().map(|a| a.get_info()).collect()
+}
+
+fn rank(t: wgpu::DeviceType) -> u32 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+/// Most steps one dispatch runs. Mesa's llvmpipe (the software adapter) stops
+/// a shader's loops after 65535 iterations in all, silently: the full model's
+/// step runs about 25 loop iterations, so a dispatch of 6000 steps ended at
+/// step 3450 (caught by the unfinished-instance check below). 500 steps stay
+/// well inside that limit on every adapter.
+pub const MAX_STEPS_PER_DISPATCH: u32 = 500;
+
+pub struct GpuEngine {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    layout: wgpu::BindGroupLayout,
+    full: wgpu::ComputePipeline,
+    simplified: wgpu::ComputePipeline,
+    workgroup_size: u32,
+    lost: Arc<Mutex<Option<String>>>,
+    max_binding: u64,
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+impl GpuEngine {
+    /// Opens the best adapter: a real GPU when there is one, else the software one.
+    pub fn new() -> Result<Self, GpuError> {
+        let inst = instance();
+        let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        adapters.sort_by_key(|a| (rank(a.get_info().device_type), a.get_info().backend != wgpu::Backend::Vulkan));
+        let adapter = adapters.into_iter().next().ok_or(GpuError::NoAdapter)?;
+        Self::with_adapter(adapter)
+    }
+
+    pub fn with_adapter(adapter: wgpu::Adapter) -> Result<Self, GpuError> {
+        let info = adapter.get_info();
+        let name = describe(&info);
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("rollmap"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: Default::default(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: Default::default(),
+        }))
+        .map_err(|e| GpuError::RequestDevice { adapter: name.clone(), message: e.to_string() })?;
+        let lost = Arc::new(Mutex::new(None));
+        let lost_cb = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            *lost_cb.lock().unwrap() = Some(format!("device lost ({reason:?}): {message}"));
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("batch"),
+            entries: &[
+                uniform_entry(0),
+                uniform_entry(1),
+                storage_entry(2, true),
+                storage_entry(3, false),
+                storage_entry(4, false),
+                storage_entry(5, false),
+            ],
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("batch"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let mut workgroup_size = WORKGROUP_SIZE;
+        let mut pipeline = |model: ModelKind| -> Result<wgpu::ComputePipeline, GpuError> {
+            let (_, wg) = validate(model).map_err(GpuError::Shader)?;
+            workgroup_size = wg[0];
+            let (src, _) = kernel_source(model);
+            let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(model.name()),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
+            let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(model.name()),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                return Err(GpuError::Device { adapter: name.clone(), message: format!("{} kernel: {e}", model.name()) });
+            }
+            Ok(p)
+        };
+        let full = pipeline(ModelKind::Full)?;
+        let simplified = pipeline(ModelKind::Simplified)?;
+        let max_binding = limits.max_storage_buffer_binding_size;
+        Ok(GpuEngine { device, queue, info, layout, full, simplified, workgroup_size, lost, max_binding })
+    }
+
+    pub fn adapter_label(&self) -> String {
+        describe(&self.info)
+    }
+
+    pub fn info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    fn err(&self, message: impl Into<String>) -> GpuError {
+        GpuError::Device { adapter: self.adapter_label(), message: message.into() }
+    }
+
+    fn check_lost(&self) -> Result<(), GpuError> {
+        if let Some(m) = self.lost.lock().unwrap().clone() {
+            return Err(self.err(m));
+        }
+        Ok(())
+    }
+
+    /// Reads a buffer back to the host (blocking).
+    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<T>, GpuError> {
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(src, 0, &staging, 0, bytes);
+        self.queue.submit([enc.finish()]);
+        let ok = Arc::new(AtomicBool::new(false));
+        let ok2 = ok.clone();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| ok2.store(r.is_ok(), Ordering::SeqCst));
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| self.err(format!("waiting for the GPU: {e}")))?;
+        self.check_lost()?;
+        if !ok.load(Ordering::SeqCst) {
+            return Err(self.err("mapping a result buffer failed"));
+        }
+        let view = staging.get_mapped_range(..).map_err(|e| self.err(format!("reading a result buffer: {e:?}")))?;
+        let out = bytemuck::cast_slice::<u8, T>(&view).to_vec();
+        drop(view);
+        staging.unmap();
+        Ok(out)
+    }
+
+    /// Runs a batch to completion.
+    pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
+        let n = batch.instances.len();
+        let start = Instant::now();
+        if n == 0 {
+            return Ok(BatchResult {
+                outcomes: vec![],
+                traces: vec![],
+                instance_steps: 0,
+                elapsed_s: 0.0,
+                backend: format!("gpu: {}", self.adapter_label()),
+            });
+        }
+        let state_bytes = (n * std::mem::size_of::<GpuInstanceState>()) as u64;
+        if state_bytes > self.max_binding {
+            return Err(self.err(format!(
+                "{n} instances need {state_bytes} bytes of state, above the adapter's binding limit of {} bytes: split the batch",
+                self.max_binding
+            )));
+        }
+        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
+        let vehicle = GpuVehicle::new(&vp, &batch.integ);
+        let total_steps = batch.total_steps();
+        let trace_every = batch.trace_every();
+        let per_slot = (total_steps / trace_every) as usize;
+        let params: Vec<GpuInstanceParams> = batch
+            .instances
+            .iter()
+            .enumerate()
+            .map(|(i, inst)| GpuInstanceParams {
+                c_s: inst.c_s_npm as f32,
+                d_s: inst.d_s_nspm as f32,
+                mu_sn: inst.mu_sn as f32,
+                v_eps: inst.v_eps_mps as f32,
+                speed: inst.speed_mps as f32,
+                yaw: inst.yaw_rad as f32,
+                rigid: inst.rigid as u32,
+                trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
+            })
+            .collect();
+        let d = &self.device;
+        let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
+        let init =
+            |label, contents: &[u8], usage| d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage });
+        let vehicle_buf = init("vehicle", bytemuck::bytes_of(&vehicle), wgpu::BufferUsages::UNIFORM);
+        let control_buf = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("control"),
+            size: std::mem::size_of::<GpuControl>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let params_buf = init("params", bytemuck::cast_slice(&params), wgpu::BufferUsages::STORAGE);
+        let zero_buf = |label, bytes: u64| {
+            d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let states_buf = zero_buf("states", state_bytes);
+        let outcome_bytes = (n * std::mem::size_of::<GpuInstanceOutcome>()) as u64;
+        let outcomes_buf = zero_buf("outcomes", outcome_bytes);
+        let trace_len = (batch.trace.len() * per_slot).max(1);
+        let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
+        let trace_buf = zero_buf("trace", trace_bytes);
+        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("batch"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: vehicle_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: control_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: states_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: outcomes_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: trace_buf.as_entire_binding() },
+            ],
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(self.err(format!("creating buffers: {e}")));
+        }
+        let pipeline = match batch.model {
+            ModelKind::Full => &self.full,
+            ModelKind::Simplified => &self.simplified,
+        };
+        // Chunks of about 1e7 instance-steps, short enough for a desktop GPU's
+        // watchdog, and of at most MAX_STEPS_PER_DISPATCH steps.
+        let chunk = ((1.0e7 / n as f64) as u32).clamp(50, MAX_STEPS_PER_DISPATCH).min(total_steps.max(1));
+        let groups = (n as u32).div_ceil(self.workgroup_size);
+        let mut done_steps = 0u32;
+        let mut outcomes: Vec<GpuInstanceOutcome>;
+        loop {
+            let steps = chunk.min(total_steps - done_steps);
+            let control = GpuControl { n_instances: n as u32, steps_this_dispatch: steps, total_steps, trace_every };
+            self.queue.write_buffer(&control_buf, 0, bytemuck::bytes_of(&control));
+            let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
+            let mut enc = d.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None });
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+            self.queue.submit([enc.finish()]);
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                return Err(self.err(format!("dispatch: {e}")));
+            }
+            done_steps += steps;
+            outcomes = self.read_back(&outcomes_buf, outcome_bytes)?;
+            let finished = outcomes.iter().filter(|o| o.status >= STATUS_ROLLED_OVER).count();
+            if let Some(p) = progress {
+                let steps_sum = outcomes.iter().map(|o| o.step as u64).sum();
+                p(Progress { finished, total: n, instance_steps: steps_sum, elapsed_s: start.elapsed().as_secs_f64() });
+            }
+            if finished == n || done_steps >= total_steps {
+                break;
+            }
+        }
+        if let Some(bad) = outcomes.iter().position(|o| o.status < STATUS_ROLLED_OVER) {
+            return Err(
+                self.err(format!("instance {bad} did not finish ({:?}): kernel and host disagree on the step count", outcomes[bad]))
+            );
+        }
+        let traces_raw: Vec<GpuTraceSample> = if batch.trace.is_empty() { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
+        let elapsed_s = start.elapsed().as_secs_f64();
+        let h = batch.integ.dt_s;
+        let traces = batch
+            .trace
+            .iter()
+            .enumerate()
+            .map(|(slot, &i)| {
+                let steps = outcomes[i].step as usize;
+                let n_samples = (steps / trace_every as usize).min(per_slot);
+                traces_raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
+            })
+            .collect();
+        Ok(BatchResult {
+            instance_steps: outcomes.iter().map(|o| o.step as u64).sum(),
+            outcomes: outcomes.iter().map(|o| to_outcome(o, h)).collect(),
+            traces,
+            elapsed_s,
+            backend: format!("gpu: {}", self.adapter_label()),
+        })
+    }
+}
+
+fn trace_row(s: &GpuTraceSample) -> TraceRow {
+    TraceRow {
+        t_s: s.t as f64,
+        roll_deg: (s.roll as f64).to_degrees(),
+        gyro_x_radps: s.gyro_x as f64,
+        gyro_y_radps: s.gyro_y as f64,
+        gyro_z_radps: s.gyro_z as f64,
+        acc_x_mps2: s.acc_x as f64,
+        acc_y_mps2: s.acc_y as f64,
+        acc_z_mps2: s.acc_z as f64,
+        speed_mps: s.speed as f64,
+        lateral_m: s.lateral as f64,
+    }
+}
+
+/// Converts a kernel outcome into the scenario's [`Outcome`].
+pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
+    let end = match o.status {
+        STATUS_ROLLED_OVER => EndReason::RolledOver,
+        STATUS_AT_REST => EndReason::AtRest,
+        STATUS_END_TIME => EndReason::EndTime,
+        _ => EndReason::Diverged,
+    };
+    Outcome {
+        rolled_over: end == EndReason::RolledOver,
+        phi_max_deg: (o.phi_max as f64).to_degrees(),
+        t_phi_max_s: o.t_phi_max as f64,
+        t_rollover_s: (end == EndReason::RolledOver).then_some(o.t_rollover as f64),
+        peak_roll_rate_radps: o.peak_roll_rate as f64,
+        lateral_slide_m: o.lateral as f64,
+        final_speed_mps: o.final_speed as f64,
+        t_end_s: o.step as f64 * h,
+        end,
+        diverged: end == EndReason::Diverged,
+    }
+}

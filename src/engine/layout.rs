@@ -1,0 +1,183 @@
+//! Buffer layouts shared with the WGSL kernels: `#[repr(C)]` Pod twins of the
+//! structs in `shaders/shared/types.wgsl` (checked member by member against
+//! naga's reflection in tests/gpu_layout.rs) and the constants both sides use,
+//! which the WGSL gets from [`wgsl_constants`], so each has one source.
+
+use crate::physics::full::MIN_WHEEL_COS;
+use crate::physics::implicit::X_EXPLICIT;
+use crate::physics::params::VehicleParams;
+use crate::physics::MAX_CHASSIS_POINTS;
+use crate::scenario::Integration;
+use bytemuck::{Pod, Zeroable};
+
+/// Invocations per workgroup of every kernel.
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Instance status codes (InstanceOutcome.status).
+pub const STATUS_NEW: u32 = 0;
+pub const STATUS_RUNNING: u32 = 1;
+pub const STATUS_ROLLED_OVER: u32 = 2;
+pub const STATUS_AT_REST: u32 = 3;
+pub const STATUS_END_TIME: u32 = 4;
+pub const STATUS_DIVERGED: u32 = 5;
+
+/// The WGSL prelude: every constant the kernels share with Rust.
+pub fn wgsl_constants() -> String {
+    format!(
+        "const MAX_CHASSIS_POINTS: u32 = {MAX_CHASSIS_POINTS}u;\n\
+         const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
+         const X_EXPLICIT: f32 = {X_EXPLICIT:?};\n\
+         const MIN_WHEEL_COS: f32 = {MIN_WHEEL_COS:?};\n\
+         const STATUS_NEW: u32 = {STATUS_NEW}u;\n\
+         const STATUS_RUNNING: u32 = {STATUS_RUNNING}u;\n\
+         const STATUS_ROLLED_OVER: u32 = {STATUS_ROLLED_OVER}u;\n\
+         const STATUS_AT_REST: u32 = {STATUS_AT_REST}u;\n\
+         const STATUS_END_TIME: u32 = {STATUS_END_TIME}u;\n\
+         const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n"
+    )
+}
+
+/// Twin of WGSL `Vehicle` (uniform; vec4 fields only).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuVehicle {
+    pub mass: [f32; 4],
+    pub inertia: [f32; 4],
+    pub body: [f32; 4],
+    pub wheel: [f32; 4],
+    pub susp: [f32; 4],
+    pub susp2: [f32; 4],
+    pub corner_a: [[f32; 4]; 4],
+    pub corner_b: [[f32; 4]; 4],
+    pub corner_c: [[f32; 4]; 4],
+    pub tire_a: [f32; 4],
+    pub tire_b: [f32; 4],
+    pub curve_df0: [f32; 4],
+    pub curve_fm: [f32; 4],
+    pub curve_sm: [f32; 4],
+    pub curve_fs: [f32; 4],
+    pub curve_ss: [f32; 4],
+    pub contact: [f32; 4],
+    pub sensor: [f32; 4],
+    pub scenario: [f32; 4],
+    pub scenario2: [f32; 4],
+    pub points: [[f32; 4]; MAX_CHASSIS_POINTS],
+}
+
+/// Twin of WGSL `Control`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuControl {
+    pub n_instances: u32,
+    pub steps_this_dispatch: u32,
+    pub total_steps: u32,
+    pub trace_every: u32,
+}
+
+/// Twin of WGSL `InstanceParams`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuInstanceParams {
+    pub c_s: f32,
+    pub d_s: f32,
+    pub mu_sn: f32,
+    pub v_eps: f32,
+    pub speed: f32,
+    pub yaw: f32,
+    pub rigid: u32,
+    pub trace_slot: i32,
+}
+
+/// Twin of WGSL `InstanceState`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuInstanceState {
+    pub pos: [f32; 4],
+    pub vel: [f32; 4],
+    pub q: [f32; 4],
+    pub omega: [f32; 4],
+    pub wz: [f32; 4],
+    pub wz_dot: [f32; 4],
+    pub spin: [f32; 4],
+    pub z_s: [f32; 4],
+}
+
+/// Twin of WGSL `InstanceOutcome`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuInstanceOutcome {
+    pub status: u32,
+    pub step: u32,
+    pub phi_max: f32,
+    pub t_phi_max: f32,
+    pub t_rollover: f32,
+    pub peak_roll_rate: f32,
+    pub lateral: f32,
+    pub final_speed: f32,
+    pub rest_since: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+    pub pad2: f32,
+}
+
+/// Twin of WGSL `TraceSample`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuTraceSample {
+    pub t: f32,
+    pub roll: f32,
+    pub gyro_x: f32,
+    pub gyro_y: f32,
+    pub gyro_z: f32,
+    pub acc_x: f32,
+    pub acc_y: f32,
+    pub acc_z: f32,
+    pub speed: f32,
+    pub lateral: f32,
+}
+
+/// Device memory per instance [bytes]: parameters, state and outcome (traces extra).
+pub const BYTES_PER_INSTANCE: usize =
+    std::mem::size_of::<GpuInstanceParams>() + std::mem::size_of::<GpuInstanceState>() + std::mem::size_of::<GpuInstanceOutcome>();
+
+impl GpuVehicle {
+    pub fn new(p: &VehicleParams<f32>, integ: &Integration) -> Self {
+        let c = &p.corners;
+        let t = &p.tire;
+        let four = |f: &dyn Fn(usize) -> [f32; 4]| std::array::from_fn(f);
+        let mut points = [[0.0; 4]; MAX_CHASSIS_POINTS];
+        for (j, pt) in p.points.iter().enumerate().take(p.n_points) {
+            points[j] = [pt.x, pt.y, pt.z, 0.0];
+        }
+        let curves =
+            |f: &dyn Fn(&crate::physics::tmeasy::Curve<f32>) -> f32| [f(&t.x.at_nom), f(&t.x.at_2nom), f(&t.y.at_nom), f(&t.y.at_2nom)];
+        GpuVehicle {
+            mass: [p.mass, p.mass_chassis, p.gravity, p.n_points as f32],
+            inertia: [p.inertia.xx, p.inertia.yy, p.inertia.zz, p.inertia.xz],
+            body: [p.cog_height, p.chassis_cog_height, p.track, p.wheel_base],
+            wheel: [p.wheel_mass, p.wheel_spin_inertia, p.contact_inv_m, 0.0],
+            susp: [p.spring, p.damper, p.bump_travel, p.rebound_travel],
+            susp2: [p.stop_stiffness, 0.0, 0.0, 0.0],
+            corner_a: four(&|i| [c[i].x, c[i].y, c[i].z0, c[i].preload]),
+            corner_b: four(&|i| [c[i].load0, c[i].dz0, c[i].arb, c[i].inv_m_x]),
+            corner_c: four(&|i| [c[i].inv_m_y, 0.0, 0.0, 0.0]),
+            tire_a: [t.fz_nom, t.r0, t.a1, t.a2],
+            tire_b: [t.dz, t.v_n, t.trail0, t.f_r],
+            curve_df0: curves(&|c| c.df0),
+            curve_fm: curves(&|c| c.fm),
+            curve_sm: curves(&|c| c.sm),
+            curve_fs: curves(&|c| c.fs),
+            curve_ss: curves(&|c| c.ss),
+            contact: [p.contact_stiffness, p.contact_damping, p.contact_friction, p.contact_v_eps],
+            sensor: [p.sensor_position.x, p.sensor_position.y, p.sensor_position.z, 0.0],
+            scenario: [
+                integ.dt_s as f32,
+                integ.phi_roll_deg.to_radians() as f32,
+                integ.rest_speed_mps as f32,
+                integ.rest_omega_radps as f32,
+            ],
+            scenario2: [integ.rest_time_s as f32, integ.t_end_s as f32, 0.0, 0.0],
+            points,
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! The WGSL sources: one kernel per file (`shaders/*_step.wgsl`, entry point
+//! `main`) and the modules it uses, concatenated in a fixed order after the
+//! constants prelude (WGSL has no `#import`). Errors from naga are reported
+//! with the line in the composed source and the file it came from.
+
+use super::layout::wgsl_constants;
+use crate::scenario::ModelKind;
+
+/// (file name, text) of every shader module, in composition order.
+pub const MODULES: [(&str, &str); 7] = [
+    ("shared/types.wgsl", include_str!("../../shaders/shared/types.wgsl")),
+    ("tmeasy.wgsl", include_str!("../../shaders/tmeasy.wgsl")),
+    ("soil.wgsl", include_str!("../../shaders/soil.wgsl")),
+    ("implicit.wgsl", include_str!("../../shaders/implicit.wgsl")),
+    ("rigid_body.wgsl", include_str!("../../shaders/rigid_body.wgsl")),
+    ("chassis_contact.wgsl", include_str!("../../shaders/chassis_contact.wgsl")),
+    ("scenario.wgsl", include_str!("../../shaders/scenario.wgsl")),
+];
+
+pub const FULL: [(&str, &str); 2] =
+    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("full_step.wgsl", include_str!("../../shaders/full_step.wgsl"))];
+
+pub const SIMPLIFIED: [(&str, &str); 2] = [
+    ("simplified.wgsl", include_str!("../../shaders/simplified.wgsl")),
+    ("simplified_step.wgsl", include_str!("../../shaders/simplified_step.wgsl")),
+];
+
+/// The composed kernel source of a model and, per file, its first line in it.
+pub fn kernel_source(model: ModelKind) -> (String, Vec<(&'static str, usize)>) {
+    let mut src = wgsl_constants();
+    let mut map = vec![];
+    let model_files = match model {
+        ModelKind::Full => FULL,
+        ModelKind::Simplified => SIMPLIFIED,
+    };
+    for (name, text) in MODULES.iter().chain(model_files.iter()) {
+        map.push((*name, src.lines().count() + 1));
+        src.push_str(text);
+        src.push('\n');
+    }
+    (src, map)
+}
+
+/// Which file and line of `shaders/` a line of the composed source is.
+pub fn locate(map: &[(&'static str, usize)], line: usize) -> String {
+    match map.iter().rev().find(|(_, start)| *start <= line) {
+        Some((name, start)) => format!("shaders/{name}:{}", line - start + 1),
+        None => format!("constants prelude line {line}"),
+    }
+}
+
+/// Parses and validates a kernel with naga; returns the module and its workgroup size.
+pub fn validate(model: ModelKind) -> Result<(naga::Module, [u32; 3]), String> {
+    let (src, map) = kernel_source(model);
+    let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
+        let loc = e.location(&src).map(|l| locate(&map, l.line_number as usize)).unwrap_or_default();
+        format!("{} kernel: WGSL parse error at {loc}: {}", model.name(), e.emit_to_string(&src))
+    })?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .map_err(|e| format!("{} kernel: WGSL validation error: {}", model.name(), e.emit_to_string(&src)))?;
+    let ep = module.entry_points.iter().find(|e| e.name == "main").ok_or_else(|| format!("{} kernel has no `main`", model.name()))?;
+    let wg = ep.workgroup_size;
+    Ok((module, wg))
+}

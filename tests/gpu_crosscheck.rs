@@ -1,0 +1,110 @@
+//! The WGSL kernels against the CPU reference, on whatever adapter wgpu finds
+//! (in CI: Mesa's software adapter, lavapipe, which .ci/run installs).
+//! Skipped with a printed reason only where no adapter exists, and never in CI.
+
+mod common;
+use rollmap::crosscheck::{crosscheck_model, sample_instances, Space};
+use rollmap::engine::gpu::{GpuEngine, GpuError};
+use rollmap::engine::{Backend, Batch, Instance};
+use rollmap::scenario::{Integration, ModelKind, Outcome};
+
+fn gpu() -> Option<Backend> {
+    match GpuEngine::new() {
+        Ok(g) => {
+            println!("adapter: {}", g.adapter_label());
+            Some(Backend::Gpu(Box::new(g)))
+        }
+        Err(GpuError::NoAdapter) if std::env::var("CI").is_err() => {
+            println!("SKIPPED: no GPU adapter on this machine (install mesa-vulkan-drivers libvulkan1: bash scripts/setup-system.sh)");
+            None
+        }
+        Err(e) => panic!("GPU backend unavailable: {e}"),
+    }
+}
+
+#[test]
+fn gpu_agrees_with_the_cpu_reference_on_random_instances() {
+    let Some(gpu) = gpu() else { return };
+    let v = common::suv();
+    let instances = sample_instances(&Space::default(), 300, 11, 0.01);
+    for model in [ModelKind::Simplified, ModelKind::Full] {
+        let r = crosscheck_model(&gpu, &v, model, &instances, 0.02, 4).unwrap();
+        println!("{}", serde_json::to_string(&r).unwrap());
+        assert_eq!(r.diverged_gpu, r.diverged_cpu, "{model:?}: diverged counts differ");
+        assert!(r.gpu_vs_cpu_f64.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f64);
+        assert!(r.gpu_vs_cpu_f32.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f32);
+        assert!(r.trace.passed, "{model:?}: trace check failed: {:?}", r.trace);
+        assert!(r.trace.samples > 500, "too few trace samples compared: {}", r.trace.samples);
+        assert!(r.rolled_over > 10 && r.rolled_over < r.n - 10, "{model:?}: the sample does not span both outcomes");
+    }
+}
+
+#[test]
+fn gpu_reproduces_the_paper_outcome() {
+    let Some(gpu) = gpu() else { return };
+    let soil = common::sandbed();
+    let batch = Batch {
+        model: ModelKind::Full,
+        vehicle: common::suv(),
+        integ: Integration::default(),
+        instances: vec![Instance::new(&soil, 24.0 / 3.6, 0.0), Instance::new(&soil, 20.0 / 3.6, 0.0)],
+        trace: vec![],
+    };
+    let r = gpu.run(&batch, None).unwrap();
+    assert!(r.outcomes[0].rolled_over && !r.outcomes[1].rolled_over, "{:?}", r.outcomes);
+}
+
+fn bits(o: &Outcome) -> [u64; 7] {
+    [
+        o.rolled_over as u64,
+        o.phi_max_deg.to_bits(),
+        o.t_phi_max_s.to_bits(),
+        o.t_rollover_s.unwrap_or(-1.0).to_bits(),
+        o.peak_roll_rate_radps.to_bits(),
+        o.lateral_slide_m.to_bits(),
+        o.t_end_s.to_bits(),
+    ]
+}
+
+/// Results must not depend on an instance's index, the batch size or the order.
+#[test]
+fn gpu_outcomes_are_bit_identical_whatever_the_batch_size_and_order() {
+    let Some(gpu) = gpu() else { return };
+    let instances = sample_instances(&Space::default(), 70, 5, 0.01);
+    for model in [ModelKind::Simplified, ModelKind::Full] {
+        let batch =
+            |insts: Vec<Instance>| Batch { model, vehicle: common::suv(), integ: Integration::default(), instances: insts, trace: vec![] };
+        let base = gpu.run(&batch(instances.clone()), None).unwrap();
+        let mut reversed = instances.clone();
+        reversed.reverse();
+        let rev = gpu.run(&batch(reversed), None).unwrap();
+        let mut bigger = sample_instances(&Space::default(), 130, 99, 0.01);
+        bigger.splice(37..37, instances.iter().cloned());
+        let big = gpu.run(&batch(bigger), None).unwrap();
+        let single = gpu.run(&batch(vec![instances[13]]), None).unwrap();
+        for i in 0..instances.len() {
+            assert_eq!(bits(&base.outcomes[i]), bits(&rev.outcomes[instances.len() - 1 - i]), "{model:?} instance {i}: reversed order");
+            assert_eq!(bits(&base.outcomes[i]), bits(&big.outcomes[37 + i]), "{model:?} instance {i}: inside a bigger batch");
+        }
+        assert_eq!(bits(&base.outcomes[13]), bits(&single.outcomes[0]), "{model:?}: alone in a batch");
+    }
+}
+
+#[test]
+fn cpu_backend_gives_the_same_answers_as_the_scenario_runner() {
+    let soil = common::sandbed();
+    let v = common::suv();
+    let batch = Batch {
+        model: ModelKind::Full,
+        vehicle: v.clone(),
+        integ: Integration::default(),
+        instances: vec![Instance::new(&soil, 24.0 / 3.6, 0.0), Instance::new(&soil, 20.0 / 3.6, 0.0)],
+        trace: vec![1],
+    };
+    let r = Backend::Cpu { f64: true }.run(&batch, None).unwrap();
+    let p = common::params::<f64>(&v);
+    let s = common::soil::<f64>(&soil);
+    let (o, rows) = rollmap::scenario::run(ModelKind::Full, &p, &s, 20.0 / 3.6, 0.0, &Integration::default(), true);
+    assert_eq!(r.outcomes[1], o);
+    assert_eq!(r.traces[0], rows);
+}
