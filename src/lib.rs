@@ -16,4 +16,5 @@ pub mod physics;
 pub mod plot;
 pub mod real;
 pub mod scenario;
+pub mod study;
 pub mod tire_curves;

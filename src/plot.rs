@@ -10,7 +10,7 @@ use std::sync::Once;
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn register_font() {
+pub fn register_font() {
     REGISTER.call_once(|| {
         // The bundled font is valid TTF; a failure here would be a build defect.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);

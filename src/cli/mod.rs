@@ -2,6 +2,7 @@
 
 mod gpu;
 mod run;
+mod study;
 mod tire;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,10 @@ pub enum Command {
     Crosscheck(gpu::CrosscheckArgs),
     /// Benchmark instance-steps per second of each model on the GPU and CPU paths.
     Bench(gpu::BenchArgs),
+    /// Run a parameter study: rollover-threshold maps (map.csv, heatmaps, summary.md).
+    Study(study::StudyArgs),
+    /// Merge the shard folders of one study into one map.
+    Merge(study::MergeArgs),
 }
 
 pub fn main() -> anyhow::Result<()> {
@@ -42,5 +47,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Adapters(a) => gpu::adapters(a),
         Command::Crosscheck(a) => gpu::crosscheck(a),
         Command::Bench(a) => gpu::bench(a),
+        Command::Study(a) => study::study(a),
+        Command::Merge(a) => study::merge(a),
     }
 }

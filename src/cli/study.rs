@@ -1,0 +1,135 @@
+//! `rollmap study` and `rollmap merge`.
+
+use super::gpu::{open_gpu, BackendKind};
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use rollmap::engine::Backend;
+use rollmap::study::search::Shard;
+use rollmap::study::spec::Study;
+use rollmap::study::{merge as merge_shards, run_study, StudyReport};
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct StudyArgs {
+    /// The study file (TOML; see studies/quick.toml).
+    pub file: PathBuf,
+    /// Output folder (default: the study file's `out`, else out/NAME). Rerunning the
+    /// same command resumes an interrupted study from its checkpoint there.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Where batches run: GPU kernels (f32) or the CPU reference (f64).
+    #[arg(long, value_enum, default_value_t = BackendKind::Gpu)]
+    pub backend: BackendKind,
+    /// Run only the i-th of N disjoint parts of the grid (0 <= i < N); combine with `rollmap merge`.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Skip the cross-check of a sample of cells on the other backend.
+    #[arg(long)]
+    pub no_check: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Testing aid: stop (as if killed) after this many batches; rerun to resume.
+    #[arg(long, hide = true)]
+    pub stop_after_batches: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard output folders (all N of one study).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output folder of the merged map.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn print_report(r: &StudyReport, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(r)?);
+        return Ok(());
+    }
+    println!("wrote {}/map.csv, summary.md and {} images", r.out.display(), r.images.len());
+    println!(
+        "  {} cells{}; {:.1} s wall, {:.1} s batch compute, {} instance-steps = {:.3e} instance-steps/s on {}",
+        r.cells,
+        if r.resumed_from > 0 { format!(" ({} resumed from a checkpoint)", r.resumed_from) } else { String::new() },
+        r.wall_s,
+        r.compute_s,
+        r.instance_steps,
+        r.instance_steps_per_s,
+        r.backend
+    );
+    if let Some(c) = &r.sample_check {
+        println!("  sample cross-check on {}: {} of {} cells agree", c.backend, c.agreed, c.checked);
+        for d in &c.disagreements {
+            println!("  DISAGREEMENT: {d}");
+        }
+    }
+    Ok(())
+}
+
+pub fn study(a: StudyArgs) -> Result<()> {
+    let study = Study::load(&a.file)?;
+    let shard = match &a.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::whole(),
+    };
+    let dir =
+        a.out.clone().or_else(|| study.spec.out.clone().map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("out").join(&study.spec.name));
+    let backend = match a.backend {
+        BackendKind::Gpu => open_gpu()?,
+        BackendKind::Cpu => Backend::Cpu { f64: true },
+    };
+    let check = if a.no_check {
+        None
+    } else {
+        Some(match a.backend {
+            BackendKind::Gpu => Backend::Cpu { f64: true },
+            BackendKind::Cpu => Backend::Cpu { f64: false },
+        })
+    };
+    let total = study.cells_per_model() * study.spec.models.len();
+    let bar = ProgressBar::new(total.div_ceil(shard.n) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cells resolved, {msg} ETA {eta}").unwrap().progress_chars("=> "),
+    );
+    bar.set_prefix(format!("study {}", study.spec.name));
+    let mut batches = 0usize;
+    let stop = a.stop_after_batches;
+    let mut after = |cp: &rollmap::study::search::Checkpoint| {
+        bar.set_length(cp.cells.len() as u64);
+        bar.set_position(cp.resolved() as u64);
+        bar.set_message(format!("{:.2e} instance-steps/s", cp.instance_steps as f64 / cp.compute_s.max(1e-9)));
+        batches += 1;
+        stop.is_none_or(|s| batches < s)
+    };
+    // Within a batch: its instance-steps per second.
+    let inner = |p: rollmap::engine::Progress| {
+        bar.set_message(format!(
+            "batch {}/{} instances, {:.2e} instance-steps/s",
+            p.finished,
+            p.total,
+            p.instance_steps as f64 / p.elapsed_s.max(1e-9)
+        ));
+    };
+    let report = run_study(&study, &backend, check.as_ref(), shard, &dir, Some(&inner), &mut after)
+        .with_context(|| format!("study {}", a.file.display()))?;
+    bar.finish_and_clear();
+    match report {
+        Some(r) => print_report(&r, a.json),
+        None => {
+            eprintln!("stopped after {batches} batches; rerun the same command to resume from {}/checkpoint.json", dir.display());
+            std::process::exit(130);
+        }
+    }
+}
+
+pub fn merge(a: MergeArgs) -> Result<()> {
+    let r = merge_shards(&a.dirs, &a.out)?;
+    print_report(&r, a.json)
+}
