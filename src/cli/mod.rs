@@ -36,6 +36,8 @@ pub enum Command {
     Study(study::StudyArgs),
     /// Merge the shard folders of one study into one map.
     Merge(study::MergeArgs),
+    /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
+    Slurm(study::SlurmArgs),
 }
 
 pub fn main() -> anyhow::Result<()> {
@@ -49,5 +51,6 @@ pub fn main() -> anyhow::Result<()> {
         Command::Bench(a) => gpu::bench(a),
         Command::Study(a) => study::study(a),
         Command::Merge(a) => study::merge(a),
+        Command::Slurm(a) => study::slurm(a),
     }
 }

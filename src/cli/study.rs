@@ -133,3 +133,64 @@ pub fn merge(a: MergeArgs) -> Result<()> {
     let r = merge_shards(&a.dirs, &a.out)?;
     print_report(&r, a.json)
 }
+
+#[derive(Args, Debug)]
+pub struct SlurmArgs {
+    /// The study file.
+    pub file: PathBuf,
+    /// Number of shards (array tasks).
+    #[arg(long)]
+    pub shards: usize,
+    /// Folder for the scripts, logs, shard outputs (shard-i/) and the merged map (map/).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Slurm partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Generic resources per array task, e.g. gpu:1.
+    #[arg(long)]
+    pub gres: Option<String>,
+    /// Time limit per job, e.g. 01:00:00.
+    #[arg(long)]
+    pub time: Option<String>,
+    /// Where each shard runs.
+    #[arg(long, value_enum, default_value_t = BackendKind::Gpu)]
+    pub backend: BackendKind,
+    /// Submit the array and the merge job (needs sbatch).
+    #[arg(long)]
+    pub submit: bool,
+}
+
+pub fn slurm(a: SlurmArgs) -> Result<()> {
+    use rollmap::study::slurm::{write_scripts, SlurmOptions};
+    let study = Study::load(&a.file)?;
+    let cells = study.cells_per_model() * study.spec.models.len();
+    anyhow::ensure!(a.shards >= 1 && a.shards <= cells, "--shards: must lie in [1, {cells}] (the study has {cells} cells)");
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let out = a.out.canonicalize()?;
+    let o = SlurmOptions {
+        study_file: a.file.canonicalize()?,
+        study_name: study.spec.name.clone(),
+        shards: a.shards,
+        out: out.clone(),
+        partition: a.partition,
+        gres: a.gres,
+        time: a.time,
+        backend: format!("{:?}", a.backend).to_lowercase(),
+        rollmap: std::env::current_exe()?,
+    };
+    let files = write_scripts(&o)?;
+    for f in &files {
+        println!("wrote {}", f.display());
+    }
+    if a.submit {
+        let st = std::process::Command::new("bash")
+            .arg(out.join("submit.sh"))
+            .status()
+            .context("running submit.sh (is Slurm's sbatch on PATH?)")?;
+        anyhow::ensure!(st.success(), "submit.sh failed ({st})");
+    } else {
+        println!("submit with: bash {}", out.join("submit.sh").display());
+    }
+    Ok(())
+}

@@ -7,6 +7,7 @@
 pub mod heatmap;
 pub mod outputs;
 pub mod search;
+pub mod slurm;
 pub mod spec;
 
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
