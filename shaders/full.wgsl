@@ -10,6 +10,7 @@ struct FullState {
     wz_dot: vec4<f32>,
     spin: vec4<f32>,
     z_s: vec4<f32>,
+    drive_int: f32,
 }
 
 struct FullRates {
@@ -25,6 +26,7 @@ struct WheelContact {
     moment: vec3<f32>,
     arm: vec3<f32>,
     spin_torque: f32,
+    axis: vec3<f32>,
     soil: SoilContact,
 }
 
@@ -40,11 +42,21 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     st.wz_dot = vec4<f32>(0.0);
     st.spin = vec4<f32>(0.0);
     st.z_s = vec4<f32>(0.0);
+    st.drive_int = 0.0;
+    return st;
+}
+
+// On-road start: driving straight ahead at `speed`, wheels rolling at speed / r_D.
+fn full_driving_state(speed: f32) -> FullState {
+    var st = full_initial_state(speed, 1.5707963267948966);
+    for (var i = 0u; i < 4u; i++) {
+        st.spin[i] = speed / dynamic_radius(vehicle.corner_b[i].y);
+    }
     return st;
 }
 
 // T1-T7 and S1-S4 at corner i.
-fn wheel_contact(soil: SoilParams, st: FullState, i: u32, h: f32) -> WheelContact {
+fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelContact {
     let ca = vehicle.corner_a[i];
     let cb = vehicle.corner_b[i];
     let cc = vehicle.corner_c[i];
@@ -60,7 +72,11 @@ fn wheel_contact(soil: SoilParams, st: FullState, i: u32, h: f32) -> WheelContac
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
     let v_centre = st.vel + cross(omega_g, rg) + ez_g * st.wz_dot[i];
     let e_n = vec3<f32>(0.0, 0.0, 1.0);
-    let e_yr = quat_rotate(st.q, vec3<f32>(0.0, 1.0, 0.0));
+    var delta = 0.0;
+    if (i < 2u) {
+        delta = drv.steer;
+    }
+    let e_yr = quat_rotate(st.q, vec3<f32>(-sin(delta), cos(delta), 0.0));
     let ex_raw = cross(e_yr, e_n);
     let ex_len = length(ex_raw);
     let e_x = ex_raw / max(ex_len, 1e-9);
@@ -70,7 +86,12 @@ fn wheel_contact(soil: SoilParams, st: FullState, i: u32, h: f32) -> WheelContac
     out.force = vec3<f32>(0.0);
     out.moment = vec3<f32>(0.0);
     out.arm = vec3<f32>(0.0);
-    out.spin_torque = 0.0;
+    out.axis = e_yr;
+    var drive = 0.0;
+    if (i >= 2u) {
+        drive = drv.drive_torque * 0.5;
+    }
+    out.spin_torque = drive;
     if (cos_g < MIN_WHEEL_COS) {
         out.soil = soil_contact(soil, a1, a2, d_z, st.z_s[i], -1.0, 0.0);
         return out;
@@ -115,7 +136,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, i: u32, h: f32) -> WheelContac
     out.force = f_tire + f_soil_x + f_soil_y;
     out.moment = cross(arm, f_tire) + cross(arm - e_n * depth.x, f_soil_x) + cross(arm - e_n * depth.y, f_soil_y) + e_n * mz;
     out.arm = arm;
-    out.spin_torque = -r_d * fx + my;
+    out.spin_torque = drive - r_d * fx + my;
     return out;
 }
 
@@ -132,9 +153,8 @@ fn suspension_force(st: FullState, i: u32) -> f32 {
     return f + vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[other].z));
 }
 
-fn full_rates(soil: SoilParams, st: FullState, h: f32) -> FullRates {
+fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates {
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
-    let e_yr = quat_rotate(st.q, vec3<f32>(0.0, 1.0, 0.0));
     let omega_g = quat_rotate(st.q, st.omega);
     let g_vec = vec3<f32>(0.0, 0.0, -vehicle.mass.z);
     let wheel_mass = vehicle.wheel.x;
@@ -143,7 +163,7 @@ fn full_rates(soil: SoilParams, st: FullState, h: f32) -> FullRates {
     var wheels: array<WheelContact, 4>;
     var susp: vec4<f32>;
     for (var i = 0u; i < 4u; i++) {
-        let wc = wheel_contact(soil, st, i, h);
+        let wc = wheel_contact(soil, st, drv, i, h);
         let ca = vehicle.corner_a[i];
         let rg = quat_rotate(st.q, vec3<f32>(ca.x, ca.y, st.wz[i]));
         let fs = suspension_force(st, i);
@@ -151,7 +171,7 @@ fn full_rates(soil: SoilParams, st: FullState, h: f32) -> FullRates {
         let g_perp = (g_vec - ez_g * dot(g_vec, ez_g)) * wheel_mass;
         force += wc.force - ez_g * f_along + ez_g * fs;
         moment += wc.moment - cross(wc.arm, ez_g * f_along) + cross(rg, ez_g * fs) + cross(rg, g_perp);
-        moment -= e_yr * wc.spin_torque;
+        moment -= wc.axis * wc.spin_torque;
         wheels[i] = wc;
         susp[i] = fs;
     }
@@ -183,8 +203,8 @@ fn full_rates(soil: SoilParams, st: FullState, h: f32) -> FullRates {
     return rates;
 }
 
-fn full_step(soil: SoilParams, st: ptr<function, FullState>, h: f32) -> FullRates {
-    let r = full_rates(soil, *st, h);
+fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32) -> FullRates {
+    let r = full_rates(soil, *st, drv, h);
     (*st).vel += r.acc * h;
     (*st).omega += r.alpha * h;
     (*st).wz_dot += r.wz_ddot * h;

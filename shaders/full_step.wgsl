@@ -9,11 +9,11 @@
 @group(0) @binding(5) var<storage, read_write> trace: array<TraceSample>;
 
 fn load_full(s: InstanceState) -> FullState {
-    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s);
+    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.pos.w);
 }
 
 fn store_full(st: FullState) -> InstanceState {
-    return InstanceState(vec4<f32>(st.pos, 0.0), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
+    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -37,7 +37,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let h = vehicle.scenario.x;
     for (var k = 0u; k < control.steps_this_dispatch; k++) {
-        let r = full_step(soil, &st, h);
+        let r = full_step(soil, &st, driver_none(), h);
         let obs = full_observe(st, r);
         let done = record_step(&o, obs);
         record_trace(p, o, obs);

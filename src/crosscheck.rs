@@ -200,3 +200,39 @@ pub fn crosscheck_model(
         cpu_f64_instance_steps_per_s: c64.instance_steps_per_s(),
     })
 }
+
+/// GPU vs CPU f32 on step steers (the on-road maneuvers).
+#[derive(Clone, Debug, Serialize)]
+pub struct SteerCheck {
+    pub n: usize,
+    /// Share of maneuvers with the same spun_out and rolled_over.
+    pub outcome_agreement: f64,
+    pub max_yaw_rate_ss_err_radps: f64,
+    pub max_ay_ss_err_mps2: f64,
+}
+
+/// Step steers over speeds 0.5-6 m/s and inputs +-5..40 deg, GPU vs CPU f32.
+pub fn crosscheck_step_steer(gpu: &crate::engine::gpu::GpuEngine, vehicle: &VehicleFile, n: usize, seed: u64) -> Result<SteerCheck> {
+    use crate::maneuver::{run_step_steer, StepSteer};
+    use rayon::prelude::*;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let maneuvers: Vec<StepSteer> = (0..n)
+        .map(|_| {
+            let speed = 0.5 + 5.5 * rng.random::<f64>();
+            let mag = 5.0 + 35.0 * rng.random::<f64>();
+            StepSteer::new(speed, if rng.random::<bool>() { mag } else { -mag })
+        })
+        .collect();
+    let integ = Integration { t_end_s: maneuvers[0].t_end_s, ..Integration::default() };
+    let (g, _) = gpu.run_step_steer(vehicle, &integ, &maneuvers, false)?;
+    let p = crate::physics::params::VehicleParams::<f32>::from_file(vehicle);
+    let c: Vec<_> = maneuvers.par_iter().map(|m| run_step_steer(&p, m, &integ, false).0).collect();
+    let same = g.iter().zip(&c).filter(|(a, b)| a.spun_out == b.spun_out && a.rolled_over == b.rolled_over).count();
+    let both = g.iter().zip(&c).filter(|(a, b)| !a.spun_out && !b.spun_out && !a.rolled_over && !b.rolled_over);
+    let (mut dy, mut da) = (0.0f64, 0.0f64);
+    for (a, b) in both {
+        dy = dy.max((a.yaw_rate_ss_radps - b.yaw_rate_ss_radps).abs());
+        da = da.max((a.ay_ss_mps2 - b.ay_ss_mps2).abs());
+    }
+    Ok(SteerCheck { n, outcome_agreement: same as f64 / n.max(1) as f64, max_yaw_rate_ss_err_radps: dy, max_ay_ss_err_mps2: da })
+}

@@ -11,6 +11,7 @@
 pub mod crosscheck;
 pub mod data;
 pub mod engine;
+pub mod maneuver;
 pub mod output;
 pub mod physics;
 pub mod plot;

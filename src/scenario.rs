@@ -2,6 +2,7 @@
 //! its end conditions, run outcomes, sampled traces, and the critical sled
 //! speed of one cell by bisection.
 
+use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_step, FullState};
 use crate::physics::params::VehicleParams;
 use crate::physics::simplified::{simplified_initial_state, simplified_observe, simplified_step, SimplifiedState};
@@ -119,7 +120,7 @@ impl<T: Real> Instance<'_, T> {
                 simplified_observe(p, st, &r)
             }
             Instance::Full(p, s, st) => {
-                let r = full_step(p, s, st, h);
+                let r = full_step(p, s, st, &Driver::none(), h);
                 full_observe(p, st, &r)
             }
         }

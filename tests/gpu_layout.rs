@@ -3,7 +3,7 @@
 //! offsets and size of its #[repr(C)] Rust twin.
 
 use rollmap::engine::layout::*;
-use rollmap::engine::shaders::validate;
+use rollmap::engine::shaders::{validate, Kernel};
 use rollmap::scenario::ModelKind;
 use std::mem::{offset_of, size_of};
 
@@ -29,8 +29,8 @@ macro_rules! check_struct {
 
 #[test]
 fn kernels_validate_and_shared_structs_match_their_rust_twins() {
-    for model in [ModelKind::Full, ModelKind::Simplified] {
-        let (m, wg) = validate(model).unwrap_or_else(|e| panic!("{e}"));
+    for kernel in Kernel::ALL {
+        let (m, wg) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(wg, [WORKGROUP_SIZE, 1, 1]);
         check_struct!(
             &m,
@@ -38,7 +38,7 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             GpuVehicle,
             [
                 mass, inertia, body, wheel, susp, susp2, corner_a, corner_b, corner_c, tire_a, tire_b, curve_df0, curve_fm, curve_sm,
-                curve_fs, curve_ss, contact, sensor, scenario, scenario2, points
+                curve_fs, curve_ss, contact, sensor, scenario, scenario2, drive, points
             ]
         );
         check_struct!(&m, "Control", GpuControl, [n_instances, steps_this_dispatch, total_steps, trace_every]);
@@ -51,6 +51,13 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             [status, step, phi_max, t_phi_max, t_rollover, peak_roll_rate, lateral, final_speed, rest_since, pad0, pad1, pad2]
         );
         check_struct!(&m, "TraceSample", GpuTraceSample, [t, roll, gyro_x, gyro_y, gyro_z, acc_x, acc_y, acc_z, speed, lateral]);
+        check_struct!(&m, "SteerParams", GpuSteerParams, [speed, steer_input, steer_start, steer_end, window_start, pad0, pad1, pad2]);
+        check_struct!(
+            &m,
+            "SteerOutcome",
+            GpuSteerOutcome,
+            [status, step, sum_yaw_rate, sum_ay, sum_ay_ground, sum_speed, n_window, spun_out, max_sideslip, phi_max, pad0, pad1]
+        );
     }
 }
 

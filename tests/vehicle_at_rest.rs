@@ -23,7 +23,7 @@ fn full_model_stays_at_rest_with_wheel_loads_summing_to_m_g() {
     let h = 2.5e-4;
     let mut loads = [0.0; 4];
     for _ in 0..(2.0 / h) as usize {
-        let r = full_step(&p, &s, &mut st, h);
+        let r = full_step(&p, &s, &mut st, &rollmap::physics::driver::Driver::none(), h);
         loads = std::array::from_fn(|i| r.soil[i].fz);
     }
     let mg = v.body.mass_kg * 9.81;
@@ -67,7 +67,7 @@ fn on_soil_the_vehicle_sinks_to_the_static_soil_deformation_and_rests() {
     let mut st = full_initial_state(&p, 0.0, 0.0);
     let h = 2.5e-4;
     for _ in 0..(3.0 / h) as usize {
-        full_step(&p, &s, &mut st, h);
+        full_step(&p, &s, &mut st, &rollmap::physics::driver::Driver::none(), h);
     }
     let mg = v.body.mass_kg * 9.81;
     for i in 0..4 {

@@ -25,6 +25,7 @@ struct Vehicle {
     sensor: vec4<f32>,       // IMU position xyz, -
     scenario: vec4<f32>,     // h, phi_roll [rad], rest_speed, rest_omega
     scenario2: vec4<f32>,    // rest_time, t_end, -, -
+    drive: vec4<f32>,        // steering_ratio, drive_max_torque, drive_kp, drive_ki
     points: array<vec4<f32>, MAX_CHASSIS_POINTS>,
 }
 
@@ -89,6 +90,34 @@ struct TraceSample {
     acc_z: f32,
     speed: f32,
     lateral: f32,
+}
+
+// Per-instance inputs of a step steer (src/maneuver.rs StepSteer).
+struct SteerParams {
+    speed: f32,
+    steer_input: f32,   // [rad]
+    steer_start: f32,
+    steer_end: f32,
+    window_start: f32,
+    pad0: f32,
+    pad1: f32,
+    pad2: f32,
+}
+
+// Per-instance outcome of a step steer, accumulated while running.
+struct SteerOutcome {
+    status: u32,
+    step: u32,
+    sum_yaw_rate: f32,
+    sum_ay: f32,
+    sum_ay_ground: f32,
+    sum_speed: f32,
+    n_window: u32,
+    spun_out: u32,
+    max_sideslip: f32,  // [rad]
+    phi_max: f32,       // [rad], signed
+    pad0: f32,
+    pad1: f32,
 }
 
 // What the scenario reads off a model after each step (physics/mod.rs Observation).

@@ -119,6 +119,12 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
         bar.finish_and_clear();
         reports.push(r);
     }
+    let steer = if a.model != ModelChoice::Simplified {
+        let Backend::Gpu(g) = &gpu else { unreachable!() };
+        Some(rollmap::crosscheck::crosscheck_step_steer(g, &vehicle, a.n.clamp(4, 64), a.seed)?)
+    } else {
+        None
+    };
     let adapter = gpu.name();
     let worst = reports.iter().map(|r| r.gpu_vs_cpu_f64.outcome_agreement).fold(1.0, f64::min);
     if a.json {
@@ -133,6 +139,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
             "max_phi_max_err_deg": phi,
             "space": Space::default(),
             "models": reports,
+            "step_steer": steer,
         });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
@@ -155,6 +162,12 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
                 "  traces GPU vs CPU f32 ({} instances, {} samples, first 0.5 s): roll {:.4} deg (tol {}), gyro x {:.4} rad/s (tol {}), acc y {:.4} m/s^2 (tol {}): {}",
                 t.instances.len(), t.samples, t.max_roll_err_deg, t.tol_roll_deg, t.max_gyro_x_err_radps, t.tol_gyro_x_radps, t.max_acc_y_err_mps2, t.tol_acc_y_mps2,
                 if t.passed { "pass" } else { "FAIL" }
+            );
+        }
+        if let Some(s) = &steer {
+            println!(
+                "step steer (full model, dry pavement), {} maneuvers, GPU vs CPU f32: outcome agreement {:.4}, max |d yaw rate_ss| {:.2e} rad/s, max |d a_y,ss| {:.2e} m/s^2",
+                s.n, s.outcome_agreement, s.max_yaw_rate_ss_err_radps, s.max_ay_ss_err_mps2
             );
         }
     }

@@ -22,6 +22,8 @@ pub struct Cli {
 pub enum Command {
     /// Run one soil trip and print its outcome (optionally write trace CSV and plot).
     Run(run::RunArgs),
+    /// Steady-state cornering over speed and steering input (step steers, the paper's Figure 6).
+    SteadyState(run::SteadyArgs),
     /// Find the critical sled speed of one cell by bisection.
     Critical(run::CriticalArgs),
     /// Tire characteristics of a vehicle's tire data: F_x(s_x), F_y(s_y), combined slip.
@@ -45,6 +47,7 @@ pub fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Run(a) => run::run(a),
         Command::Critical(a) => run::critical(a),
+        Command::SteadyState(a) => run::steady_state(a),
         Command::Tire(a) => tire::tire(a),
         Command::Adapters(a) => gpu::adapters(a),
         Command::Crosscheck(a) => gpu::crosscheck(a),

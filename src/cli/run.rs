@@ -64,9 +64,29 @@ pub struct RunArgs {
     /// Print one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Maneuver: the flying-floor soil trip, or a step steer on dry pavement (full model).
+    #[arg(long, value_enum, default_value_t = ManeuverKind::SoilTrip)]
+    pub maneuver: ManeuverKind,
+    /// Step steer: steering (servo) input after the smoothed step [deg]; positive turns left.
+    #[arg(long, default_value_t = 25.0, allow_negative_numbers = true)]
+    pub steer_deg: f64,
+    /// Step steer: start of the smoothed step [s].
+    #[arg(long, default_value_t = 1.0)]
+    pub steer_start_s: f64,
+    /// Step steer: duration of the smoothed step [s].
+    #[arg(long, default_value_t = 0.2)]
+    pub steer_ramp_s: f64,
     /// Where to run: the CPU reference (f64, or f32 with --f32) or the GPU kernels (f32).
     #[arg(long, value_enum, default_value_t = crate::cli::gpu::BackendKind::Cpu)]
     pub backend: crate::cli::gpu::BackendKind,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ManeuverKind {
+    /// Slide sideways off the sled into the sand bed (scenario.md).
+    SoilTrip,
+    /// Smoothed steering step at constant speed on dry pavement (paper section 5.1).
+    StepSteer,
 }
 
 #[derive(Args, Debug)]
@@ -140,6 +160,9 @@ fn run_in<T: Real>(cell: &Cell, model: ModelKind, v: f64, yaw: f64, trace: bool)
 }
 
 pub fn run(a: RunArgs) -> Result<()> {
+    if a.maneuver == ManeuverKind::StepSteer {
+        return run_step_steer_cli(a);
+    }
     let cell = a.cell.load()?;
     let v = a.speed.mps()?;
     let yaw = a.cell.yaw_deg.to_radians();
@@ -284,4 +307,150 @@ fn plot_trace(path: &std::path::Path, title: &str, rows: &[TraceRow], phi_roll_d
         },
     ];
     rollmap::output::with_atomic_path(path, |p| stacked_panels(p, title, "time [s]", &panels))
+}
+
+fn run_step_steer_cli(a: RunArgs) -> Result<()> {
+    use rollmap::maneuver::{run_step_steer, StepSteer};
+    if a.cell.model != ModelKind::Full {
+        bail!("--maneuver step-steer needs --model full (the roll-plane model has no yaw motion)");
+    }
+    let cell = a.cell.load()?;
+    let v = a.speed.mps()?;
+    let mut integ = cell.integ;
+    let m = StepSteer {
+        speed_mps: v,
+        steer_deg: a.steer_deg,
+        steer_start_s: a.steer_start_s,
+        steer_ramp_s: a.steer_ramp_s,
+        ..StepSteer::new(v, a.steer_deg)
+    };
+    let m = StepSteer { t_end_s: if a.cell.t_end_s == Integration::default().t_end_s { m.t_end_s } else { a.cell.t_end_s }, ..m };
+    m.validate().map_err(|e| anyhow::anyhow!("step steer: {e}"))?;
+    integ.t_end_s = m.t_end_s;
+    let trace = a.out.is_some();
+    let (o, rows) = if a.backend == crate::cli::gpu::BackendKind::Gpu {
+        let gpu = crate::cli::gpu::open_gpu()?;
+        let rollmap::engine::Backend::Gpu(g) = &gpu else { unreachable!() };
+        let r = g.run_step_steer(&cell.vehicle, &integ, &[m], trace)?;
+        (r.0[0], r.1.into_iter().next().unwrap_or_default())
+    } else if a.cell.f32 {
+        run_step_steer(&VehicleParams::<f32>::from_file(&cell.vehicle), &m, &integ, trace)
+    } else {
+        run_step_steer(&VehicleParams::<f64>::from_file(&cell.vehicle), &m, &integ, trace)
+    };
+    let kin = v * o.wheel_steer_rad / cell.vehicle.geometry.wheel_base_m;
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        rollmap::output::write_csv(&dir.join("trace.csv"), &rows)?;
+        let pts = |f: fn(&TraceRow) -> f64| rows.iter().map(|r| (r.t_s, f(r))).collect::<Vec<_>>();
+        let panels = [
+            Panel {
+                y_label: "yaw rate [rad/s]".into(),
+                series: vec![Series { name: "yaw rate (gyro z)".into(), points: pts(|r| r.gyro_z_radps) }],
+                marks: vec![
+                    (o.yaw_rate_ss_radps, format!("steady state {:.3} rad/s", o.yaw_rate_ss_radps)),
+                    (kin, format!("kinematic v delta / l = {kin:.3}")),
+                ],
+                x_label: None,
+            },
+            Panel {
+                y_label: "lateral acceleration [m/s^2]".into(),
+                series: vec![Series { name: "accelerometer y".into(), points: pts(|r| r.acc_y_mps2) }],
+                marks: vec![(o.ay_ss_mps2, format!("steady state {:.3} m/s^2", o.ay_ss_mps2))],
+                x_label: None,
+            },
+        ];
+        let title = format!("step steer {} deg at {:.2} m/s (front wheels {:.1} deg)", a.steer_deg, v, o.wheel_steer_rad.to_degrees());
+        rollmap::output::with_atomic_path(&dir.join("steer.png"), |p| stacked_panels(p, &title, "time [s]", &panels))?;
+    }
+    if a.json {
+        let mut j = serde_json::to_value(o)?;
+        j["maneuver"] = "step_steer".into();
+        j["speed_mps"] = v.into();
+        j["steer_deg"] = a.steer_deg.into();
+        j["kinematic_yaw_rate_radps"] = kin.into();
+        j["backend"] = format!("{:?}", a.backend).to_lowercase().into();
+        println!("{j}");
+    } else {
+        println!("rollmap run: step steer, full model, vehicle {}, dry pavement", cell.vehicle.name);
+        println!("  speed {:.3} m/s, steering input {} deg -> front wheels {:.2} deg", v, a.steer_deg, o.wheel_steer_rad.to_degrees());
+        if o.diverged {
+            println!("  DIVERGED (no result)");
+        } else {
+            println!("  steady-state yaw rate       {:.4} rad/s (kinematic v delta / l: {kin:.4})", o.yaw_rate_ss_radps);
+            println!(
+                "  steady-state lateral acc.   {:.3} m/s^2 (sensor), {:.3} m/s^2 (CoG, horizontal)",
+                o.ay_ss_mps2, o.ay_ground_ss_mps2
+            );
+            println!(
+                "  max sideslip {:.1} deg, max roll {:.1} deg; spun out: {}; rolled over: {}",
+                o.max_sideslip_deg, o.phi_max_deg, o.spun_out, o.rolled_over
+            );
+        }
+        if let Some(dir) = &a.out {
+            println!("  wrote {}/trace.csv and {}/steer.png", dir.display(), dir.display());
+        }
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct SteadyArgs {
+    /// The steady-state study file (see studies/step-steer.toml).
+    pub file: PathBuf,
+    /// Output folder for steady_state.csv and steady_state.png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Where the maneuvers run.
+    #[arg(long, value_enum, default_value_t = crate::cli::gpu::BackendKind::Cpu)]
+    pub backend: crate::cli::gpu::BackendKind,
+    /// Print the rows as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn steady_state(a: SteadyArgs) -> Result<()> {
+    use rayon::prelude::*;
+    use rollmap::maneuver::{plot_steady_state, run_step_steer, steady_rows, SteadyStateFile};
+    let f = SteadyStateFile::load(&a.file)?;
+    let vehicle = VehicleFile::load(&f.vehicle)?;
+    let maneuvers = f.maneuvers();
+    let integ = Integration { t_end_s: f.maneuver.t_end_s, ..Default::default() };
+    let t0 = std::time::Instant::now();
+    let outcomes = if a.backend == crate::cli::gpu::BackendKind::Gpu {
+        let gpu = crate::cli::gpu::open_gpu()?;
+        let rollmap::engine::Backend::Gpu(g) = &gpu else { unreachable!() };
+        g.run_step_steer(&vehicle, &integ, &maneuvers, false)?.0
+    } else {
+        let vp = VehicleParams::<f64>::from_file(&vehicle);
+        maneuvers.par_iter().map(|m| run_step_steer(&vp, m, &integ, false).0).collect()
+    };
+    let rows = steady_rows(&maneuvers, &outcomes, vehicle.geometry.wheel_base_m);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    rollmap::output::write_csv(&a.out.join("steady_state.csv"), &rows)?;
+    let title = format!("{}: steady state against speed ({})", f.name, vehicle.name);
+    rollmap::output::with_atomic_path(&a.out.join("steady_state.png"), |p| plot_steady_state(p, &title, &rows))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        println!(
+            "{} maneuvers in {:.1} s; wrote {}/steady_state.csv and steady_state.png",
+            rows.len(),
+            t0.elapsed().as_secs_f64(),
+            a.out.display()
+        );
+        for r in &rows {
+            println!(
+                "  {:5.2} m/s, input {:6.1} deg: yaw rate {:7.4} rad/s (kinematic {:7.4}), a_y {:6.3} m/s^2{}{}",
+                r.speed_mps,
+                r.steer_deg,
+                r.yaw_rate_ss_radps,
+                r.kinematic_yaw_rate_radps,
+                r.ay_ss_mps2,
+                if r.spun_out { ", SPUN OUT" } else { "" },
+                if r.rolled_over { ", ROLLED OVER" } else { "" }
+            );
+        }
+    }
+    Ok(())
 }

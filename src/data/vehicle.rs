@@ -20,6 +20,26 @@ pub struct VehicleFile {
     pub tire: Tire,
     pub chassis_contact: ChassisContact,
     pub sensor: Sensor,
+    pub steering: Steering,
+    pub drive: Drive,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Steering {
+    /// Front-wheel steer angle per unit of steering (servo) input [-].
+    pub ratio: f64,
+}
+
+/// Rear-wheel drive through an open differential, from a PI speed controller.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Drive {
+    pub max_torque_nm: f64,
+    /// Proportional gain [N m per m/s of speed error].
+    pub kp_nmspm: f64,
+    /// Integral gain [N m per m of integrated speed error].
+    pub ki_nmpm: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -220,6 +240,11 @@ impl VehicleFile {
                 c.finite(&format!("chassis_contact.points_m[{i}][{j}]"), *x)?;
             }
         }
+        c.range("steering.ratio", self.steering.ratio, 0.0, 2.0)?;
+        c.rule("steering.ratio", self.steering.ratio > 0.0, "must be > 0")?;
+        c.positive("drive.max_torque_nm", self.drive.max_torque_nm)?;
+        c.non_negative("drive.kp_nmspm", self.drive.kp_nmspm)?;
+        c.non_negative("drive.ki_nmpm", self.drive.ki_nmpm)?;
         for (j, x) in self.sensor.position_m.iter().enumerate() {
             c.finite(&format!("sensor.position_m[{j}]"), *x)?;
         }

@@ -5,7 +5,7 @@
 //! registers, and only outcome summaries (and requested traces) come back.
 
 use super::layout::*;
-use super::shaders::{kernel_source, validate};
+use super::shaders::{kernel_source, validate, Kernel};
 use super::{Batch, BatchResult, Progress, ProgressFn};
 use crate::physics::params::VehicleParams;
 use crate::scenario::{EndReason, ModelKind, Outcome, TraceRow};
@@ -67,6 +67,7 @@ pub struct GpuEngine {
     layout: wgpu::BindGroupLayout,
     full: wgpu::ComputePipeline,
     simplified: wgpu::ComputePipeline,
+    step_steer: wgpu::ComputePipeline,
     workgroup_size: u32,
     lost: Arc<Mutex<Option<String>>>,
     max_binding: u64,
@@ -139,7 +140,7 @@ impl GpuEngine {
             immediate_size: 0,
         });
         let mut workgroup_size = WORKGROUP_SIZE;
-        let mut pipeline = |model: ModelKind| -> Result<wgpu::ComputePipeline, GpuError> {
+        let mut pipeline = |model: Kernel| -> Result<wgpu::ComputePipeline, GpuError> {
             let (_, wg) = validate(model).map_err(GpuError::Shader)?;
             workgroup_size = wg[0];
             let (src, _) = kernel_source(model);
@@ -161,10 +162,11 @@ impl GpuEngine {
             }
             Ok(p)
         };
-        let full = pipeline(ModelKind::Full)?;
-        let simplified = pipeline(ModelKind::Simplified)?;
+        let full = pipeline(Kernel::Full)?;
+        let simplified = pipeline(Kernel::Simplified)?;
+        let step_steer = pipeline(Kernel::StepSteer)?;
         let max_binding = limits.max_storage_buffer_binding_size;
-        Ok(GpuEngine { device, queue, info, layout, full, simplified, workgroup_size, lost, max_binding })
+        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, workgroup_size, lost, max_binding })
     }
 
     pub fn adapter_label(&self) -> String {
@@ -212,31 +214,11 @@ impl GpuEngine {
         Ok(out)
     }
 
-    /// Runs a batch to completion.
+    /// Runs a batch of soil trips to completion.
     pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
-        let n = batch.instances.len();
         let start = Instant::now();
-        if n == 0 {
-            return Ok(BatchResult {
-                outcomes: vec![],
-                traces: vec![],
-                instance_steps: 0,
-                elapsed_s: 0.0,
-                backend: format!("gpu: {}", self.adapter_label()),
-            });
-        }
-        let state_bytes = (n * std::mem::size_of::<GpuInstanceState>()) as u64;
-        if state_bytes > self.max_binding {
-            return Err(self.err(format!(
-                "{n} instances need {state_bytes} bytes of state, above the adapter's binding limit of {} bytes: split the batch",
-                self.max_binding
-            )));
-        }
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
         let vehicle = GpuVehicle::new(&vp, &batch.integ);
-        let total_steps = batch.total_steps();
-        let trace_every = batch.trace_every();
-        let per_slot = (total_steps / trace_every) as usize;
         let params: Vec<GpuInstanceParams> = batch
             .instances
             .iter()
@@ -252,18 +234,149 @@ impl GpuEngine {
                 trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
             })
             .collect();
+        let pipeline = match batch.model {
+            ModelKind::Full => &self.full,
+            ModelKind::Simplified => &self.simplified,
+        };
+        let total_steps = batch.total_steps();
+        let trace_every = batch.trace_every();
+        let (outcomes, traces_raw): (Vec<GpuInstanceOutcome>, _) = self.run_kernel(
+            pipeline,
+            &vehicle,
+            &params,
+            total_steps,
+            trace_every,
+            batch.trace.len(),
+            progress,
+            |o: &GpuInstanceOutcome| (o.status, o.step),
+        )?;
+        let h = batch.integ.dt_s;
+        let per_slot = (total_steps / trace_every) as usize;
+        let traces = batch
+            .trace
+            .iter()
+            .enumerate()
+            .map(|(slot, &i)| {
+                let n_samples = (outcomes[i].step as usize / trace_every as usize).min(per_slot);
+                traces_raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
+            })
+            .collect();
+        Ok(BatchResult {
+            instance_steps: outcomes.iter().map(|o| o.step as u64).sum(),
+            outcomes: outcomes.iter().map(|o| to_outcome(o, h)).collect(),
+            traces,
+            elapsed_s: start.elapsed().as_secs_f64(),
+            backend: format!("gpu: {}", self.adapter_label()),
+        })
+    }
+
+    /// Runs step-steer maneuvers (full model, dry pavement); with `trace`, every
+    /// maneuver's trace comes back too.
+    pub fn run_step_steer(
+        &self,
+        vehicle_file: &crate::data::VehicleFile,
+        integ: &crate::scenario::Integration,
+        maneuvers: &[crate::maneuver::StepSteer],
+        trace: bool,
+    ) -> Result<(Vec<crate::maneuver::SteerOutcome>, Vec<Vec<TraceRow>>), GpuError> {
+        let vp = VehicleParams::<f32>::from_file(vehicle_file);
+        let t_end = maneuvers.iter().map(|m| m.t_end_s).fold(0.0, f64::max);
+        let integ = crate::scenario::Integration { t_end_s: t_end, ..*integ };
+        let vehicle = GpuVehicle::new(&vp, &integ);
+        let total_steps = (t_end / integ.dt_s).round() as u32;
+        let trace_every = ((integ.trace_dt_s / integ.dt_s).round() as u32).max(1);
+        let params: Vec<GpuSteerParams> = maneuvers
+            .iter()
+            .enumerate()
+            .map(|(i, m)| GpuSteerParams {
+                speed: m.speed_mps as f32,
+                steer_input: m.steer_deg.to_radians() as f32,
+                steer_start: m.steer_start_s as f32,
+                steer_end: (m.steer_start_s + m.steer_ramp_s) as f32,
+                window_start: (m.t_end_s - m.ss_window_s) as f32,
+                pad0: if trace { i as f32 } else { -1.0 },
+                pad1: 0.0,
+                pad2: 0.0,
+            })
+            .collect();
+        if maneuvers.iter().any(|m| (m.t_end_s - t_end).abs() > 1e-12) {
+            return Err(self.err("a GPU step-steer batch needs one t_end for all maneuvers"));
+        }
+        let n_traced = if trace { maneuvers.len() } else { 0 };
+        let (outs, raw): (Vec<GpuSteerOutcome>, _) =
+            self.run_kernel(&self.step_steer, &vehicle, &params, total_steps, trace_every, n_traced, None, |o: &GpuSteerOutcome| {
+                (o.status, o.step)
+            })?;
+        let per_slot = (total_steps / trace_every) as usize;
+        let outcomes = outs
+            .iter()
+            .zip(maneuvers)
+            .map(|(o, m)| {
+                let n = o.n_window.max(1) as f64;
+                crate::maneuver::SteerOutcome {
+                    yaw_rate_ss_radps: o.sum_yaw_rate as f64 / n,
+                    ay_ss_mps2: o.sum_ay as f64 / n,
+                    ay_ground_ss_mps2: o.sum_ay_ground as f64 / n,
+                    speed_ss_mps: o.sum_speed as f64 / n,
+                    wheel_steer_rad: (m.steer_deg.to_radians() as f32 * vp.steering_ratio) as f64,
+                    rolled_over: o.status == STATUS_ROLLED_OVER,
+                    spun_out: o.spun_out != 0,
+                    max_sideslip_deg: (o.max_sideslip as f64).to_degrees(),
+                    phi_max_deg: (o.phi_max as f64).to_degrees(),
+                    yaw_rate_ripple_radps: None,
+                    diverged: o.status == STATUS_DIVERGED,
+                }
+            })
+            .collect();
+        let traces = (0..n_traced)
+            .map(|slot| {
+                let n_samples = (outs[slot].step as usize / trace_every as usize).min(per_slot);
+                raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
+            })
+            .collect();
+        Ok((outcomes, traces))
+    }
+
+    /// The chunked dispatch loop shared by every kernel: uploads the vehicle and
+    /// the per-instance parameters, dispatches until every instance finished
+    /// or the steps ran out, and reads back the outcomes and traces.
+    #[allow(clippy::too_many_arguments)]
+    fn run_kernel<P: bytemuck::Pod, O: bytemuck::Pod>(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        vehicle: &GpuVehicle,
+        params: &[P],
+        total_steps: u32,
+        trace_every: u32,
+        n_traced: usize,
+        progress: Option<ProgressFn>,
+        status: fn(&O) -> (u32, u32),
+    ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
+        let n = params.len();
+        let start = Instant::now();
+        if n == 0 {
+            return Ok((vec![], vec![]));
+        }
+        let state_bytes = (n * std::mem::size_of::<GpuInstanceState>()) as u64;
+        if state_bytes > self.max_binding {
+            return Err(self.err(format!(
+                "{n} instances need {state_bytes} bytes of state, above the adapter's binding limit of {} bytes: split the batch",
+                self.max_binding
+            )));
+        }
+        let per_slot = (total_steps / trace_every) as usize;
         let d = &self.device;
         let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
         let init =
             |label, contents: &[u8], usage| d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage });
-        let vehicle_buf = init("vehicle", bytemuck::bytes_of(&vehicle), wgpu::BufferUsages::UNIFORM);
+        let vehicle_buf = init("vehicle", bytemuck::bytes_of(vehicle), wgpu::BufferUsages::UNIFORM);
         let control_buf = d.create_buffer(&wgpu::BufferDescriptor {
             label: Some("control"),
             size: std::mem::size_of::<GpuControl>() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let params_buf = init("params", bytemuck::cast_slice(&params), wgpu::BufferUsages::STORAGE);
+        let params_buf = init("params", bytemuck::cast_slice(params), wgpu::BufferUsages::STORAGE);
         let zero_buf = |label, bytes: u64| {
             d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -273,9 +386,9 @@ impl GpuEngine {
             })
         };
         let states_buf = zero_buf("states", state_bytes);
-        let outcome_bytes = (n * std::mem::size_of::<GpuInstanceOutcome>()) as u64;
+        let outcome_bytes = (n * std::mem::size_of::<O>()) as u64;
         let outcomes_buf = zero_buf("outcomes", outcome_bytes);
-        let trace_len = (batch.trace.len() * per_slot).max(1);
+        let trace_len = (n_traced * per_slot).max(1);
         let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
         let trace_buf = zero_buf("trace", trace_bytes);
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -293,16 +406,12 @@ impl GpuEngine {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(self.err(format!("creating buffers: {e}")));
         }
-        let pipeline = match batch.model {
-            ModelKind::Full => &self.full,
-            ModelKind::Simplified => &self.simplified,
-        };
         // Chunks of about 1e7 instance-steps, short enough for a desktop GPU's
         // watchdog, and of at most MAX_STEPS_PER_DISPATCH steps.
         let chunk = ((1.0e7 / n as f64) as u32).clamp(50, MAX_STEPS_PER_DISPATCH).min(total_steps.max(1));
         let groups = (n as u32).div_ceil(self.workgroup_size);
         let mut done_steps = 0u32;
-        let mut outcomes: Vec<GpuInstanceOutcome>;
+        let mut outcomes: Vec<O>;
         loop {
             let steps = chunk.min(total_steps - done_steps);
             let control = GpuControl { n_instances: n as u32, steps_this_dispatch: steps, total_steps, trace_every };
@@ -321,40 +430,23 @@ impl GpuEngine {
             }
             done_steps += steps;
             outcomes = self.read_back(&outcomes_buf, outcome_bytes)?;
-            let finished = outcomes.iter().filter(|o| o.status >= STATUS_ROLLED_OVER).count();
+            let finished = outcomes.iter().filter(|o| status(o).0 >= STATUS_ROLLED_OVER).count();
             if let Some(p) = progress {
-                let steps_sum = outcomes.iter().map(|o| o.step as u64).sum();
+                let steps_sum = outcomes.iter().map(|o| status(o).1 as u64).sum();
                 p(Progress { finished, total: n, instance_steps: steps_sum, elapsed_s: start.elapsed().as_secs_f64() });
             }
             if finished == n || done_steps >= total_steps {
                 break;
             }
         }
-        if let Some(bad) = outcomes.iter().position(|o| o.status < STATUS_ROLLED_OVER) {
-            return Err(
-                self.err(format!("instance {bad} did not finish ({:?}): kernel and host disagree on the step count", outcomes[bad]))
-            );
+        if let Some(bad) = outcomes.iter().position(|o| status(o).0 < STATUS_ROLLED_OVER) {
+            let (st, step) = status(&outcomes[bad]);
+            return Err(self.err(format!(
+                "instance {bad} did not finish (status {st} after {step} of {total_steps} steps): kernel and host disagree on the step count"
+            )));
         }
-        let traces_raw: Vec<GpuTraceSample> = if batch.trace.is_empty() { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
-        let elapsed_s = start.elapsed().as_secs_f64();
-        let h = batch.integ.dt_s;
-        let traces = batch
-            .trace
-            .iter()
-            .enumerate()
-            .map(|(slot, &i)| {
-                let steps = outcomes[i].step as usize;
-                let n_samples = (steps / trace_every as usize).min(per_slot);
-                traces_raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
-            })
-            .collect();
-        Ok(BatchResult {
-            instance_steps: outcomes.iter().map(|o| o.step as u64).sum(),
-            outcomes: outcomes.iter().map(|o| to_outcome(o, h)).collect(),
-            traces,
-            elapsed_s,
-            backend: format!("gpu: {}", self.adapter_label()),
-        })
+        let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
+        Ok((outcomes, traces_raw))
     }
 }
 

@@ -23,6 +23,7 @@ pub const STATUS_DIVERGED: u32 = 5;
 
 /// The WGSL prelude: every constant the kernels share with Rust.
 pub fn wgsl_constants() -> String {
+    let spin = crate::maneuver::SPIN_SIDESLIP_DEG.to_radians() as f32;
     format!(
         "const MAX_CHASSIS_POINTS: u32 = {MAX_CHASSIS_POINTS}u;\n\
          const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
@@ -33,7 +34,9 @@ pub fn wgsl_constants() -> String {
          const STATUS_ROLLED_OVER: u32 = {STATUS_ROLLED_OVER}u;\n\
          const STATUS_AT_REST: u32 = {STATUS_AT_REST}u;\n\
          const STATUS_END_TIME: u32 = {STATUS_END_TIME}u;\n\
-         const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n"
+         const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n\
+         const SPIN_SIDESLIP_RAD: f32 = {:?};\n",
+        spin
     )
 }
 
@@ -61,6 +64,7 @@ pub struct GpuVehicle {
     pub sensor: [f32; 4],
     pub scenario: [f32; 4],
     pub scenario2: [f32; 4],
+    pub drive: [f32; 4],
     pub points: [[f32; 4]; MAX_CHASSIS_POINTS],
 }
 
@@ -136,6 +140,38 @@ pub struct GpuTraceSample {
     pub lateral: f32,
 }
 
+/// Twin of WGSL `SteerParams`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuSteerParams {
+    pub speed: f32,
+    pub steer_input: f32,
+    pub steer_start: f32,
+    pub steer_end: f32,
+    pub window_start: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+    pub pad2: f32,
+}
+
+/// Twin of WGSL `SteerOutcome`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuSteerOutcome {
+    pub status: u32,
+    pub step: u32,
+    pub sum_yaw_rate: f32,
+    pub sum_ay: f32,
+    pub sum_ay_ground: f32,
+    pub sum_speed: f32,
+    pub n_window: u32,
+    pub spun_out: u32,
+    pub max_sideslip: f32,
+    pub phi_max: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+}
+
 /// Device memory per instance [bytes]: parameters, state and outcome (traces extra).
 pub const BYTES_PER_INSTANCE: usize =
     std::mem::size_of::<GpuInstanceParams>() + std::mem::size_of::<GpuInstanceState>() + std::mem::size_of::<GpuInstanceOutcome>();
@@ -177,6 +213,7 @@ impl GpuVehicle {
                 integ.rest_omega_radps as f32,
             ],
             scenario2: [integ.rest_time_s as f32, integ.t_end_s as f32, 0.0, 0.0],
+            drive: [p.steering_ratio, p.drive_max_torque, p.drive_kp, p.drive_ki],
             points,
         }
     }

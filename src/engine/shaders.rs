@@ -7,31 +7,64 @@ use super::layout::wgsl_constants;
 use crate::scenario::ModelKind;
 
 /// (file name, text) of every shader module, in composition order.
-pub const MODULES: [(&str, &str); 7] = [
+pub const MODULES: [(&str, &str); 8] = [
     ("shared/types.wgsl", include_str!("../../shaders/shared/types.wgsl")),
     ("tmeasy.wgsl", include_str!("../../shaders/tmeasy.wgsl")),
     ("soil.wgsl", include_str!("../../shaders/soil.wgsl")),
     ("implicit.wgsl", include_str!("../../shaders/implicit.wgsl")),
     ("rigid_body.wgsl", include_str!("../../shaders/rigid_body.wgsl")),
     ("chassis_contact.wgsl", include_str!("../../shaders/chassis_contact.wgsl")),
+    ("driver.wgsl", include_str!("../../shaders/driver.wgsl")),
     ("scenario.wgsl", include_str!("../../shaders/scenario.wgsl")),
 ];
 
 pub const FULL: [(&str, &str); 2] =
     [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("full_step.wgsl", include_str!("../../shaders/full_step.wgsl"))];
 
+pub const STEP_STEER: [(&str, &str); 2] =
+    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl"))];
+
 pub const SIMPLIFIED: [(&str, &str); 2] = [
     ("simplified.wgsl", include_str!("../../shaders/simplified.wgsl")),
     ("simplified_step.wgsl", include_str!("../../shaders/simplified_step.wgsl")),
 ];
 
-/// The composed kernel source of a model and, per file, its first line in it.
-pub fn kernel_source(model: ModelKind) -> (String, Vec<(&'static str, usize)>) {
+/// The kernels: the soil trip of each model and the full model's step steer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    Full,
+    Simplified,
+    StepSteer,
+}
+
+impl Kernel {
+    pub const ALL: [Kernel; 3] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer];
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Full => "full",
+            Kernel::Simplified => "simplified",
+            Kernel::StepSteer => "step_steer",
+        }
+    }
+}
+
+impl From<ModelKind> for Kernel {
+    fn from(m: ModelKind) -> Self {
+        match m {
+            ModelKind::Full => Kernel::Full,
+            ModelKind::Simplified => Kernel::Simplified,
+        }
+    }
+}
+
+/// The composed source of a kernel and, per file, its first line in it.
+pub fn kernel_source(kernel: impl Into<Kernel>) -> (String, Vec<(&'static str, usize)>) {
     let mut src = wgsl_constants();
     let mut map = vec![];
-    let model_files = match model {
-        ModelKind::Full => FULL,
-        ModelKind::Simplified => SIMPLIFIED,
+    let model_files = match kernel.into() {
+        Kernel::Full => FULL,
+        Kernel::Simplified => SIMPLIFIED,
+        Kernel::StepSteer => STEP_STEER,
     };
     for (name, text) in MODULES.iter().chain(model_files.iter()) {
         map.push((*name, src.lines().count() + 1));
@@ -50,7 +83,8 @@ pub fn locate(map: &[(&'static str, usize)], line: usize) -> String {
 }
 
 /// Parses and validates a kernel with naga; returns the module and its workgroup size.
-pub fn validate(model: ModelKind) -> Result<(naga::Module, [u32; 3]), String> {
+pub fn validate(kernel: impl Into<Kernel>) -> Result<(naga::Module, [u32; 3]), String> {
+    let model: Kernel = kernel.into();
     let (src, map) = kernel_source(model);
     let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
         let loc = e.location(&src).map(|l| locate(&map, l.line_number as usize)).unwrap_or_default();

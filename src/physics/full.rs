@@ -15,6 +15,7 @@
 //! `shaders/full.wgsl` mirrors this file function by function, in this order.
 
 use super::chassis_contact::chassis_point_force;
+use super::driver::Driver;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
@@ -44,6 +45,8 @@ pub struct FullState<T> {
     pub spin: [T; 4],
     /// Soil deformation z_S under each wheel [m].
     pub z_s: [T; 4],
+    /// Integral of the speed controller's error [m] (on-road maneuvers).
+    pub drive_int: T,
 }
 
 /// Accelerations and first-order rates of one evaluation.
@@ -67,8 +70,10 @@ pub struct WheelContact<T: Real> {
     pub moment: Vector3<T>,
     /// Contact point relative to the CoG, ground frame [m].
     pub arm: Vector3<T>,
-    /// Torque about the wheel axle: -r_D F_x + M_y [N m].
+    /// Torque about the wheel axle: drive - r_D F_x + M_y [N m].
     pub spin_torque: T,
+    /// Wheel axis (steered), ground frame.
+    pub axis: Vector3<T>,
     pub soil: SoilContact<T>,
 }
 
@@ -91,6 +96,7 @@ impl<T: Real> Default for WheelContact<T> {
             moment: Vector3::zeros(),
             arm: Vector3::zeros(),
             spin_torque: T::zero(),
+            axis: Vector3::zeros(),
             soil: SoilContact::default(),
         }
     }
@@ -113,12 +119,32 @@ pub fn full_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> Fu
         wz_dot: [T::zero(); 4],
         spin: [T::zero(); 4],
         z_s: [T::zero(); 4],
+        drive_int: T::zero(),
     }
+}
+
+/// On-road start (step steer): driving straight ahead along ground X at
+/// `speed` on rigid ground, chassis level at its static height, wheels
+/// rolling at speed / r_D.
+pub fn full_driving_state<T: Real>(p: &VehicleParams<T>, speed: T) -> FullState<T> {
+    let mut st = full_initial_state(p, speed, T::c(std::f64::consts::FRAC_PI_2));
+    for i in 0..4 {
+        let r_d = super::tmeasy::dynamic_radius(&p.tire, p.corners[i].dz0);
+        st.spin[i] = speed / r_d;
+    }
+    st
 }
 
 /// T1-T7 and S1-S4 at corner `i`: contact geometry on the (soil-lowered)
 /// road, wheel load, slips, combined tire force, soil shear at its depth.
-pub fn wheel_contact<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, i: usize, h: T) -> WheelContact<T> {
+pub fn wheel_contact<T: Real>(
+    p: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    st: &FullState<T>,
+    drv: &Driver<T>,
+    i: usize,
+    h: T,
+) -> WheelContact<T> {
     let c = &p.corners[i];
     let t = &p.tire;
     let r = Vector3::new(c.x, c.y, st.wz[i]);
@@ -129,13 +155,18 @@ pub fn wheel_contact<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &F
     let v_centre = st.vel + omega_g.cross(&rg) + ez_g * st.wz_dot[i];
     // Contact frame: e_n the road normal, e_x the wheel heading in the road plane.
     let e_n = Vector3::z();
-    let e_yr = quat_rotate(&st.q, &Vector3::y());
+    // Wheel axis: the front wheels turn by the steer angle about chassis z.
+    let delta = if i < 2 { drv.steer } else { T::zero() };
+    let e_yr = quat_rotate(&st.q, &Vector3::new(-delta.sin(), delta.cos(), T::zero()));
     let ex_raw = e_yr.cross(&e_n);
     let ex_len = ex_raw.norm();
     let e_x = ex_raw / ex_len.max(T::c(1e-9));
     let e_zr = e_x.cross(&e_yr);
     let cos_g = e_zr.z;
-    let mut out = WheelContact::default();
+    let mut out = WheelContact { axis: e_yr, ..WheelContact::default() };
+    // Open differential: each rear wheel gets half the drive torque.
+    let drive = if i >= 2 { drv.drive_torque * T::c(0.5) } else { T::zero() };
+    out.spin_torque = drive;
     if cos_g < T::c(MIN_WHEEL_COS) {
         out.soil = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], -T::one(), T::zero());
         return out;
@@ -178,7 +209,7 @@ pub fn wheel_contact<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &F
     out.force = f_tire + f_soil_x + f_soil_y;
     out.moment = arm.cross(&f_tire) + (arm - e_n * depth_x).cross(&f_soil_x) + (arm - e_n * depth_y).cross(&f_soil_y) + e_n * mz;
     out.arm = arm;
-    out.spin_torque = -r_d * fx + my;
+    out.spin_torque = drive - r_d * fx + my;
     out
 }
 
@@ -199,9 +230,8 @@ pub fn suspension_force<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, i: usi
 }
 
 /// Accelerations of every degree of freedom and the soil rates.
-pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, h: T) -> FullRates<T> {
+pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     let ez_g = quat_rotate(&st.q, &Vector3::z());
-    let e_yr = quat_rotate(&st.q, &Vector3::y());
     let omega_g = quat_rotate(&st.q, &st.omega);
     let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
     let mut force = Vector3::zeros();
@@ -209,7 +239,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let mut wheels = [WheelContact::default(); 4];
     let mut susp = [T::zero(); 4];
     for i in 0..4 {
-        let wc = wheel_contact(p, soil, st, i, h);
+        let wc = wheel_contact(p, soil, st, drv, i, h);
         let c = &p.corners[i];
         let rg = quat_rotate(&st.q, &Vector3::new(c.x, c.y, st.wz[i]));
         let fs = suspension_force(p, st, i);
@@ -220,7 +250,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         force += wc.force - ez_g * f_along + ez_g * fs;
         moment += wc.moment - wc.arm.cross(&(ez_g * f_along)) + rg.cross(&(ez_g * fs)) + rg.cross(&g_perp);
         // The wheel's spin takes its share of the angular momentum.
-        moment -= e_yr * wc.spin_torque;
+        moment -= wc.axis * wc.spin_torque;
         wheels[i] = wc;
         susp[i] = fs;
     }
@@ -255,8 +285,8 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
 /// One step of the integrator (model.md "Integration"): semi-implicit Euler
 /// for the bodies (velocities first, then positions; the quaternion by the
 /// exponential map), linearly-implicit Euler for the soil deformation.
-pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, h: T) -> FullRates<T> {
-    let r = full_rates(p, soil, st, h);
+pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
+    let r = full_rates(p, soil, st, drv, h);
     st.vel += r.acc * h;
     st.omega += r.alpha * h;
     for i in 0..4 {

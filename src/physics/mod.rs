@@ -2,6 +2,7 @@
 //! Generic over f32/f64 ([`crate::real::Real`]).
 
 pub mod chassis_contact;
+pub mod driver;
 pub mod full;
 pub mod implicit;
 pub mod params;

@@ -68,6 +68,11 @@ pub struct VehicleParams<T> {
     pub points: [Vector3<T>; MAX_CHASSIS_POINTS],
     pub sensor_position: Vector3<T>,
     pub gravity: T,
+    /// Front-wheel steer angle per steering input [-].
+    pub steering_ratio: T,
+    pub drive_max_torque: T,
+    pub drive_kp: T,
+    pub drive_ki: T,
 }
 
 fn curves<T: Real>(c: &TireCurves) -> CurvePair<T> {
@@ -172,6 +177,10 @@ impl<T: Real> VehicleParams<T> {
             points,
             sensor_position: Vector3::new(T::c(v.sensor.position_m[0]), T::c(v.sensor.position_m[1]), T::c(v.sensor.position_m[2])),
             gravity: T::c(g),
+            steering_ratio: T::c(v.steering.ratio),
+            drive_max_torque: T::c(v.drive.max_torque_nm),
+            drive_kp: T::c(v.drive.kp_nmspm),
+            drive_ki: T::c(v.drive.ki_nmpm),
         }
     }
 }

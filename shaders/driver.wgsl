@@ -1,0 +1,37 @@
+// The driver of the on-road maneuvers: mirror of src/physics/driver.rs.
+
+struct Driver {
+    steer: f32,
+    drive_torque: f32,
+}
+
+fn driver_none() -> Driver {
+    return Driver(0.0, 0.0);
+}
+
+fn smoothed_step(t: f32, t0: f32, t1: f32) -> f32 {
+    if (t <= t0) {
+        return 0.0;
+    }
+    if (t >= t1) {
+        return 1.0;
+    }
+    let x = (t - t0) / (t1 - t0);
+    return x * x * (3.0 - 2.0 * x);
+}
+
+fn steer_angle(input: f32, t: f32, t0: f32, t1: f32) -> f32 {
+    return input * vehicle.drive.x * smoothed_step(t, t0, t1);
+}
+
+// (drive torque, new error integral), anti-windup.
+fn speed_controller(v_set: f32, v_forward: f32, integral: f32, h: f32) -> vec2<f32> {
+    let e = v_set - v_forward;
+    let raw = vehicle.drive.z * e + vehicle.drive.w * integral;
+    let torque = min(max(raw, -vehicle.drive.y), vehicle.drive.y);
+    var next = integral;
+    if (abs(raw) < vehicle.drive.y) {
+        next = integral + e * h;
+    }
+    return vec2<f32>(torque, next);
+}

@@ -1,0 +1,89 @@
+// Kernel: the step steer on dry pavement (src/maneuver.rs run_step_steer):
+// speed controller, smoothed steering step, full model, steady-state means.
+
+@group(0) @binding(0) var<uniform> vehicle: Vehicle;
+@group(0) @binding(1) var<uniform> control: Control;
+@group(0) @binding(2) var<storage, read> params: array<SteerParams>;
+@group(0) @binding(3) var<storage, read_write> states: array<InstanceState>;
+@group(0) @binding(4) var<storage, read_write> outcomes: array<SteerOutcome>;
+@group(0) @binding(5) var<storage, read_write> trace: array<TraceSample>;
+
+fn load_full(s: InstanceState) -> FullState {
+    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.pos.w);
+}
+
+fn store_full(st: FullState) -> InstanceState {
+    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= control.n_instances) {
+        return;
+    }
+    var o = outcomes[i];
+    if (o.status != STATUS_RUNNING && o.status != STATUS_NEW) {
+        return;
+    }
+    let p = params[i];
+    let soil = SoilParams(true, 0.0, 0.0, 0.0, 0.01);
+    var st: FullState;
+    if (o.status == STATUS_NEW) {
+        st = full_driving_state(p.speed);
+        o = SteerOutcome(STATUS_RUNNING, 0u, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0.0, 0.0, 0.0, 0.0);
+    } else {
+        st = load_full(states[i]);
+    }
+    let h = vehicle.scenario.x;
+    for (var k = 0u; k < control.steps_this_dispatch; k++) {
+        let t_prev = f32(o.step) * h;
+        let v_c = quat_rotate_inv(st.q, st.vel);
+        let ctl = speed_controller(p.speed, v_c.x, st.drive_int, h);
+        st.drive_int = ctl.y;
+        let drv = Driver(steer_angle(p.steer_input, t_prev, p.steer_start, p.steer_end), ctl.x);
+        let r = full_step(soil, &st, drv, h);
+        let obs = full_observe(st, r);
+        o.step += 1u;
+        let t = f32(o.step) * h;
+        if (obs.diverged) {
+            o.status = STATUS_DIVERGED;
+            break;
+        }
+        let vc = quat_rotate_inv(st.q, st.vel);
+        let beta = abs(atan2(vc.y, vc.x));
+        o.max_sideslip = max(o.max_sideslip, beta);
+        if (beta > SPIN_SIDESLIP_RAD) {
+            o.spun_out = 1u;
+        }
+        if (abs(obs.phi) > abs(o.phi_max)) {
+            o.phi_max = obs.phi;
+        }
+        if (abs(obs.phi) >= vehicle.scenario.y) {
+            o.status = STATUS_ROLLED_OVER;
+            break;
+        }
+        if (t > p.window_start) {
+            let ex = quat_rotate(st.q, vec3<f32>(1.0, 0.0, 0.0));
+            let norm = sqrt(ex.x * ex.x + ex.y * ex.y);
+            o.sum_yaw_rate += obs.gyro.z;
+            o.sum_ay += obs.acc.y;
+            o.sum_ay_ground += (r.acc.y * ex.x - r.acc.x * ex.y) / norm;
+            o.sum_speed += vc.x;
+            o.n_window += 1u;
+        }
+        if (p.pad0 >= 0.0 && o.step % control.trace_every == 0u) {
+            let sample = o.step / control.trace_every - 1u;
+            let per_slot = control.total_steps / control.trace_every;
+            if (sample < per_slot) {
+                trace[u32(p.pad0) * per_slot + sample] = TraceSample(t, obs.phi, obs.gyro.x, obs.gyro.y, obs.gyro.z, obs.acc.x, obs.acc.y, obs.acc.z, obs.speed, obs.lateral);
+            }
+        }
+        if (o.step >= control.total_steps) {
+            o.status = STATUS_END_TIME;
+            break;
+        }
+    }
+    states[i] = store_full(st);
+    outcomes[i] = o;
+}

@@ -1,0 +1,69 @@
+//! The driver of the on-road maneuvers (model.md "Full model", steering and
+//! drive; paper section 5.1): a smoothed steering step and a speed controller
+//! whose drive torque goes to the rear wheels through an open differential.
+
+use super::params::VehicleParams;
+use crate::real::Real;
+
+/// What the driver applies in one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Driver<T> {
+    /// Front-wheel steer angle [rad] (positive turns left).
+    pub steer: T,
+    /// Total drive torque at the rear axle [N m], split equally by the open differential.
+    pub drive_torque: T,
+}
+
+impl<T: Real> Driver<T> {
+    /// No steering, no drive (the soil trip).
+    pub fn none() -> Self {
+        Driver { steer: T::zero(), drive_torque: T::zero() }
+    }
+}
+
+/// Smoothed step from 0 to 1 between t0 and t1 (cubic, C1 at both ends, as
+/// SIMPACK's smoothed step input).
+#[inline]
+pub fn smoothed_step<T: Real>(t: T, t0: T, t1: T) -> T {
+    if t <= t0 {
+        T::zero()
+    } else if t >= t1 {
+        T::one()
+    } else {
+        let x = (t - t0) / (t1 - t0);
+        x * x * (T::c(3.0) - T::c(2.0) * x)
+    }
+}
+
+/// Front-wheel steer angle from the steering input through the steering ratio.
+#[inline]
+pub fn steer_angle<T: Real>(p: &VehicleParams<T>, input: T, t: T, t0: T, t1: T) -> T {
+    input * p.steering_ratio * smoothed_step(t, t0, t1)
+}
+
+/// PI speed controller on the forward speed: returns (drive torque, new error
+/// integral). The integral only grows while the torque is not saturated
+/// (anti-windup).
+#[inline]
+pub fn speed_controller<T: Real>(p: &VehicleParams<T>, v_set: T, v_forward: T, integral: T, h: T) -> (T, T) {
+    let e = v_set - v_forward;
+    let raw = p.drive_kp * e + p.drive_ki * integral;
+    let torque = raw.max(-p.drive_max_torque).min(p.drive_max_torque);
+    let integral = if raw.abs() < p.drive_max_torque { integral + e * h } else { integral };
+    (torque, integral)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoothed_step_is_continuous_with_zero_slope_at_both_ends() {
+        assert_eq!(smoothed_step(0.0f64, 1.0, 2.0), 0.0);
+        assert_eq!(smoothed_step(3.0f64, 1.0, 2.0), 1.0);
+        assert!((smoothed_step(1.5f64, 1.0, 2.0) - 0.5).abs() < 1e-12);
+        let d = 1e-6;
+        assert!(smoothed_step(1.0 + d, 1.0, 2.0) < 1e-10);
+        assert!(1.0 - smoothed_step(2.0 - d, 1.0, 2.0) < 1e-10);
+    }
+}
