@@ -12,6 +12,7 @@ pub mod crosscheck;
 pub mod data;
 pub mod engine;
 pub mod maneuver;
+pub mod measured;
 pub mod output;
 pub mod physics;
 pub mod plot;

@@ -1,6 +1,7 @@
 //! The `rollmap` subcommands.
 
 mod gpu;
+mod measured;
 mod run;
 mod study;
 mod tire;
@@ -38,6 +39,10 @@ pub enum Command {
     Study(study::StudyArgs),
     /// Merge the shard folders of one study into one map.
     Merge(study::MergeArgs),
+    /// Write a series in the measured-data format from the full model, with sensor noise and biases.
+    SynthSeries(measured::SynthArgs),
+    /// Read a measured series and report its runs and defects (file and row).
+    Series(measured::SeriesArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),
 }
@@ -55,5 +60,7 @@ pub fn main() -> anyhow::Result<()> {
         Command::Study(a) => study::study(a),
         Command::Merge(a) => study::merge(a),
         Command::Slurm(a) => study::slurm(a),
+        Command::SynthSeries(a) => measured::synth(a),
+        Command::Series(a) => measured::series(a),
     }
 }

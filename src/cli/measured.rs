@@ -1,0 +1,140 @@
+//! `rollmap synth-series` and `rollmap series`.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use rollmap::data::{soil::default_soil, SoilFile, VehicleFile};
+use rollmap::measured::series::Series;
+use rollmap::measured::synth::{write_series, SynthSpec};
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Output folder of the series (series.toml + one CSV per run).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Series name.
+    #[arg(long, default_value = "synthetic")]
+    pub name: String,
+    /// Vehicle: a name known to rollmap or a vehicle file.
+    #[arg(long, default_value = "scaled-suv")]
+    pub vehicle: String,
+    /// Soil of the bed (as `rollmap run --soil`); default: the paper's sand bed.
+    #[arg(long)]
+    pub soil: Option<String>,
+    /// Sled speeds of the runs [km/h], comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "24,20")]
+    pub speeds_kmh: Vec<f64>,
+    /// Yaw orientation of every run [deg].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub yaw_deg: f64,
+    /// Sensor noise (standard deviations): gyro [rad/s], acc [m/s^2], roll [deg].
+    #[arg(long, default_value = "gyro=0.02,acc=0.15,roll=0.5")]
+    pub noise: String,
+    /// Largest per-channel bias (drawn uniformly within +-): gyro [rad/s], acc [m/s^2].
+    #[arg(long, default_value = "gyro=0.01,acc=0.1")]
+    pub bias: String,
+    /// Sample rate [Hz].
+    #[arg(long, default_value_t = 1000.0)]
+    pub sample_rate_hz: f64,
+    /// Length of each run [s].
+    #[arg(long, default_value_t = 1.5)]
+    pub t_end_s: f64,
+    /// IMU position relative to the CoG, chassis frame [m]: x,y,z.
+    #[arg(long, value_delimiter = ',', default_value = "0,0,0.05", allow_negative_numbers = true)]
+    pub sensor_position_m: Vec<f64>,
+    /// Random seed of noise and biases.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+fn pairs(opt: &str, spec: &str, keys: &[&str]) -> Result<Vec<f64>> {
+    let mut out = vec![0.0; keys.len()];
+    for kv in spec.split(',').filter(|s| !s.trim().is_empty()) {
+        let (k, v) = kv.split_once('=').with_context(|| format!("{opt}: `{kv}` is not key=value"))?;
+        let i = keys
+            .iter()
+            .position(|x| *x == k.trim())
+            .with_context(|| format!("{opt}: unknown key `{}` (known: {})", k.trim(), keys.join(", ")))?;
+        let v: f64 = v.trim().parse().with_context(|| format!("{opt}: `{}` is not a number", v.trim()))?;
+        anyhow::ensure!(v.is_finite() && v >= 0.0, "{opt}: {k} must be >= 0");
+        out[i] = v;
+    }
+    Ok(out)
+}
+
+pub fn synth(a: SynthArgs) -> Result<()> {
+    let vehicle = VehicleFile::load(&a.vehicle)?;
+    let soil = match &a.soil {
+        None => default_soil()?,
+        Some(s) => SoilFile::parse_spec(s, &default_soil()?)?,
+    };
+    let noise = pairs("--noise", &a.noise, &["gyro", "acc", "roll"])?;
+    let bias = pairs("--bias", &a.bias, &["gyro", "acc"])?;
+    anyhow::ensure!(a.sensor_position_m.len() == 3, "--sensor-position-m: give x,y,z");
+    anyhow::ensure!(
+        !a.speeds_kmh.is_empty() && a.speeds_kmh.iter().all(|v| v.is_finite() && *v >= 0.0 && *v <= 180.0),
+        "--speeds-kmh: each in [0, 180]"
+    );
+    anyhow::ensure!(a.t_end_s > 0.0 && a.t_end_s <= 60.0, "--t-end-s: must lie in (0, 60]");
+    let runs = a.speeds_kmh.iter().map(|v| (format!("v{}-psi{}", v, a.yaw_deg), v / 3.6, a.yaw_deg)).collect();
+    let comment = format!("synthetic: made by `rollmap {}`", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+    let spec = SynthSpec {
+        name: a.name.clone(),
+        vehicle_ref: a.vehicle.clone(),
+        vehicle,
+        soil,
+        runs,
+        sample_rate_hz: a.sample_rate_hz,
+        t_end_s: a.t_end_s,
+        sensor_position_m: [a.sensor_position_m[0], a.sensor_position_m[1], a.sensor_position_m[2]],
+        noise_gyro_radps: noise[0],
+        noise_acc_mps2: noise[1],
+        noise_roll_deg: noise[2],
+        bias_gyro_radps: bias[0],
+        bias_acc_mps2: bias[1],
+        seed: a.seed,
+        comment,
+    };
+    let b = write_series(&spec, &a.out)?;
+    println!("wrote synthetic series `{}` to {} ({} runs)", a.name, a.out.display(), spec.runs.len());
+    println!("  biases drawn: gyro {:.4} {:.4} {:.4} rad/s, acc {:.3} {:.3} {:.3} m/s^2", b[0], b[1], b[2], b[3], b[4], b[5]);
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct SeriesArgs {
+    /// A measured series folder (series.toml + run CSVs).
+    pub dir: PathBuf,
+}
+
+pub fn series(a: SeriesArgs) -> Result<()> {
+    let s = Series::load(&a.dir)?;
+    println!(
+        "series `{}`: vehicle {}, {} runs, nominal {} Hz, IMU at {:?} m",
+        s.spec.name,
+        s.spec.vehicle,
+        s.runs.len(),
+        s.spec.sample_rate_hz,
+        s.spec.sensor.position_m
+    );
+    for r in &s.runs {
+        let span = (r.t_s.first().unwrap(), r.t_s.last().unwrap());
+        println!(
+            "  {}: {} samples, t {:.3} .. {:.3} s, sled {:.3} m/s, yaw {} deg, rolled over: {}",
+            r.entry.id,
+            r.t_s.len(),
+            span.0,
+            span.1,
+            r.entry.sled_speed_mps,
+            r.entry.yaw_deg,
+            r.entry.rolled_over.map(|b| b.to_string()).unwrap_or_else(|| "not given".into())
+        );
+    }
+    if s.defects.is_empty() {
+        println!("no defects");
+    }
+    for d in &s.defects {
+        println!("  defect: {d}");
+    }
+    Ok(())
+}

@@ -1,0 +1,5 @@
+//! Measured test series (shared/design/measured-data.md): the reader, and a
+//! writer for simulated series (`rollmap synth-series`).
+
+pub mod series;
+pub mod synth;
