@@ -99,7 +99,8 @@ fn usable_defects_are_reported_with_file_and_row_and_masked() {
 
 #[test]
 fn unusable_defects_refuse_the_series_with_a_clear_message() {
-    let cases: Vec<(&str, Box<dyn Fn(&Path)>, &str)> = vec![
+    type Corruption = Box<dyn Fn(&Path)>;
+    let cases: Vec<(&str, Corruption, &str)> = vec![
         (
             "decreasing time",
             Box::new(|d: &Path| {
