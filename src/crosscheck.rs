@@ -36,7 +36,16 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
         let c_s = log(space.c_s_npm);
         let d_s = log(space.d_s_nspm);
         let mu = log(space.mu_sn);
-        out.push(Instance { rigid: false, c_s_npm: c_s, d_s_nspm: d_s, mu_sn: mu, v_eps_mps, speed_mps: 0.0, yaw_rad: 0.0 });
+        out.push(Instance {
+            rigid: false,
+            c_s_npm: c_s,
+            d_s_nspm: d_s,
+            mu_sn: mu,
+            v_eps_mps,
+            speed_mps: 0.0,
+            yaw_rad: 0.0,
+            effects: Default::default(),
+        });
     }
     for inst in out.iter_mut() {
         inst.speed_mps = space.speed_mps.0 + rng.random::<f64>() * (space.speed_mps.1 - space.speed_mps.0);

@@ -8,6 +8,7 @@
 //! - [`tire_curves`]: tire characteristic sweeps for checking a tire data set;
 //! - [`plot`]: PNG pictures.
 
+pub mod calibrate;
 pub mod crosscheck;
 pub mod data;
 pub mod engine;

@@ -45,6 +45,10 @@ pub struct SynthArgs {
     /// Random seed of noise and biases.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Switch on an effect the baseline lacks: velocity_shear:k_v=S/M, velocity_shear_log:k_log=-,v0=M/S,
+    /// nonlinear_soil:n=-,z_ref=M, bulldozing:k_b=N/M^2 (repeatable).
+    #[arg(long)]
+    pub effect: Vec<String>,
 }
 
 fn pairs(opt: &str, spec: &str, keys: &[&str]) -> Result<Vec<f64>> {
@@ -64,10 +68,13 @@ fn pairs(opt: &str, spec: &str, keys: &[&str]) -> Result<Vec<f64>> {
 
 pub fn synth(a: SynthArgs) -> Result<()> {
     let vehicle = VehicleFile::load(&a.vehicle)?;
-    let soil = match &a.soil {
+    let mut soil = match &a.soil {
         None => default_soil()?,
         Some(s) => SoilFile::parse_spec(s, &default_soil()?)?,
     };
+    for e in &a.effect {
+        soil.effects.apply(e).map_err(|m| anyhow::anyhow!("--effect {e}: {m}"))?;
+    }
     let noise = pairs("--noise", &a.noise, &["gyro", "acc", "roll"])?;
     let bias = pairs("--bias", &a.bias, &["gyro", "acc"])?;
     anyhow::ensure!(a.sensor_position_m.len() == 3, "--sensor-position-m: give x,y,z");
@@ -96,7 +103,13 @@ pub fn synth(a: SynthArgs) -> Result<()> {
         comment,
     };
     let b = write_series(&spec, &a.out)?;
-    println!("wrote synthetic series `{}` to {} ({} runs)", a.name, a.out.display(), spec.runs.len());
+    println!(
+        "wrote synthetic series `{}` to {} ({} runs{})",
+        a.name,
+        a.out.display(),
+        spec.runs.len(),
+        if spec.soil.effects.is_off() { String::new() } else { format!(", effects {:?}", spec.soil.effects) }
+    );
     println!("  biases drawn: gyro {:.4} {:.4} {:.4} rad/s, acc {:.3} {:.3} {:.3} m/s^2", b[0], b[1], b[2], b[3], b[4], b[5]);
     Ok(())
 }
@@ -135,6 +148,68 @@ pub fn series(a: SeriesArgs) -> Result<()> {
     }
     for d in &s.defects {
         println!("  defect: {d}");
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    /// A measured series folder.
+    pub dir: PathBuf,
+    /// Output folder for report.md, report.json and the pictures.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only these effect candidates (comma separated; default: the whole library).
+    #[arg(long, value_delimiter = ',')]
+    pub effects: Vec<String>,
+    /// Candidates of the global stage.
+    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().global)]
+    pub global: usize,
+    /// Rounds of the local refinement.
+    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
+    pub rounds: usize,
+    /// Random seed of the search.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print report.json.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn calibrate(a: CalibrateArgs) -> Result<()> {
+    use rollmap::calibrate::{objective::Problem, report, run, search::Budget};
+    let t0 = std::time::Instant::now();
+    let s = Series::load(&a.dir)?;
+    for d in &s.defects {
+        eprintln!("series defect: {d}");
+    }
+    let known: Vec<&str> = rollmap::calibrate::search::families().iter().skip(1).map(|f| f.name).collect();
+    for e in &a.effects {
+        anyhow::ensure!(known.contains(&e.as_str()), "--effects: unknown effect `{e}` (known: {})", known.join(", "));
+    }
+    let vehicle_ref = {
+        let p = a.dir.join(&s.spec.vehicle);
+        if p.is_file() {
+            p.display().to_string()
+        } else {
+            s.spec.vehicle.clone()
+        }
+    };
+    let vehicle = VehicleFile::load(&vehicle_ref)?;
+    let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps);
+    let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
+    let o = run(&problem, &budget, a.seed, &a.effects);
+    let j = report::write(&a.out, &problem, &o, t0.elapsed().as_secs_f64())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("calibrated `{}` in {:.1} s; wrote {}/report.md, report.json", s.spec.name, t0.elapsed().as_secs_f64(), a.out.display());
+        println!("  chosen effect: {}", j["chosen_effect"].as_str().unwrap_or("none (the baseline explains the data)"));
+        println!(
+            "  RMS roll-rate error: baseline {:.4} rad/s -> final {:.4} rad/s",
+            j["baseline"]["rms_roll_rate_radps"].as_f64().unwrap_or(f64::NAN),
+            j["final"]["rms_roll_rate_radps"].as_f64().unwrap_or(f64::NAN)
+        );
     }
     Ok(())
 }

@@ -43,6 +43,8 @@ pub enum Command {
     SynthSeries(measured::SynthArgs),
     /// Read a measured series and report its runs and defects (file and row).
     Series(measured::SeriesArgs),
+    /// Calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
+    Calibrate(measured::CalibrateArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),
 }
@@ -62,5 +64,6 @@ pub fn main() -> anyhow::Result<()> {
         Command::Slurm(a) => study::slurm(a),
         Command::SynthSeries(a) => measured::synth(a),
         Command::Series(a) => measured::series(a),
+        Command::Calibrate(a) => measured::calibrate(a),
     }
 }

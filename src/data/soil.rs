@@ -23,6 +23,89 @@ pub struct SoilFile {
     /// Regularisation speed of the shear direction (model.md S3).
     #[serde(default = "default_v_eps")]
     pub v_eps_mps: f64,
+    /// Effects the baseline lacks (model.md), all off by default.
+    #[serde(default)]
+    pub effects: EffectsSpec,
+}
+
+/// The effects library's parameters, named as in files and `--effect NAME:param=value`.
+#[derive(Clone, Copy, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EffectsSpec {
+    #[serde(default)]
+    pub shear_kv_spm: f64,
+    #[serde(default)]
+    pub shear_klog: f64,
+    #[serde(default = "one")]
+    pub shear_v0_mps: f64,
+    #[serde(default = "one")]
+    pub soil_n: f64,
+    #[serde(default = "zref")]
+    pub soil_zref_m: f64,
+    #[serde(default)]
+    pub bulldoze_kb_npm2: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn zref() -> f64 {
+    0.01
+}
+
+impl Default for EffectsSpec {
+    fn default() -> Self {
+        EffectsSpec { shear_kv_spm: 0.0, shear_klog: 0.0, shear_v0_mps: 1.0, soil_n: 1.0, soil_zref_m: 0.01, bulldoze_kb_npm2: 0.0 }
+    }
+}
+
+impl EffectsSpec {
+    pub fn is_off(&self) -> bool {
+        *self == EffectsSpec { shear_v0_mps: self.shear_v0_mps, soil_zref_m: self.soil_zref_m, ..Default::default() }
+    }
+
+    /// Applies `--effect NAME:param=value,...` (NAME velocity_shear, velocity_shear_log,
+    /// nonlinear_soil, bulldozing).
+    pub fn apply(&mut self, spec: &str) -> Result<(), String> {
+        let (name, params) = spec.split_once(':').unwrap_or((spec, ""));
+        let mut kv = std::collections::BTreeMap::new();
+        for p in params.split(',').filter(|p| !p.trim().is_empty()) {
+            let (k, v) = p.split_once('=').ok_or_else(|| format!("`{p}` is not param=value"))?;
+            let v: f64 = v.trim().parse().map_err(|_| format!("`{}` is not a number", v.trim()))?;
+            if !v.is_finite() {
+                return Err(format!("{k} must be finite"));
+            }
+            kv.insert(k.trim().to_string(), v);
+        }
+        let mut take = |key: &str, field: &mut f64, ok: fn(f64) -> bool| -> Result<(), String> {
+            if let Some(v) = kv.remove(key) {
+                if !ok(v) {
+                    return Err(format!("{name}: {key} = {v} is out of range"));
+                }
+                *field = v;
+            }
+            Ok(())
+        };
+        match name.trim() {
+            "velocity_shear" => take("k_v", &mut self.shear_kv_spm, |v| v >= 0.0)?,
+            "velocity_shear_log" => {
+                take("k_log", &mut self.shear_klog, |v| v >= 0.0)?;
+                take("v0", &mut self.shear_v0_mps, |v| v > 0.0)?;
+            }
+            "nonlinear_soil" => {
+                take("n", &mut self.soil_n, |v| v > 0.1 && v < 5.0)?;
+                take("z_ref", &mut self.soil_zref_m, |v| v > 0.0)?;
+            }
+            "bulldozing" => take("k_b", &mut self.bulldoze_kb_npm2, |v| v >= 0.0)?,
+            other => {
+                return Err(format!("unknown effect `{other}` (known: velocity_shear, velocity_shear_log, nonlinear_soil, bulldozing)"))
+            }
+        }
+        if let Some(k) = kv.keys().next() {
+            return Err(format!("{name}: unknown parameter `{k}`"));
+        }
+        Ok(())
+    }
 }
 
 fn default_v_eps() -> f64 {
@@ -48,6 +131,7 @@ impl SoilFile {
             d_s_nspm: 0.0,
             mu_sn: 0.0,
             v_eps_mps: default_v_eps(),
+            effects: EffectsSpec::default(),
         }
     }
 

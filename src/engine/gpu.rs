@@ -217,6 +217,11 @@ impl GpuEngine {
     /// Runs a batch of soil trips to completion.
     pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
         let start = Instant::now();
+        if let Some(i) = batch.instances.iter().position(|i| !i.effects.is_off()) {
+            return Err(self.err(format!(
+                "instance {i} switches on an effect of the effects library, which the GPU kernels do not have yet: use the CPU backend"
+            )));
+        }
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
         let vehicle = GpuVehicle::new(&vp, &batch.integ);
         let params: Vec<GpuInstanceParams> = batch

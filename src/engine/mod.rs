@@ -21,6 +21,8 @@ pub struct Instance {
     pub v_eps_mps: f64,
     pub speed_mps: f64,
     pub yaw_rad: f64,
+    /// Effects the baseline lacks (CPU backend only so far).
+    pub effects: crate::data::soil::EffectsSpec,
 }
 
 impl Instance {
@@ -33,6 +35,7 @@ impl Instance {
             v_eps_mps: soil.v_eps_mps,
             speed_mps,
             yaw_rad,
+            effects: soil.effects,
         }
     }
 
@@ -45,6 +48,7 @@ impl Instance {
             d_s_nspm: self.d_s_nspm,
             mu_sn: self.mu_sn,
             v_eps_mps: self.v_eps_mps,
+            effects: self.effects,
         }
     }
 }

@@ -19,7 +19,7 @@ use super::driver::Driver;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
-use super::soil::{advance_deformation, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
+use super::soil::{advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
 use crate::real::Real;
@@ -193,21 +193,27 @@ pub fn wheel_contact<T: Real>(
     let (sx, sy, v_t) = slips(vx, vy, st.spin[i], r_d, t.v_n); // T1
     let f = combined_force(sx, sy, &cx, &cy); // T3, T4
     let (fsx, fsy, ks) = shear_force(soil, z_s, sc.fz, t.fz_nom, vx, vy); // S3
-                                                                          // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
-                                                                          // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
+    let (fby, kb) = bulldozing_force(soil, z_s, vy); // effect: bulldozing
+                                                     // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
+                                                     // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
     let inv_spin = r_d * r_d / p.wheel_spin_inertia;
     let scale_x = implicit_scale(h * (f.kx / v_t * (c.inv_m_x + inv_spin) + ks * c.inv_m_x));
-    let scale_y = implicit_scale(h * (f.ky / v_t + ks) * c.inv_m_y);
+    let scale_y = implicit_scale(h * (f.ky / v_t + ks + kb) * c.inv_m_y);
     let (fx, fy) = (f.fx * scale_x, f.fy * scale_y);
-    let (fsx, fsy) = (fsx * scale_x, fsy * scale_y);
+    let (fsx, fsy, fby) = (fsx * scale_x, fsy * scale_y, fby * scale_y);
     let mz = aligning_torque(t, sy, fy, cy.ss); // T7
     let my = rolling_resistance(t, sc.fz, st.spin[i]);
     let (depth_x, depth_y) = shear_depths(z_s); // S4
     let f_tire = e_x * fx + e_y * fy + e_n * sc.fz;
     let f_soil_x = e_x * fsx;
     let f_soil_y = e_y * fsy;
-    out.force = f_tire + f_soil_x + f_soil_y;
-    out.moment = arm.cross(&f_tire) + (arm - e_n * depth_x).cross(&f_soil_x) + (arm - e_n * depth_y).cross(&f_soil_y) + e_n * mz;
+    let f_bull = e_y * fby; // at depth z_S / 2
+    out.force = f_tire + f_soil_x + f_soil_y + f_bull;
+    out.moment = arm.cross(&f_tire)
+        + (arm - e_n * depth_x).cross(&f_soil_x)
+        + (arm - e_n * depth_y).cross(&f_soil_y)
+        + (arm - e_n * depth_x).cross(&f_bull)
+        + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
     out

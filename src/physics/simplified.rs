@@ -14,7 +14,7 @@
 use super::chassis_contact::chassis_point_force;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
-use super::soil::{advance_deformation, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
+use super::soil::{advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
 use super::tmeasy::{combined_force, curve_at_load};
 use super::Observation;
 use crate::real::Real;
@@ -96,17 +96,19 @@ pub fn side_contact<T: Real>(
     let v_t = st.u.abs() + t.v_n;
     let f = combined_force(T::zero(), -vy / v_t, &cx, &cy); // T3, T4
     let (_, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
-                                                                                // Stiffness of the lateral contact of both wheels (see full.rs).
+    let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
+                                                           // Stiffness of the lateral contact of both wheels (see full.rs).
     let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx);
-    let scale = implicit_scale(h * two * (f.ky / v_t + ks) * inv_m);
+    let scale = implicit_scale(h * two * (f.ky / v_t + ks + kb) * inv_m);
     let fy_tire = two * f.fy * scale;
     let fy_soil = two * fsy * scale;
+    let fy_bull = two * fby * scale;
     let fz = two * sc.fz;
     // Tire force at the contact point on the deformed surface, soil force 2 z_S/3 below (S4).
     let z_contact = -st.z_s[j] - st.z;
-    let (_, depth_y) = shear_depths(st.z_s[j]);
-    let moment = ry * fz - z_contact * fy_tire - (z_contact - depth_y) * fy_soil;
-    (fy_tire + fy_soil, fz, moment, sc)
+    let (depth_x, depth_y) = shear_depths(st.z_s[j]);
+    let moment = ry * fz - z_contact * fy_tire - (z_contact - depth_y) * fy_soil - (z_contact - depth_x) * fy_bull;
+    (fy_tire + fy_soil + fy_bull, fz, moment, sc)
 }
 
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {

@@ -19,6 +19,58 @@ pub struct SoilParams<T> {
     pub mu_sn: T,
     /// Regularisation speed of the shear direction (S3) [m/s].
     pub v_eps: T,
+    /// Effects the baseline lacks (all off by default).
+    pub effects: Effects<T>,
+}
+
+/// The effects library of model.md ("Effects the baseline lacks"), each off
+/// at its neutral value. CPU reference only so far.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Effects<T> {
+    /// velocity_shear, linear: mu_S (1 + k_v |v_t|) [s/m].
+    pub shear_kv: T,
+    /// velocity_shear, logarithmic rate law: mu_S (1 + k_log ln(1 + |v_t| / v_0)) [-].
+    pub shear_klog: T,
+    /// Reference speed v_0 of the logarithmic law [m/s].
+    pub shear_v0: T,
+    /// nonlinear_soil: spring c_S z_ref (z_S / z_ref)^n instead of c_S z_S; n = 1 is off.
+    pub soil_n: T,
+    /// Reference sinkage z_ref [m].
+    pub soil_zref: T,
+    /// bulldozing: lateral resistance k_b z_S^2 against lateral sliding, at depth z_S/2 [N/m^2].
+    pub bulldoze_kb: T,
+}
+
+impl<T: Real> Default for Effects<T> {
+    fn default() -> Self {
+        Effects {
+            shear_kv: T::zero(),
+            shear_klog: T::zero(),
+            shear_v0: T::c(1.0),
+            soil_n: T::one(),
+            soil_zref: T::c(0.01),
+            bulldoze_kb: T::zero(),
+        }
+    }
+}
+
+impl<T: Real> Effects<T> {
+    pub fn is_off(&self) -> bool {
+        self.shear_kv == T::zero() && self.shear_klog == T::zero() && self.soil_n == T::one() && self.bulldoze_kb == T::zero()
+    }
+}
+
+/// S1's soil spring and its stiffness: c_S z_S, or with nonlinear_soil
+/// c_S z_ref (z_S / z_ref)^n with stiffness n c_S (z_S / z_ref)^(n-1).
+#[inline]
+pub fn soil_spring<T: Real>(soil: &SoilParams<T>, z_s: T) -> (T, T) {
+    let e = &soil.effects;
+    if e.soil_n == T::one() {
+        return (soil.c_s * z_s, soil.c_s);
+    }
+    let x = (z_s / e.soil_zref).max(T::c(1e-6));
+    let p = x.powf(e.soil_n - T::one());
+    (soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p)
 }
 
 /// Vertical state of one tire-soil contact after S1/S2.
@@ -50,19 +102,20 @@ pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T,
         return SoilContact { fz, dz: dz_geo, zs_rate: zero, lambda: zero };
     }
     let dz = dz_geo - z_s; // S2
-                           // Unloaded soil springs back elastically (S1 with F_z = 0).
-    let relax = SoilContact { fz: zero, dz, zs_rate: -soil.c_s * z_s / soil.d_s, lambda: soil.c_s / soil.d_s };
+    let (spring, k_s) = soil_spring(soil, z_s);
+    // Unloaded soil springs back elastically (S1 with F_z = 0).
+    let relax = SoilContact { fz: zero, dz, zs_rate: -spring / soil.d_s, lambda: k_s / soil.d_s };
     if dz <= zero {
         return relax;
     }
     let tire_spring = a1 * dz + a2 * dz * dz;
-    let zs_rate = (tire_spring + d_z * dz_geo_rate - soil.c_s * z_s) / (soil.d_s + d_z);
-    let fz = soil.c_s * z_s + soil.d_s * zs_rate; // S1
+    let zs_rate = (tire_spring + d_z * dz_geo_rate - spring) / (soil.d_s + d_z);
+    let fz = spring + soil.d_s * zs_rate; // S1
     if fz <= zero {
         return relax;
     }
     let c_z = a1 + T::c(2.0) * a2 * dz;
-    SoilContact { fz, dz, zs_rate, lambda: (soil.c_s + c_z) / (soil.d_s + d_z) }
+    SoilContact { fz, dz, zs_rate, lambda: (k_s + c_z) / (soil.d_s + d_z) }
 }
 
 /// Step of the stiff z_S mode, kept non-negative. The mode is linear in z_S
@@ -85,10 +138,27 @@ pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: 
     if soil.rigid {
         return (T::zero(), T::zero(), T::zero());
     }
-    let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom;
+    let speed2 = vx * vx + vy * vy;
+    let e = &soil.effects;
+    // velocity_shear (off: factor 1): linear and logarithmic rate laws.
+    let v = speed2.sqrt();
+    let rate = T::one() + e.shear_kv * v + e.shear_klog * (T::one() + v / e.shear_v0).ln();
+    let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
-    let k = f_s / (vx * vx + vy * vy + soil.v_eps * soil.v_eps).sqrt();
+    let k = f_s / (speed2 + soil.v_eps * soil.v_eps).sqrt();
     (-k * vx, -k * vy, k)
+}
+
+/// bulldozing: lateral resistance of soil piled up ahead of a sliding wheel,
+/// k_b z_S^2 against the lateral contact velocity, regularised like S3.
+/// Returns (F_By, its secant slope k). Acts at depth z_S / 2.
+#[inline]
+pub fn bulldozing_force<T: Real>(soil: &SoilParams<T>, z_s: T, vy: T) -> (T, T) {
+    if soil.rigid || soil.effects.bulldoze_kb == T::zero() {
+        return (T::zero(), T::zero());
+    }
+    let k = soil.effects.bulldoze_kb * z_s * z_s / (vy * vy + soil.v_eps * soil.v_eps).sqrt();
+    (-k * vy, k)
 }
 
 /// S4: depths below the contact point at which the soil force acts:
@@ -103,7 +173,7 @@ mod tests {
     use super::*;
 
     fn sand() -> SoilParams<f64> {
-        SoilParams { rigid: false, c_s: 4000.0, d_s: 500.0, mu_sn: 0.05, v_eps: 0.01 }
+        SoilParams { rigid: false, c_s: 4000.0, d_s: 500.0, mu_sn: 0.05, v_eps: 0.01, effects: Effects::default() }
     }
 
     #[test]
@@ -163,6 +233,26 @@ mod tests {
             assert!(z >= 0.0);
         }
         assert!(z < 1e-9);
+    }
+
+    #[test]
+    fn effects_are_neutral_when_off_and_act_as_their_laws_say() {
+        let s = sand();
+        let base = shear_force(&s, 0.01, 40.0, 40.0, 0.0, -2.0).1;
+        let lin = SoilParams { effects: Effects { shear_kv: 0.5, ..Effects::default() }, ..s };
+        assert!((shear_force(&lin, 0.01, 40.0, 40.0, 0.0, -2.0).1 / base - 2.0).abs() < 1e-3, "1 + 0.5 * 2 m/s");
+        let log = SoilParams { effects: Effects { shear_klog: 1.0, shear_v0: 1.0, ..Effects::default() }, ..s };
+        assert!((shear_force(&log, 0.01, 40.0, 40.0, 0.0, -2.0).1 / base - (1.0 + 3.0f64.ln())).abs() < 1e-3);
+        // Nonlinear soil: the spring passes through c_S z_ref at z_ref and is stiffer below it for n < 1.
+        let nl = SoilParams { effects: Effects { soil_n: 0.5, soil_zref: 0.01, ..Effects::default() }, ..s };
+        assert!((soil_spring(&nl, 0.01).0 - 40.0).abs() < 1e-9);
+        assert!(soil_spring(&nl, 0.0025).0 > soil_spring(&s, 0.0025).0);
+        assert_eq!(soil_spring(&s, 0.003), (12.0, 4000.0));
+        let bd = SoilParams { effects: Effects { bulldoze_kb: 1.0e5, ..Effects::default() }, ..s };
+        let (f, _) = bulldozing_force(&bd, 0.01, -3.0);
+        assert!((f - 10.0).abs() < 1e-3, "k_b z^2 = 10 N, against the sliding: {f}");
+        assert_eq!(bulldozing_force(&s, 0.01, -3.0).0, 0.0);
+        assert!(Effects::<f64>::default().is_off() && !bd.effects.is_off());
     }
 
     #[test]

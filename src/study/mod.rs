@@ -111,6 +111,7 @@ pub fn sample_check(study: &Study, rows: &[MapRow], backend: &Backend) -> Result
                 d_s_nspm: r.d_s_nspm,
                 mu_sn: r.mu_sn,
                 v_eps_mps: study.v_eps_mps,
+                effects: Default::default(),
             };
             instances.push(Instance::new(&soil, r.v_crit_mps.unwrap(), r.yaw_deg.to_radians()));
             instances.push(Instance::new(&soil, r.v_below_mps.unwrap(), r.yaw_deg.to_radians()));

@@ -304,6 +304,7 @@ pub fn advance(
                         d_s_nspm: c.d_s_nspm,
                         mu_sn: c.mu_sn,
                         v_eps_mps: study.v_eps_mps,
+                        effects: Default::default(),
                     };
                     instances.extend(speeds.iter().map(|&v| Instance::new(&soil, v, c.yaw_deg.to_radians())));
                 }

@@ -1,0 +1,91 @@
+//! Closing the loop with measured data (measured-data.md "close the loop"):
+//! calibrate the baseline soil model to all runs of a series, trace the
+//! residual to an effect of the library (recalibrate with each, select with a
+//! penalty for the extra parameter), report the error before and after.
+//!
+//! Runs on the CPU reference (rayon over candidates); the GPU residual kernel
+//! and the effects in the kernels are not built yet.
+
+pub mod objective;
+pub mod report;
+pub mod search;
+
+use objective::Problem;
+use search::{calibrate, families, unit_of, Budget, Calibrated};
+use serde::Serialize;
+
+/// An effect is accepted when its BIC beats the baseline's and it removes at
+/// least this share of the baseline's RMS roll-rate error (so that fitting
+/// noise, or a slightly better optimum of the same model, is not taken for an effect).
+pub const MIN_ROLL_RATE_IMPROVEMENT: f64 = 0.10;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CandidateScore {
+    pub effect: String,
+    /// The family the effect belongs to (both velocity-shear laws are `velocity_shear`).
+    pub family: String,
+    pub words: String,
+    pub calibrated: Calibrated,
+    pub rms_roll_rate_radps: f64,
+    /// BIC = chi2 + p ln N.
+    pub bic: f64,
+    /// BIC of the baseline minus this one (> 0: better).
+    pub delta_bic: f64,
+    /// Share of the baseline's RMS roll-rate error it removes.
+    pub roll_rate_improvement: f64,
+    pub accepted: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Outcome {
+    pub baseline: Calibrated,
+    pub candidates: Vec<CandidateScore>,
+    pub chosen: Option<usize>,
+    pub noise_sigma: [f64; 6],
+    pub budget: Budget,
+}
+
+pub fn rms_roll_rate(c: &Calibrated) -> f64 {
+    let runs = &c.fit.runs;
+    (runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / runs.len().max(1) as f64).sqrt()
+}
+
+fn bic(c: &Calibrated, p: usize) -> f64 {
+    c.fit.objective + p as f64 * (c.fit.samples.max(2) as f64).ln()
+}
+
+/// Calibrates the baseline and every effect family in `effects` (all when empty).
+pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) -> Outcome {
+    let fams = families();
+    let base_fam = &fams[0];
+    let baseline = calibrate(problem, base_fam, budget, seed, None);
+    let base_rms = rms_roll_rate(&baseline);
+    let base_bic = bic(&baseline, base_fam.params.len());
+    let mut candidates = vec![];
+    for (k, fam) in fams.iter().enumerate().skip(1) {
+        if !effects.is_empty() && !effects.iter().any(|e| e == fam.name) {
+            continue;
+        }
+        let mut start = unit_of(base_fam, &baseline.x);
+        start.push(unit_of(fam, &[baseline.x[0], baseline.x[1], baseline.x[2], fam.neutral().unwrap()])[3]);
+        let c = calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start));
+        let rms = rms_roll_rate(&c);
+        let b = bic(&c, fam.params.len());
+        let improvement = 1.0 - rms / base_rms.max(1e-12);
+        candidates.push(CandidateScore {
+            effect: fam.name.to_string(),
+            family: if fam.name.starts_with("velocity_shear") { "velocity_shear".into() } else { fam.name.to_string() },
+            words: fam.words.to_string(),
+            rms_roll_rate_radps: rms,
+            bic: b,
+            delta_bic: base_bic - b,
+            roll_rate_improvement: improvement,
+            accepted: base_bic - b > 0.0 && improvement >= MIN_ROLL_RATE_IMPROVEMENT,
+            calibrated: c,
+        });
+    }
+    let chosen = (0..candidates.len())
+        .filter(|&i| candidates[i].accepted)
+        .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
+    Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget }
+}

@@ -1,0 +1,229 @@
+//! The calibration report: report.json, report.md and, per run, a picture of
+//! measured vs simulated roll rate, lateral acceleration and roll angle
+//! before (baseline) and after (with the chosen effect).
+
+use super::objective::{Fit, Problem};
+use super::search::{families, Calibrated};
+use super::{rms_roll_rate, Outcome, MIN_ROLL_RATE_IMPROVEMENT};
+use crate::output::{with_atomic_path, write_atomic};
+use crate::plot::{stacked_panels, Panel, Series};
+use anyhow::Result;
+use serde_json::{json, Value};
+use std::path::Path;
+
+fn params_json(c: &Calibrated) -> Value {
+    let fam = families().into_iter().find(|f| f.name == c.family).unwrap();
+    let mut m = serde_json::Map::new();
+    for (k, p) in fam.params.iter().enumerate() {
+        m.insert(p.name.into(), json!(c.x[k]));
+        m.insert(format!("{}_sigma", p.name), json!(c.sigma[k]));
+    }
+    let names = ["gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "acc_x_mps2", "acc_y_mps2", "acc_z_mps2"];
+    for (n, b) in names.iter().zip(c.fit.biases) {
+        m.insert(format!("bias_{n}"), json!(b));
+    }
+    Value::Object(m)
+}
+
+fn outcome_matches(f: &Fit) -> bool {
+    f.runs.iter().all(|r| r.measured_rolled_over.is_none_or(|m| m == r.simulated_rolled_over))
+}
+
+fn runs_json(f: &Fit) -> Value {
+    json!(f
+        .runs
+        .iter()
+        .map(|r| json!({
+            "id": r.id,
+            "rms_roll_rate_radps": r.rms_roll_rate_radps,
+            "rms_acc_y_mps2": r.rms_acc_y_mps2,
+            "rolled_over_sim": r.simulated_rolled_over,
+            "rolled_over_measured": r.measured_rolled_over,
+            "peak_roll_sim_deg": r.peak_roll_sim_deg,
+            "peak_roll_measured_deg": r.peak_roll_meas_deg,
+            "peak_roll_error_deg": r.peak_roll_meas_deg.map(|m| r.peak_roll_sim_deg - m),
+        }))
+        .collect::<Vec<_>>())
+}
+
+fn summary(c: &Calibrated) -> Value {
+    json!({
+        "params": params_json(c),
+        "rms_roll_rate_radps": rms_roll_rate(c),
+        "chi2_per_sample": c.fit.objective / c.fit.samples.max(1) as f64,
+        "outcome_matches": outcome_matches(&c.fit),
+        "runs": runs_json(&c.fit),
+    })
+}
+
+pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<Value> {
+    std::fs::create_dir_all(dir)?;
+    let fin = o.chosen.map(|i| &o.candidates[i].calibrated).unwrap_or(&o.baseline);
+    let chosen_effect = o.chosen.map(|i| o.candidates[i].effect.clone());
+    let j = json!({
+        "series": problem.series.spec.name,
+        "vehicle": problem.vehicle.name,
+        "baseline": summary(&o.baseline),
+        "candidates": o.candidates.iter().map(|c| json!({
+            "effect": c.effect,
+            "family": c.family,
+            "params": params_json(&c.calibrated),
+            "rms_roll_rate_radps": c.rms_roll_rate_radps,
+            "score": c.delta_bic,
+            "score_kind": "BIC(baseline) - BIC(candidate); BIC = chi2 + p ln N",
+            "roll_rate_improvement": c.roll_rate_improvement,
+            "accepted": c.accepted,
+        })).collect::<Vec<_>>(),
+        "chosen_effect": chosen_effect,
+        "chosen_family": o.chosen.map(|i| o.candidates[i].family.clone()),
+        "final": summary(fin),
+        "per_run": o.baseline.fit.runs.iter().zip(&fin.fit.runs).map(|(b, a)| json!({
+            "id": b.id,
+            "rms_roll_rate_before_radps": b.rms_roll_rate_radps,
+            "rms_roll_rate_after_radps": a.rms_roll_rate_radps,
+            "peak_roll_error_before_deg": b.peak_roll_meas_deg.map(|m| b.peak_roll_sim_deg - m),
+            "peak_roll_error_after_deg": a.peak_roll_meas_deg.map(|m| a.peak_roll_sim_deg - m),
+            "outcome_match_before": b.measured_rolled_over.map(|m| m == b.simulated_rolled_over),
+            "outcome_match_after": a.measured_rolled_over.map(|m| m == a.simulated_rolled_over),
+        })).collect::<Vec<_>>(),
+        "objective": {
+            "weights": "each channel by 1/sigma^2, sigma estimated from the data's second differences (median absolute deviation)",
+            "noise_sigma": o.noise_sigma,
+            "biases": "one constant bias per channel for the whole series, eliminated in closed form (mean residual)",
+            "acceptance": format!("BIC better than the baseline's and at least {:.0}% less RMS roll-rate error", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
+        },
+        "budget": o.budget,
+        "wall_s": wall_s,
+        "backend": format!("cpu f64 ({} threads)", rayon::current_num_threads()),
+    });
+    write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
+    // Pictures per run.
+    let before = problem.simulate_all(&o.baseline.candidate);
+    let after = problem.simulate_all(&fin.candidate);
+    let mut images = vec![];
+    for (k, run) in problem.series.runs.iter().enumerate() {
+        let n = problem.lens[k];
+        let t = &run.t_s[..n];
+        let meas =
+            |c: usize| t.iter().zip(&run.channels[c]).filter_map(|(t, v)| v.map(|v| (*t, v - fin.fit.biases[c]))).collect::<Vec<_>>();
+        let sim = |s: &super::objective::Simulated, c: usize| t.iter().zip(&s.channels[c]).map(|(t, v)| (*t, *v)).collect::<Vec<_>>();
+        let label_after = chosen_effect.clone().map(|e| format!("with {e}")).unwrap_or_else(|| "final (= baseline)".into());
+        let mut roll = vec![
+            Series { name: "baseline".into(), points: t.iter().zip(&before[k].roll_deg).map(|(t, v)| (*t, *v)).collect() },
+            Series { name: label_after.clone(), points: t.iter().zip(&after[k].roll_deg).map(|(t, v)| (*t, *v)).collect() },
+        ];
+        if let Some(r) = &run.roll_deg {
+            roll.insert(
+                0,
+                Series { name: "measured (video)".into(), points: t.iter().zip(r).filter_map(|(t, v)| v.map(|v| (*t, v))).collect() },
+            );
+        }
+        let panels = [
+            Panel {
+                y_label: "roll rate [rad/s]".into(),
+                series: vec![
+                    Series { name: "measured (bias removed)".into(), points: meas(0) },
+                    Series { name: "baseline".into(), points: sim(&before[k], 0) },
+                    Series { name: label_after.clone(), points: sim(&after[k], 0) },
+                ],
+                marks: vec![],
+                x_label: None,
+            },
+            Panel {
+                y_label: "lateral acc. [m/s^2]".into(),
+                series: vec![
+                    Series { name: "measured (bias removed)".into(), points: meas(4) },
+                    Series { name: "baseline".into(), points: sim(&before[k], 4) },
+                    Series { name: label_after.clone(), points: sim(&after[k], 4) },
+                ],
+                marks: vec![],
+                x_label: None,
+            },
+            Panel { y_label: "roll angle [deg]".into(), series: roll, marks: vec![(90.0, String::new())], x_label: None },
+        ];
+        let name = format!("run-{}.png", run.entry.id);
+        let title = format!(
+            "{}: run {} ({:.2} m/s, yaw {} deg)",
+            problem.series.spec.name, run.entry.id, run.entry.sled_speed_mps, run.entry.yaw_deg
+        );
+        with_atomic_path(&dir.join(&name), |p| stacked_panels(p, &title, "time [s]", &panels))?;
+        images.push(name);
+    }
+    // The text report.
+    use std::fmt::Write;
+    let mut md = String::new();
+    writeln!(
+        md,
+        "# Calibration of `{}` ({} runs, vehicle {})\n",
+        problem.series.spec.name,
+        problem.series.runs.len(),
+        problem.vehicle.name
+    )?;
+    match o.chosen {
+        Some(i) => {
+            let c = &o.candidates[i];
+            writeln!(md, "**The residual of the paper's soil model is traced to: {}** (`{}`).\n", c.words, c.effect)?;
+            writeln!(md, "Adding it cuts the RMS roll-rate error from {:.4} to {:.4} rad/s ({:.0}% less).\n", rms_roll_rate(&o.baseline), c.rms_roll_rate_radps, 100.0 * c.roll_rate_improvement)?;
+        }
+        None => writeln!(md, "**No candidate effect explains the residual**: the baseline soil model stays (none cut the RMS roll-rate error by {:.0}% with a better BIC).\n", MIN_ROLL_RATE_IMPROVEMENT * 100.0)?,
+    }
+    writeln!(md, "## Error before and after\n")?;
+    writeln!(md, "| run | RMS roll rate before [rad/s] | after | peak roll error before [deg] | after | outcome match before | after |")?;
+    writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |")?;
+    for (b, a) in o.baseline.fit.runs.iter().zip(&fin.fit.runs) {
+        let pe =
+            |r: &super::objective::RunFit| r.peak_roll_meas_deg.map(|m| format!("{:+.1}", r.peak_roll_sim_deg - m)).unwrap_or("-".into());
+        let om = |r: &super::objective::RunFit| {
+            r.measured_rolled_over.map(|m| if m == r.simulated_rolled_over { "yes" } else { "NO" }).unwrap_or("-")
+        };
+        writeln!(
+            md,
+            "| {} | {:.4} | {:.4} | {} | {} | {} | {} |",
+            b.id,
+            b.rms_roll_rate_radps,
+            a.rms_roll_rate_radps,
+            pe(b),
+            pe(a),
+            om(b),
+            om(a)
+        )?;
+    }
+    writeln!(
+        md,
+        "| all | {:.4} | {:.4} | | | {} | {} |\n",
+        rms_roll_rate(&o.baseline),
+        rms_roll_rate(fin),
+        outcome_matches(&o.baseline.fit),
+        outcome_matches(&fin.fit)
+    )?;
+    writeln!(md, "## Candidates\n")?;
+    writeln!(md, "| effect | what it is | RMS roll rate [rad/s] | less error | BIC gain | accepted |")?;
+    writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
+    for c in &o.candidates {
+        writeln!(
+            md,
+            "| {} | {} | {:.4} | {:.0}% | {:.1} | {} |",
+            c.effect,
+            c.words,
+            c.rms_roll_rate_radps,
+            100.0 * c.roll_rate_improvement,
+            c.delta_bic,
+            if c.accepted { "yes" } else { "no" }
+        )?;
+    }
+    writeln!(md, "\n## Parameters\n")?;
+    for (name, c) in [("baseline", &o.baseline), ("final", fin)] {
+        writeln!(md, "- {name}: {}", serde_json::to_string(&params_json(c))?)?;
+    }
+    writeln!(
+        md,
+        "\nObjective: weighted least squares over all six IMU channels of all runs; weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. Uncertainties: Gauss-Newton at the optimum. {:.1} s on the CPU reference.\n",
+        o.noise_sigma.map(|s| (s * 1e4).round() / 1e4),
+        wall_s
+    )?;
+    for i in &images {
+        writeln!(md, "![{i}]({i})\n")?;
+    }
+    write_atomic(&dir.join("report.md"), md.as_bytes())?;
+    Ok(j)
+}

@@ -1,0 +1,335 @@
+//! The search: a global stage (Latin hypercube over the bounds) and a local
+//! refinement (cross-entropy method: sample around the elite, refit the
+//! sampling distribution, repeat), both evaluating a whole population at once
+//! (rayon over candidates), then a Gauss-Newton covariance at the optimum.
+
+use super::objective::{Candidate, Fit, Problem};
+use crate::data::soil::EffectsSpec;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// One unknown: bounds, and whether it is searched in log space.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Param {
+    pub name: &'static str,
+    pub lo: f64,
+    pub hi: f64,
+    pub log: bool,
+}
+
+impl Param {
+    fn from_unit(&self, u: f64) -> f64 {
+        let u = u.clamp(0.0, 1.0);
+        if self.log {
+            (self.lo.ln() + u * (self.hi.ln() - self.lo.ln())).exp()
+        } else {
+            self.lo + u * (self.hi - self.lo)
+        }
+    }
+    fn to_unit(&self, x: f64) -> f64 {
+        if self.log {
+            (x.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
+        } else {
+            (x - self.lo) / (self.hi - self.lo)
+        }
+    }
+}
+
+/// A model family: the baseline or the baseline with one effect of the library.
+#[derive(Clone, Debug, Serialize)]
+pub struct Family {
+    /// `baseline`, `velocity_shear`, `velocity_shear_log`, `nonlinear_soil`, `bulldozing`.
+    pub name: &'static str,
+    /// In words, for the report.
+    pub words: &'static str,
+    pub params: Vec<Param>,
+}
+
+pub fn soil_params() -> Vec<Param> {
+    vec![
+        Param { name: "c_s_npm", lo: 300.0, hi: 3.0e5, log: true },
+        Param { name: "d_s_nspm", lo: 10.0, hi: 1.0e4, log: true },
+        Param { name: "mu_sn", lo: 1.0e-4, hi: 1.0, log: true },
+    ]
+}
+
+/// The effects library as calibration candidates, one free parameter each.
+pub fn families() -> Vec<Family> {
+    let with = |name, words, p: Param| {
+        let mut params = soil_params();
+        params.push(p);
+        Family { name, words, params }
+    };
+    vec![
+        Family { name: "baseline", words: "the paper's soil model (no extra effect)", params: soil_params() },
+        with(
+            "velocity_shear",
+            "soil shear force that grows linearly with the wheel's sliding speed",
+            Param { name: "k_v", lo: 0.0, hi: 3.0, log: false },
+        ),
+        with(
+            "velocity_shear_log",
+            "soil shear force that grows with the logarithm of the sliding speed (a soil-mechanics rate law)",
+            Param { name: "k_log", lo: 0.0, hi: 5.0, log: false },
+        ),
+        with(
+            "nonlinear_soil",
+            "a nonlinear (Bekker-like) soil spring: sinkage grows as a power of the wheel load",
+            Param { name: "n", lo: 0.3, hi: 2.0, log: false },
+        ),
+        with(
+            "bulldozing",
+            "soil piled up ahead of a sideways-sliding wheel pushing back on it (bulldozing)",
+            Param { name: "k_b", lo: 0.0, hi: 2.0e5, log: false },
+        ),
+    ]
+}
+
+impl Family {
+    pub fn candidate(&self, x: &[f64]) -> Candidate {
+        let mut e = EffectsSpec::default();
+        if let Some(p) = self.params.get(3) {
+            match p.name {
+                "k_v" => e.shear_kv_spm = x[3],
+                "k_log" => e.shear_klog = x[3],
+                "n" => e.soil_n = x[3],
+                "k_b" => e.bulldoze_kb_npm2 = x[3],
+                _ => unreachable!(),
+            }
+        }
+        Candidate { c_s_npm: x[0], d_s_nspm: x[1], mu_sn: x[2], effects: e }
+    }
+    /// The neutral (off) value of the effect parameter.
+    pub fn neutral(&self) -> Option<f64> {
+        self.params.get(3).map(|p| if p.name == "n" { 1.0 } else { 0.0 })
+    }
+}
+
+/// How much searching: candidates in the global stage, per local round, rounds.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Budget {
+    pub global: usize,
+    pub local: usize,
+    pub rounds: usize,
+    /// Nelder-Mead polish on the whole window: starts and evaluations per start.
+    pub polish_starts: usize,
+    pub polish_evals: usize,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160 }
+    }
+}
+
+/// Nelder-Mead in the unit cube (clamped), from `u0` with initial step `step`.
+/// Returns (best point, its value, evaluations).
+pub fn nelder_mead(f: &(dyn Fn(&[f64]) -> f64 + Sync), u0: &[f64], step: f64, max_evals: usize) -> (Vec<f64>, f64, usize) {
+    let d = u0.len();
+    let clamp = |v: Vec<f64>| v.into_iter().map(|x| x.clamp(0.0, 1.0)).collect::<Vec<f64>>();
+    let mut simplex: Vec<Vec<f64>> = vec![u0.to_vec()];
+    for k in 0..d {
+        let mut v = u0.to_vec();
+        v[k] = if v[k] + step <= 1.0 { v[k] + step } else { v[k] - step };
+        simplex.push(v);
+    }
+    let mut vals: Vec<f64> = simplex.iter().map(|v| f(v)).collect();
+    let mut n = d + 1;
+    while n < max_evals {
+        let mut order: Vec<usize> = (0..=d).collect();
+        order.sort_by(|&a, &b| vals[a].partial_cmp(&vals[b]).unwrap_or(std::cmp::Ordering::Equal));
+        simplex = order.iter().map(|&i| simplex[i].clone()).collect();
+        vals = order.iter().map(|&i| vals[i]).collect();
+        let centroid: Vec<f64> = (0..d).map(|k| simplex[..d].iter().map(|v| v[k]).sum::<f64>() / d as f64).collect();
+        let along = |t: f64| clamp((0..d).map(|k| centroid[k] + t * (simplex[d][k] - centroid[k])).collect());
+        let xr = along(-1.0);
+        let fr = f(&xr);
+        n += 1;
+        if fr < vals[0] {
+            let xe = along(-2.0);
+            let fe = f(&xe);
+            n += 1;
+            if fe < fr {
+                simplex[d] = xe;
+                vals[d] = fe;
+            } else {
+                simplex[d] = xr;
+                vals[d] = fr;
+            }
+        } else if fr < vals[d - 1] {
+            simplex[d] = xr;
+            vals[d] = fr;
+        } else {
+            let xc = along(0.5);
+            let fc = f(&xc);
+            n += 1;
+            if fc < vals[d] {
+                simplex[d] = xc;
+                vals[d] = fc;
+            } else {
+                for i in 1..=d {
+                    simplex[i] = clamp((0..d).map(|k| simplex[0][k] + 0.5 * (simplex[i][k] - simplex[0][k])).collect());
+                    vals[i] = f(&simplex[i]);
+                }
+                n += d;
+            }
+        }
+    }
+    let b = (0..=d).min_by(|&a, &c| vals[a].partial_cmp(&vals[c]).unwrap_or(std::cmp::Ordering::Equal)).unwrap();
+    (simplex[b].clone(), vals[b], n)
+}
+
+/// The best candidate of a family and its fit.
+#[derive(Clone, Debug, Serialize)]
+pub struct Calibrated {
+    pub family: String,
+    pub x: Vec<f64>,
+    pub candidate: Candidate,
+    pub fit: Fit,
+    /// One standard deviation per parameter (Gauss-Newton), same order as the family's params.
+    pub sigma: Vec<f64>,
+    pub evaluations: usize,
+}
+
+/// Calibrates one family. `start` (unit coordinates) seeds the populations,
+/// e.g. with the baseline optimum so that a nested family never does worse.
+/// The comparison windows [s] of the stages: the global stage and the first
+/// local rounds fit the early, smooth part of the runs; later rounds widen the
+/// window to all of it (a continuation in time, as for any response that is
+/// sensitive near a threshold).
+pub const WINDOWS_S: [f64; 5] = [0.45, 0.55, 0.65, 0.8, f64::INFINITY];
+
+pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64, start: Option<Vec<f64>>) -> Calibrated {
+    let d = family.params.len();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.from_unit(v)).collect() };
+    let stages: Vec<Problem> = WINDOWS_S.iter().map(|&w| problem.windowed(w)).collect();
+    let stage_of = |round: usize| -> usize { (round * WINDOWS_S.len() / budget.rounds.max(1)).min(WINDOWS_S.len() - 1) };
+    let eval_in =
+        |k: usize, us: &[Vec<f64>]| -> Vec<f64> { us.par_iter().map(|u| stages[k].fit(&family.candidate(&to_x(u))).objective).collect() };
+    let eval = |us: &[Vec<f64>]| eval_in(0, us);
+    // Global: a Latin hypercube.
+    let n = budget.global;
+    let mut cols: Vec<Vec<f64>> = (0..d)
+        .map(|_| {
+            let mut v: Vec<f64> = (0..n).map(|i| (i as f64 + rng.random::<f64>()) / n as f64).collect();
+            for i in (1..n).rev() {
+                v.swap(i, rng.random_range(0..=i));
+            }
+            v
+        })
+        .collect();
+    if let Some(s) = &start {
+        for (k, col) in cols.iter_mut().enumerate() {
+            col[0] = s[k];
+        }
+    }
+    let mut pop: Vec<Vec<f64>> = (0..n).map(|i| (0..d).map(|k| cols[k][i]).collect()).collect();
+    let mut scores = eval(&pop);
+    let mut evaluations = n;
+    // Local: cross-entropy method around the elite.
+    let elite = (budget.local / 6).max(4);
+    let mut stage = 0;
+    for round in 0..budget.rounds {
+        let want = stage_of(round);
+        if want != stage {
+            // A wider window: the scores of the population are re-evaluated in it.
+            stage = want;
+            scores = eval_in(stage, &pop);
+            evaluations += pop.len();
+        }
+        let mut idx: Vec<usize> = (0..pop.len()).collect();
+        idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+        let best: Vec<Vec<f64>> = idx.iter().take(elite).map(|&i| pop[i].clone()).collect();
+        let mean: Vec<f64> = (0..d).map(|k| best.iter().map(|u| u[k]).sum::<f64>() / best.len() as f64).collect();
+        let floor = 0.02 * 0.7f64.powi(round as i32);
+        let sd: Vec<f64> =
+            (0..d).map(|k| (best.iter().map(|u| (u[k] - mean[k]).powi(2)).sum::<f64>() / best.len() as f64).sqrt().max(floor)).collect();
+        let mut next: Vec<Vec<f64>> = best.clone();
+        let mut next_scores: Vec<f64> = idx.iter().take(elite).map(|&i| scores[i]).collect();
+        let fresh: Vec<Vec<f64>> = (0..budget.local)
+            .map(|_| {
+                (0..d)
+                    .map(|k| {
+                        let u1: f64 = rng.random::<f64>().max(1e-300);
+                        let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos();
+                        (mean[k] + sd[k] * g).clamp(0.0, 1.0)
+                    })
+                    .collect()
+            })
+            .collect();
+        next_scores.extend(eval_in(stage, &fresh));
+        evaluations += fresh.len();
+        next.extend(fresh);
+        pop = next;
+        scores = next_scores;
+    }
+    let full = WINDOWS_S.len() - 1;
+    if stage != full {
+        scores = eval_in(full, &pop);
+        evaluations += pop.len();
+    }
+    // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
+    let mut idx: Vec<usize> = (0..pop.len()).collect();
+    idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+    let starts: Vec<Vec<f64>> = idx.iter().take(budget.polish_starts).map(|&i| pop[i].clone()).collect();
+    let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
+    let polished: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+    for (u, sc, n) in polished {
+        evaluations += n;
+        pop.push(u);
+        scores.push(sc);
+    }
+    let bi = (0..pop.len()).min_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal)).unwrap();
+    let x = to_x(&pop[bi]);
+    let candidate = family.candidate(&x);
+    let fit = problem.fit(&candidate);
+    let sigma = covariance(problem, family, &x, &fit);
+    Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1 }
+}
+
+/// Gauss-Newton standard deviations at the optimum: cov = s^2 (J^T J)^-1 of
+/// the weighted residual vector, by forward differences (s^2 = chi2 / (N - p)).
+fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f64> {
+    let d = x.len();
+    let resid = |x: &[f64]| -> Vec<f64> {
+        let sims = problem.simulate_all(&family.candidate(x));
+        let mut out = vec![];
+        for (run, sim) in problem.series.runs.iter().zip(&sims) {
+            for c in 0..6 {
+                for (k, m) in run.channels[c].iter().take(sim.channels.get(c).map_or(0, |v| v.len())).enumerate() {
+                    if let Some(m) = m {
+                        out.push((m - fit.biases[c] - sim.channels[c][k]) / problem.sigma[c]);
+                    }
+                }
+            }
+        }
+        out
+    };
+    let r0 = resid(x);
+    let cols: Vec<Vec<f64>> = (0..d)
+        .into_par_iter()
+        .map(|k| {
+            let mut xp = x.to_vec();
+            let step = if family.params[k].log { x[k] * 1e-3 } else { (family.params[k].hi - family.params[k].lo) * 1e-4 };
+            xp[k] += step;
+            let r = resid(&xp);
+            if r.len() != r0.len() {
+                return vec![f64::NAN; r0.len()];
+            }
+            r.iter().zip(&r0).map(|(a, b)| (a - b) / step).collect()
+        })
+        .collect();
+    let jtj = nalgebra::DMatrix::from_fn(d, d, |i, j| cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum::<f64>());
+    let s2 = fit.objective / (r0.len().saturating_sub(d).max(1)) as f64;
+    match jtj.try_inverse() {
+        Some(inv) => (0..d).map(|i| (s2 * inv[(i, i)]).max(0.0).sqrt()).collect(),
+        None => vec![f64::NAN; d],
+    }
+}
+
+/// Unit coordinates of a family's parameters (for seeding).
+pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
+    family.params.iter().zip(x).map(|(p, &v)| p.to_unit(v).clamp(0.0, 1.0)).collect()
+}

@@ -1,0 +1,53 @@
+//! The calibration objective on a synthetic series with known truth: the
+//! noise levels estimated from the data are the generator's, and the true soil
+//! fits to the noise level (chi-square per sample about 1), a wrong one does not.
+//! (The search itself is not yet reliable near the rollover threshold; see README.)
+
+mod common;
+use rollmap::calibrate::objective::{Candidate, Problem};
+use rollmap::measured::series::Series;
+use rollmap::measured::synth::{write_series, SynthSpec};
+
+#[test]
+fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let spec = SynthSpec {
+        name: "truth".into(),
+        vehicle: common::suv(),
+        vehicle_ref: "scaled-suv".into(),
+        soil: soil.clone(),
+        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)],
+        sample_rate_hz: 1000.0,
+        t_end_s: 1.5,
+        sensor_position_m: [0.0, 0.0, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed: 9,
+        comment: "test".into(),
+    };
+    let bias = write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps);
+    for c in 0..6 {
+        let want = if c < 3 { 0.02 } else { 0.15 };
+        assert!((p.sigma[c] / want - 1.0).abs() < 0.15, "channel {c}: sigma {} vs {want}", p.sigma[c]);
+    }
+    assert!((p.sigma_roll.unwrap() / 0.5 - 1.0).abs() < 0.15);
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: Default::default() };
+    let f = p.fit(&truth);
+    let chi2 = f.objective / f.samples as f64;
+    println!("true soil: chi2 per sample {chi2:.3}; biases {:?} (drawn {bias:?})", f.biases);
+    assert!((0.8..1.25).contains(&chi2), "chi2/N at the truth: {chi2}");
+    for c in 0..6 {
+        // The closed-form bias recovers the drawn one to a few per cent of the noise.
+        let tol = if c < 3 { 0.002 } else { 0.015 };
+        assert!((f.biases[c] - bias[c]).abs() < tol, "bias {c}: {} vs {}", f.biases[c], bias[c]);
+    }
+    assert!(f.runs.iter().all(|r| r.measured_rolled_over == Some(r.simulated_rolled_over)), "{:?}", f.runs);
+    let wrong = p.fit(&Candidate { mu_sn: soil.mu_sn * 1.3, ..truth });
+    assert!(wrong.objective > 10.0 * f.objective, "a 30% wrong shear number must fit much worse");
+}
