@@ -42,10 +42,10 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
     let chi2 = f.objective / f.samples as f64;
     println!("true soil: chi2 per sample {chi2:.3}; biases {:?} (drawn {bias:?})", f.biases);
     assert!((0.8..1.25).contains(&chi2), "chi2/N at the truth: {chi2}");
-    for c in 0..6 {
+    for (c, (got, drawn)) in f.biases.iter().zip(bias).enumerate() {
         // The closed-form bias recovers the drawn one to a few per cent of the noise.
         let tol = if c < 3 { 0.002 } else { 0.015 };
-        assert!((f.biases[c] - bias[c]).abs() < tol, "bias {c}: {} vs {}", f.biases[c], bias[c]);
+        assert!((got - drawn).abs() < tol, "bias {c}: {got} vs {drawn}");
     }
     assert!(f.runs.iter().all(|r| r.measured_rolled_over == Some(r.simulated_rolled_over)), "{:?}", f.runs);
     let wrong = p.fit(&Candidate { mu_sn: soil.mu_sn * 1.3, ..truth });

@@ -104,8 +104,8 @@ pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: u
             full_observe(vp, &st, &r)
         });
         let v = [o.gyro.x, o.gyro.y, o.gyro.z, o.acc.x, o.acc.y, o.acc.z];
-        for c in 0..6 {
-            out.channels[c].push(v[c]);
+        for (ch, x) in out.channels.iter_mut().zip(v) {
+            ch.push(x);
         }
         out.roll_deg.push(o.phi.to_degrees());
         k += 1;

@@ -19,7 +19,7 @@ pub struct Param {
 }
 
 impl Param {
-    fn from_unit(&self, u: f64) -> f64 {
+    fn at_unit(&self, u: f64) -> f64 {
         let u = u.clamp(0.0, 1.0);
         if self.log {
             (self.lo.ln() + u * (self.hi.ln() - self.lo.ln())).exp()
@@ -27,7 +27,7 @@ impl Param {
             self.lo + u * (self.hi - self.lo)
         }
     }
-    fn to_unit(&self, x: f64) -> f64 {
+    fn unit_of_value(self, x: f64) -> f64 {
         if self.log {
             (x.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
         } else {
@@ -203,7 +203,7 @@ pub const WINDOWS_S: [f64; 5] = [0.45, 0.55, 0.65, 0.8, f64::INFINITY];
 pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64, start: Option<Vec<f64>>) -> Calibrated {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.from_unit(v)).collect() };
+    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect() };
     let stages: Vec<Problem> = WINDOWS_S.iter().map(|&w| problem.windowed(w)).collect();
     let stage_of = |round: usize| -> usize { (round * WINDOWS_S.len() / budget.rounds.max(1)).min(WINDOWS_S.len() - 1) };
     let eval_in =
@@ -331,5 +331,5 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
 
 /// Unit coordinates of a family's parameters (for seeding).
 pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
-    family.params.iter().zip(x).map(|(p, &v)| p.to_unit(v).clamp(0.0, 1.0)).collect()
+    family.params.iter().zip(x).map(|(p, &v)| p.unit_of_value(v).clamp(0.0, 1.0)).collect()
 }
