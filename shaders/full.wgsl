@@ -30,6 +30,15 @@ struct WheelContact {
     soil: SoilContact,
 }
 
+// The full state in the shared per-instance buffer (the controller integral in pos.w).
+fn load_full(s: InstanceState) -> FullState {
+    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.pos.w);
+}
+
+fn store_full(st: FullState) -> InstanceState {
+    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
+}
+
 fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     let q = quat_identity();
     let dir_chassis = vec3<f32>(sin(yaw), -cos(yaw), 0.0);

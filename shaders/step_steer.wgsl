@@ -8,14 +8,6 @@
 @group(0) @binding(4) var<storage, read_write> outcomes: array<SteerOutcome>;
 @group(0) @binding(5) var<storage, read_write> trace: array<TraceSample>;
 
-fn load_full(s: InstanceState) -> FullState {
-    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.pos.w);
-}
-
-fn store_full(st: FullState) -> InstanceState {
-    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
-}
-
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;

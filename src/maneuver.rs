@@ -148,18 +148,7 @@ pub fn run_step_steer<T: Real>(vp: &VehicleParams<T>, m: &StepSteer, integ: &Int
             window.push((o.gyro.z.f64(), o.acc.y.f64(), v_c.x.f64(), ay_ground.f64()));
         }
         if trace && k % trace_every == 0 {
-            rows.push(TraceRow {
-                t_s: t,
-                roll_deg: phi,
-                gyro_x_radps: o.gyro.x.f64(),
-                gyro_y_radps: o.gyro.y.f64(),
-                gyro_z_radps: o.gyro.z.f64(),
-                acc_x_mps2: o.acc.x.f64(),
-                acc_y_mps2: o.acc.y.f64(),
-                acc_z_mps2: o.acc.z.f64(),
-                speed_mps: o.speed.f64(),
-                lateral_m: o.lateral.f64(),
-            });
+            rows.push(crate::scenario::trace_row(t, &o));
         }
     }
     if !window.is_empty() {

@@ -199,7 +199,7 @@ pub fn run<T: Real>(
     (out, rows)
 }
 
-fn trace_row<T: Real>(t: f64, o: &Observation<T>) -> TraceRow {
+pub(crate) fn trace_row<T: Real>(t: f64, o: &Observation<T>) -> TraceRow {
     TraceRow {
         t_s: t,
         roll_deg: o.phi.f64().to_degrees(),
