@@ -169,6 +169,7 @@ fn bad_study_files_name_file_line_and_field() {
         ("models = [\"simplified\", \"full\"]", "models = [\"simple\"]", "models"),
         ("vehicle = \"scaled-suv\"", "vehicle = \"no-such-car\"", "vehicle"),
         ("y = \"c_s_npm\"", "y = \"mu_sn\"", "plot.y"),
+        ("maneuver = \"soil_trip\"", "maneuver = \"step_steer\"", "maneuver"),
     ] {
         assert!(text.contains(from), "fixture: {from}");
         let f = tmp.path().join("bad.toml");

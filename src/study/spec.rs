@@ -27,6 +27,11 @@ pub struct StudyFile {
     pub soil: SoilSpec,
     #[serde(default)]
     pub plot: PlotSpec,
+    /// The maneuver of every cell: `soil_trip` (the default and, for a
+    /// threshold map, the only one; step-steer studies are `rollmap
+    /// steady-state` files with their own `[maneuver]` section).
+    #[serde(default)]
+    pub maneuver: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -325,6 +330,14 @@ impl Study {
         }
         if !(i.phi_roll_deg > 0.0 && i.phi_roll_deg <= 180.0) {
             return Err(fail("integration.phi_roll_deg", format!("must lie in (0, 180] deg, got {}", i.phi_roll_deg)));
+        }
+        if let Some(m) = &spec.maneuver {
+            if m != "soil_trip" {
+                return Err(fail(
+                    "maneuver",
+                    format!("`{m}`: a rollover-threshold map is made of soil trips (`soil_trip`); for step steers write a steady-state file (studies/step-steer.toml, `rollmap steady-state`)"),
+                ));
+            }
         }
         if spec.plot.x == spec.plot.y {
             return Err(fail("plot.y", "must differ from plot.x".into()));
