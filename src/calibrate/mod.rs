@@ -11,7 +11,7 @@ pub mod report;
 pub mod search;
 
 use objective::Problem;
-use search::{calibrate, families, unit_of, Budget, Calibrated};
+use search::{calibrate, families, polish_from, unit_of, Budget, Calibrated};
 use serde::Serialize;
 
 /// An effect is accepted when its BIC beats the baseline's and it removes at
@@ -58,17 +58,26 @@ fn bic(c: &Calibrated, p: usize) -> f64 {
 pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) -> Outcome {
     let fams = families();
     let base_fam = &fams[0];
-    let baseline = calibrate(problem, base_fam, budget, seed, None);
-    let base_rms = rms_roll_rate(&baseline);
-    let base_bic = bic(&baseline, base_fam.params.len());
-    let mut candidates = vec![];
+    let mut baseline = calibrate(problem, base_fam, budget, seed, None);
+    let mut fitted = vec![];
     for (k, fam) in fams.iter().enumerate().skip(1) {
         if !effects.is_empty() && !effects.iter().any(|e| e == fam.name) {
             continue;
         }
         let mut start = unit_of(base_fam, &baseline.x);
         start.push(unit_of(fam, &[baseline.x[0], baseline.x[1], baseline.x[2], fam.neutral().unwrap()])[3]);
-        let c = calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start));
+        fitted.push((fam, calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start))));
+    }
+    // A candidate may have found a better optimum of the soil parameters, not
+    // an effect: polish the baseline from every candidate's soil parameters
+    // (effect off) before anything is compared, so that only what the effect
+    // itself explains counts.
+    let starts: Vec<Vec<f64>> = fitted.iter().map(|(_, c)| unit_of(base_fam, &c.x[..3])).collect();
+    baseline = polish_from(problem, base_fam, baseline, &starts, budget);
+    let base_rms = rms_roll_rate(&baseline);
+    let base_bic = bic(&baseline, base_fam.params.len());
+    let mut candidates = vec![];
+    for (fam, c) in fitted {
         let rms = rms_roll_rate(&c);
         let b = bic(&c, fam.params.len());
         let improvement = 1.0 - rms / base_rms.max(1e-12);

@@ -333,3 +333,23 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
 pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
     family.params.iter().zip(x).map(|(p, &v)| p.unit_of_value(v).clamp(0.0, 1.0)).collect()
 }
+
+/// Refines a family's calibration by Nelder-Mead on the whole window from
+/// other starting points (in unit coordinates); returns the better of the two.
+pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
+    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect() };
+    let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
+    let results: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+    let mut best = current;
+    for (u, score, n) in results {
+        best.evaluations += n;
+        if score < best.fit.objective {
+            let x = to_x(&u);
+            let candidate = family.candidate(&x);
+            let fit = problem.fit(&candidate);
+            let sigma = covariance(problem, family, &x, &fit);
+            best = Calibrated { family: best.family.clone(), x, candidate, fit, sigma, evaluations: best.evaluations };
+        }
+    }
+    best
+}
