@@ -21,7 +21,7 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Command {
-    /// Run one soil trip and print its outcome (optionally write trace CSV and plot).
+    /// Run one soil trip (or, with --maneuver step-steer, one step steer) and print its outcome; --out writes trace CSV and plot.
     Run(run::RunArgs),
     /// Steady-state cornering over speed and steering input (step steers, the paper's Figure 6).
     SteadyState(run::SteadyArgs),
@@ -43,7 +43,7 @@ pub enum Command {
     SynthSeries(measured::SynthArgs),
     /// Read a measured series and report its runs and defects (file and row).
     Series(measured::SeriesArgs),
-    /// Calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
+    /// EXPERIMENTAL: calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
     Calibrate(measured::CalibrateArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),
