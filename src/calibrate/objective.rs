@@ -14,49 +14,34 @@ use crate::physics::soil::SoilParams;
 use crate::scenario::Integration;
 use serde::Serialize;
 
-/// Noise standard deviation of each channel, from second differences of the
-/// measured samples (a smooth signal cancels; white noise of sd s gives sd
-/// s sqrt(6)), the median over runs.
+/// Noise standard deviation of one signal from its second differences (a
+/// smooth signal cancels; white noise of sd s gives sd s sqrt(6)), robust to
+/// impacts through the median absolute value (sd = MAD / 0.6745). None for
+/// fewer than 10 usable differences.
+fn second_difference_sigma(x: &[Option<f64>]) -> Option<f64> {
+    let mut a: Vec<f64> = (1..x.len().saturating_sub(1)).filter_map(|k| Some((x[k + 1]? - 2.0 * x[k]? + x[k - 1]?).abs())).collect();
+    if a.len() < 10 {
+        return None;
+    }
+    a.sort_by(|p, q| p.partial_cmp(q).unwrap());
+    Some(a[a.len() / 2] / 0.6745 / 6f64.sqrt())
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(|p, q| p.partial_cmp(q).unwrap());
+    v.get(v.len() / 2).copied()
+}
+
+/// Noise standard deviation of each IMU channel, the median over runs.
 pub fn noise_levels(series: &Series) -> [f64; 6] {
     std::array::from_fn(|c| {
-        let mut per_run: Vec<f64> = series
-            .runs
-            .iter()
-            .filter_map(|r| {
-                let x = &r.channels[c];
-                let d: Vec<f64> = (1..x.len().saturating_sub(1)).filter_map(|k| Some(x[k + 1]? - 2.0 * x[k]? + x[k - 1]?)).collect();
-                if d.len() < 10 {
-                    return None;
-                }
-                let mut a: Vec<f64> = d.iter().map(|v| v.abs()).collect();
-                a.sort_by(|p, q| p.partial_cmp(q).unwrap());
-                // Median absolute value, robust to impacts: sd = MAD / 0.6745.
-                Some(a[a.len() / 2] / 0.6745 / 6f64.sqrt())
-            })
-            .collect();
-        per_run.sort_by(|p, q| p.partial_cmp(q).unwrap());
-        per_run.get(per_run.len() / 2).copied().unwrap_or(1.0).max(1e-6)
+        median(series.runs.iter().filter_map(|r| second_difference_sigma(&r.channels[c])).collect()).unwrap_or(1.0).max(1e-6)
     })
 }
 
 /// Noise level of the video roll angle [deg], same estimator; None without roll data.
 pub fn roll_noise_level(series: &Series) -> Option<f64> {
-    let mut per_run: Vec<f64> = series
-        .runs
-        .iter()
-        .filter_map(|r| {
-            let x = r.roll_deg.as_ref()?;
-            let d: Vec<f64> = (1..x.len().saturating_sub(1)).filter_map(|k| Some((x[k + 1]? - 2.0 * x[k]? + x[k - 1]?).abs())).collect();
-            if d.len() < 10 {
-                return None;
-            }
-            let mut a = d;
-            a.sort_by(|p, q| p.partial_cmp(q).unwrap());
-            Some(a[a.len() / 2] / 0.6745 / 6f64.sqrt())
-        })
-        .collect();
-    per_run.sort_by(|p, q| p.partial_cmp(q).unwrap());
-    per_run.get(per_run.len() / 2).map(|s| s.max(1e-3))
+    median(series.runs.iter().filter_map(|r| second_difference_sigma(r.roll_deg.as_ref()?)).collect()).map(|s| s.max(1e-3))
 }
 
 /// Simulated sensor signals of one run at its time stamps (the full model,
@@ -136,16 +121,7 @@ pub struct Candidate {
 
 impl Candidate {
     pub fn soil(&self, v_eps_mps: f64) -> SoilFile {
-        SoilFile {
-            name: String::new(),
-            description: String::new(),
-            rigid: false,
-            c_s_npm: self.c_s_npm,
-            d_s_nspm: self.d_s_nspm,
-            mu_sn: self.mu_sn,
-            v_eps_mps,
-            effects: self.effects,
-        }
+        SoilFile::bed(self.c_s_npm, self.d_s_nspm, self.mu_sn, v_eps_mps, self.effects)
     }
 }
 

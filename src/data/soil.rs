@@ -122,6 +122,11 @@ pub fn default_soil() -> Result<SoilFile, DataError> {
 }
 
 impl SoilFile {
+    /// A soft soil bed from its parameters (no name), as studies and calibration build them.
+    pub fn bed(c_s_npm: f64, d_s_nspm: f64, mu_sn: f64, v_eps_mps: f64, effects: EffectsSpec) -> Self {
+        SoilFile { name: String::new(), description: String::new(), rigid: false, c_s_npm, d_s_nspm, mu_sn, v_eps_mps, effects }
+    }
+
     pub fn rigid() -> Self {
         SoilFile {
             name: "rigid".into(),

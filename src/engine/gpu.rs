@@ -256,16 +256,7 @@ impl GpuEngine {
             |o: &GpuInstanceOutcome| (o.status, o.step),
         )?;
         let h = batch.integ.dt_s;
-        let per_slot = (total_steps / trace_every) as usize;
-        let traces = batch
-            .trace
-            .iter()
-            .enumerate()
-            .map(|(slot, &i)| {
-                let n_samples = (outcomes[i].step as usize / trace_every as usize).min(per_slot);
-                traces_raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
-            })
-            .collect();
+        let traces = slice_traces(&traces_raw, batch.trace.iter().map(|&i| outcomes[i].step), total_steps, trace_every);
         Ok(BatchResult {
             instance_steps: outcomes.iter().map(|o| o.step as u64).sum(),
             outcomes: outcomes.iter().map(|o| to_outcome(o, h)).collect(),
@@ -312,7 +303,6 @@ impl GpuEngine {
             self.run_kernel(&self.step_steer, &vehicle, &params, total_steps, trace_every, n_traced, None, |o: &GpuSteerOutcome| {
                 (o.status, o.step)
             })?;
-        let per_slot = (total_steps / trace_every) as usize;
         let outcomes = outs
             .iter()
             .zip(maneuvers)
@@ -333,12 +323,7 @@ impl GpuEngine {
                 }
             })
             .collect();
-        let traces = (0..n_traced)
-            .map(|slot| {
-                let n_samples = (outs[slot].step as usize / trace_every as usize).min(per_slot);
-                raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
-            })
-            .collect();
+        let traces = slice_traces(&raw, outs[..n_traced].iter().map(|o| o.step), total_steps, trace_every);
         Ok((outcomes, traces))
     }
 
@@ -453,6 +438,19 @@ impl GpuEngine {
         let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
         Ok((outcomes, traces_raw))
     }
+}
+
+/// Cuts the trace buffer into one trace per slot, each as long as its
+/// instance ran (`steps` per slot, in slot order).
+fn slice_traces(raw: &[GpuTraceSample], steps: impl Iterator<Item = u32>, total_steps: u32, trace_every: u32) -> Vec<Vec<TraceRow>> {
+    let per_slot = (total_steps / trace_every) as usize;
+    steps
+        .enumerate()
+        .map(|(slot, step)| {
+            let n_samples = (step as usize / trace_every as usize).min(per_slot);
+            raw[slot * per_slot..slot * per_slot + n_samples].iter().map(trace_row).collect()
+        })
+        .collect()
 }
 
 fn trace_row(s: &GpuTraceSample) -> TraceRow {

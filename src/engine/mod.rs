@@ -40,16 +40,7 @@ impl Instance {
     }
 
     pub fn soil(&self) -> SoilFile {
-        SoilFile {
-            name: String::new(),
-            description: String::new(),
-            rigid: self.rigid,
-            c_s_npm: self.c_s_npm,
-            d_s_nspm: self.d_s_nspm,
-            mu_sn: self.mu_sn,
-            v_eps_mps: self.v_eps_mps,
-            effects: self.effects,
-        }
+        SoilFile { rigid: self.rigid, ..SoilFile::bed(self.c_s_npm, self.d_s_nspm, self.mu_sn, self.v_eps_mps, self.effects) }
     }
 }
 

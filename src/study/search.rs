@@ -296,16 +296,7 @@ pub fn advance(
                 let mut instances = Vec::with_capacity(n);
                 for (k, speeds) in chunk {
                     let c = &cp.cells[*k];
-                    let soil = crate::data::SoilFile {
-                        name: String::new(),
-                        description: String::new(),
-                        rigid: false,
-                        c_s_npm: c.c_s_npm,
-                        d_s_nspm: c.d_s_nspm,
-                        mu_sn: c.mu_sn,
-                        v_eps_mps: study.v_eps_mps,
-                        effects: Default::default(),
-                    };
+                    let soil = crate::data::SoilFile::bed(c.c_s_npm, c.d_s_nspm, c.mu_sn, study.v_eps_mps, Default::default());
                     instances.extend(speeds.iter().map(|&v| Instance::new(&soil, v, c.yaw_deg.to_radians())));
                 }
                 let batch = Batch { model: model.kind(), vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] };
