@@ -1,10 +1,9 @@
 //! The calibration objective on a synthetic series with known truth: the
 //! noise levels estimated from the data are the generator's, and the true soil
 //! fits to the noise level (chi-square per sample about 1), a wrong one does not.
-//! (The search itself is not yet reliable near the rollover threshold; see README.)
 
 mod common;
-use rollmap::calibrate::objective::{Candidate, Problem};
+use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
@@ -31,14 +30,14 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
     };
     let bias = write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
-    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps);
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
     for c in 0..6 {
         let want = if c < 3 { 0.02 } else { 0.15 };
         assert!((p.sigma[c] / want - 1.0).abs() < 0.15, "channel {c}: sigma {} vs {want}", p.sigma[c]);
     }
     assert!((p.sigma_roll.unwrap() / 0.5 - 1.0).abs() < 0.15);
     let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: Default::default() };
-    let f = p.fit(&truth);
+    let f = p.assess(&truth);
     let chi2 = f.objective / f.samples as f64;
     println!("true soil: chi2 per sample {chi2:.3}; biases {:?} (drawn {bias:?})", f.biases);
     assert!((0.8..1.25).contains(&chi2), "chi2/N at the truth: {chi2}");
@@ -47,7 +46,7 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
         let tol = if c < 3 { 0.002 } else { 0.015 };
         assert!((got - drawn).abs() < tol, "bias {c}: {got} vs {drawn}");
     }
-    assert!(f.runs.iter().all(|r| r.measured_rolled_over == Some(r.simulated_rolled_over)), "{:?}", f.runs);
+    assert!(f.runs.iter().all(|r| r.measured_rolled_over.is_some() && r.measured_rolled_over == r.simulated_rolled_over), "{:?}", f.runs);
     let wrong = p.fit(&Candidate { mu_sn: soil.mu_sn * 1.3, ..truth });
     assert!(wrong.objective > 10.0 * f.objective, "a 30% wrong shear number must fit much worse");
 }

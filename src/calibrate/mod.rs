@@ -3,8 +3,7 @@
 //! residual to an effect of the library (recalibrate with each, select with a
 //! penalty for the extra parameter), report the error before and after.
 //!
-//! Runs on the CPU reference (rayon over candidates); the GPU residual kernel
-//! and the effects in the kernels are not built yet.
+//! Runs on the CPU reference (rayon over candidates).
 
 pub mod objective;
 pub mod report;
@@ -89,7 +88,9 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) ->
             bic: b,
             delta_bic: base_bic - b,
             roll_rate_improvement: improvement,
-            accepted: base_bic - b > 0.0 && improvement >= MIN_ROLL_RATE_IMPROVEMENT,
+            accepted: base_bic - b > 0.0
+                && improvement >= MIN_ROLL_RATE_IMPROVEMENT
+                && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit),
             calibrated: c,
         });
     }

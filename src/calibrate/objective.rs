@@ -45,33 +45,55 @@ pub fn roll_noise_level(series: &Series) -> Option<f64> {
 }
 
 /// Simulated sensor signals of one run at its time stamps (the full model,
-/// not stopped at rollover: the comparison runs to the last sample).
+/// not stopped at rollover).
 pub struct Simulated {
     /// [channel][sample]
     pub channels: [Vec<f64>; 6],
     pub roll_deg: Vec<f64>,
-    pub rolled_over: bool,
+    /// Whether the simulation rolled over; None when it was not run long enough to tell.
+    pub rolled_over: Option<bool>,
     pub diverged: bool,
 }
 
-/// The last sample compared: until the measured roll angle (if given) reaches
-/// the rollover angle, as rows after the vehicle landed on its roof carry
-/// the impact, not the trip.
-pub fn compared_len(run: &Run, phi_roll_deg: f64) -> usize {
-    match &run.roll_deg {
-        Some(r) => r.iter().position(|v| v.is_some_and(|x| x.abs() >= phi_roll_deg)).map(|k| k + 1).unwrap_or(r.len()),
-        None => run.t_s.len(),
+/// The measured roll angle [deg]: the video channel, or where the series has
+/// none, the integrated roll rate (trapezoidal; a gyro bias of 0.01 rad/s
+/// adds 0.6 deg per second, small against the window angle).
+pub fn measured_roll_deg(run: &Run) -> Vec<Option<f64>> {
+    if let Some(r) = &run.roll_deg {
+        return r.clone();
     }
+    let mut out = Vec::with_capacity(run.t_s.len());
+    let (mut phi, mut last): (f64, Option<(f64, f64)>) = (0.0, None);
+    for (t, w) in run.t_s.iter().zip(&run.channels[0]) {
+        if let Some(w) = w {
+            if let Some((t0, w0)) = last {
+                phi += 0.5 * (w + w0) * (t - t0);
+            }
+            last = Some((*t, *w));
+        }
+        out.push(Some(phi.to_degrees()));
+    }
+    out
 }
 
-pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: usize, full_n: usize, integ: &Integration) -> Simulated {
+/// Samples up to and including the first one whose measured |roll| reaches
+/// `phi_deg` (all of them when it never does).
+pub fn samples_until_roll(run: &Run, phi_deg: f64) -> usize {
+    let r = measured_roll_deg(run);
+    r.iter().position(|v| v.is_some_and(|x| x.abs() >= phi_deg)).map(|k| k + 1).unwrap_or(r.len())
+}
+
+/// Simulates `n` samples of a run; with `outcome`, goes on to the end of the
+/// integration (or the rollover) to tell whether it rolls over.
+pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: usize, outcome: bool, integ: &Integration) -> Simulated {
     let h = integ.dt_s;
+    let phi_roll = integ.phi_roll_deg.to_radians();
     let mut st = full_initial_state(vp, run.entry.sled_speed_mps, run.entry.yaw_deg.to_radians());
-    let mut out = Simulated { channels: Default::default(), roll_deg: vec![], rolled_over: false, diverged: false };
+    let mut out = Simulated { channels: Default::default(), roll_deg: vec![], rolled_over: None, diverged: false };
+    let mut rolled = false;
     let mut t = 0.0;
-    let mut k = 0;
     let mut last = None;
-    while k < n {
+    for k in 0..n {
         // Advance until the sample time is within half a step.
         while t + 0.5 * h < run.t_s[k] {
             let r = full_step(vp, soil, &mut st, &Driver::none(), h);
@@ -81,7 +103,7 @@ pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: u
                 out.diverged = true;
                 return out;
             }
-            out.rolled_over |= o.phi.abs() >= integ.phi_roll_deg.to_radians();
+            rolled |= o.phi.abs() >= phi_roll;
             last = Some(o);
         }
         let o = last.unwrap_or_else(|| {
@@ -93,19 +115,20 @@ pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: u
             ch.push(x);
         }
         out.roll_deg.push(o.phi.to_degrees());
-        k += 1;
     }
-    // The outcome: when the comparison ended at the measured rollover (or the
-    // run's end), go on a little to see whether the simulation rolls over too.
-    let t_stop = run.t_s[n - 1] + 0.3;
-    while !out.rolled_over && t < t_stop && n == full_n {
-        let r = full_step(vp, soil, &mut st, &Driver::none(), h);
-        t += h;
-        let o = full_observe(vp, &st, &r);
-        if o.diverged {
-            break;
+    if outcome {
+        let t_stop = integ.t_end_s.max(run.t_s[n - 1]);
+        while !rolled && t < t_stop {
+            let r = full_step(vp, soil, &mut st, &Driver::none(), h);
+            t += h;
+            let o = full_observe(vp, &st, &r);
+            if o.diverged {
+                out.diverged = true;
+                return out;
+            }
+            rolled |= o.phi.abs() >= phi_roll;
         }
-        out.rolled_over |= o.phi.abs() >= integ.phi_roll_deg.to_radians();
+        out.rolled_over = Some(rolled);
     }
     out
 }
@@ -143,14 +166,28 @@ pub struct RunFit {
     /// RMS of the bias-corrected roll-rate residual [rad/s].
     pub rms_roll_rate_radps: f64,
     pub rms_acc_y_mps2: f64,
-    pub simulated_rolled_over: bool,
+    /// RMS roll-rate residual over all that was simulated (the whole run up
+    /// to the measured rollover, when assessed) [rad/s].
+    pub rms_roll_rate_whole_radps: f64,
+    /// End of the compared window [s].
+    pub window_end_s: f64,
+    pub simulated_rolled_over: Option<bool>,
     pub measured_rolled_over: Option<bool>,
-    /// Peak |roll| simulated and measured (video) [deg].
+    /// Peak |roll| simulated and measured (video, or the integrated roll rate) [deg].
     pub peak_roll_sim_deg: f64,
-    pub peak_roll_meas_deg: Option<f64>,
+    pub peak_roll_meas_deg: f64,
 }
 
 /// Everything the objective needs about a series, prepared once.
+///
+/// The objective compares each run from first soil contact until the measured
+/// roll angle reaches the window angle (`window_roll_deg`, 25 deg by default):
+/// the trip phase, in which the response depends smoothly on the soil. Beyond
+/// it, near a rollover threshold, the response is governed by when (and
+/// whether) the vehicle tips, which a change of 3 % in a soil parameter moves
+/// by tenths of a second; there the rollover outcome is compared instead, as a
+/// constraint on the calibration. The error figures of the report are over
+/// the same window (and, for information, over the whole run).
 pub struct Problem<'a> {
     pub series: &'a Series,
     pub vehicle: VehicleFile,
@@ -160,19 +197,29 @@ pub struct Problem<'a> {
     /// Noise level of the video roll angle [deg], when the series has it (a seventh channel).
     pub sigma_roll: Option<f64>,
     pub v_eps_mps: f64,
-    /// Samples compared per run (the window).
+    pub window_roll_deg: f64,
+    /// Runs compared, as indices into the series (all of them unless held out).
+    pub runs: Vec<usize>,
+    /// Samples compared per run (the window, possibly cut shorter by `windowed`).
     pub lens: Vec<usize>,
-    /// Samples of the whole comparison per run.
-    pub full_lens: Vec<usize>,
+    /// Samples of the trip window per run.
+    pub trip_lens: Vec<usize>,
+    /// Samples of the whole run, up to the measured rollover (rows after the
+    /// vehicle landed on its roof carry the impact, not the trip).
+    pub all_lens: Vec<usize>,
 }
 
+/// The default window angle [deg].
+pub const WINDOW_ROLL_DEG: f64 = 25.0;
+
 impl<'a> Problem<'a> {
-    pub fn new(series: &'a Series, vehicle: &VehicleFile, v_eps_mps: f64) -> Self {
+    pub fn new(series: &'a Series, vehicle: &VehicleFile, v_eps_mps: f64, window_roll_deg: f64) -> Self {
         let mut vf = vehicle.clone();
         vf.sensor.position_m = series.spec.sensor.position_m;
         let vp = VehicleParams::<f64>::from_file(&vf);
         let integ = Integration::default();
-        let lens: Vec<usize> = series.runs.iter().map(|r| compared_len(r, integ.phi_roll_deg)).collect();
+        let trip_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, window_roll_deg)).collect();
+        let all_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, integ.phi_roll_deg)).collect();
         Problem {
             series,
             vehicle: vf,
@@ -181,22 +228,15 @@ impl<'a> Problem<'a> {
             sigma: noise_levels(series),
             sigma_roll: roll_noise_level(series),
             v_eps_mps,
-            full_lens: lens.clone(),
-            lens,
+            window_roll_deg,
+            runs: (0..series.runs.len()).collect(),
+            lens: trip_lens.clone(),
+            trip_lens,
+            all_lens,
         }
     }
 
-    /// The same problem compared only up to `t_s` of each run (all of it when
-    /// `t_s` is infinite): the early response depends smoothly on the soil,
-    /// the late one, near a rollover threshold, does not.
-    pub fn windowed(&self, t_s: f64) -> Problem<'a> {
-        let lens = self
-            .series
-            .runs
-            .iter()
-            .zip(&self.full_lens)
-            .map(|(r, &n)| r.t_s[..n].iter().take_while(|&&t| t <= t_s).count().max(1))
-            .collect();
+    fn with(&self, runs: Vec<usize>, lens: Vec<usize>) -> Problem<'a> {
         Problem {
             series: self.series,
             vehicle: self.vehicle.clone(),
@@ -205,36 +245,71 @@ impl<'a> Problem<'a> {
             sigma: self.sigma,
             sigma_roll: self.sigma_roll,
             v_eps_mps: self.v_eps_mps,
+            window_roll_deg: self.window_roll_deg,
+            runs,
             lens,
-            full_lens: self.full_lens.clone(),
+            trip_lens: self.trip_lens.clone(),
+            all_lens: self.all_lens.clone(),
         }
     }
 
-    pub fn simulate_all(&self, c: &Candidate) -> Vec<Simulated> {
-        let soil = SoilParams::<f64>::from_file(&c.soil(self.v_eps_mps));
-        self.series
-            .runs
-            .iter()
-            .zip(self.lens.iter().zip(&self.full_lens))
-            .map(|(r, (&n, &f))| simulate(&self.vp, &soil, r, n, f, &self.integ))
-            .collect()
+    /// The same problem compared only up to `t_s` of each run's window (all
+    /// of it when `t_s` is infinite): a continuation in time for the search.
+    pub fn windowed(&self, t_s: f64) -> Problem<'a> {
+        let lens = (0..self.series.runs.len())
+            .map(|i| {
+                let r = &self.series.runs[i];
+                r.t_s[..self.trip_lens[i]].iter().take_while(|&&t| t <= t_s).count().max(1)
+            })
+            .collect();
+        self.with(self.runs.clone(), lens)
     }
 
-    /// Evaluates a candidate: bias-corrected weighted residuals of all runs.
+    /// The problem on a subset of the runs (cross-validation).
+    pub fn subset(&self, runs: &[usize]) -> Problem<'a> {
+        self.with(runs.to_vec(), self.lens.clone())
+    }
+
+    fn simulate_runs(&self, c: &Candidate, lens: &[usize], outcome: bool) -> Vec<Simulated> {
+        let soil = SoilParams::<f64>::from_file(&c.soil(self.v_eps_mps));
+        self.runs.iter().map(|&i| simulate(&self.vp, &soil, &self.series.runs[i], lens[i], outcome, &self.integ)).collect()
+    }
+
+    /// Simulated signals over the compared window (no outcome).
+    pub fn simulate_window(&self, c: &Candidate) -> Vec<Simulated> {
+        self.simulate_runs(c, &self.lens, false)
+    }
+
+    /// Simulated signals over the whole of each compared run, with the outcome (for reports).
+    pub fn simulate_all(&self, c: &Candidate) -> Vec<Simulated> {
+        self.simulate_runs(c, &self.all_lens, true)
+    }
+
+    /// The objective of a candidate (window only, no outcome): what the search minimises.
     pub fn fit(&self, c: &Candidate) -> Fit {
+        let sims = self.simulate_runs(c, &self.lens, false);
+        self.fit_of(&sims)
+    }
+
+    /// The objective and every error figure of a candidate, with the outcome.
+    pub fn assess(&self, c: &Candidate) -> Fit {
         let sims = self.simulate_all(c);
         self.fit_of(&sims)
     }
 
+    /// Fit of simulated runs (in the order of `runs`): the objective and the
+    /// biases over the compared window, the whole-run figures over what was simulated.
     pub fn fit_of(&self, sims: &[Simulated]) -> Fit {
         if sims.iter().any(|s| s.diverged) {
             return Fit { objective: f64::INFINITY, samples: 0, biases: [0.0; 6], runs: vec![], diverged: true };
         }
         let mut sum = [0.0f64; 6];
         let mut cnt = [0usize; 6];
-        for (run, sim) in self.series.runs.iter().zip(sims) {
+        for (&i, sim) in self.runs.iter().zip(sims) {
+            let run = &self.series.runs[i];
+            let n = self.lens[i].min(sim.channels[0].len());
             for c in 0..6 {
-                for (k, m) in run.channels[c].iter().take(sim.channels[c].len()).enumerate() {
+                for (k, m) in run.channels[c].iter().take(n).enumerate() {
                     if let Some(m) = m {
                         sum[c] += m - sim.channels[c][k];
                         cnt[c] += 1;
@@ -245,38 +320,54 @@ impl<'a> Problem<'a> {
         let biases: [f64; 6] = std::array::from_fn(|c| if cnt[c] > 0 { sum[c] / cnt[c] as f64 } else { 0.0 });
         let mut objective = 0.0;
         let mut runs = vec![];
-        for (run, sim) in self.series.runs.iter().zip(sims) {
-            let mut ss = [0.0f64; 6];
-            let mut nn = [0usize; 6];
-            for c in 0..6 {
-                for (k, m) in run.channels[c].iter().take(sim.channels[c].len()).enumerate() {
+        let meas_roll: Vec<Vec<Option<f64>>> = self.runs.iter().map(|&i| measured_roll_deg(&self.series.runs[i])).collect();
+        for ((&i, sim), mroll) in self.runs.iter().zip(sims).zip(&meas_roll) {
+            let run = &self.series.runs[i];
+            let n = self.lens[i].min(sim.channels[0].len());
+            let rms_over = |c: usize, n: usize| {
+                let (mut ss, mut nn) = (0.0, 0usize);
+                for (k, m) in run.channels[c].iter().take(n).enumerate() {
                     if let Some(m) = m {
-                        let r = m - biases[c] - sim.channels[c][k];
-                        ss[c] += r * r;
-                        nn[c] += 1;
+                        ss += (m - biases[c] - sim.channels[c][k]).powi(2);
+                        nn += 1;
                     }
                 }
-                objective += ss[c] / (self.sigma[c] * self.sigma[c]);
+                (ss, nn)
+            };
+            for c in 0..6 {
+                objective += rms_over(c, n).0 / (self.sigma[c] * self.sigma[c]);
             }
             if let (Some(sr), Some(meas)) = (self.sigma_roll, &run.roll_deg) {
-                for (k, m) in meas.iter().take(sim.roll_deg.len()).enumerate() {
+                for (k, m) in meas.iter().take(n).enumerate() {
                     if let Some(m) = m {
                         let r = (m - sim.roll_deg[k]) / sr;
                         objective += r * r;
                     }
                 }
             }
-            let rms = |c: usize| (ss[c] / nn[c].max(1) as f64).sqrt();
+            let rms = |c: usize, n: usize| {
+                let (ss, nn) = rms_over(c, n);
+                (ss / nn.max(1) as f64).sqrt()
+            };
+            let whole = sim.channels[0].len();
             runs.push(RunFit {
                 id: run.entry.id.clone(),
-                rms_roll_rate_radps: rms(0),
-                rms_acc_y_mps2: rms(4),
+                rms_roll_rate_radps: rms(0, n),
+                rms_acc_y_mps2: rms(4, n),
+                rms_roll_rate_whole_radps: rms(0, whole),
+                window_end_s: run.t_s[n - 1],
                 simulated_rolled_over: sim.rolled_over,
                 measured_rolled_over: run.entry.rolled_over,
                 peak_roll_sim_deg: sim.roll_deg.iter().fold(0.0, |a: f64, b| a.max(b.abs())),
-                peak_roll_meas_deg: run.roll_deg.as_ref().map(|r| r.iter().flatten().fold(0.0, |a: f64, b| a.max(b.abs()))),
+                peak_roll_meas_deg: mroll.iter().take(whole).flatten().fold(0.0, |a: f64, b| a.max(b.abs())),
             });
         }
         Fit { objective, samples: cnt.iter().sum(), biases, runs, diverged: false }
+    }
+
+    /// Rollover outcomes that disagree with the measured ones (runs without a
+    /// measured outcome, or simulations not run to the end, do not count).
+    pub fn outcome_mismatches(fit: &Fit) -> usize {
+        fit.runs.iter().filter(|r| matches!((r.measured_rolled_over, r.simulated_rolled_over), (Some(m), Some(s)) if m != s)).count()
     }
 }

@@ -2,7 +2,7 @@
 //! measured vs simulated roll rate, lateral acceleration and roll angle
 //! before (baseline) and after (with the chosen effect).
 
-use super::objective::{Fit, Problem};
+use super::objective::{Fit, Problem, RunFit};
 use super::search::{families, Calibrated};
 use super::{rms_roll_rate, Outcome, MIN_ROLL_RATE_IMPROVEMENT};
 use crate::output::{with_atomic_path, write_atomic};
@@ -26,7 +26,11 @@ fn params_json(c: &Calibrated) -> Value {
 }
 
 fn outcome_matches(f: &Fit) -> bool {
-    f.runs.iter().all(|r| r.measured_rolled_over.is_none_or(|m| m == r.simulated_rolled_over))
+    Problem::outcome_mismatches(f) == 0
+}
+
+fn outcome_match(r: &RunFit) -> Option<bool> {
+    Some(r.measured_rolled_over? == r.simulated_rolled_over?)
 }
 
 fn runs_json(f: &Fit) -> Value {
@@ -37,11 +41,13 @@ fn runs_json(f: &Fit) -> Value {
             "id": r.id,
             "rms_roll_rate_radps": r.rms_roll_rate_radps,
             "rms_acc_y_mps2": r.rms_acc_y_mps2,
+            "rms_roll_rate_whole_run_radps": r.rms_roll_rate_whole_radps,
+            "window_end_s": r.window_end_s,
             "rolled_over_sim": r.simulated_rolled_over,
             "rolled_over_measured": r.measured_rolled_over,
             "peak_roll_sim_deg": r.peak_roll_sim_deg,
             "peak_roll_measured_deg": r.peak_roll_meas_deg,
-            "peak_roll_error_deg": r.peak_roll_meas_deg.map(|m| r.peak_roll_sim_deg - m),
+            "peak_roll_error_deg": r.peak_roll_sim_deg - r.peak_roll_meas_deg,
         }))
         .collect::<Vec<_>>())
 }
@@ -81,10 +87,12 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "id": b.id,
             "rms_roll_rate_before_radps": b.rms_roll_rate_radps,
             "rms_roll_rate_after_radps": a.rms_roll_rate_radps,
-            "peak_roll_error_before_deg": b.peak_roll_meas_deg.map(|m| b.peak_roll_sim_deg - m),
-            "peak_roll_error_after_deg": a.peak_roll_meas_deg.map(|m| a.peak_roll_sim_deg - m),
-            "outcome_match_before": b.measured_rolled_over.map(|m| m == b.simulated_rolled_over),
-            "outcome_match_after": a.measured_rolled_over.map(|m| m == a.simulated_rolled_over),
+            "rms_roll_rate_whole_run_before_radps": b.rms_roll_rate_whole_radps,
+            "rms_roll_rate_whole_run_after_radps": a.rms_roll_rate_whole_radps,
+            "peak_roll_error_before_deg": b.peak_roll_sim_deg - b.peak_roll_meas_deg,
+            "peak_roll_error_after_deg": a.peak_roll_sim_deg - a.peak_roll_meas_deg,
+            "outcome_match_before": outcome_match(b),
+            "outcome_match_after": outcome_match(a),
         })).collect::<Vec<_>>(),
         "objective": {
             "weights": "each channel by 1/sigma^2, sigma estimated from the data's second differences (median absolute deviation)",
@@ -102,7 +110,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
     let after = problem.simulate_all(&fin.candidate);
     let mut images = vec![];
     for (k, run) in problem.series.runs.iter().enumerate() {
-        let n = problem.lens[k];
+        let n = problem.all_lens[k];
         let t = &run.t_s[..n];
         let meas =
             |c: usize| t.iter().zip(&run.channels[c]).filter_map(|(t, v)| v.map(|v| (*t, v - fin.fit.biases[c]))).collect::<Vec<_>>();
@@ -171,10 +179,11 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
     writeln!(md, "| run | RMS roll rate before [rad/s] | after | peak roll error before [deg] | after | outcome match before | after |")?;
     writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |")?;
     for (b, a) in o.baseline.fit.runs.iter().zip(&fin.fit.runs) {
-        let pe =
-            |r: &super::objective::RunFit| r.peak_roll_meas_deg.map(|m| format!("{:+.1}", r.peak_roll_sim_deg - m)).unwrap_or("-".into());
-        let om = |r: &super::objective::RunFit| {
-            r.measured_rolled_over.map(|m| if m == r.simulated_rolled_over { "yes" } else { "NO" }).unwrap_or("-")
+        let pe = |r: &RunFit| format!("{:+.1}", r.peak_roll_sim_deg - r.peak_roll_meas_deg);
+        let om = |r: &RunFit| match outcome_match(r) {
+            Some(true) => "yes",
+            Some(false) => "NO",
+            None => "-",
         };
         writeln!(
             md,

@@ -198,7 +198,10 @@ pub struct Calibrated {
 /// local rounds fit the early, smooth part of the runs; later rounds widen the
 /// window to all of it (a continuation in time, as for any response that is
 /// sensitive near a threshold).
-pub const WINDOWS_S: [f64; 5] = [0.45, 0.55, 0.65, 0.8, f64::INFINITY];
+pub const WINDOWS_S: [f64; 3] = [0.3, 0.45, f64::INFINITY];
+
+/// Candidates of the final population whose rollover outcome is checked.
+const OUTCOME_CHECKS: usize = 8;
 
 pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64, start: Option<Vec<f64>>) -> Calibrated {
     let d = family.params.len();
@@ -281,10 +284,20 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
         pop.push(u);
         scores.push(sc);
     }
-    let bi = (0..pop.len()).min_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal)).unwrap();
+    // The outcome as a constraint: of the best few, the best whose simulated
+    // rollover outcomes agree with the measured ones (or the fewest disagreements).
+    let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
+    idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+    idx.dedup_by(|a, b| pop[*a] == pop[*b]);
+    if idx.is_empty() {
+        idx.push(0);
+    }
+    let checked: Vec<(usize, Fit)> =
+        idx.iter().take(OUTCOME_CHECKS).map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>();
+    evaluations += checked.len();
+    let (bi, fit) = checked.into_iter().min_by_key(|(i, f)| (Problem::outcome_mismatches(f), idx.iter().position(|j| j == i))).unwrap();
     let x = to_x(&pop[bi]);
     let candidate = family.candidate(&x);
-    let fit = problem.fit(&candidate);
     let sigma = covariance(problem, family, &x, &fit);
     Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1 }
 }
@@ -294,9 +307,10 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
 fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f64> {
     let d = x.len();
     let resid = |x: &[f64]| -> Vec<f64> {
-        let sims = problem.simulate_all(&family.candidate(x));
+        let sims = problem.simulate_window(&family.candidate(x));
         let mut out = vec![];
-        for (run, sim) in problem.series.runs.iter().zip(&sims) {
+        for (&i, sim) in problem.runs.iter().zip(&sims) {
+            let run = &problem.series.runs[i];
             for c in 0..6 {
                 for (k, m) in run.channels[c].iter().take(sim.channels.get(c).map_or(0, |v| v.len())).enumerate() {
                     if let Some(m) = m {
@@ -343,10 +357,10 @@ pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, star
     let mut best = current;
     for (u, score, n) in results {
         best.evaluations += n;
-        if score < best.fit.objective {
-            let x = to_x(&u);
-            let candidate = family.candidate(&x);
-            let fit = problem.fit(&candidate);
+        let x = to_x(&u);
+        let candidate = family.candidate(&x);
+        let fit = problem.assess(&candidate);
+        if (Problem::outcome_mismatches(&fit), score) < (Problem::outcome_mismatches(&best.fit), best.fit.objective) {
             let sigma = covariance(problem, family, &x, &fit);
             best = Calibrated { family: best.family.clone(), x, candidate, fit, sigma, evaluations: best.evaluations };
         }

@@ -24,9 +24,9 @@ pub struct SynthArgs {
     /// Sled speeds of the runs [km/h], comma separated.
     #[arg(long, value_delimiter = ',', default_value = "24,20")]
     pub speeds_kmh: Vec<f64>,
-    /// Yaw orientation of every run [deg].
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub yaw_deg: f64,
+    /// Yaw orientations [deg], comma separated: one run per speed and yaw.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub yaw_deg: Vec<f64>,
     /// Sensor noise (standard deviations): gyro [rad/s], acc [m/s^2], roll [deg].
     #[arg(long, default_value = "gyro=0.02,acc=0.15,roll=0.5")]
     pub noise: String,
@@ -83,7 +83,8 @@ pub fn synth(a: SynthArgs) -> Result<()> {
         "--speeds-kmh: each in [0, 180]"
     );
     anyhow::ensure!(a.t_end_s > 0.0 && a.t_end_s <= 60.0, "--t-end-s: must lie in (0, 60]");
-    let runs = a.speeds_kmh.iter().map(|v| (format!("v{}-psi{}", v, a.yaw_deg), v / 3.6, a.yaw_deg)).collect();
+    anyhow::ensure!(!a.yaw_deg.is_empty() && a.yaw_deg.iter().all(|y| y.is_finite() && y.abs() <= 90.0), "--yaw-deg: each in [-90, 90]");
+    let runs = a.yaw_deg.iter().flat_map(|&y| a.speeds_kmh.iter().map(move |v| (format!("v{v}-psi{y}"), v / 3.6, y))).collect();
     let comment = format!("synthetic: made by `rollmap {}`", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
     let spec = SynthSpec {
         name: a.name.clone(),
@@ -168,6 +169,9 @@ pub struct CalibrateArgs {
     /// Rounds of the local refinement.
     #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
     pub rounds: usize,
+    /// Window angle [deg]: each run is compared until its measured roll angle reaches it (the trip phase).
+    #[arg(long, default_value_t = rollmap::calibrate::objective::WINDOW_ROLL_DEG)]
+    pub window_roll_deg: f64,
     /// Random seed of the search.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -196,7 +200,8 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         }
     };
     let vehicle = VehicleFile::load(&vehicle_ref)?;
-    let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps);
+    anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
+    let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg);
     let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
     let o = run(&problem, &budget, a.seed, &a.effects);
     let j = report::write(&a.out, &problem, &o, t0.elapsed().as_secs_f64())?;
