@@ -129,9 +129,10 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let f = combined_force(sl.x, sl.y, cx, cy); // T3, T4
     let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
     let ks = sh.z;
+    let bd = bulldozing_force(soil, z_s, vy); // effect: bulldozing
     let inv_spin = r_d * r_d / vehicle.wheel.y;
     let scale_x = implicit_scale(h * (f.kx / v_t * (cb.w + inv_spin) + ks * cb.w));
-    let scale_y = implicit_scale(h * (f.ky / v_t + ks) * cc.x);
+    let scale_y = implicit_scale(h * (f.ky / v_t + ks + bd.y) * cc.x);
     let fx = f.fx * scale_x;
     let fy = f.fy * scale_y;
     let fsx = sh.x * scale_x;
@@ -142,8 +143,10 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let f_tire = e_x * fx + e_y * fy + e_n * sc.fz;
     let f_soil_x = e_x * fsx;
     let f_soil_y = e_y * fsy;
-    out.force = f_tire + f_soil_x + f_soil_y;
-    out.moment = cross(arm, f_tire) + cross(arm - e_n * depth.x, f_soil_x) + cross(arm - e_n * depth.y, f_soil_y) + e_n * mz;
+    let f_bull = e_y * (bd.x * scale_y); // at depth z_S / 2
+    out.force = f_tire + f_soil_x + f_soil_y + f_bull;
+    out.moment = cross(arm, f_tire) + cross(arm - e_n * depth.x, f_soil_x) + cross(arm - e_n * depth.y, f_soil_y)
+        + cross(arm - e_n * depth.x, f_bull) + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
     return out;

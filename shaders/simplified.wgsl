@@ -59,15 +59,17 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideCo
     let v_t = abs(st.u) + vehicle.tire_b.y;
     let f = combined_force(0.0, -k.z / v_t, cx, cy); // T3, T4
     let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, k.z); // S3
+    let bd = bulldozing_force(soil, st.z_s[j], k.z); // effect: bulldozing
     let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x);
-    let scale = implicit_scale(h * 2.0 * (f.ky / v_t + sh.z) * inv_m);
+    let scale = implicit_scale(h * 2.0 * (f.ky / v_t + sh.z + bd.y) * inv_m);
     let fy_tire = 2.0 * f.fy * scale;
     let fy_soil = 2.0 * sh.y * scale;
+    let fy_bull = 2.0 * bd.x * scale;
     let fz = 2.0 * sc.fz;
     let z_contact = -st.z_s[j] - st.z;
     let depth = shear_depths(st.z_s[j]);
-    let moment = k.x * fz - z_contact * fy_tire - (z_contact - depth.y) * fy_soil;
-    return SideContact(fy_tire + fy_soil, fz, moment, sc);
+    let moment = k.x * fz - z_contact * fy_tire - (z_contact - depth.y) * fy_soil - (z_contact - depth.x) * fy_bull;
+    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc);
 }
 
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {

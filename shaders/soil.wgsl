@@ -1,11 +1,39 @@
 // Soft soil (model.md S1-S4): mirror of src/physics/soil.rs.
 
+// The effects library (model.md "Effects the baseline lacks"), each off at
+// its neutral value; mirror of src/physics/soil.rs Effects.
+struct Effects {
+    shear_kv: f32,
+    shear_klog: f32,
+    shear_v0: f32,
+    soil_n: f32,
+    soil_zref: f32,
+    bulldoze_kb: f32,
+}
+
 struct SoilParams {
     rigid: bool,
     c_s: f32,
     d_s: f32,
     mu_sn: f32,
     v_eps: f32,
+    effects: Effects,
+}
+
+fn effects_off() -> Effects {
+    return Effects(0.0, 0.0, 1.0, 1.0, 0.01, 0.0);
+}
+
+// S1's soil spring and its stiffness: c_S z_S, or with nonlinear_soil
+// c_S z_ref (z_S / z_ref)^n with stiffness n c_S (z_S / z_ref)^(n-1).
+fn soil_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
+    let e = soil.effects;
+    if (e.soil_n == 1.0) {
+        return vec2<f32>(soil.c_s * z_s, soil.c_s);
+    }
+    let x = max(z_s / e.soil_zref, 1e-6);
+    let p = pow(x, e.soil_n - 1.0);
+    return vec2<f32>(soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p);
 }
 
 struct SoilContact {
@@ -25,18 +53,19 @@ fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, dz_geo: 
         return SoilContact(fz, dz_geo, 0.0, 0.0);
     }
     let dz = dz_geo - z_s;
-    let relax = SoilContact(0.0, dz, -soil.c_s * z_s / soil.d_s, soil.c_s / soil.d_s);
+    let sp = soil_spring(soil, z_s);
+    let relax = SoilContact(0.0, dz, -sp.x / soil.d_s, sp.y / soil.d_s);
     if (dz <= 0.0) {
         return relax;
     }
     let tire_spring = a1 * dz + a2 * dz * dz;
-    let zs_rate = (tire_spring + d_z * dz_geo_rate - soil.c_s * z_s) / (soil.d_s + d_z);
-    let fz = soil.c_s * z_s + soil.d_s * zs_rate;
+    let zs_rate = (tire_spring + d_z * dz_geo_rate - sp.x) / (soil.d_s + d_z);
+    let fz = sp.x + soil.d_s * zs_rate;
     if (fz <= 0.0) {
         return relax;
     }
     let c_z = a1 + 2.0 * a2 * dz;
-    return SoilContact(fz, dz, zs_rate, (soil.c_s + c_z) / (soil.d_s + d_z));
+    return SoilContact(fz, dz, zs_rate, (sp.y + c_z) / (soil.d_s + d_z));
 }
 
 // Exact step of the linear z_S mode for frozen inputs.
@@ -54,10 +83,25 @@ fn shear_force(soil: SoilParams, z_s: f32, fz: f32, fz_nom: f32, vx: f32, vy: f3
     if (soil.rigid) {
         return vec3<f32>(0.0);
     }
-    let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom;
+    let speed2 = vx * vx + vy * vy;
+    let e = soil.effects;
+    // velocity_shear (off: factor 1): linear and logarithmic rate laws.
+    let v = sqrt(speed2);
+    let rate = 1.0 + e.shear_kv * v + e.shear_klog * log(1.0 + v / e.shear_v0);
+    let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
-    let k = f_s / sqrt(vx * vx + vy * vy + soil.v_eps * soil.v_eps);
+    let k = f_s / sqrt(speed2 + soil.v_eps * soil.v_eps);
     return vec3<f32>(-k * vx, -k * vy, k);
+}
+
+// bulldozing: k_b z_S^2 against the lateral contact velocity, regularised
+// like S3: (F_By, k). Acts at depth z_S / 2.
+fn bulldozing_force(soil: SoilParams, z_s: f32, vy: f32) -> vec2<f32> {
+    if (soil.rigid || soil.effects.bulldoze_kb == 0.0) {
+        return vec2<f32>(0.0);
+    }
+    let k = soil.effects.bulldoze_kb * z_s * z_s / sqrt(vy * vy + soil.v_eps * soil.v_eps);
+    return vec2<f32>(-k * vy, k);
 }
 
 // S4: depths (longitudinal z_S/2, lateral 2 z_S/3).

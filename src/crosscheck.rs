@@ -54,6 +54,35 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
     out
 }
 
+/// The same instances with one effect of the effects library switched on in
+/// each (in turn: velocity_shear, velocity_shear_log, nonlinear_soil,
+/// bulldozing), its parameters drawn over their useful range, so that the
+/// cross-check covers the effects' WGSL mirrors too.
+pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut log = |lo: f64, hi: f64| (lo.ln() + rng.random::<f64>() * (hi.ln() - lo.ln())).exp();
+    instances
+        .iter()
+        .enumerate()
+        .map(|(i, inst)| {
+            let mut e = crate::data::soil::EffectsSpec::default();
+            match i % 4 {
+                0 => e.shear_kv_spm = log(0.01, 1.0),
+                1 => {
+                    e.shear_klog = log(0.05, 3.0);
+                    e.shear_v0_mps = log(0.1, 2.0);
+                }
+                2 => {
+                    e.soil_n = log(0.5, 2.5);
+                    e.soil_zref_m = log(0.002, 0.05);
+                }
+                _ => e.bulldoze_kb_npm2 = log(1.0e3, 3.0e5),
+            }
+            Instance { effects: e, ..*inst }
+        })
+        .collect()
+}
+
 /// Agreement of one backend with the f64 reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct Agreement {

@@ -3,7 +3,7 @@
 //! Skipped with a printed reason only where no adapter exists, and never in CI.
 
 mod common;
-use rollmap::crosscheck::{crosscheck_model, sample_instances, Space};
+use rollmap::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
 use rollmap::engine::gpu::{GpuEngine, GpuError};
 use rollmap::engine::{Backend, Batch, Instance};
 use rollmap::scenario::{Integration, ModelKind, Outcome};
@@ -36,6 +36,21 @@ fn gpu_agrees_with_the_cpu_reference_on_random_instances() {
         assert!(r.trace.passed, "{model:?}: trace check failed: {:?}", r.trace);
         assert!(r.trace.samples > 500, "too few trace samples compared: {}", r.trace.samples);
         assert!(r.rolled_over > 10 && r.rolled_over < r.n - 10, "{model:?}: the sample does not span both outcomes");
+    }
+}
+
+#[test]
+fn gpu_agrees_with_the_cpu_reference_with_the_effects_switched_on() {
+    let Some(gpu) = gpu() else { return };
+    let v = common::suv();
+    let instances = with_random_effects(&sample_instances(&Space::default(), 200, 12, 0.01), 5);
+    for model in [ModelKind::Simplified, ModelKind::Full] {
+        let r = crosscheck_model(&gpu, &v, model, &instances, 0.02, 8).unwrap();
+        println!("effects: {}", serde_json::to_string(&r).unwrap());
+        assert_eq!(r.diverged_gpu, r.diverged_cpu, "{model:?}: diverged counts differ");
+        assert!(r.gpu_vs_cpu_f64.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f64);
+        assert!(r.trace.passed, "{model:?}: trace check failed: {:?}", r.trace);
+        assert!(r.rolled_over > 5 && r.rolled_over < r.n - 5, "{model:?}: the sample does not span both outcomes");
     }
 }
 

@@ -42,7 +42,12 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             ]
         );
         check_struct!(&m, "Control", GpuControl, [n_instances, steps_this_dispatch, total_steps, trace_every]);
-        check_struct!(&m, "InstanceParams", GpuInstanceParams, [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot]);
+        check_struct!(
+            &m,
+            "InstanceParams",
+            GpuInstanceParams,
+            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects_a, effects_b]
+        );
         check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s]);
         check_struct!(
             &m,

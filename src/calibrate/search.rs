@@ -76,7 +76,7 @@ pub fn families() -> Vec<Family> {
         with(
             "nonlinear_soil",
             "a nonlinear (Bekker-like) soil spring: sinkage grows as a power of the wheel load",
-            Param { name: "n", lo: 0.3, hi: 2.0, log: false },
+            Param { name: "n", lo: 0.3, hi: 3.0, log: false },
         ),
         with(
             "bulldozing",

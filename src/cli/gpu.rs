@@ -88,6 +88,9 @@ pub struct CrosscheckArgs {
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Switch on one effect of the effects library in every instance (in turn), drawn at random.
+    #[arg(long)]
+    pub effects: bool,
     /// Relative speed margin [-] within which an instance counts as near its own threshold.
     #[arg(long, default_value_t = 0.02)]
     pub margin: f64,
@@ -105,7 +108,10 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
     let vehicle = VehicleFile::load(&a.vehicle)?;
     let gpu = open_gpu()?;
     let v_eps = default_soil()?.v_eps_mps;
-    let instances = sample_instances(&Space::default(), a.n, a.seed, v_eps);
+    let mut instances = sample_instances(&Space::default(), a.n, a.seed, v_eps);
+    if a.effects {
+        instances = rollmap::crosscheck::with_random_effects(&instances, a.seed);
+    }
     let mut reports: Vec<ModelReport> = vec![];
     for model in a.model.models() {
         let bar = ProgressBar::new_spinner();
@@ -134,6 +140,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
             "adapter": adapter,
             "n": a.n,
             "seed": a.seed,
+            "effects": a.effects,
             "outcome_agreement": worst,
             "near_threshold": near,
             "max_phi_max_err_deg": phi,

@@ -217,26 +217,26 @@ impl GpuEngine {
     /// Runs a batch of soil trips to completion.
     pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
         let start = Instant::now();
-        if let Some(i) = batch.instances.iter().position(|i| !i.effects.is_off()) {
-            return Err(self.err(format!(
-                "instance {i} switches on an effect of the effects library, which the GPU kernels do not have yet: use the CPU backend"
-            )));
-        }
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
         let vehicle = GpuVehicle::new(&vp, &batch.integ);
         let params: Vec<GpuInstanceParams> = batch
             .instances
             .iter()
             .enumerate()
-            .map(|(i, inst)| GpuInstanceParams {
-                c_s: inst.c_s_npm as f32,
-                d_s: inst.d_s_nspm as f32,
-                mu_sn: inst.mu_sn as f32,
-                v_eps: inst.v_eps_mps as f32,
-                speed: inst.speed_mps as f32,
-                yaw: inst.yaw_rad as f32,
-                rigid: inst.rigid as u32,
-                trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
+            .map(|(i, inst)| {
+                let (effects_a, effects_b) = GpuInstanceParams::pack_effects(&inst.effects);
+                GpuInstanceParams {
+                    c_s: inst.c_s_npm as f32,
+                    d_s: inst.d_s_nspm as f32,
+                    mu_sn: inst.mu_sn as f32,
+                    v_eps: inst.v_eps_mps as f32,
+                    speed: inst.speed_mps as f32,
+                    yaw: inst.yaw_rad as f32,
+                    rigid: inst.rigid as u32,
+                    trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
+                    effects_a,
+                    effects_b,
+                }
             })
             .collect();
         let pipeline = match batch.model {

@@ -90,6 +90,20 @@ pub struct GpuInstanceParams {
     pub yaw: f32,
     pub rigid: u32,
     pub trace_slot: i32,
+    /// shear_kv, shear_klog, shear_v0, soil_n (src/physics/soil.rs Effects).
+    pub effects_a: [f32; 4],
+    /// soil_zref, bulldoze_kb, -, -.
+    pub effects_b: [f32; 4],
+}
+
+impl GpuInstanceParams {
+    /// The effects of a soil, packed as the kernels read them.
+    pub fn pack_effects(e: &crate::data::soil::EffectsSpec) -> ([f32; 4], [f32; 4]) {
+        (
+            [e.shear_kv_spm as f32, e.shear_klog as f32, e.shear_v0_mps as f32, e.soil_n as f32],
+            [e.soil_zref_m as f32, e.bulldoze_kb_npm2 as f32, 0.0, 0.0],
+        )
+    }
 }
 
 /// Twin of WGSL `InstanceState`.

@@ -24,7 +24,7 @@ pub struct SoilParams<T> {
 }
 
 /// The effects library of model.md ("Effects the baseline lacks"), each off
-/// at its neutral value. CPU reference only so far.
+/// at its neutral value. Mirrored in shaders/soil.wgsl.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Effects<T> {
     /// velocity_shear, linear: mu_S (1 + k_v |v_t|) [s/m].
