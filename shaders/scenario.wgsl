@@ -48,16 +48,3 @@ fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
     }
     return false;
 }
-
-fn record_trace(p: InstanceParams, o: InstanceOutcome, obs: Observation) {
-    if (p.trace_slot < 0 || o.step % control.trace_every != 0u) {
-        return;
-    }
-    let sample = o.step / control.trace_every - 1u;
-    let per_slot = control.total_steps / control.trace_every;
-    if (sample >= per_slot) {
-        return;
-    }
-    let t = f32(o.step) * vehicle.scenario.x;
-    trace[u32(p.trace_slot) * per_slot + sample] = TraceSample(t, obs.phi, obs.gyro.x, obs.gyro.y, obs.gyro.z, obs.acc.x, obs.acc.y, obs.acc.z, obs.speed, obs.lateral);
-}

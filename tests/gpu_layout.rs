@@ -63,6 +63,13 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             GpuSteerOutcome,
             [status, step, sum_yaw_rate, sum_ay, sum_ay_ground, sum_speed, n_window, spun_out, max_sideslip, phi_max, pad0, pad1]
         );
+        check_struct!(&m, "MeasuredSample", GpuMeasuredSample, [t, roll_deg, mask, pad, gyro, acc]);
+        check_struct!(
+            &m,
+            "ResidualOutcome",
+            GpuResidualOutcome,
+            [status, step, first, count, next, pad0, pad1, pad2, sum_gyro, sum_acc, sq_gyro, sq_acc, n_gyro, n_acc, roll]
+        );
     }
 }
 

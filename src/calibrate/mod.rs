@@ -3,13 +3,15 @@
 //! residual to an effect of the library (recalibrate with each, select with a
 //! penalty for the extra parameter), report the error before and after.
 //!
-//! Runs on the CPU reference (rayon over candidates).
+//! The populations of the global stage and the local rounds are evaluated by
+//! the GPU residual kernel or the CPU reference; the local polish, the
+//! outcomes and the reports always use the CPU reference in f64.
 
 pub mod objective;
 pub mod report;
 pub mod search;
 
-use objective::Problem;
+use objective::{Evaluator, Problem};
 use search::{calibrate, families, polish_from, unit_of, Budget, Calibrated};
 use serde::Serialize;
 
@@ -42,6 +44,8 @@ pub struct Outcome {
     pub chosen: Option<usize>,
     pub noise_sigma: [f64; 6],
     pub budget: Budget,
+    /// Where the population objectives were computed.
+    pub backend: String,
 }
 
 pub fn rms_roll_rate(c: &Calibrated) -> f64 {
@@ -54,10 +58,10 @@ fn bic(c: &Calibrated, p: usize) -> f64 {
 }
 
 /// Calibrates the baseline and every effect family in `effects` (all when empty).
-pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) -> Outcome {
+pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String], ev: &Evaluator) -> anyhow::Result<Outcome> {
     let fams = families();
     let base_fam = &fams[0];
-    let mut baseline = calibrate(problem, base_fam, budget, seed, None);
+    let mut baseline = calibrate(problem, base_fam, budget, seed, None, ev)?;
     let mut fitted = vec![];
     for (k, fam) in fams.iter().enumerate().skip(1) {
         if !effects.is_empty() && !effects.iter().any(|e| e == fam.name) {
@@ -65,7 +69,7 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) ->
         }
         let mut start = unit_of(base_fam, &baseline.x);
         start.push(unit_of(fam, &[baseline.x[0], baseline.x[1], baseline.x[2], fam.neutral().unwrap()])[3]);
-        fitted.push((fam, calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start))));
+        fitted.push((fam, calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start), ev)?));
     }
     // A candidate may have found a better optimum of the soil parameters, not
     // an effect: polish the baseline from every candidate's soil parameters
@@ -97,5 +101,5 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String]) ->
     let chosen = (0..candidates.len())
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
-    Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget }
+    Ok(Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.label() })
 }

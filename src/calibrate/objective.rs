@@ -6,13 +6,35 @@
 
 use crate::data::soil::EffectsSpec;
 use crate::data::{SoilFile, VehicleFile};
+use crate::engine::gpu::{GpuEngine, ResidualJob};
+use crate::engine::layout::GpuMeasuredSample;
+use crate::engine::Instance;
 use crate::measured::series::{Run, Series};
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_step};
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::SoilParams;
+use crate::real::Real;
 use crate::scenario::Integration;
+use bytemuck::Zeroable;
+use rayon::prelude::*;
 use serde::Serialize;
+
+/// Where the objectives of a population are computed.
+#[derive(Clone, Copy)]
+pub enum Evaluator<'g> {
+    Cpu,
+    Gpu(&'g GpuEngine),
+}
+
+impl Evaluator<'_> {
+    pub fn label(&self) -> String {
+        match self {
+            Evaluator::Cpu => format!("cpu f64 ({} threads)", rayon::current_num_threads()),
+            Evaluator::Gpu(g) => format!("gpu: {} (residual kernel, f32)", g.adapter_label()),
+        }
+    }
+}
 
 /// Noise standard deviation of one signal from its second differences (a
 /// smooth signal cancels; white noise of sd s gives sd s sqrt(6)), robust to
@@ -85,10 +107,18 @@ pub fn samples_until_roll(run: &Run, phi_deg: f64) -> usize {
 
 /// Simulates `n` samples of a run; with `outcome`, goes on to the end of the
 /// integration (or the rollover) to tell whether it rolls over.
-pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: usize, outcome: bool, integ: &Integration) -> Simulated {
+pub fn simulate<T: Real>(
+    vp: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    run: &Run,
+    n: usize,
+    outcome: bool,
+    integ: &Integration,
+) -> Simulated {
     let h = integ.dt_s;
-    let phi_roll = integ.phi_roll_deg.to_radians();
-    let mut st = full_initial_state(vp, run.entry.sled_speed_mps, run.entry.yaw_deg.to_radians());
+    let hh = T::c(h);
+    let phi_roll = T::c(integ.phi_roll_deg.to_radians());
+    let mut st = full_initial_state(vp, T::c(run.entry.sled_speed_mps), T::c(run.entry.yaw_deg.to_radians()));
     let mut out = Simulated { channels: Default::default(), roll_deg: vec![], rolled_over: None, diverged: false };
     let mut rolled = false;
     let mut t = 0.0;
@@ -96,7 +126,7 @@ pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: u
     for k in 0..n {
         // Advance until the sample time is within half a step.
         while t + 0.5 * h < run.t_s[k] {
-            let r = full_step(vp, soil, &mut st, &Driver::none(), h);
+            let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
             t += h;
             let o = full_observe(vp, &st, &r);
             if o.diverged {
@@ -107,19 +137,19 @@ pub fn simulate(vp: &VehicleParams<f64>, soil: &SoilParams<f64>, run: &Run, n: u
             last = Some(o);
         }
         let o = last.unwrap_or_else(|| {
-            let r = crate::physics::full::full_rates(vp, soil, &st, &Driver::none(), h);
+            let r = crate::physics::full::full_rates(vp, soil, &st, &Driver::none(), hh);
             full_observe(vp, &st, &r)
         });
-        let v = [o.gyro.x, o.gyro.y, o.gyro.z, o.acc.x, o.acc.y, o.acc.z];
+        let v = [o.gyro.x, o.gyro.y, o.gyro.z, o.acc.x, o.acc.y, o.acc.z].map(|x| x.f64());
         for (ch, x) in out.channels.iter_mut().zip(v) {
             ch.push(x);
         }
-        out.roll_deg.push(o.phi.to_degrees());
+        out.roll_deg.push(o.phi.f64().to_degrees());
     }
     if outcome {
         let t_stop = integ.t_end_s.max(run.t_s[n - 1]);
         while !rolled && t < t_stop {
-            let r = full_step(vp, soil, &mut st, &Driver::none(), h);
+            let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
             t += h;
             let o = full_observe(vp, &st, &r);
             if o.diverged {
@@ -275,6 +305,16 @@ impl<'a> Problem<'a> {
         self.runs.iter().map(|&i| simulate(&self.vp, &soil, &self.series.runs[i], lens[i], outcome, &self.integ)).collect()
     }
 
+    /// The objective of a candidate simulated by the CPU reference in f32 (to
+    /// tell a GPU/CPU difference apart as precision or logic).
+    pub fn objective_f32(&self, c: &Candidate) -> f64 {
+        let vp = VehicleParams::<f32>::from_file(&self.vehicle);
+        let soil = SoilParams::<f32>::from_file(&c.soil(self.v_eps_mps));
+        let sims: Vec<Simulated> =
+            self.runs.iter().map(|&i| simulate(&vp, &soil, &self.series.runs[i], self.lens[i], false, &self.integ)).collect();
+        self.fit_of(&sims).objective
+    }
+
     /// Simulated signals over the compared window (no outcome).
     pub fn simulate_window(&self, c: &Candidate) -> Vec<Simulated> {
         self.simulate_runs(c, &self.lens, false)
@@ -363,6 +403,83 @@ impl<'a> Problem<'a> {
             });
         }
         Fit { objective, samples: cnt.iter().sum(), biases, runs, diverged: false }
+    }
+
+    /// The measured samples of every run of the series as the residual kernel
+    /// reads them (up to the end of its trip window; missing values as 0 with
+    /// their bit clear in the mask).
+    pub fn measured_samples(&self) -> Vec<Vec<GpuMeasuredSample>> {
+        self.series
+            .runs
+            .iter()
+            .zip(&self.trip_lens)
+            .map(|(run, &n)| {
+                (0..n)
+                    .map(|k| {
+                        let mut s = GpuMeasuredSample { t: run.t_s[k] as f32, ..GpuMeasuredSample::zeroed() };
+                        for c in 0..6 {
+                            if let Some(v) = run.channels[c][k] {
+                                s.mask |= 1 << c;
+                                if c < 3 {
+                                    s.gyro[c] = v as f32;
+                                } else {
+                                    s.acc[c - 3] = v as f32;
+                                }
+                            }
+                        }
+                        if let (Some(_), Some(Some(r))) = (self.sigma_roll, run.roll_deg.as_ref().map(|r| r[k])) {
+                            s.mask |= 1 << 6;
+                            s.roll_deg = r as f32;
+                        }
+                        s
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The objective of every candidate of a population: on the CPU reference
+    /// (f64, rayon over candidates) or by the residual kernel (f32, one
+    /// instance per candidate and run, only the sums come back). Both solve
+    /// the biases in closed form the same way; a diverged candidate scores infinity.
+    pub fn objectives(&self, cands: &[Candidate], ev: &Evaluator) -> anyhow::Result<Vec<f64>> {
+        let gpu = match ev {
+            Evaluator::Cpu => return Ok(cands.par_iter().map(|c| self.fit(c).objective).collect()),
+            Evaluator::Gpu(g) => g,
+        };
+        let mut jobs = vec![];
+        for c in cands {
+            let soil = c.soil(self.v_eps_mps);
+            for &i in &self.runs {
+                let e = &self.series.runs[i].entry;
+                jobs.push(ResidualJob {
+                    instance: Instance::new(&soil, e.sled_speed_mps, e.yaw_deg.to_radians()),
+                    run: i,
+                    samples: self.lens[i],
+                });
+            }
+        }
+        let sums = gpu.run_residuals(&self.vehicle, &self.integ, &self.measured_samples(), &jobs)?;
+        Ok(sums
+            .chunks(self.runs.len().max(1))
+            .map(|per_run| {
+                if per_run.iter().any(|s| s.diverged) {
+                    return f64::INFINITY;
+                }
+                let mut obj = 0.0;
+                for c in 0..6 {
+                    let (s, q, n) = per_run.iter().fold((0.0, 0.0, 0.0), |a, r| (a.0 + r.sum[c], a.1 + r.sq[c], a.2 + r.n[c]));
+                    if n > 0.0 {
+                        // Sum of squares about the closed-form bias s / n.
+                        obj += (q - s * s / n).max(0.0) / (self.sigma[c] * self.sigma[c]);
+                    }
+                }
+                if let Some(sr) = self.sigma_roll {
+                    obj += per_run.iter().map(|r| r.roll_sq).sum::<f64>() / (sr * sr);
+                }
+                obj
+            })
+            .collect())
     }
 
     /// Rollover outcomes that disagree with the measured ones (runs without a

@@ -102,7 +102,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
         },
         "budget": o.budget,
         "wall_s": wall_s,
-        "backend": format!("cpu f64 ({} threads)", rayon::current_num_threads()),
+        "backend": o.backend,
     });
     write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
     // Pictures per run.
@@ -226,9 +226,10 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
     }
     writeln!(
         md,
-        "\nObjective: weighted least squares over all six IMU channels of all runs; weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. Uncertainties: Gauss-Newton at the optimum. {:.1} s on the CPU reference.\n",
+        "\nObjective: weighted least squares over all six IMU channels of all runs; weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. Uncertainties: Gauss-Newton at the optimum. {:.1} s; populations evaluated on {}.\n",
         o.noise_sigma.map(|s| (s * 1e4).round() / 1e4),
-        wall_s
+        wall_s,
+        o.backend
     )?;
     for i in &images {
         writeln!(md, "![{i}]({i})\n")?;

@@ -3,7 +3,7 @@
 //! sampling distribution, repeat), both evaluating a whole population at once
 //! (rayon over candidates), then a Gauss-Newton covariance at the optimum.
 
-use super::objective::{Candidate, Fit, Problem};
+use super::objective::{Candidate, Evaluator, Fit, Problem};
 use crate::data::soil::EffectsSpec;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -203,14 +203,23 @@ pub const WINDOWS_S: [f64; 3] = [0.3, 0.45, f64::INFINITY];
 /// Candidates of the final population whose rollover outcome is checked.
 const OUTCOME_CHECKS: usize = 8;
 
-pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64, start: Option<Vec<f64>>) -> Calibrated {
+pub fn calibrate(
+    problem: &Problem,
+    family: &Family,
+    budget: &Budget,
+    seed: u64,
+    start: Option<Vec<f64>>,
+    ev: &Evaluator,
+) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect() };
     let stages: Vec<Problem> = WINDOWS_S.iter().map(|&w| problem.windowed(w)).collect();
     let stage_of = |round: usize| -> usize { (round * WINDOWS_S.len() / budget.rounds.max(1)).min(WINDOWS_S.len() - 1) };
-    let eval_in =
-        |k: usize, us: &[Vec<f64>]| -> Vec<f64> { us.par_iter().map(|u| stages[k].fit(&family.candidate(&to_x(u))).objective).collect() };
+    let eval_in = |k: usize, us: &[Vec<f64>]| -> anyhow::Result<Vec<f64>> {
+        let cands: Vec<Candidate> = us.iter().map(|u| family.candidate(&to_x(u))).collect();
+        stages[k].objectives(&cands, ev)
+    };
     let eval = |us: &[Vec<f64>]| eval_in(0, us);
     // Global: a Latin hypercube.
     let n = budget.global;
@@ -229,7 +238,7 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
         }
     }
     let mut pop: Vec<Vec<f64>> = (0..n).map(|i| (0..d).map(|k| cols[k][i]).collect()).collect();
-    let mut scores = eval(&pop);
+    let mut scores = eval(&pop)?;
     let mut evaluations = n;
     // Local: cross-entropy method around the elite.
     let elite = (budget.local / 6).max(4);
@@ -239,7 +248,7 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
         if want != stage {
             // A wider window: the scores of the population are re-evaluated in it.
             stage = want;
-            scores = eval_in(stage, &pop);
+            scores = eval_in(stage, &pop)?;
             evaluations += pop.len();
         }
         let mut idx: Vec<usize> = (0..pop.len()).collect();
@@ -262,7 +271,7 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
                     .collect()
             })
             .collect();
-        next_scores.extend(eval_in(stage, &fresh));
+        next_scores.extend(eval_in(stage, &fresh)?);
         evaluations += fresh.len();
         next.extend(fresh);
         pop = next;
@@ -270,7 +279,7 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
     }
     let full = WINDOWS_S.len() - 1;
     if stage != full {
-        scores = eval_in(full, &pop);
+        scores = eval_in(full, &pop)?;
         evaluations += pop.len();
     }
     // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
@@ -299,7 +308,7 @@ pub fn calibrate(problem: &Problem, family: &Family, budget: &Budget, seed: u64,
     let x = to_x(&pop[bi]);
     let candidate = family.candidate(&x);
     let sigma = covariance(problem, family, &x, &fit);
-    Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1 }
+    Ok(Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1 })
 }
 
 /// Gauss-Newton standard deviations at the optimum: cov = s^2 (J^T J)^-1 of

@@ -169,6 +169,9 @@ pub struct CalibrateArgs {
     /// Rounds of the local refinement.
     #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
     pub rounds: usize,
+    /// Where the search's populations are evaluated: the GPU residual kernel or the CPU reference.
+    #[arg(long, value_enum, default_value_t = super::gpu::BackendKind::Gpu)]
+    pub backend: super::gpu::BackendKind,
     /// Window angle [deg]: each run is compared until its measured roll angle reaches it (the trip phase).
     #[arg(long, default_value_t = rollmap::calibrate::objective::WINDOW_ROLL_DEG)]
     pub window_roll_deg: f64,
@@ -203,7 +206,19 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
     let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg);
     let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
-    let o = run(&problem, &budget, a.seed, &a.effects);
+    let gpu = match a.backend {
+        super::gpu::BackendKind::Gpu => {
+            let g = rollmap::engine::gpu::GpuEngine::new().context("opening the GPU backend (no adapter? try `--backend cpu`)")?;
+            eprintln!("rollmap: GPU adapter {}", g.adapter_label());
+            Some(g)
+        }
+        super::gpu::BackendKind::Cpu => None,
+    };
+    let ev = match &gpu {
+        Some(g) => rollmap::calibrate::objective::Evaluator::Gpu(g),
+        None => rollmap::calibrate::objective::Evaluator::Cpu,
+    };
+    let o = run(&problem, &budget, a.seed, &a.effects, &ev)?;
     let j = report::write(&a.out, &problem, &o, t0.elapsed().as_secs_f64())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&j)?);

@@ -6,9 +6,10 @@
 
 use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
-use super::{Batch, BatchResult, Progress, ProgressFn};
+use super::{Batch, BatchResult, Instance, Progress, ProgressFn};
 use crate::physics::params::VehicleParams;
 use crate::scenario::{EndReason, ModelKind, Outcome, TraceRow};
+use bytemuck::Zeroable;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -68,6 +69,7 @@ pub struct GpuEngine {
     full: wgpu::ComputePipeline,
     simplified: wgpu::ComputePipeline,
     step_steer: wgpu::ComputePipeline,
+    residual: wgpu::ComputePipeline,
     workgroup_size: u32,
     lost: Arc<Mutex<Option<String>>>,
     max_binding: u64,
@@ -165,8 +167,9 @@ impl GpuEngine {
         let full = pipeline(Kernel::Full)?;
         let simplified = pipeline(Kernel::Simplified)?;
         let step_steer = pipeline(Kernel::StepSteer)?;
+        let residual = pipeline(Kernel::Residual)?;
         let max_binding = limits.max_storage_buffer_binding_size;
-        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, workgroup_size, lost, max_binding })
+        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, residual, workgroup_size, lost, max_binding })
     }
 
     pub fn adapter_label(&self) -> String {
@@ -254,6 +257,7 @@ impl GpuEngine {
             batch.trace.len(),
             progress,
             |o: &GpuInstanceOutcome| (o.status, o.step),
+            KernelInit::default(),
         )?;
         let h = batch.integ.dt_s;
         let traces = slice_traces(&traces_raw, batch.trace.iter().map(|&i| outcomes[i].step), total_steps, trace_every);
@@ -299,10 +303,17 @@ impl GpuEngine {
             return Err(self.err("a GPU step-steer batch needs one t_end for all maneuvers"));
         }
         let n_traced = if trace { maneuvers.len() } else { 0 };
-        let (outs, raw): (Vec<GpuSteerOutcome>, _) =
-            self.run_kernel(&self.step_steer, &vehicle, &params, total_steps, trace_every, n_traced, None, |o: &GpuSteerOutcome| {
-                (o.status, o.step)
-            })?;
+        let (outs, raw): (Vec<GpuSteerOutcome>, _) = self.run_kernel(
+            &self.step_steer,
+            &vehicle,
+            &params,
+            total_steps,
+            trace_every,
+            n_traced,
+            None,
+            |o: &GpuSteerOutcome| (o.status, o.step),
+            KernelInit::default(),
+        )?;
         let outcomes = outs
             .iter()
             .zip(maneuvers)
@@ -327,6 +338,85 @@ impl GpuEngine {
         Ok((outcomes, traces))
     }
 
+    /// The calibration residual (kernel `residual`): every job is one candidate
+    /// soil on one measured run, simulated by the full model up to its first
+    /// `samples` samples of `measured[run]`; what comes back are the residual
+    /// sums per channel, never traces. `vehicle` carries the series' sensor position.
+    pub fn run_residuals(
+        &self,
+        vehicle: &crate::data::VehicleFile,
+        integ: &crate::scenario::Integration,
+        measured: &[Vec<GpuMeasuredSample>],
+        jobs: &[ResidualJob],
+    ) -> Result<Vec<ResidualSums>, GpuError> {
+        let vp = VehicleParams::<f32>::from_file(vehicle);
+        let h = integ.dt_s;
+        let mut offsets = vec![];
+        let mut all: Vec<GpuMeasuredSample> = vec![];
+        for m in measured {
+            offsets.push(all.len() as u32);
+            all.extend_from_slice(m);
+        }
+        if all.is_empty() {
+            all.push(GpuMeasuredSample::zeroed());
+        }
+        let mut t_last = 0.0f64;
+        let mut params = vec![];
+        let mut init = vec![];
+        for (i, j) in jobs.iter().enumerate() {
+            let samples = measured.get(j.run).ok_or_else(|| self.err(format!("job {i}: no measured run {}", j.run)))?;
+            if j.samples > samples.len() {
+                return Err(self.err(format!("job {i}: {} samples asked of a run with {}", j.samples, samples.len())));
+            }
+            if let Some(s) = samples[..j.samples].last() {
+                t_last = t_last.max(s.t as f64);
+            }
+            let (effects_a, effects_b) = GpuInstanceParams::pack_effects(&j.instance.effects);
+            let inst = &j.instance;
+            params.push(GpuInstanceParams {
+                c_s: inst.c_s_npm as f32,
+                d_s: inst.d_s_nspm as f32,
+                mu_sn: inst.mu_sn as f32,
+                v_eps: inst.v_eps_mps as f32,
+                speed: inst.speed_mps as f32,
+                yaw: inst.yaw_rad as f32,
+                rigid: inst.rigid as u32,
+                trace_slot: -1,
+                effects_a,
+                effects_b,
+            });
+            init.push(GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() });
+        }
+        let integ = crate::scenario::Integration { t_end_s: t_last + 2.0 * h, ..*integ };
+        let vehicle = GpuVehicle::new(&vp, &integ);
+        let total_steps = (integ.t_end_s / h).ceil() as u32 + 1;
+        let (outs, _): (Vec<GpuResidualOutcome>, _) = self.run_kernel(
+            &self.residual,
+            &vehicle,
+            &params,
+            total_steps,
+            total_steps,
+            0,
+            None,
+            |o: &GpuResidualOutcome| (o.status, o.step),
+            KernelInit { outcomes: Some(&init), binding5: Some(bytemuck::cast_slice(&all)) },
+        )?;
+        Ok(outs
+            .iter()
+            .map(|o| {
+                let v3 = |a: [f32; 4], b: [f32; 4]| [a[0], a[1], a[2], b[0], b[1], b[2]].map(|x| x as f64);
+                ResidualSums {
+                    sum: v3(o.sum_gyro, o.sum_acc),
+                    sq: v3(o.sq_gyro, o.sq_acc),
+                    n: v3(o.n_gyro, o.n_acc),
+                    roll_sq: o.roll[0] as f64,
+                    roll_n: o.roll[1] as f64,
+                    diverged: o.status == STATUS_DIVERGED,
+                }
+            })
+            .collect())
+    }
+
     /// The chunked dispatch loop shared by every kernel: uploads the vehicle and
     /// the per-instance parameters, dispatches until every instance finished
     /// or the steps ran out, and reads back the outcomes and traces.
@@ -341,6 +431,7 @@ impl GpuEngine {
         n_traced: usize,
         progress: Option<ProgressFn>,
         status: fn(&O) -> (u32, u32),
+        first: KernelInit<'_, O>,
     ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
         let n = params.len();
         let start = Instant::now();
@@ -377,10 +468,17 @@ impl GpuEngine {
         };
         let states_buf = zero_buf("states", state_bytes);
         let outcome_bytes = (n * std::mem::size_of::<O>()) as u64;
-        let outcomes_buf = zero_buf("outcomes", outcome_bytes);
+        let rw = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
+        let outcomes_buf = match first.outcomes {
+            Some(o) => init("outcomes", bytemuck::cast_slice(o), rw),
+            None => zero_buf("outcomes", outcome_bytes),
+        };
         let trace_len = (n_traced * per_slot).max(1);
         let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
-        let trace_buf = zero_buf("trace", trace_bytes);
+        let trace_buf = match first.binding5 {
+            Some(b) => init("measured", b, rw),
+            None => zero_buf("trace", trace_bytes),
+        };
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("batch"),
             layout: &self.layout,
@@ -437,6 +535,40 @@ impl GpuEngine {
         }
         let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
         Ok((outcomes, traces_raw))
+    }
+}
+
+/// One job of the residual kernel: a candidate (its soil, speed and yaw) on
+/// the first `samples` samples of measured run `run`.
+#[derive(Clone, Copy, Debug)]
+pub struct ResidualJob {
+    pub instance: Instance,
+    pub run: usize,
+    pub samples: usize,
+}
+
+/// Residual sums (measured - simulated) of one job, per channel (gyro xyz, acc xyz).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResidualSums {
+    pub sum: [f64; 6],
+    pub sq: [f64; 6],
+    pub n: [f64; 6],
+    /// Sum of squared video-roll residuals [deg^2] and their count.
+    pub roll_sq: f64,
+    pub roll_n: f64,
+    pub diverged: bool,
+}
+
+/// Initial contents of a kernel's outcome buffer and of binding 5 (zeros and
+/// the trace buffer when absent).
+pub struct KernelInit<'a, O> {
+    pub outcomes: Option<&'a [O]>,
+    pub binding5: Option<&'a [u8]>,
+}
+
+impl<O> Default for KernelInit<'_, O> {
+    fn default() -> Self {
+        KernelInit { outcomes: None, binding5: None }
     }
 }
 

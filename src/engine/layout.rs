@@ -186,6 +186,39 @@ pub struct GpuSteerOutcome {
     pub pad1: f32,
 }
 
+/// Twin of WGSL `MeasuredSample`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuMeasuredSample {
+    pub t: f32,
+    pub roll_deg: f32,
+    pub mask: u32,
+    pub pad: u32,
+    pub gyro: [f32; 4],
+    pub acc: [f32; 4],
+}
+
+/// Twin of WGSL `ResidualOutcome`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuResidualOutcome {
+    pub status: u32,
+    pub step: u32,
+    pub first: u32,
+    pub count: u32,
+    pub next: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+    pub sum_gyro: [f32; 4],
+    pub sum_acc: [f32; 4],
+    pub sq_gyro: [f32; 4],
+    pub sq_acc: [f32; 4],
+    pub n_gyro: [f32; 4],
+    pub n_acc: [f32; 4],
+    pub roll: [f32; 4],
+}
+
 /// Device memory per instance [bytes]: parameters, state and outcome (traces extra).
 pub const BYTES_PER_INSTANCE: usize =
     std::mem::size_of::<GpuInstanceParams>() + std::mem::size_of::<GpuInstanceState>() + std::mem::size_of::<GpuInstanceOutcome>();

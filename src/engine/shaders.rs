@@ -18,14 +18,21 @@ pub const MODULES: [(&str, &str); 8] = [
     ("scenario.wgsl", include_str!("../../shaders/scenario.wgsl")),
 ];
 
-pub const FULL: [(&str, &str); 2] =
-    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("full_step.wgsl", include_str!("../../shaders/full_step.wgsl"))];
+pub const FULL: [(&str, &str); 3] = [
+    ("full.wgsl", include_str!("../../shaders/full.wgsl")),
+    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
+    ("full_step.wgsl", include_str!("../../shaders/full_step.wgsl")),
+];
 
 pub const STEP_STEER: [(&str, &str); 2] =
     [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl"))];
 
-pub const SIMPLIFIED: [(&str, &str); 2] = [
+pub const RESIDUAL: [(&str, &str); 2] =
+    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("residual.wgsl", include_str!("../../shaders/residual.wgsl"))];
+
+pub const SIMPLIFIED: [(&str, &str); 3] = [
     ("simplified.wgsl", include_str!("../../shaders/simplified.wgsl")),
+    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
     ("simplified_step.wgsl", include_str!("../../shaders/simplified_step.wgsl")),
 ];
 
@@ -35,15 +42,18 @@ pub enum Kernel {
     Full,
     Simplified,
     StepSteer,
+    /// The calibration residual of the full model against measured runs.
+    Residual,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 3] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer];
+    pub const ALL: [Kernel; 4] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer, Kernel::Residual];
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Full => "full",
             Kernel::Simplified => "simplified",
             Kernel::StepSteer => "step_steer",
+            Kernel::Residual => "residual",
         }
     }
 }
@@ -61,12 +71,13 @@ impl From<ModelKind> for Kernel {
 pub fn kernel_source(kernel: impl Into<Kernel>) -> (String, Vec<(&'static str, usize)>) {
     let mut src = wgsl_constants();
     let mut map = vec![];
-    let model_files = match kernel.into() {
-        Kernel::Full => FULL,
-        Kernel::Simplified => SIMPLIFIED,
-        Kernel::StepSteer => STEP_STEER,
+    let model_files: &[(&str, &str)] = match kernel.into() {
+        Kernel::Full => &FULL,
+        Kernel::Simplified => &SIMPLIFIED,
+        Kernel::StepSteer => &STEP_STEER,
+        Kernel::Residual => &RESIDUAL,
     };
-    for (name, text) in MODULES.iter().chain(model_files.iter()) {
+    for (name, text) in MODULES.iter().chain(model_files) {
         map.push((*name, src.lines().count() + 1));
         src.push_str(text);
         src.push('\n');

@@ -1,0 +1,93 @@
+//! The residual kernel against the CPU reference objective: the same
+//! candidates (baseline and with effects, near and far from the truth) give
+//! the same weighted sum of squares as the CPU reference to the precision of
+//! f32 trajectories: the GPU differs from the f64 reference no more than the
+//! CPU reference run in f32 does (so the difference is precision, not logic),
+//! and at the optimum by less than one unit of chi-square.
+
+mod common;
+use rollmap::calibrate::objective::{Candidate, Evaluator, Problem, WINDOW_ROLL_DEG};
+use rollmap::data::soil::EffectsSpec;
+use rollmap::engine::gpu::{GpuEngine, GpuError};
+use rollmap::measured::series::Series;
+use rollmap::measured::synth::{write_series, SynthSpec};
+
+fn gpu() -> Option<GpuEngine> {
+    match GpuEngine::new() {
+        Ok(g) => Some(g),
+        Err(GpuError::NoAdapter) if std::env::var("CI").is_err() => {
+            println!("SKIPPED: no GPU adapter on this machine (bash scripts/setup-system.sh installs lavapipe)");
+            None
+        }
+        Err(e) => panic!("GPU backend unavailable: {e}"),
+    }
+}
+
+#[test]
+fn the_residual_kernel_gives_the_cpu_objective() {
+    let Some(g) = gpu() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let spec = SynthSpec {
+        name: "gpu-residual".into(),
+        vehicle: common::suv(),
+        vehicle_ref: "scaled-suv".into(),
+        soil: soil.clone(),
+        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)],
+        sample_rate_hz: 1000.0,
+        t_end_s: 1.5,
+        sensor_position_m: [0.02, -0.01, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed: 4,
+        comment: "test".into(),
+    };
+    write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: EffectsSpec::default() };
+    let mut cands = vec![truth];
+    for f in [0.9, 1.1, 0.5, 2.0] {
+        cands.push(Candidate { mu_sn: truth.mu_sn * f, ..truth });
+        cands.push(Candidate { c_s_npm: truth.c_s_npm * f, d_s_nspm: truth.d_s_nspm / f, ..truth });
+    }
+    cands.push(Candidate { effects: EffectsSpec { shear_kv_spm: 0.3, ..Default::default() }, ..truth });
+    cands.push(Candidate { effects: EffectsSpec { soil_n: 1.8, ..Default::default() }, ..truth });
+    cands.push(Candidate { effects: EffectsSpec { bulldoze_kb_npm2: 1e5, ..Default::default() }, ..truth });
+    let cpu = p.objectives(&cands, &Evaluator::Cpu).unwrap();
+    let cpu32: Vec<f64> = cands.iter().map(|c| p.objective_f32(c)).collect();
+    let gpu = p.objectives(&cands, &Evaluator::Gpu(&g)).unwrap();
+    let n = p.fit(&truth).samples as f64;
+    let (mut gpu_err, mut precision): (f64, f64) = (0.0, 0.0);
+    for k in 0..cands.len() {
+        let (g32, c32, c64) = (gpu[k], cpu32[k], cpu[k]);
+        println!(
+            "candidate {k}: chi2/N gpu {:.4} cpu-f32 {:.4} cpu-f64 {:.4}; gpu vs f32 {:.1e}, f32 vs f64 {:.1e}",
+            g32 / n,
+            c32 / n,
+            c64 / n,
+            (g32 - c32).abs() / c32,
+            (c32 - c64).abs() / c64
+        );
+        gpu_err = gpu_err.max((g32 - c64).abs() / c64);
+        precision = precision.max((c32 - c64).abs() / c64);
+    }
+    println!("adapter {}: GPU vs CPU f64 {gpu_err:.1e}, CPU f32 vs f64 {precision:.1e}", g.adapter_label());
+    assert!(precision < 5e-3, "CPU f32 and f64 objectives differ by {precision:.1e}");
+    assert!(
+        gpu_err <= 2.0 * precision + 1e-4,
+        "GPU vs f64 {gpu_err:.1e} is well above what f32 alone explains ({precision:.1e}): a logic difference"
+    );
+    let at_truth = (gpu[0] - cpu[0]).abs();
+    assert!(at_truth < 1.0, "at the truth the GPU objective is off by {at_truth} chi-square units");
+    // The ranking of the candidates, which is all the search uses, is the same.
+    let order = |v: &[f64]| {
+        let mut i: Vec<usize> = (0..v.len()).collect();
+        i.sort_by(|&a, &b| v[a].partial_cmp(&v[b]).unwrap());
+        i
+    };
+    assert_eq!(order(&cpu), order(&gpu));
+}
