@@ -10,6 +10,9 @@ struct FullState {
     wz_dot: vec4<f32>,
     spin: vec4<f32>,
     z_s: vec4<f32>,
+    z_max: vec4<f32>,
+    x_e: vec4<f32>,
+    y_e: vec4<f32>,
     drive_int: f32,
 }
 
@@ -19,6 +22,15 @@ struct FullRates {
     wz_ddot: vec4<f32>,
     spin_dot: vec4<f32>,
     soil: array<SoilContact, 4>,
+    relax: array<TireRelax, 4>,
+}
+
+// tire_relaxation of one wheel (Rill 2006): x_e' = lambda (x_ss - x_e).
+struct TireRelax {
+    x_ss: f32,
+    y_ss: f32,
+    lambda_x: f32,
+    lambda_y: f32,
 }
 
 struct WheelContact {
@@ -28,15 +40,16 @@ struct WheelContact {
     spin_torque: f32,
     axis: vec3<f32>,
     soil: SoilContact,
+    relax: TireRelax,
 }
 
 // The full state in the shared per-instance buffer (the controller integral in pos.w).
 fn load_full(s: InstanceState) -> FullState {
-    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.pos.w);
+    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.z_max, s.x_e, s.y_e, s.pos.w);
 }
 
 fn store_full(st: FullState) -> InstanceState {
-    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s);
+    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s, st.z_max, st.x_e, st.y_e);
 }
 
 fn full_initial_state(speed: f32, yaw: f32) -> FullState {
@@ -51,6 +64,9 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     st.wz_dot = vec4<f32>(0.0);
     st.spin = vec4<f32>(0.0);
     st.z_s = vec4<f32>(0.0);
+    st.z_max = vec4<f32>(0.0);
+    st.x_e = vec4<f32>(0.0);
+    st.y_e = vec4<f32>(0.0);
     st.drive_int = 0.0;
     return st;
 }
@@ -96,18 +112,21 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     out.moment = vec3<f32>(0.0);
     out.arm = vec3<f32>(0.0);
     out.axis = e_yr;
+    let rc = soil.effects.relax_c;
+    let rd = soil.effects.relax_d;
+    out.relax = TireRelax(0.0, 0.0, rc / rd, rc / rd);
     var drive = 0.0;
     if (i >= 2u) {
         drive = drv.drive_torque * 0.5;
     }
     out.spin_torque = drive;
     if (cos_g < MIN_WHEEL_COS) {
-        out.soil = soil_contact(soil, a1, a2, d_z, st.z_s[i], -1.0, 0.0);
+        out.soil = soil_contact(soil, a1, a2, d_z, st.z_s[i], st.z_max[i], -1.0, 0.0);
         return out;
     }
     let dz_geo = r0 - centre.z / cos_g;
     let dz_geo_rate = -v_centre.z / cos_g;
-    let sc = soil_contact(soil, a1, a2, d_z, st.z_s[i], dz_geo, dz_geo_rate); // S1, S2, T5
+    let sc = soil_contact(soil, a1, a2, d_z, st.z_s[i], st.z_max[i], dz_geo, dz_geo_rate); // S1, S2, T5
     out.soil = sc;
     if (sc.fz <= 0.0) {
         return out;
@@ -130,11 +149,15 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
     let ks = sh.z;
     let bd = bulldozing_force(soil, z_s, vy); // effect: bulldozing
+    if (soil.effects.relax_c != 0.0) {
+        out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
+    }
+    let tr = tire_relaxation(soil, out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
     let inv_spin = r_d * r_d / vehicle.wheel.y;
-    let scale_x = implicit_scale(h * (f.kx / v_t * (cb.w + inv_spin) + ks * cb.w));
-    let scale_y = implicit_scale(h * (f.ky / v_t + ks + bd.y) * cc.x);
-    let fx = f.fx * scale_x;
-    let fy = f.fy * scale_y;
+    let scale_x = implicit_scale(h * (tr.z * (cb.w + inv_spin) + ks * cb.w));
+    let scale_y = implicit_scale(h * (tr.w + ks + bd.y) * cc.x);
+    let fx = tr.x * scale_x;
+    let fy = tr.y * scale_y;
     let fsx = sh.x * scale_x;
     let fsy = sh.y * scale_y;
     let mz = aligning_torque(sl.y, fy, cy.ss); // T7
@@ -150,6 +173,31 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
     return out;
+}
+
+// tire_relaxation's lag of a loaded wheel.
+fn tire_relax_lag(soil: SoilParams, fx: f32, fy: f32, kx: f32, ky: f32) -> TireRelax {
+    let c = soil.effects.relax_c;
+    let d = soil.effects.relax_d;
+    return TireRelax(fx / c, fy / c, c / (kx + d), c / (ky + d));
+}
+
+// tire_relaxation: the patch force c x_e + d x_e' in place of the steady
+// force; returns (F_x, F_y, k_x d / (k_x + d), k_y d / (k_y + d)).
+fn tire_relaxation(soil: SoilParams, relax: TireRelax, x_e: f32, y_e: f32, fx: f32, fy: f32, kx: f32, ky: f32) -> vec4<f32> {
+    let c = soil.effects.relax_c;
+    let d = soil.effects.relax_d;
+    if (c == 0.0) {
+        return vec4<f32>(fx, fy, kx, ky);
+    }
+    let fxr = c * x_e + d * relax.lambda_x * (relax.x_ss - x_e);
+    let fyr = c * y_e + d * relax.lambda_y * (relax.y_ss - y_e);
+    return vec4<f32>(fxr, fyr, kx * d / (kx + d), ky * d / (ky + d));
+}
+
+// Exact step of a first-order lag for frozen inputs.
+fn advance_lag(x: f32, x_ss: f32, lambda: f32, h: f32) -> f32 {
+    return x_ss + (x - x_ss) * exp(-(h * lambda));
 }
 
 fn suspension_force(st: FullState, i: u32) -> f32 {
@@ -211,6 +259,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
         rates.wz_ddot[i] = (dot(wheels[i].force, ez_g) - susp[i]) / wheel_mass + dot(g_vec - a_att, ez_g);
         rates.spin_dot[i] = wheels[i].spin_torque / vehicle.wheel.y;
         rates.soil[i] = wheels[i].soil;
+        rates.relax[i] = wheels[i].relax;
     }
     return rates;
 }
@@ -226,6 +275,12 @@ fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32
     (*st).wz += (*st).wz_dot * h;
     for (var i = 0u; i < 4u; i++) {
         (*st).z_s[i] = advance_deformation((*st).z_s[i], r.soil[i], h);
+        (*st).z_max[i] = track_max_sinkage((*st).z_max[i], (*st).z_s[i]);
+        if (soil.effects.relax_c != 0.0) {
+            let rx = r.relax[i];
+            (*st).x_e[i] = advance_lag((*st).x_e[i], rx.x_ss, rx.lambda_x, h);
+            (*st).y_e[i] = advance_lag((*st).y_e[i], rx.y_ss, rx.lambda_y, h);
+        }
     }
     return r;
 }
@@ -240,7 +295,7 @@ fn full_observe(st: FullState, r: FullRates) -> Observation {
     let acc = quat_rotate_inv(st.q, r.acc - g_vec) + cross(r.alpha, ps) + cross(st.omega, cross(st.omega, ps));
     let finite = all_finite4(vec4<f32>(st.pos, 0.0)) && all_finite4(vec4<f32>(st.vel, 0.0)) && all_finite4(st.q)
         && all_finite4(vec4<f32>(st.omega, 0.0)) && all_finite4(st.wz) && all_finite4(st.wz_dot) && all_finite4(st.spin)
-        && all_finite4(st.z_s);
+        && all_finite4(st.z_s) && all_finite4(st.x_e) && all_finite4(st.y_e);
     let z0 = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
     let travel_ok = all(abs(st.wz - z0) < vec4<f32>(0.5));
     let physical = length(st.vel) < 100.0 && length(st.omega) < 500.0 && abs(st.pos.z) < 10.0 && travel_ok;

@@ -10,6 +10,7 @@ struct SimplifiedState {
     wx: f32,
     u: f32,
     z_s: vec2<f32>,
+    z_max: vec2<f32>,
 }
 
 struct SimplifiedRates {
@@ -29,7 +30,7 @@ fn point_kinematics(st: SimplifiedState, yc: f32, zc: f32) -> vec4<f32> {
 }
 
 fn simplified_initial_state(speed: f32, yaw: f32) -> SimplifiedState {
-    return SimplifiedState(0.0, vehicle.body.x, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0));
+    return SimplifiedState(0.0, vehicle.body.x, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0));
 }
 
 struct SideContact {
@@ -49,7 +50,7 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideCo
     let dz0 = (vehicle.corner_b[0].y + vehicle.corner_b[2].y) * 0.5;
     let k = point_kinematics(st, side * vehicle.body.z * 0.5, -(vehicle.body.x + dz0));
     let dz_geo = -(st.z + k.y);
-    let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], dz_geo, -k.w); // S1, S2, T5
+    let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -k.w); // S1, S2, T5
     if (sc.fz <= 0.0) {
         return SideContact(0.0, 0.0, 0.0, sc);
     }
@@ -109,6 +110,7 @@ fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32)
     (*st).phi += (*st).wx * h;
     for (var j = 0u; j < 2u; j++) {
         (*st).z_s[j] = advance_deformation((*st).z_s[j], r.soil[j], h);
+        (*st).z_max[j] = track_max_sinkage((*st).z_max[j], (*st).z_s[j]);
     }
     return r;
 }

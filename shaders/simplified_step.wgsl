@@ -9,12 +9,12 @@
 @group(0) @binding(5) var<storage, read_write> trace: array<TraceSample>;
 
 fn load_simplified(s: InstanceState) -> SimplifiedState {
-    return SimplifiedState(s.pos.x, s.pos.y, s.pos.z, s.vel.x, s.vel.y, s.vel.z, s.vel.w, s.z_s.xy);
+    return SimplifiedState(s.pos.x, s.pos.y, s.pos.z, s.vel.x, s.vel.y, s.vel.z, s.vel.w, s.z_s.xy, s.z_s.zw);
 }
 
 fn store_simplified(st: SimplifiedState) -> InstanceState {
     let zero = vec4<f32>(0.0);
-    return InstanceState(vec4<f32>(st.y, st.z, st.phi, 0.0), vec4<f32>(st.vy, st.vz, st.wx, st.u), zero, zero, zero, zero, zero, vec4<f32>(st.z_s, 0.0, 0.0));
+    return InstanceState(vec4<f32>(st.y, st.z, st.phi, 0.0), vec4<f32>(st.vy, st.vz, st.wx, st.u), zero, zero, zero, zero, zero, vec4<f32>(st.z_s, st.z_max), zero, zero, zero);
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)

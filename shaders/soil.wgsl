@@ -9,6 +9,9 @@ struct Effects {
     soil_n: f32,
     soil_zref: f32,
     bulldoze_kb: f32,
+    elastic_share: f32,
+    relax_c: f32,
+    relax_d: f32,
 }
 
 struct SoilParams {
@@ -21,12 +24,12 @@ struct SoilParams {
 }
 
 fn effects_off() -> Effects {
-    return Effects(0.0, 0.0, 1.0, 1.0, 0.01, 0.0);
+    return Effects(0.0, 0.0, 1.0, 1.0, 0.01, 0.0, 1.0, 0.0, 20.0);
 }
 
-// S1's soil spring and its stiffness: c_S z_S, or with nonlinear_soil
-// c_S z_ref (z_S / z_ref)^n with stiffness n c_S (z_S / z_ref)^(n-1).
-fn soil_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
+// The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,
+// or with nonlinear_soil c_S z_ref (z_S / z_ref)^n, stiffness n c_S (z_S / z_ref)^(n-1).
+fn virgin_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
     let e = soil.effects;
     if (e.soil_n == 1.0) {
         return vec2<f32>(soil.c_s * z_s, soil.c_s);
@@ -34,6 +37,19 @@ fn soil_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
     let x = max(z_s / e.soil_zref, 1e-6);
     let p = pow(x, e.soil_n - 1.0);
     return vec2<f32>(soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p);
+}
+
+// S1's soil spring after the largest sinkage z_max: the virgin curve, or with
+// soil_plasticity below z_max the unloading line from z_p = (1 - e) z_max.
+fn soil_spring(soil: SoilParams, z_s: f32, z_max: f32) -> vec2<f32> {
+    let e = soil.effects.elastic_share;
+    if (e == 1.0 || z_s >= z_max || z_max <= 0.0) {
+        return virgin_spring(soil, z_s);
+    }
+    let f_max = virgin_spring(soil, z_max).x;
+    let z_p = (1.0 - e) * z_max;
+    let k = f_max / (e * z_max);
+    return vec2<f32>(k * max(z_s - z_p, 0.0), k);
 }
 
 struct SoilContact {
@@ -44,7 +60,7 @@ struct SoilContact {
 }
 
 // S1 + S2 (+ T5).
-fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, dz_geo: f32, dz_geo_rate: f32) -> SoilContact {
+fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, z_max: f32, dz_geo: f32, dz_geo_rate: f32) -> SoilContact {
     if (soil.rigid) {
         var fz = 0.0;
         if (dz_geo > 0.0) {
@@ -53,7 +69,7 @@ fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, dz_geo: 
         return SoilContact(fz, dz_geo, 0.0, 0.0);
     }
     let dz = dz_geo - z_s;
-    let sp = soil_spring(soil, z_s);
+    let sp = soil_spring(soil, z_s, z_max);
     let relax = SoilContact(0.0, dz, -sp.x / soil.d_s, sp.y / soil.d_s);
     if (dz <= 0.0) {
         return relax;
@@ -76,6 +92,11 @@ fn advance_deformation(z_s: f32, c: SoilContact, h: f32) -> f32 {
         gain = (1.0 - exp(-x)) / c.lambda;
     }
     return max(z_s + c.zs_rate * gain, 0.0);
+}
+
+// soil_plasticity's memory: the largest sinkage so far.
+fn track_max_sinkage(z_max: f32, z_s: f32) -> f32 {
+    return max(z_max, z_s);
 }
 
 // S3: (F_Sx, F_Sy, k).

@@ -56,7 +56,7 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
 
 /// The same instances with one effect of the effects library switched on in
 /// each (in turn: velocity_shear, velocity_shear_log, nonlinear_soil,
-/// bulldozing), its parameters drawn over their useful range, so that the
+/// bulldozing, soil_plasticity, tire_relaxation), its parameters drawn over their useful range, so that the
 /// cross-check covers the effects' WGSL mirrors too.
 pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -66,7 +66,7 @@ pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
         .enumerate()
         .map(|(i, inst)| {
             let mut e = crate::data::soil::EffectsSpec::default();
-            match i % 4 {
+            match i % 6 {
                 0 => e.shear_kv_spm = log(0.01, 1.0),
                 1 => {
                     e.shear_klog = log(0.05, 3.0);
@@ -76,7 +76,12 @@ pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
                     e.soil_n = log(0.5, 2.5);
                     e.soil_zref_m = log(0.002, 0.05);
                 }
-                _ => e.bulldoze_kb_npm2 = log(1.0e3, 3.0e5),
+                3 => e.bulldoze_kb_npm2 = log(1.0e3, 3.0e5),
+                4 => e.soil_elastic_share = log(0.1, 0.9),
+                _ => {
+                    e.tire_relax_c_npm = log(1.0e3, 1.0e5);
+                    e.tire_relax_d_nspm = log(5.0, 100.0);
+                }
             }
             Instance { effects: e, ..*inst }
         })

@@ -45,7 +45,7 @@ fn gpu_agrees_with_the_cpu_reference_with_the_effects_switched_on() {
     let v = common::suv();
     let instances = with_random_effects(&sample_instances(&Space::default(), 200, 12, 0.01), 5);
     for model in [ModelKind::Simplified, ModelKind::Full] {
-        let r = crosscheck_model(&gpu, &v, model, &instances, 0.02, 8).unwrap();
+        let r = crosscheck_model(&gpu, &v, model, &instances, 0.02, 12).unwrap();
         println!("effects: {}", serde_json::to_string(&r).unwrap());
         assert_eq!(r.diverged_gpu, r.diverged_cpu, "{model:?}: diverged counts differ");
         assert!(r.gpu_vs_cpu_f64.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f64);

@@ -46,9 +46,9 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             &m,
             "InstanceParams",
             GpuInstanceParams,
-            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects_a, effects_b]
+            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects_a, effects_b, effects_c]
         );
-        check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s]);
+        check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s, z_max, x_e, y_e]);
         check_struct!(
             &m,
             "InstanceOutcome",

@@ -48,7 +48,8 @@ struct InstanceParams {
     rigid: u32,
     trace_slot: i32,    // -1: no trace
     effects_a: vec4<f32>, // shear_kv, shear_klog, shear_v0, soil_n
-    effects_b: vec4<f32>, // soil_zref, bulldoze_kb, -, -
+    effects_b: vec4<f32>, // soil_zref, bulldoze_kb, elastic_share, relax_c
+    effects_c: vec4<f32>, // relax_d, -, -, -
 }
 
 // Per-instance state: the full model's degrees of freedom; the simplified
@@ -62,6 +63,9 @@ struct InstanceState {
     wz_dot: vec4<f32>,
     spin: vec4<f32>,
     z_s: vec4<f32>,
+    z_max: vec4<f32>,   // largest z_S so far (soil_plasticity)
+    x_e: vec4<f32>,     // contact-patch deflections (tire_relaxation)
+    y_e: vec4<f32>,
 }
 
 // Per-instance outcome (src/scenario.rs Outcome), accumulated while running.

@@ -12,13 +12,14 @@ pub mod report;
 pub mod search;
 
 use objective::{Evaluator, Problem};
-use search::{calibrate, families, polish_from, unit_of, Budget, Calibrated};
+use rayon::prelude::*;
+use search::{calibrate, families, nelder_mead, polish_from, unit_of, Budget, Calibrated, Family};
 use serde::Serialize;
 
 /// An effect is accepted when its BIC beats the baseline's and it removes at
 /// least this share of the baseline's RMS roll-rate error (so that fitting
 /// noise, or a slightly better optimum of the same model, is not taken for an effect).
-pub const MIN_ROLL_RATE_IMPROVEMENT: f64 = 0.10;
+pub const MIN_ROLL_RATE_IMPROVEMENT: f64 = 0.20;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct CandidateScore {
@@ -34,6 +35,12 @@ pub struct CandidateScore {
     pub delta_bic: f64,
     /// Share of the baseline's RMS roll-rate error it removes.
     pub roll_rate_improvement: f64,
+    /// Leave-one-run-out cross-validation: the chi-square of every run
+    /// predicted by the family calibrated on the other runs, summed (None
+    /// with a single run, or when the candidate failed BIC or the improvement).
+    pub cv_chi2: Option<f64>,
+    /// The same for the baseline.
+    pub cv_chi2_baseline: Option<f64>,
     pub accepted: bool,
 }
 
@@ -51,6 +58,27 @@ pub struct Outcome {
 pub fn rms_roll_rate(c: &Calibrated) -> f64 {
     let runs = &c.fit.runs;
     (runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / runs.len().max(1) as f64).sqrt()
+}
+
+/// Leave-one-run-out prediction error of a family: for each run, the family
+/// is recalibrated (Nelder-Mead from the all-runs optimum `x`) on the other
+/// runs and then predicts the held-out one (its biases solved on it alone).
+pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budget) -> Option<f64> {
+    if problem.runs.len() < 2 {
+        return None;
+    }
+    let folds: Vec<f64> = problem
+        .runs
+        .par_iter()
+        .map(|&k| {
+            let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
+            let pt = problem.subset(&train);
+            let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
+            let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+            problem.subset(&[k]).fit(&fam.candidate(&fam.at_unit(&u))).objective
+        })
+        .collect();
+    Some(folds.iter().sum())
 }
 
 fn bic(c: &Calibrated, p: usize) -> f64 {
@@ -80,10 +108,26 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String], ev
     let base_rms = rms_roll_rate(&baseline);
     let base_bic = bic(&baseline, base_fam.params.len());
     let mut candidates = vec![];
+    let mut base_cv: Option<Option<f64>> = None;
     for (fam, c) in fitted {
         let rms = rms_roll_rate(&c);
         let b = bic(&c, fam.params.len());
         let improvement = 1.0 - rms / base_rms.max(1e-12);
+        let passes = base_bic - b > 0.0
+            && improvement >= MIN_ROLL_RATE_IMPROVEMENT
+            && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit);
+        // Only what survives BIC goes on to the (costlier) cross-validation,
+        // which must predict held-out runs better than the baseline does.
+        let (cv, cv_base) = if passes {
+            let base = *base_cv.get_or_insert_with(|| cross_validate(problem, base_fam, &baseline.x, budget));
+            (cross_validate(problem, fam, &c.x, budget), base)
+        } else {
+            (None, None)
+        };
+        let cv_ok = match (cv, cv_base) {
+            (Some(a), Some(b)) => a < b,
+            _ => true,
+        };
         candidates.push(CandidateScore {
             effect: fam.name.to_string(),
             family: if fam.name.starts_with("velocity_shear") { "velocity_shear".into() } else { fam.name.to_string() },
@@ -92,9 +136,9 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String], ev
             bic: b,
             delta_bic: base_bic - b,
             roll_rate_improvement: improvement,
-            accepted: base_bic - b > 0.0
-                && improvement >= MIN_ROLL_RATE_IMPROVEMENT
-                && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit),
+            cv_chi2: cv,
+            cv_chi2_baseline: cv_base,
+            accepted: passes && cv_ok,
             calibrated: c,
         });
     }

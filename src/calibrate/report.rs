@@ -78,6 +78,8 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "score": c.delta_bic,
             "score_kind": "BIC(baseline) - BIC(candidate); BIC = chi2 + p ln N",
             "roll_rate_improvement": c.roll_rate_improvement,
+            "cv_chi2": c.cv_chi2,
+            "cv_chi2_baseline": c.cv_chi2_baseline,
             "accepted": c.accepted,
         })).collect::<Vec<_>>(),
         "chosen_effect": chosen_effect,
@@ -98,7 +100,8 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "weights": "each channel by 1/sigma^2, sigma estimated from the data's second differences (median absolute deviation)",
             "noise_sigma": o.noise_sigma,
             "biases": "one constant bias per channel for the whole series, eliminated in closed form (mean residual)",
-            "acceptance": format!("BIC better than the baseline's and at least {:.0}% less RMS roll-rate error", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
+            "window": format!("each run from first contact until its measured roll angle reaches {} deg (all of a run that never does); the rollover outcome is a constraint", problem.window_roll_deg),
+            "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
         },
         "budget": o.budget,
         "wall_s": wall_s,
@@ -147,7 +150,12 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
                 marks: vec![],
                 x_label: None,
             },
-            Panel { y_label: "roll angle [deg]".into(), series: roll, marks: vec![(90.0, String::new())], x_label: None },
+            Panel {
+                y_label: "roll angle [deg]".into(),
+                series: roll,
+                marks: vec![(problem.window_roll_deg, "end of compared window".into())],
+                x_label: None,
+            },
         ];
         let name = format!("run-{}.png", run.entry.id);
         let title = format!(
@@ -173,7 +181,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             writeln!(md, "**The residual of the paper's soil model is traced to: {}** (`{}`).\n", c.words, c.effect)?;
             writeln!(md, "Adding it cuts the RMS roll-rate error from {:.4} to {:.4} rad/s ({:.0}% less).\n", rms_roll_rate(&o.baseline), c.rms_roll_rate_radps, 100.0 * c.roll_rate_improvement)?;
         }
-        None => writeln!(md, "**No candidate effect explains the residual**: the baseline soil model stays (none cut the RMS roll-rate error by {:.0}% with a better BIC).\n", MIN_ROLL_RATE_IMPROVEMENT * 100.0)?,
+        None => writeln!(md, "**No candidate effect explains the residual**: the baseline soil model stays (none cut the RMS roll-rate error by {:.0}% with a better BIC, as many rollover outcomes matched and a better prediction of held-out runs).\n", MIN_ROLL_RATE_IMPROVEMENT * 100.0)?,
     }
     writeln!(md, "## Error before and after\n")?;
     writeln!(md, "| run | RMS roll rate before [rad/s] | after | peak roll error before [deg] | after | outcome match before | after |")?;
@@ -226,7 +234,8 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
     }
     writeln!(
         md,
-        "\nObjective: weighted least squares over all six IMU channels of all runs; weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. Uncertainties: Gauss-Newton at the optimum. {:.1} s; populations evaluated on {}.\n",
+        "\nObjective: weighted least squares over all six IMU channels (and the video roll angle, if any) of all runs, each from first contact until its measured roll angle reaches {} deg (the trip phase; beyond it the timing of a near-threshold rollover, not the soil, dominates the residual, so the rollover outcome is matched instead); weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. The RMS errors above are over that window. Uncertainties: Gauss-Newton at the optimum. {:.1} s; populations evaluated on {}.\n",
+        problem.window_roll_deg,
         o.noise_sigma.map(|s| (s * 1e4).round() / 1e4),
         wall_s,
         o.backend

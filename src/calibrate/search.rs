@@ -39,7 +39,8 @@ impl Param {
 /// A model family: the baseline or the baseline with one effect of the library.
 #[derive(Clone, Debug, Serialize)]
 pub struct Family {
-    /// `baseline`, `velocity_shear`, `velocity_shear_log`, `nonlinear_soil`, `bulldozing`.
+    /// `baseline` or an effect: `velocity_shear`, `velocity_shear_log`, `nonlinear_soil`,
+    /// `bulldozing`, `soil_plasticity`, `tire_relaxation`.
     pub name: &'static str,
     /// In words, for the report.
     pub words: &'static str,
@@ -76,17 +77,33 @@ pub fn families() -> Vec<Family> {
         with(
             "nonlinear_soil",
             "a nonlinear (Bekker-like) soil spring: sinkage grows as a power of the wheel load",
-            Param { name: "n", lo: 0.3, hi: 3.0, log: false },
+            Param { name: "n", lo: 0.3, hi: 4.5, log: false },
         ),
         with(
             "bulldozing",
             "soil piled up ahead of a sideways-sliding wheel pushing back on it (bulldozing)",
             Param { name: "k_b", lo: 0.0, hi: 2.0e5, log: false },
         ),
+        with(
+            "soil_plasticity",
+            "plastic soil: a rut stays where a wheel has sunk in, only part of the sinkage springs back",
+            Param { name: "elastic_share", lo: 0.05, hi: 1.0, log: false },
+        ),
+        with(
+            "tire_relaxation",
+            "tire relaxation: the tire force builds up with a lag behind the slip (contact-patch stiffness)",
+            // As a compliance 1/c, so that 0 is exactly off (a rigid patch).
+            Param { name: "relax_compliance_mpn", lo: 0.0, hi: 2.0e-3, log: false },
+        ),
     ]
 }
 
 impl Family {
+    /// Parameter values at unit coordinates.
+    pub fn at_unit(&self, u: &[f64]) -> Vec<f64> {
+        self.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect()
+    }
+
     pub fn candidate(&self, x: &[f64]) -> Candidate {
         let mut e = EffectsSpec::default();
         if let Some(p) = self.params.get(3) {
@@ -95,6 +112,8 @@ impl Family {
                 "k_log" => e.shear_klog = x[3],
                 "n" => e.soil_n = x[3],
                 "k_b" => e.bulldoze_kb_npm2 = x[3],
+                "elastic_share" => e.soil_elastic_share = x[3],
+                "relax_compliance_mpn" => e.tire_relax_c_npm = if x[3] > 0.0 { 1.0 / x[3] } else { 0.0 },
                 _ => unreachable!(),
             }
         }
@@ -102,7 +121,10 @@ impl Family {
     }
     /// The neutral (off) value of the effect parameter.
     pub fn neutral(&self) -> Option<f64> {
-        self.params.get(3).map(|p| if p.name == "n" { 1.0 } else { 0.0 })
+        self.params.get(3).map(|p| match p.name {
+            "n" | "elastic_share" => 1.0,
+            _ => 0.0,
+        })
     }
 }
 
@@ -292,6 +314,13 @@ pub fn calibrate(
         evaluations += n;
         pop.push(u);
         scores.push(sc);
+    }
+    // The seed (for an effect: the baseline optimum with the effect off) stays
+    // a candidate, so that a family that contains the baseline never ends worse.
+    if let Some(s) = &start {
+        pop.push(s.clone());
+        scores.push(f(s));
+        evaluations += 1;
     }
     // The outcome as a constraint: of the best few, the best whose simulated
     // rollover outcomes agree with the measured ones (or the fewest disagreements).

@@ -43,7 +43,7 @@ pub enum Command {
     SynthSeries(measured::SynthArgs),
     /// Read a measured series and report its runs and defects (file and row).
     Series(measured::SeriesArgs),
-    /// EXPERIMENTAL: calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
+    /// Calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
     Calibrate(measured::CalibrateArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),

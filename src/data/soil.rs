@@ -44,6 +44,16 @@ pub struct EffectsSpec {
     pub soil_zref_m: f64,
     #[serde(default)]
     pub bulldoze_kb_npm2: f64,
+    /// soil_plasticity: share of the largest sinkage that springs back on
+    /// unloading [-]; 1 is fully elastic (off).
+    #[serde(default = "one")]
+    pub soil_elastic_share: f64,
+    /// tire_relaxation: contact-patch stiffness c_x = c_y [N/m]; 0 is off (rigid patch).
+    #[serde(default)]
+    pub tire_relax_c_npm: f64,
+    /// tire_relaxation: contact-patch damping d_x = d_y [N s/m].
+    #[serde(default = "relax_d")]
+    pub tire_relax_d_nspm: f64,
 }
 
 fn one() -> f64 {
@@ -52,16 +62,35 @@ fn one() -> f64 {
 fn zref() -> f64 {
     0.01
 }
+fn relax_d() -> f64 {
+    20.0
+}
 
 impl Default for EffectsSpec {
     fn default() -> Self {
-        EffectsSpec { shear_kv_spm: 0.0, shear_klog: 0.0, shear_v0_mps: 1.0, soil_n: 1.0, soil_zref_m: 0.01, bulldoze_kb_npm2: 0.0 }
+        EffectsSpec {
+            shear_kv_spm: 0.0,
+            shear_klog: 0.0,
+            shear_v0_mps: 1.0,
+            soil_n: 1.0,
+            soil_zref_m: 0.01,
+            bulldoze_kb_npm2: 0.0,
+            soil_elastic_share: 1.0,
+            tire_relax_c_npm: 0.0,
+            tire_relax_d_nspm: 20.0,
+        }
     }
 }
 
 impl EffectsSpec {
     pub fn is_off(&self) -> bool {
-        *self == EffectsSpec { shear_v0_mps: self.shear_v0_mps, soil_zref_m: self.soil_zref_m, ..Default::default() }
+        *self
+            == EffectsSpec {
+                shear_v0_mps: self.shear_v0_mps,
+                soil_zref_m: self.soil_zref_m,
+                tire_relax_d_nspm: self.tire_relax_d_nspm,
+                ..Default::default()
+            }
     }
 
     /// Applies `--effect NAME:param=value,...` (NAME velocity_shear, velocity_shear_log,
@@ -97,8 +126,15 @@ impl EffectsSpec {
                 take("z_ref", &mut self.soil_zref_m, |v| v > 0.0)?;
             }
             "bulldozing" => take("k_b", &mut self.bulldoze_kb_npm2, |v| v >= 0.0)?,
+            "soil_plasticity" => take("elastic_share", &mut self.soil_elastic_share, |v| v > 0.0 && v <= 1.0)?,
+            "tire_relaxation" => {
+                take("c", &mut self.tire_relax_c_npm, |v| v >= 0.0)?;
+                take("d", &mut self.tire_relax_d_nspm, |v| v > 0.0)?;
+            }
             other => {
-                return Err(format!("unknown effect `{other}` (known: velocity_shear, velocity_shear_log, nonlinear_soil, bulldozing)"))
+                return Err(format!(
+                    "unknown effect `{other}` (known: velocity_shear, velocity_shear_log, nonlinear_soil, bulldozing, soil_plasticity, tire_relaxation)"
+                ))
             }
         }
         if let Some(k) = kv.keys().next() {
@@ -155,6 +191,16 @@ impl SoilFile {
         c.positive("c_s_npm", self.c_s_npm)?;
         c.positive("d_s_nspm", self.d_s_nspm)?;
         c.non_negative("mu_sn", self.mu_sn)?;
+        let e = &self.effects;
+        c.non_negative("effects.shear_kv_spm", e.shear_kv_spm)?;
+        c.non_negative("effects.shear_klog", e.shear_klog)?;
+        c.positive("effects.shear_v0_mps", e.shear_v0_mps)?;
+        c.range("effects.soil_n", e.soil_n, 0.1, 5.0)?;
+        c.positive("effects.soil_zref_m", e.soil_zref_m)?;
+        c.non_negative("effects.bulldoze_kb_npm2", e.bulldoze_kb_npm2)?;
+        c.rule("effects.soil_elastic_share", e.soil_elastic_share > 0.0 && e.soil_elastic_share <= 1.0, "must lie in (0, 1]")?;
+        c.non_negative("effects.tire_relax_c_npm", e.tire_relax_c_npm)?;
+        c.positive("effects.tire_relax_d_nspm", e.tire_relax_d_nspm)?;
         Ok(())
     }
 

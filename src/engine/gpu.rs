@@ -227,7 +227,7 @@ impl GpuEngine {
             .iter()
             .enumerate()
             .map(|(i, inst)| {
-                let (effects_a, effects_b) = GpuInstanceParams::pack_effects(&inst.effects);
+                let [effects_a, effects_b, effects_c] = GpuInstanceParams::pack_effects(&inst.effects);
                 GpuInstanceParams {
                     c_s: inst.c_s_npm as f32,
                     d_s: inst.d_s_nspm as f32,
@@ -239,6 +239,7 @@ impl GpuEngine {
                     trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
                     effects_a,
                     effects_b,
+                    effects_c,
                 }
             })
             .collect();
@@ -371,7 +372,7 @@ impl GpuEngine {
             if let Some(s) = samples[..j.samples].last() {
                 t_last = t_last.max(s.t as f64);
             }
-            let (effects_a, effects_b) = GpuInstanceParams::pack_effects(&j.instance.effects);
+            let [effects_a, effects_b, effects_c] = GpuInstanceParams::pack_effects(&j.instance.effects);
             let inst = &j.instance;
             params.push(GpuInstanceParams {
                 c_s: inst.c_s_npm as f32,
@@ -384,6 +385,7 @@ impl GpuEngine {
                 trace_slot: -1,
                 effects_a,
                 effects_b,
+                effects_c,
             });
             init.push(GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() });
         }

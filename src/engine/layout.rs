@@ -92,17 +92,20 @@ pub struct GpuInstanceParams {
     pub trace_slot: i32,
     /// shear_kv, shear_klog, shear_v0, soil_n (src/physics/soil.rs Effects).
     pub effects_a: [f32; 4],
-    /// soil_zref, bulldoze_kb, -, -.
+    /// soil_zref, bulldoze_kb, elastic_share, relax_c.
     pub effects_b: [f32; 4],
+    /// relax_d, -, -, -.
+    pub effects_c: [f32; 4],
 }
 
 impl GpuInstanceParams {
     /// The effects of a soil, packed as the kernels read them.
-    pub fn pack_effects(e: &crate::data::soil::EffectsSpec) -> ([f32; 4], [f32; 4]) {
-        (
+    pub fn pack_effects(e: &crate::data::soil::EffectsSpec) -> [[f32; 4]; 3] {
+        [
             [e.shear_kv_spm as f32, e.shear_klog as f32, e.shear_v0_mps as f32, e.soil_n as f32],
-            [e.soil_zref_m as f32, e.bulldoze_kb_npm2 as f32, 0.0, 0.0],
-        )
+            [e.soil_zref_m as f32, e.bulldoze_kb_npm2 as f32, e.soil_elastic_share as f32, e.tire_relax_c_npm as f32],
+            [e.tire_relax_d_nspm as f32, 0.0, 0.0, 0.0],
+        ]
     }
 }
 
@@ -118,6 +121,9 @@ pub struct GpuInstanceState {
     pub wz_dot: [f32; 4],
     pub spin: [f32; 4],
     pub z_s: [f32; 4],
+    pub z_max: [f32; 4],
+    pub x_e: [f32; 4],
+    pub y_e: [f32; 4],
 }
 
 /// Twin of WGSL `InstanceOutcome`.

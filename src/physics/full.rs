@@ -19,7 +19,9 @@ use super::driver::Driver;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
-use super::soil::{advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
+use super::soil::{
+    advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
+};
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
 use crate::real::Real;
@@ -45,6 +47,11 @@ pub struct FullState<T> {
     pub spin: [T; 4],
     /// Soil deformation z_S under each wheel [m].
     pub z_s: [T; 4],
+    /// Largest soil deformation so far (soil_plasticity) [m].
+    pub z_max: [T; 4],
+    /// Contact-patch deflections x_e, y_e (tire_relaxation) [m].
+    pub x_e: [T; 4],
+    pub y_e: [T; 4],
     /// Integral of the speed controller's error [m] (on-road maneuvers).
     pub drive_int: T,
 }
@@ -59,6 +66,20 @@ pub struct FullRates<T: Real> {
     pub wz_ddot: [T; 4],
     pub spin_dot: [T; 4],
     pub soil: [SoilContact<T>; 4],
+    pub relax: [TireRelax<T>; 4],
+}
+
+/// tire_relaxation of one wheel (Rill 2006, first-order tire dynamics): the
+/// patch deflection x_e obeys c x_e + d x_e' = F(v + x_e'), which with the
+/// secant slope k of the steady force F = -k v gives
+/// x_e' = lambda (x_ss - x_e), x_ss = F_ss / c, lambda = c / (k + d); its
+/// steady state is T4's force. Stepped exactly for frozen inputs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TireRelax<T> {
+    pub x_ss: T,
+    pub y_ss: T,
+    pub lambda_x: T,
+    pub lambda_y: T,
 }
 
 /// What one wheel's contact (tire + soil) does to the vehicle.
@@ -75,6 +96,7 @@ pub struct WheelContact<T: Real> {
     /// Wheel axis (steered), ground frame.
     pub axis: Vector3<T>,
     pub soil: SoilContact<T>,
+    pub relax: TireRelax<T>,
 }
 
 impl<T: Real> Default for FullRates<T> {
@@ -85,6 +107,7 @@ impl<T: Real> Default for FullRates<T> {
             wz_ddot: [T::zero(); 4],
             spin_dot: [T::zero(); 4],
             soil: [SoilContact::default(); 4],
+            relax: [TireRelax::default(); 4],
         }
     }
 }
@@ -98,6 +121,7 @@ impl<T: Real> Default for WheelContact<T> {
             spin_torque: T::zero(),
             axis: Vector3::zeros(),
             soil: SoilContact::default(),
+            relax: TireRelax::default(),
         }
     }
 }
@@ -119,6 +143,9 @@ pub fn full_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> Fu
         wz_dot: [T::zero(); 4],
         spin: [T::zero(); 4],
         z_s: [T::zero(); 4],
+        z_max: [T::zero(); 4],
+        x_e: [T::zero(); 4],
+        y_e: [T::zero(); 4],
         drive_int: T::zero(),
     }
 }
@@ -164,17 +191,20 @@ pub fn wheel_contact<T: Real>(
     let e_zr = e_x.cross(&e_yr);
     let cos_g = e_zr.z;
     let mut out = WheelContact { axis: e_yr, ..WheelContact::default() };
+    // Without load the patch deflections relax to zero (tire_relaxation).
+    let (rc, rd) = (soil.effects.relax_c, soil.effects.relax_d);
+    out.relax = TireRelax { x_ss: T::zero(), y_ss: T::zero(), lambda_x: rc / rd, lambda_y: rc / rd };
     // Open differential: each rear wheel gets half the drive torque.
     let drive = if i >= 2 { drv.drive_torque * T::c(0.5) } else { T::zero() };
     out.spin_torque = drive;
     if cos_g < T::c(MIN_WHEEL_COS) {
-        out.soil = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], -T::one(), T::zero());
+        out.soil = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], st.z_max[i], -T::one(), T::zero());
         return out;
     }
     // Deflection against the undeformed surface Z = 0 along the wheel plane.
     let dz_geo = t.r0 - centre.z / cos_g;
     let dz_geo_rate = -v_centre.z / cos_g;
-    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], dz_geo, dz_geo_rate); // S1, S2, T5
+    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[i], st.z_max[i], dz_geo, dz_geo_rate); // S1, S2, T5
     out.soil = sc;
     if sc.fz <= T::zero() {
         return out;
@@ -196,10 +226,14 @@ pub fn wheel_contact<T: Real>(
     let (fby, kb) = bulldozing_force(soil, z_s, vy); // effect: bulldozing
                                                      // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
                                                      // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
+    if soil.effects.relax_c != T::zero() {
+        out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
+    }
+    let (tfx, tfy, kx, ky) = tire_relaxation(soil, &out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
     let inv_spin = r_d * r_d / p.wheel_spin_inertia;
-    let scale_x = implicit_scale(h * (f.kx / v_t * (c.inv_m_x + inv_spin) + ks * c.inv_m_x));
-    let scale_y = implicit_scale(h * (f.ky / v_t + ks + kb) * c.inv_m_y);
-    let (fx, fy) = (f.fx * scale_x, f.fy * scale_y);
+    let scale_x = implicit_scale(h * (kx * (c.inv_m_x + inv_spin) + ks * c.inv_m_x));
+    let scale_y = implicit_scale(h * (ky + ks + kb) * c.inv_m_y);
+    let (fx, fy) = (tfx * scale_x, tfy * scale_y);
     let (fsx, fsy, fby) = (fsx * scale_x, fsy * scale_y, fby * scale_y);
     let mz = aligning_torque(t, sy, fy, cy.ss); // T7
     let my = rolling_resistance(t, sc.fz, st.spin[i]);
@@ -217,6 +251,36 @@ pub fn wheel_contact<T: Real>(
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
     out
+}
+
+/// tire_relaxation's lag of a loaded wheel: steady deflections of the
+/// steady force (fx, fy) and rate constants from its secant slopes (kx, ky) [N s/m].
+#[inline]
+pub fn tire_relax_lag<T: Real>(soil: &SoilParams<T>, fx: T, fy: T, kx: T, ky: T) -> TireRelax<T> {
+    let (c, d) = (soil.effects.relax_c, soil.effects.relax_d);
+    TireRelax { x_ss: fx / c, y_ss: fy / c, lambda_x: c / (kx + d), lambda_y: c / (ky + d) }
+}
+
+/// tire_relaxation: the patch force c x_e + d x_e' in place of the steady
+/// force (fx, fy) with secant slopes (kx, ky) [N s/m]; returns the force and
+/// the slopes the implicit scale sees (k d / (k + d): the part of the force
+/// that still follows the velocity at once). Off: the steady force.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn tire_relaxation<T: Real>(soil: &SoilParams<T>, relax: &TireRelax<T>, x_e: T, y_e: T, fx: T, fy: T, kx: T, ky: T) -> (T, T, T, T) {
+    let (c, d) = (soil.effects.relax_c, soil.effects.relax_d);
+    if c == T::zero() {
+        return (fx, fy, kx, ky);
+    }
+    let fxr = c * x_e + d * relax.lambda_x * (relax.x_ss - x_e);
+    let fyr = c * y_e + d * relax.lambda_y * (relax.y_ss - y_e);
+    (fxr, fyr, kx * d / (kx + d), ky * d / (ky + d))
+}
+
+/// Exact step of a first-order lag x' = lambda (x_ss - x) for frozen inputs.
+#[inline]
+pub fn advance_lag<T: Real>(x: T, x_ss: T, lambda: T, h: T) -> T {
+    x_ss + (x - x_ss) * (-(h * lambda)).exp()
 }
 
 /// Suspension force at corner `i` along chassis z (on the chassis +, on the
@@ -284,6 +348,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         rates.wz_ddot[i] = (wheels[i].force.dot(&ez_g) - susp[i]) / p.wheel_mass + (g_vec - a_att).dot(&ez_g);
         rates.spin_dot[i] = wheels[i].spin_torque / p.wheel_spin_inertia;
         rates.soil[i] = wheels[i].soil;
+        rates.relax[i] = wheels[i].relax;
     }
     rates
 }
@@ -304,6 +369,12 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
     for i in 0..4 {
         st.wz[i] += st.wz_dot[i] * h;
         st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
+        st.z_max[i] = track_max_sinkage(st.z_max[i], st.z_s[i]);
+        if soil.effects.relax_c != T::zero() {
+            let rx = &r.relax[i];
+            st.x_e[i] = advance_lag(st.x_e[i], rx.x_ss, rx.lambda_x, h);
+            st.y_e[i] = advance_lag(st.y_e[i], rx.y_ss, rx.lambda_y, h);
+        }
     }
     r
 }
@@ -316,8 +387,45 @@ pub fn full_observe<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, r: &FullRa
     let mut finite = st.pos.iter().chain(st.vel.iter()).chain(st.q.iter()).chain(st.omega.iter()).all(|x| x.finite());
     for i in 0..4 {
         finite &= st.wz[i].finite() && st.wz_dot[i].finite() && st.spin[i].finite() && st.z_s[i].finite();
+        finite &= st.x_e[i].finite() && st.y_e[i].finite();
     }
     let travel_ok = (0..4).all(|i| (st.wz[i] - p.corners[i].z0).abs() < T::c(0.5));
     let physical = st.vel.norm() < T::c(100.0) && st.omega.norm() < T::c(500.0) && st.pos.z.abs() < T::c(10.0) && travel_ok;
     Observation { phi: roll_angle(&st.q), gyro: st.omega, acc, speed: st.vel.norm(), lateral: st.pos.y, diverged: !(finite && physical) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::soil::Effects;
+
+    #[test]
+    fn tire_relaxation_lags_the_steady_force_and_settles_on_it() {
+        let soil = SoilParams {
+            rigid: false,
+            c_s: 4000.0,
+            d_s: 500.0,
+            mu_sn: 0.01,
+            v_eps: 0.01,
+            effects: Effects { relax_c: 3000.0, relax_d: 20.0, ..Effects::default() },
+        };
+        // A steady lateral force of -30 N with secant slope 30 N s/m (sliding at 1 m/s).
+        let (fx, fy, kx, ky): (f64, f64, f64, f64) = (0.0, -30.0, 10.0, 30.0);
+        let (h, mut x, mut y): (f64, f64, f64) = (2.5e-4, 0.0, 0.0);
+        let lag = tire_relax_lag(&soil, fx, fy, kx, ky);
+        // At once only the share d / (k + d) of the force acts (the patch must deflect first).
+        let (_, f0, _, k0) = tire_relaxation(&soil, &lag, x, y, fx, fy, kx, ky);
+        assert!((f0 - fy * 20.0 / 50.0).abs() < 1e-9 && (k0 - 30.0 * 20.0 / 50.0).abs() < 1e-9);
+        // Time constant (k + d) / c = 16.7 ms: after 5 of them within 1 % of the steady force.
+        let tau = (ky + 20.0) / 3000.0;
+        for _ in 0..(5.0 * tau / h) as usize {
+            x = advance_lag(x, lag.x_ss, lag.lambda_x, h);
+            y = advance_lag(y, lag.y_ss, lag.lambda_y, h);
+        }
+        let (_, f, _, _) = tire_relaxation(&soil, &lag, x, y, fx, fy, kx, ky);
+        assert!((f / fy - 1.0).abs() < 0.01, "{f} vs {fy}");
+        // Off: the steady force unchanged.
+        let off = SoilParams { effects: Effects::default(), ..soil };
+        assert_eq!(tire_relaxation(&off, &lag, 0.1, 0.1, fx, fy, kx, ky), (fx, fy, kx, ky));
+    }
 }

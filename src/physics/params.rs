@@ -201,6 +201,9 @@ impl<T: Real> SoilParams<T> {
                 soil_n: T::c(e.soil_n),
                 soil_zref: T::c(e.soil_zref_m),
                 bulldoze_kb: T::c(e.bulldoze_kb_npm2),
+                elastic_share: T::c(e.soil_elastic_share),
+                relax_c: T::c(e.tire_relax_c_npm),
+                relax_d: T::c(e.tire_relax_d_nspm),
             },
         }
     }

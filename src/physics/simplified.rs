@@ -14,7 +14,9 @@
 use super::chassis_contact::chassis_point_force;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
-use super::soil::{advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, SoilContact, SoilParams};
+use super::soil::{
+    advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
+};
 use super::tmeasy::{combined_force, curve_at_load};
 use super::Observation;
 use crate::real::Real;
@@ -35,6 +37,8 @@ pub struct SimplifiedState<T> {
     pub u: T,
     /// Soil deformation under the left [0] and right [1] wheels [m].
     pub z_s: [T; 2],
+    /// Largest soil deformation so far (soil_plasticity) [m].
+    pub z_max: [T; 2],
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -65,6 +69,7 @@ pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T)
         wx: T::zero(),
         u: speed * yaw.sin(),
         z_s: [T::zero(); 2],
+        z_max: [T::zero(); 2],
     }
 }
 
@@ -85,7 +90,7 @@ pub fn side_contact<T: Real>(
     let dz0 = (p.corners[0].dz0 + p.corners[2].dz0) * T::c(0.5);
     let (ry, rz, vy, vz) = point_kinematics(st, side * p.track * T::c(0.5), -(p.cog_height + dz0));
     let dz_geo = -(st.z + rz);
-    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], dz_geo, -vz); // S1, S2, T5
+    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], dz_geo, -vz); // S1, S2, T5
     if sc.fz <= T::zero() {
         return (T::zero(), T::zero(), T::zero(), sc);
     }
@@ -149,6 +154,7 @@ pub fn simplified_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: 
     st.phi += st.wx * h;
     for j in 0..2 {
         st.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], h);
+        st.z_max[j] = track_max_sinkage(st.z_max[j], st.z_s[j]);
     }
     r
 }

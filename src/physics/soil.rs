@@ -39,6 +39,12 @@ pub struct Effects<T> {
     pub soil_zref: T,
     /// bulldozing: lateral resistance k_b z_S^2 against lateral sliding, at depth z_S/2 [N/m^2].
     pub bulldoze_kb: T,
+    /// soil_plasticity: share e of the largest sinkage z_max that springs back;
+    /// the rest, (1 - e) z_max, stays. 1 is off.
+    pub elastic_share: T,
+    /// tire_relaxation: contact-patch stiffness c [N/m] (0: off) and damping d [N s/m].
+    pub relax_c: T,
+    pub relax_d: T,
 }
 
 impl<T: Real> Default for Effects<T> {
@@ -50,20 +56,29 @@ impl<T: Real> Default for Effects<T> {
             soil_n: T::one(),
             soil_zref: T::c(0.01),
             bulldoze_kb: T::zero(),
+            elastic_share: T::one(),
+            relax_c: T::zero(),
+            relax_d: T::c(20.0),
         }
     }
 }
 
 impl<T: Real> Effects<T> {
     pub fn is_off(&self) -> bool {
-        self.shear_kv == T::zero() && self.shear_klog == T::zero() && self.soil_n == T::one() && self.bulldoze_kb == T::zero()
+        self.shear_kv == T::zero()
+            && self.shear_klog == T::zero()
+            && self.soil_n == T::one()
+            && self.bulldoze_kb == T::zero()
+            && self.elastic_share == T::one()
+            && self.relax_c == T::zero()
     }
 }
 
-/// S1's soil spring and its stiffness: c_S z_S, or with nonlinear_soil
-/// c_S z_ref (z_S / z_ref)^n with stiffness n c_S (z_S / z_ref)^(n-1).
+/// The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,
+/// or with nonlinear_soil c_S z_ref (z_S / z_ref)^n with stiffness
+/// n c_S (z_S / z_ref)^(n-1).
 #[inline]
-pub fn soil_spring<T: Real>(soil: &SoilParams<T>, z_s: T) -> (T, T) {
+pub fn virgin_spring<T: Real>(soil: &SoilParams<T>, z_s: T) -> (T, T) {
     let e = &soil.effects;
     if e.soil_n == T::one() {
         return (soil.c_s * z_s, soil.c_s);
@@ -71,6 +86,22 @@ pub fn soil_spring<T: Real>(soil: &SoilParams<T>, z_s: T) -> (T, T) {
     let x = (z_s / e.soil_zref).max(T::c(1e-6));
     let p = x.powf(e.soil_n - T::one());
     (soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p)
+}
+
+/// S1's soil spring at sinkage z_S after the largest sinkage z_max: the
+/// virgin curve, or with soil_plasticity below z_max the unloading line from
+/// the plastic sinkage z_p = (1 - e) z_max (no force) to the virgin force at
+/// z_max, so unloaded soil springs back only to z_p (as in Chrono's SCM).
+#[inline]
+pub fn soil_spring<T: Real>(soil: &SoilParams<T>, z_s: T, z_max: T) -> (T, T) {
+    let e = soil.effects.elastic_share;
+    if e == T::one() || z_s >= z_max || z_max <= T::zero() {
+        return virgin_spring(soil, z_s);
+    }
+    let (f_max, _) = virgin_spring(soil, z_max);
+    let z_p = (T::one() - e) * z_max;
+    let k = f_max / (e * z_max);
+    (k * (z_s - z_p).max(T::zero()), k)
 }
 
 /// Vertical state of one tire-soil contact after S1/S2.
@@ -94,7 +125,7 @@ pub struct SoilContact<T> {
 /// z_S' = (a1 dz + a2 dz^2 + d_z dz_geo' - c_S z_S) / (d_S + d_z).
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T, dz_geo: T, dz_geo_rate: T) -> SoilContact<T> {
+pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T, z_max: T, dz_geo: T, dz_geo_rate: T) -> SoilContact<T> {
     let zero = T::zero();
     if soil.rigid {
         // T5 against rigid ground.
@@ -102,7 +133,7 @@ pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T,
         return SoilContact { fz, dz: dz_geo, zs_rate: zero, lambda: zero };
     }
     let dz = dz_geo - z_s; // S2
-    let (spring, k_s) = soil_spring(soil, z_s);
+    let (spring, k_s) = soil_spring(soil, z_s, z_max);
     // Unloaded soil springs back elastically (S1 with F_z = 0).
     let relax = SoilContact { fz: zero, dz, zs_rate: -spring / soil.d_s, lambda: k_s / soil.d_s };
     if dz <= zero {
@@ -127,6 +158,12 @@ pub fn advance_deformation<T: Real>(z_s: T, c: &SoilContact<T>, h: T) -> T {
     let x = h * c.lambda;
     let gain = if x > T::c(1e-6) { (T::one() - (-x).exp()) / c.lambda } else { h };
     (z_s + c.zs_rate * gain).max(T::zero())
+}
+
+/// soil_plasticity's memory: the largest sinkage so far.
+#[inline]
+pub fn track_max_sinkage<T: Real>(z_max: T, z_s: T) -> T {
+    z_max.max(z_s)
 }
 
 /// S3: soil shear force in the contact plane, (F_Sx, F_Sy) and its secant
@@ -189,7 +226,7 @@ mod tests {
         let mut z_at_tau = None;
         while t < 10.0 * tau {
             let dz_geo = z_s + fz / a1;
-            let c = soil_contact(&s, a1, a2, dzd, z_s, dz_geo, 0.0);
+            let c = soil_contact(&s, a1, a2, dzd, z_s, 0.0, dz_geo, 0.0);
             assert!((c.fz - (s.c_s * z_s + s.d_s * c.zs_rate)).abs() < 1e-9);
             z_s = advance_deformation(z_s, &c, h);
             t += h;
@@ -223,12 +260,12 @@ mod tests {
     #[test]
     fn unloaded_soil_springs_back_and_never_goes_negative() {
         let s = sand();
-        let c = soil_contact(&s, 1e4, 0.0, 20.0, 0.01, -0.01, 0.0);
+        let c = soil_contact(&s, 1e4, 0.0, 20.0, 0.01, 0.0, -0.01, 0.0);
         assert_eq!(c.fz, 0.0);
         assert!(c.zs_rate < 0.0);
         let mut z = 0.01;
         for _ in 0..100_000 {
-            let c = soil_contact(&s, 1e4, 0.0, 20.0, z, -0.01, 0.0);
+            let c = soil_contact(&s, 1e4, 0.0, 20.0, z, 0.0, -0.01, 0.0);
             z = advance_deformation(z, &c, 1e-3);
             assert!(z >= 0.0);
         }
@@ -245,14 +282,23 @@ mod tests {
         assert!((shear_force(&log, 0.01, 40.0, 40.0, 0.0, -2.0).1 / base - (1.0 + 3.0f64.ln())).abs() < 1e-3);
         // Nonlinear soil: the spring passes through c_S z_ref at z_ref and is stiffer below it for n < 1.
         let nl = SoilParams { effects: Effects { soil_n: 0.5, soil_zref: 0.01, ..Effects::default() }, ..s };
-        assert!((soil_spring(&nl, 0.01).0 - 40.0).abs() < 1e-9);
-        assert!(soil_spring(&nl, 0.0025).0 > soil_spring(&s, 0.0025).0);
-        assert_eq!(soil_spring(&s, 0.003), (12.0, 4000.0));
+        assert!((soil_spring(&nl, 0.01, 0.0).0 - 40.0).abs() < 1e-9);
+        assert!(soil_spring(&nl, 0.0025, 0.0).0 > soil_spring(&s, 0.0025, 0.0).0);
+        assert_eq!(soil_spring(&s, 0.003, 0.0), (12.0, 4000.0));
+        // Plasticity: below the largest sinkage the unloading line runs from
+        // z_p = (1 - e) z_max (no force) to the virgin force at z_max.
+        let pl = SoilParams { effects: Effects { elastic_share: 0.25, ..Effects::default() }, ..s };
+        assert_eq!(soil_spring(&pl, 0.02, 0.01), soil_spring(&s, 0.02, 0.0), "above z_max: the virgin curve");
+        assert!((soil_spring(&pl, 0.01, 0.01).0 - 40.0).abs() < 1e-9);
+        assert_eq!(soil_spring(&pl, 0.0075, 0.01).0, 0.0, "z_p = 0.75 z_max carries nothing");
+        let (f, k) = soil_spring(&pl, 0.00875, 0.01);
+        assert!((f - 20.0).abs() < 1e-9 && (k - 16000.0).abs() < 1e-6, "half way up the unloading line: {f} N, {k} N/m");
+        assert_eq!(soil_spring(&s, 0.005, 0.01), soil_spring(&s, 0.005, 0.0), "fully elastic soil has no memory");
         let bd = SoilParams { effects: Effects { bulldoze_kb: 1.0e5, ..Effects::default() }, ..s };
         let (f, _) = bulldozing_force(&bd, 0.01, -3.0);
         assert!((f - 10.0).abs() < 1e-3, "k_b z^2 = 10 N, against the sliding: {f}");
         assert_eq!(bulldozing_force(&s, 0.01, -3.0).0, 0.0);
-        assert!(Effects::<f64>::default().is_off() && !bd.effects.is_off());
+        assert!(Effects::<f64>::default().is_off() && !bd.effects.is_off() && !pl.effects.is_off());
     }
 
     #[test]

@@ -1,0 +1,139 @@
+//! Closing the loop on synthetic series (issue 5's tests): data made by the
+//! full model with an effect switched on that the calibration is not told
+//! about, with sensor noise and biases as in real sensors (gyro 0.02 rad/s,
+//! accelerometer 0.15 m/s^2, biases up to 0.01 rad/s and 0.1 m/s^2). The
+//! engine must name the effect and at least halve the RMS roll-rate error;
+//! on a control series without an effect it must name none; and an effect
+//! made with a functional form the library does not have (a logarithmic rate
+//! law where the library's is linear) must still be traced to its family.
+//! The heavier versions (more runs) are ignored tests, run by the README's
+//! `cargo test --release --test calibration_effects -- --ignored`.
+
+mod common;
+use rollmap::calibrate::objective::{Evaluator, Problem, WINDOW_ROLL_DEG};
+use rollmap::calibrate::search::Budget;
+use rollmap::calibrate::{rms_roll_rate, run, Outcome};
+use rollmap::measured::series::Series;
+use rollmap::measured::synth::{write_series, SynthSpec};
+
+/// Runs (sled speed km/h, yaw deg) of the paper's pair and of the pair at 30 deg yaw.
+const PAPER: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0)];
+const WITH_YAW: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0), (24.0, 30.0), (20.0, 30.0)];
+
+fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Outcome {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut soil = common::sandbed();
+    if let Some(e) = effect {
+        soil.effects.apply(e).unwrap();
+    }
+    let spec = SynthSpec {
+        name: "hidden-effect".into(),
+        vehicle: common::suv(),
+        vehicle_ref: "scaled-suv".into(),
+        soil: soil.clone(),
+        runs: runs.iter().map(|&(v, y)| (format!("v{v}-psi{y}"), v / 3.6, y)).collect(),
+        sample_rate_hz: 1000.0,
+        t_end_s: 1.5,
+        sensor_position_m: [0.0, 0.0, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed,
+        comment: "test".into(),
+    };
+    write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let library: Vec<String> = library.iter().map(|s| s.to_string()).collect();
+    let o = run(&p, &Budget::default(), seed, &library, &Evaluator::Cpu).unwrap();
+    println!("hidden effect {effect:?}, runs {runs:?}:");
+    println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
+    for c in &o.candidates {
+        println!(
+            "  {}: rms {:.4}, dBIC {:.1}, {:.0}% less error, accepted {}, x {:?}",
+            c.effect,
+            c.rms_roll_rate_radps,
+            c.delta_bic,
+            100.0 * c.roll_rate_improvement,
+            c.accepted,
+            c.calibrated.x
+        );
+    }
+    o
+}
+
+fn assert_traced(o: &Outcome, family: &str) {
+    let chosen = o.chosen.map(|i| &o.candidates[i]).unwrap_or_else(|| panic!("no effect chosen; expected {family}"));
+    assert_eq!(chosen.family, family, "chose {} ({})", chosen.effect, chosen.family);
+    let (before, after) = (rms_roll_rate(&o.baseline), chosen.rms_roll_rate_radps);
+    assert!(after <= 0.5 * before, "RMS roll-rate error {before:.4} -> {after:.4} rad/s: not halved");
+}
+
+#[test]
+fn velocity_shear_is_named_and_halves_the_error() {
+    assert_traced(&close_the_loop(Some("velocity_shear:k_v=0.3"), PAPER, 3, &[]), "velocity_shear");
+}
+
+#[test]
+fn bulldozing_is_named_and_halves_the_error() {
+    assert_traced(&close_the_loop(Some("bulldozing:k_b=150000"), WITH_YAW, 3, &[]), "bulldozing");
+}
+
+#[test]
+fn a_control_series_without_an_effect_gets_none() {
+    let o = close_the_loop(None, PAPER, 1, &[]);
+    assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
+    let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
+    assert!(chi2 < 1.3, "the baseline does not reach the noise level: chi2/N {chi2:.2}");
+}
+
+#[test]
+fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
+    // The library without its logarithmic law: only the linear one can explain it.
+    let o = close_the_loop(
+        Some("velocity_shear_log:k_log=2,v0=0.5"),
+        PAPER,
+        3,
+        &["velocity_shear", "nonlinear_soil", "bulldozing", "soil_plasticity", "tire_relaxation"],
+    );
+    assert_traced(&o, "velocity_shear");
+}
+
+#[test]
+fn tire_relaxation_is_named_and_halves_the_error() {
+    assert_traced(&close_the_loop(Some("tire_relaxation:c=3000,d=20"), PAPER, 3, &[]), "tire_relaxation");
+}
+
+#[test]
+fn nonlinear_soil_is_named_and_halves_the_error() {
+    assert_traced(&close_the_loop(Some("nonlinear_soil:n=4"), WITH_YAW, 3, &[]), "nonlinear_soil");
+}
+
+#[test]
+fn soil_plasticity_is_named_and_halves_the_error() {
+    assert_traced(&close_the_loop(Some("soil_plasticity:elastic_share=0.15"), WITH_YAW, 3, &[]), "soil_plasticity");
+}
+
+/// Heavy: every family on four runs (two speeds, two yaw angles) with other
+/// noise seeds, and a control on the same four runs.
+#[test]
+#[ignore]
+fn every_family_on_four_runs_with_other_seeds() {
+    for (k, (effect, family)) in [
+        ("velocity_shear:k_v=0.3", "velocity_shear"),
+        ("velocity_shear_log:k_log=2,v0=0.5", "velocity_shear"),
+        ("bulldozing:k_b=150000", "bulldozing"),
+        ("nonlinear_soil:n=4", "nonlinear_soil"),
+        ("soil_plasticity:elastic_share=0.15", "soil_plasticity"),
+        ("tire_relaxation:c=3000,d=20", "tire_relaxation"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        assert_traced(&close_the_loop(Some(effect), WITH_YAW, 11 + k as u64, &[]), family);
+    }
+    let o = close_the_loop(None, WITH_YAW, 17, &[]);
+    assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
+}
