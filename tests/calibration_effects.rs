@@ -47,7 +47,7 @@ fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library:
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
     let library: Vec<String> = library.iter().map(|s| s.to_string()).collect();
-    let o = run(&p, &Budget::default(), seed, &library, &Evaluator::Cpu).unwrap();
+    let o = run(&p, &Budget::default(), seed, &library, &Evaluator::Cpu, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {

@@ -85,20 +85,42 @@ fn bic(c: &Calibrated, p: usize) -> f64 {
     c.fit.objective + p as f64 * (c.fit.samples.max(2) as f64).ln()
 }
 
+/// Where a calibration stands: families done of all, the one now calibrated,
+/// and the model evaluations so far (each one simulates every run).
+pub struct Stage<'a> {
+    pub done: usize,
+    pub total: usize,
+    pub family: &'a str,
+    pub evaluations: usize,
+}
+
 /// Calibrates the baseline and every effect family in `effects` (all when empty).
-pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String], ev: &Evaluator) -> anyhow::Result<Outcome> {
+pub fn run(
+    problem: &Problem,
+    budget: &Budget,
+    seed: u64,
+    effects: &[String],
+    ev: &Evaluator,
+    progress: &dyn Fn(Stage),
+) -> anyhow::Result<Outcome> {
     let fams = families();
     let base_fam = &fams[0];
+    let chosen_fams: Vec<(usize, &Family)> =
+        fams.iter().enumerate().skip(1).filter(|(_, f)| effects.is_empty() || effects.iter().any(|e| e == f.name)).collect();
+    let total = chosen_fams.len() + 2;
+    progress(Stage { done: 0, total, family: base_fam.name, evaluations: 0 });
     let mut baseline = calibrate(problem, base_fam, budget, seed, None, ev)?;
+    let mut evaluations = baseline.evaluations;
     let mut fitted = vec![];
-    for (k, fam) in fams.iter().enumerate().skip(1) {
-        if !effects.is_empty() && !effects.iter().any(|e| e == fam.name) {
-            continue;
-        }
+    for (n, &(k, fam)) in chosen_fams.iter().enumerate() {
+        progress(Stage { done: n + 1, total, family: fam.name, evaluations });
         let mut start = unit_of(base_fam, &baseline.x);
         start.push(unit_of(fam, &[baseline.x[0], baseline.x[1], baseline.x[2], fam.neutral().unwrap()])[3]);
-        fitted.push((fam, calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start), ev)?));
+        let c = calibrate(problem, fam, budget, seed.wrapping_add(k as u64), Some(start), ev)?;
+        evaluations += c.evaluations;
+        fitted.push((fam, c));
     }
+    progress(Stage { done: total - 1, total, family: "re-polish and cross-validation", evaluations });
     // A candidate may have found a better optimum of the soil parameters, not
     // an effect: polish the baseline from every candidate's soil parameters
     // (effect off) before anything is compared, so that only what the effect
@@ -145,5 +167,6 @@ pub fn run(problem: &Problem, budget: &Budget, seed: u64, effects: &[String], ev
     let chosen = (0..candidates.len())
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
+    progress(Stage { done: total, total, family: "done", evaluations });
     Ok(Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.label() })
 }

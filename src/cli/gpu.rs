@@ -198,10 +198,74 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Benchmark the calibration's residual kernel on this measured series
+    /// instead: populations of --sizes candidate soils, GPU vs CPU reference (f64).
+    #[arg(long)]
+    pub series: Option<std::path::PathBuf>,
+}
+
+/// The residual kernel against the CPU reference objective on one series:
+/// candidate evaluations (each all runs of the series) per second.
+fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
+    use rollmap::calibrate::objective::{Candidate, Evaluator, Problem, WINDOW_ROLL_DEG};
+    use rollmap::measured::series::Series;
+    let s = Series::load(dir)?;
+    let vehicle = VehicleFile::load("scaled-suv")?;
+    let p = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, WINDOW_ROLL_DEG);
+    let g = GpuEngine::new().context("opening the GPU backend (no adapter?)")?;
+    let h = p.integ.dt_s;
+    let steps_per_candidate: f64 = p.runs.iter().map(|&i| s.runs[i].t_s[p.lens[i] - 1] / h).sum();
+    let mut results = vec![];
+    for &n in &a.sizes {
+        let cands: Vec<Candidate> = rollmap::crosscheck::sample_instances(&Space::default(), n, 3, 0.01)
+            .iter()
+            .map(|i| Candidate { c_s_npm: i.c_s_npm, d_s_nspm: i.d_s_nspm, mu_sn: i.mu_sn, effects: Default::default() })
+            .collect();
+        let mut rates = vec![];
+        for (name, ev) in [("gpu", Evaluator::Gpu(&g)), ("cpu", Evaluator::Cpu)] {
+            if name == "cpu" && n > a.cpu_max {
+                continue;
+            }
+            let t0 = std::time::Instant::now();
+            let v = p.objectives(&cands, &ev)?;
+            let dt = t0.elapsed().as_secs_f64();
+            let finite = v.iter().filter(|x| x.is_finite()).count();
+            let rate = n as f64 / dt;
+            rates.push(rate);
+            results.push(serde_json::json!({"backend": ev.label(), "n": n, "elapsed_s": dt, "candidates_per_s": rate,
+                "instance_steps_per_s": rate * steps_per_candidate, "finite": finite}));
+            if !a.json {
+                println!(
+                    "residual {name} n={n:6}: {rate:.1} candidates/s = {:.3e} instance-steps/s ({dt:.2} s; {finite} finite; {})",
+                    rate * steps_per_candidate,
+                    ev.label()
+                );
+            }
+        }
+        if rates.len() == 2 && !a.json {
+            println!("residual n={n:6}: GPU/CPU ratio {:.2}", rates[0] / rates[1]);
+        }
+    }
+    if a.json {
+        let j = serde_json::json!({"series": s.spec.name, "runs": s.runs.len(), "steps_per_candidate": steps_per_candidate, "results": results});
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!(
+            "series `{}` ({} runs, {:.0} steps per candidate); adapter {}",
+            s.spec.name,
+            s.runs.len(),
+            steps_per_candidate,
+            g.adapter_label()
+        );
+    }
+    Ok(())
 }
 
 pub fn bench(a: BenchArgs) -> Result<()> {
     anyhow::ensure!(!a.sizes.is_empty() && a.sizes.iter().all(|&n| n > 0 && n <= 10_000_000), "--sizes: each in [1, 1e7]");
+    if let Some(dir) = &a.series {
+        return bench_residual(&a, dir);
+    }
     anyhow::ensure!(a.t_end_s > 0.0 && a.t_end_s <= 10.0, "--t-end-s: must lie in (0, 10]");
     let vehicle = VehicleFile::load("scaled-suv")?;
     let gpu = open_gpu()?;

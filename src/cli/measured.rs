@@ -164,7 +164,7 @@ pub struct CalibrateArgs {
     #[arg(long, value_delimiter = ',')]
     pub effects: Vec<String>,
     /// Candidates of the global stage.
-    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().global)]
+    #[arg(long, default_value_t = 2000)]
     pub global: usize,
     /// Rounds of the local refinement.
     #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
@@ -218,7 +218,18 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         Some(g) => rollmap::calibrate::objective::Evaluator::Gpu(g),
         None => rollmap::calibrate::objective::Evaluator::Cpu,
     };
-    let o = run(&problem, &budget, a.seed, &a.effects, &ev)?;
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("calibrating [{bar:20}] {pos}/{len} {msg} ({elapsed})").unwrap().progress_chars("=> "),
+    );
+    let t_bar = std::time::Instant::now();
+    let o = run(&problem, &budget, a.seed, &a.effects, &ev, &|s| {
+        bar.set_length(s.total as u64);
+        bar.set_position(s.done as u64);
+        let rate = s.evaluations as f64 / t_bar.elapsed().as_secs_f64().max(1e-9);
+        bar.set_message(format!("{}; {} model evaluations, {rate:.0}/s", s.family, s.evaluations));
+    })?;
+    bar.finish_and_clear();
     let j = report::write(&a.out, &problem, &o, t0.elapsed().as_secs_f64())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&j)?);
