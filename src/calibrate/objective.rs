@@ -123,17 +123,21 @@ pub fn simulate<T: Real>(
     let mut rolled = false;
     let mut t = 0.0;
     let mut last = None;
+    // One step; None when it diverged.
+    let step = |st: &mut _, t: &mut f64, rolled: &mut bool| {
+        let r = full_step(vp, soil, st, &Driver::none(), hh);
+        *t += h;
+        let o = full_observe(vp, st, &r);
+        *rolled |= o.phi.abs() >= phi_roll;
+        (!o.diverged).then_some(o)
+    };
     for k in 0..n {
         // Advance until the sample time is within half a step.
         while t + 0.5 * h < run.t_s[k] {
-            let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
-            t += h;
-            let o = full_observe(vp, &st, &r);
-            if o.diverged {
+            let Some(o) = step(&mut st, &mut t, &mut rolled) else {
                 out.diverged = true;
                 return out;
-            }
-            rolled |= o.phi.abs() >= phi_roll;
+            };
             last = Some(o);
         }
         let o = last.unwrap_or_else(|| {
@@ -149,14 +153,10 @@ pub fn simulate<T: Real>(
     if outcome {
         let t_stop = integ.t_end_s.max(run.t_s[n - 1]);
         while !rolled && t < t_stop {
-            let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
-            t += h;
-            let o = full_observe(vp, &st, &r);
-            if o.diverged {
+            if step(&mut st, &mut t, &mut rolled).is_none() {
                 out.diverged = true;
                 return out;
             }
-            rolled |= o.phi.abs() >= phi_roll;
         }
         out.rolled_over = Some(rolled);
     }

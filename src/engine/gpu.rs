@@ -226,22 +226,7 @@ impl GpuEngine {
             .instances
             .iter()
             .enumerate()
-            .map(|(i, inst)| {
-                let [effects_a, effects_b, effects_c] = GpuInstanceParams::pack_effects(&inst.effects);
-                GpuInstanceParams {
-                    c_s: inst.c_s_npm as f32,
-                    d_s: inst.d_s_nspm as f32,
-                    mu_sn: inst.mu_sn as f32,
-                    v_eps: inst.v_eps_mps as f32,
-                    speed: inst.speed_mps as f32,
-                    yaw: inst.yaw_rad as f32,
-                    rigid: inst.rigid as u32,
-                    trace_slot: batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1),
-                    effects_a,
-                    effects_b,
-                    effects_c,
-                }
-            })
+            .map(|(i, inst)| GpuInstanceParams::of(inst, batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1)))
             .collect();
         let pipeline = match batch.model {
             ModelKind::Full => &self.full,
@@ -372,21 +357,7 @@ impl GpuEngine {
             if let Some(s) = samples[..j.samples].last() {
                 t_last = t_last.max(s.t as f64);
             }
-            let [effects_a, effects_b, effects_c] = GpuInstanceParams::pack_effects(&j.instance.effects);
-            let inst = &j.instance;
-            params.push(GpuInstanceParams {
-                c_s: inst.c_s_npm as f32,
-                d_s: inst.d_s_nspm as f32,
-                mu_sn: inst.mu_sn as f32,
-                v_eps: inst.v_eps_mps as f32,
-                speed: inst.speed_mps as f32,
-                yaw: inst.yaw_rad as f32,
-                rigid: inst.rigid as u32,
-                trace_slot: -1,
-                effects_a,
-                effects_b,
-                effects_c,
-            });
+            params.push(GpuInstanceParams::of(&j.instance, -1));
             init.push(GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() });
         }
         let integ = crate::scenario::Integration { t_end_s: t_last + 2.0 * h, ..*integ };

@@ -99,6 +99,24 @@ pub struct GpuInstanceParams {
 }
 
 impl GpuInstanceParams {
+    /// An instance as the kernels read it (`trace_slot` -1: no trace).
+    pub fn of(inst: &crate::engine::Instance, trace_slot: i32) -> Self {
+        let [effects_a, effects_b, effects_c] = Self::pack_effects(&inst.effects);
+        GpuInstanceParams {
+            c_s: inst.c_s_npm as f32,
+            d_s: inst.d_s_nspm as f32,
+            mu_sn: inst.mu_sn as f32,
+            v_eps: inst.v_eps_mps as f32,
+            speed: inst.speed_mps as f32,
+            yaw: inst.yaw_rad as f32,
+            rigid: inst.rigid as u32,
+            trace_slot,
+            effects_a,
+            effects_b,
+            effects_c,
+        }
+    }
+
     /// The effects of a soil, packed as the kernels read them.
     pub fn pack_effects(e: &crate::data::soil::EffectsSpec) -> [[f32; 4]; 3] {
         [
