@@ -135,9 +135,10 @@ pub fn run(
         let rms = rms_roll_rate(&c);
         let b = bic(&c, fam.params.len());
         let improvement = 1.0 - rms / base_rms.max(1e-12);
-        let passes = base_bic - b > 0.0
-            && improvement >= MIN_ROLL_RATE_IMPROVEMENT
-            && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit);
+        // Fixing a rollover outcome the baseline gets wrong is evidence in
+        // itself (the paper's case: the no-rollover run); otherwise the error must fall.
+        let (mis, base_mis) = (Problem::outcome_mismatches(&c.fit), Problem::outcome_mismatches(&baseline.fit));
+        let passes = base_bic - b > 0.0 && mis <= base_mis && (improvement >= MIN_ROLL_RATE_IMPROVEMENT || mis < base_mis);
         // Only what survives BIC goes on to the (costlier) cross-validation,
         // which must predict held-out runs better than the baseline does.
         let (cv, cv_base) = if passes {

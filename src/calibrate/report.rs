@@ -101,7 +101,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "noise_sigma": o.noise_sigma,
             "biases": "one constant bias per channel for the whole series, eliminated in closed form (mean residual)",
             "window": format!("each run from first contact until its measured roll angle reaches {} deg (all of a run that never does); the rollover outcome is a constraint", problem.window_roll_deg),
-            "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
+            "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error or fewer outcome mismatches, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
         },
         "budget": o.budget,
         "wall_s": wall_s,

@@ -46,7 +46,8 @@ pub struct SynthArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Switch on an effect the baseline lacks: velocity_shear:k_v=S/M, velocity_shear_log:k_log=-,v0=M/S,
-    /// nonlinear_soil:n=-,z_ref=M, bulldozing:k_b=N/M^2 (repeatable).
+    /// nonlinear_soil:n=-,z_ref=M, bulldozing:k_b=N/M^2, soil_plasticity:elastic_share=-,
+    /// tire_relaxation:c=N/M,d=NS/M (repeatable).
     #[arg(long)]
     pub effect: Vec<String>,
 }
@@ -160,7 +161,8 @@ pub struct CalibrateArgs {
     /// Output folder for report.md, report.json and the pictures.
     #[arg(long)]
     pub out: PathBuf,
-    /// Only these effect candidates (comma separated; default: the whole library).
+    /// Only these effect candidates (comma separated; default: the whole library: velocity_shear,
+    /// velocity_shear_log, nonlinear_soil, bulldozing, soil_plasticity, tire_relaxation).
     #[arg(long, value_delimiter = ',')]
     pub effects: Vec<String>,
     /// Candidates of the global stage.
