@@ -13,6 +13,7 @@ mod common;
 use rollmap::calibrate::objective::{Evaluator, Problem, WINDOW_ROLL_DEG};
 use rollmap::calibrate::search::Budget;
 use rollmap::calibrate::{rms_roll_rate, run, Outcome};
+use rollmap::data::VehicleFile;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
@@ -21,6 +22,11 @@ const PAPER: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0)];
 const WITH_YAW: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0), (24.0, 30.0), (20.0, 30.0)];
 
 fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Outcome {
+    close_the_loop_with(common::suv(), effect, runs, seed, library)
+}
+
+/// As [`close_the_loop`], the data made with `generator` (the calibration always assumes the scaled SUV).
+fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Outcome {
     let tmp = tempfile::tempdir().unwrap();
     let mut soil = common::sandbed();
     if let Some(e) = effect {
@@ -28,7 +34,7 @@ fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library:
     }
     let spec = SynthSpec {
         name: "hidden-effect".into(),
-        vehicle: common::suv(),
+        vehicle: generator,
         vehicle_ref: "scaled-suv".into(),
         soil: soil.clone(),
         runs: runs.iter().map(|&(v, y)| (format!("v{v}-psi{y}"), v / 3.6, y)).collect(),
@@ -87,6 +93,26 @@ fn a_control_series_without_an_effect_gets_none() {
     assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
     let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
     assert!(chi2 < 1.3, "the baseline does not reach the noise level: chi2/N {chi2:.2}");
+}
+
+/// A different tire than the calibration assumes (cornering stiffness +20 %,
+/// friction -9 %, vertical stiffness +30 %, damping +50 %) and no effect: a
+/// model error the library does not have. Some effect bends towards it
+/// (tire_relaxation takes 39 % of the error on four runs), but none explains
+/// it, and the engine must say so rather than name one.
+#[test]
+fn a_model_error_outside_the_library_is_not_taken_for_an_effect() {
+    let mut v = common::suv();
+    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
+    v.tire.vertical_damping_nspm = 30.0;
+    v.tire.lateral.df0_n = [900.0, 1200.0];
+    v.tire.lateral.fm_n = [32.0, 58.0];
+    v.tire.lateral.fs_n = [31.0, 57.0];
+    let o = close_the_loop_with(v, None, PAPER, 8, &[]);
+    let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
+    assert!(chi2 > 2.0, "the tire difference should show (chi2/N {chi2:.2})");
+    assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
 }
 
 #[test]

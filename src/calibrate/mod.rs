@@ -21,6 +21,13 @@ use serde::Serialize;
 /// noise, or a slightly better optimum of the same model, is not taken for an effect).
 pub const MIN_ROLL_RATE_IMPROVEMENT: f64 = 0.20;
 
+/// ... and it must remove at least this share of the *systematic* roll-rate
+/// error, the part above the sensor noise (sqrt(rms^2 - sigma^2)): an effect
+/// that leaves most of it is not the explanation, only something that bends
+/// towards a model error the library does not have (measured: a series made
+/// with a different tire, no effect, is 39 % "explained" by tire_relaxation).
+pub const MIN_SYSTEMATIC_EXPLAINED: f64 = 0.5;
+
 #[derive(Clone, Debug, Serialize)]
 pub struct CandidateScore {
     pub effect: String,
@@ -35,6 +42,8 @@ pub struct CandidateScore {
     pub delta_bic: f64,
     /// Share of the baseline's RMS roll-rate error it removes.
     pub roll_rate_improvement: f64,
+    /// Share of the baseline's systematic roll-rate error (above the noise) it removes.
+    pub systematic_explained: f64,
     /// Leave-one-run-out cross-validation: the chi-square of every run
     /// predicted by the family calibrated on the other runs, summed (None
     /// with a single run, or when the candidate failed BIC or the improvement).
@@ -135,10 +144,14 @@ pub fn run(
         let rms = rms_roll_rate(&c);
         let b = bic(&c, fam.params.len());
         let improvement = 1.0 - rms / base_rms.max(1e-12);
+        let excess = |r: f64| (r * r - problem.sigma[0] * problem.sigma[0]).max(0.0).sqrt();
+        let explained = if excess(base_rms) > 0.0 { 1.0 - excess(rms) / excess(base_rms) } else { 0.0 };
         // Fixing a rollover outcome the baseline gets wrong is evidence in
         // itself (the paper's case: the no-rollover run); otherwise the error must fall.
         let (mis, base_mis) = (Problem::outcome_mismatches(&c.fit), Problem::outcome_mismatches(&baseline.fit));
-        let passes = base_bic - b > 0.0 && mis <= base_mis && (improvement >= MIN_ROLL_RATE_IMPROVEMENT || mis < base_mis);
+        let passes = base_bic - b > 0.0
+            && mis <= base_mis
+            && ((improvement >= MIN_ROLL_RATE_IMPROVEMENT && explained >= MIN_SYSTEMATIC_EXPLAINED) || mis < base_mis);
         // Only what survives BIC goes on to the (costlier) cross-validation,
         // which must predict held-out runs better than the baseline does.
         let (cv, cv_base) = if passes {
@@ -159,6 +172,7 @@ pub fn run(
             bic: b,
             delta_bic: base_bic - b,
             roll_rate_improvement: improvement,
+            systematic_explained: explained,
             cv_chi2: cv,
             cv_chi2_baseline: cv_base,
             accepted: passes && cv_ok,

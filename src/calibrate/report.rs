@@ -78,6 +78,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "score": c.delta_bic,
             "score_kind": "BIC(baseline) - BIC(candidate); BIC = chi2 + p ln N",
             "roll_rate_improvement": c.roll_rate_improvement,
+            "systematic_explained": c.systematic_explained,
             "cv_chi2": c.cv_chi2,
             "cv_chi2_baseline": c.cv_chi2_baseline,
             "accepted": c.accepted,
@@ -101,7 +102,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
             "noise_sigma": o.noise_sigma,
             "biases": "one constant bias per channel for the whole series, eliminated in closed form (mean residual)",
             "window": format!("each run from first contact until its measured roll angle reaches {} deg (all of a run that never does); the rollover outcome is a constraint", problem.window_roll_deg),
-            "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error or fewer outcome mismatches, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
+            "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error and half of its part above the noise removed, or fewer outcome mismatches, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
         },
         "budget": o.budget,
         "wall_s": wall_s,
@@ -214,16 +215,17 @@ pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<
         outcome_matches(&fin.fit)
     )?;
     writeln!(md, "## Candidates\n")?;
-    writeln!(md, "| effect | what it is | RMS roll rate [rad/s] | less error | BIC gain | accepted |")?;
-    writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
+    writeln!(md, "| effect | what it is | RMS roll rate [rad/s] | less error | of the error above noise | BIC gain | accepted |")?;
+    writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |")?;
     for c in &o.candidates {
         writeln!(
             md,
-            "| {} | {} | {:.4} | {:.0}% | {:.1} | {} |",
+            "| {} | {} | {:.4} | {:.0}% | {:.0}% | {:.1} | {} |",
             c.effect,
             c.words,
             c.rms_roll_rate_radps,
             100.0 * c.roll_rate_improvement,
+            100.0 * c.systematic_explained,
             c.delta_bic,
             if c.accepted { "yes" } else { "no" }
         )?;
