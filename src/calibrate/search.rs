@@ -235,7 +235,7 @@ pub fn calibrate(
 ) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect() };
+    let to_x = |u: &[f64]| family.at_unit(u);
     let stages: Vec<Problem> = WINDOWS_S.iter().map(|&w| problem.windowed(w)).collect();
     let stage_of = |round: usize| -> usize { (round * WINDOWS_S.len() / budget.rounds.max(1)).min(WINDOWS_S.len() - 1) };
     let eval_in = |k: usize, us: &[Vec<f64>]| -> anyhow::Result<Vec<f64>> {
@@ -331,7 +331,7 @@ pub fn calibrate(
         idx.push(0);
     }
     let checked: Vec<(usize, Fit)> =
-        idx.iter().take(OUTCOME_CHECKS).map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>();
+        idx.par_iter().take(OUTCOME_CHECKS).map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>();
     evaluations += checked.len();
     let (bi, fit) = checked.into_iter().min_by_key(|(i, f)| (Problem::outcome_mismatches(f), idx.iter().position(|j| j == i))).unwrap();
     let x = to_x(&pop[bi]);
@@ -389,7 +389,7 @@ pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
 /// Refines a family's calibration by Nelder-Mead on the whole window from
 /// other starting points (in unit coordinates); returns the better of the two.
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
-    let to_x = |u: &[f64]| -> Vec<f64> { family.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect() };
+    let to_x = |u: &[f64]| family.at_unit(u);
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
     let results: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
     let mut best = current;
