@@ -112,8 +112,8 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     out.moment = vec3<f32>(0.0);
     out.arm = vec3<f32>(0.0);
     out.axis = e_yr;
-    let rc = soil.effects.relax_c;
-    let rd = soil.effects.relax_d;
+    let rc = soil.effects.c_patch_npm;
+    let rd = soil.effects.d_patch_nspm;
     out.relax = TireRelax(0.0, 0.0, rc / rd, rc / rd);
     var drive = 0.0;
     if (i >= 2u) {
@@ -149,7 +149,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
     let ks = sh.z;
     let bd = bulldozing_force(soil, z_s, vy); // effect: bulldozing
-    if (soil.effects.relax_c != 0.0) {
+    if (soil.effects.c_patch_npm != 0.0) {
         out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
     }
     let tr = tire_relaxation(soil, out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
@@ -177,16 +177,16 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
 
 // tire_relaxation's lag of a loaded wheel.
 fn tire_relax_lag(soil: SoilParams, fx: f32, fy: f32, kx: f32, ky: f32) -> TireRelax {
-    let c = soil.effects.relax_c;
-    let d = soil.effects.relax_d;
+    let c = soil.effects.c_patch_npm;
+    let d = soil.effects.d_patch_nspm;
     return TireRelax(fx / c, fy / c, c / (kx + d), c / (ky + d));
 }
 
 // tire_relaxation: the patch force c x_e + d x_e' in place of the steady
 // force; returns (F_x, F_y, k_x d / (k_x + d), k_y d / (k_y + d)).
 fn tire_relaxation(soil: SoilParams, relax: TireRelax, x_e: f32, y_e: f32, fx: f32, fy: f32, kx: f32, ky: f32) -> vec4<f32> {
-    let c = soil.effects.relax_c;
-    let d = soil.effects.relax_d;
+    let c = soil.effects.c_patch_npm;
+    let d = soil.effects.d_patch_nspm;
     if (c == 0.0) {
         return vec4<f32>(fx, fy, kx, ky);
     }
@@ -276,7 +276,7 @@ fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32
     for (var i = 0u; i < 4u; i++) {
         (*st).z_s[i] = advance_deformation((*st).z_s[i], r.soil[i], h);
         (*st).z_max[i] = track_max_sinkage((*st).z_max[i], (*st).z_s[i]);
-        if (soil.effects.relax_c != 0.0) {
+        if (soil.effects.c_patch_npm != 0.0) {
             let rx = r.relax[i];
             (*st).x_e[i] = advance_lag((*st).x_e[i], rx.x_ss, rx.lambda_x, h);
             (*st).y_e[i] = advance_lag((*st).y_e[i], rx.y_ss, rx.lambda_y, h);

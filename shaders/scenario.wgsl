@@ -2,8 +2,7 @@
 // (outcome accumulation and end conditions after each step).
 
 fn instance_soil(p: InstanceParams) -> SoilParams {
-    let e = Effects(p.effects_a.x, p.effects_a.y, p.effects_a.z, p.effects_a.w, p.effects_b.x, p.effects_b.y, p.effects_b.z, p.effects_b.w, p.effects_c.x);
-    return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, e);
+    return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, unpack_effects(p.effects));
 }
 
 fn new_outcome(speed: f32) -> InstanceOutcome {

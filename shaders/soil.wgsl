@@ -1,18 +1,7 @@
 // Soft soil (model.md S1-S4): mirror of src/physics/soil.rs.
 
-// The effects library (model.md "Effects the baseline lacks"), each off at
-// its neutral value; mirror of src/physics/soil.rs Effects.
-struct Effects {
-    shear_kv: f32,
-    shear_klog: f32,
-    shear_v0: f32,
-    soil_n: f32,
-    soil_zref: f32,
-    bulldoze_kb: f32,
-    elastic_share: f32,
-    relax_c: f32,
-    relax_d: f32,
-}
+// Effects and effects_off() are generated from src/physics/effects.rs into
+// the constants prelude.
 
 struct SoilParams {
     rigid: bool,
@@ -23,10 +12,6 @@ struct SoilParams {
     effects: Effects,
 }
 
-fn effects_off() -> Effects {
-    return Effects(0.0, 0.0, 1.0, 1.0, 0.01, 0.0, 1.0, 0.0, 20.0);
-}
-
 // The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,
 // or with nonlinear_soil c_S z_ref (z_S / z_ref)^n, stiffness n c_S (z_S / z_ref)^(n-1).
 fn virgin_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
@@ -34,9 +19,9 @@ fn virgin_spring(soil: SoilParams, z_s: f32) -> vec2<f32> {
     if (e.soil_n == 1.0) {
         return vec2<f32>(soil.c_s * z_s, soil.c_s);
     }
-    let x = max(z_s / e.soil_zref, 1e-6);
+    let x = max(z_s / e.z_ref_m, 1e-6);
     let p = pow(x, e.soil_n - 1.0);
-    return vec2<f32>(soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p);
+    return vec2<f32>(soil.c_s * e.z_ref_m * p * x, soil.c_s * e.soil_n * p);
 }
 
 // S1's soil spring after the largest sinkage z_max: the virgin curve, or with
@@ -108,7 +93,7 @@ fn shear_force(soil: SoilParams, z_s: f32, fz: f32, fz_nom: f32, vx: f32, vy: f3
     let e = soil.effects;
     // velocity_shear (off: factor 1): linear and logarithmic rate laws.
     let v = sqrt(speed2);
-    let rate = 1.0 + e.shear_kv * v + e.shear_klog * log(1.0 + v / e.shear_v0);
+    let rate = 1.0 + e.k_v_spm * v + e.k_log * log(1.0 + v / e.v0_mps);
     let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
     let k = f_s / sqrt(speed2 + soil.v_eps * soil.v_eps);
@@ -118,10 +103,10 @@ fn shear_force(soil: SoilParams, z_s: f32, fz: f32, fz_nom: f32, vx: f32, vy: f3
 // bulldozing: k_b z_S^2 against the lateral contact velocity, regularised
 // like S3: (F_By, k). Acts at depth z_S / 2.
 fn bulldozing_force(soil: SoilParams, z_s: f32, vy: f32) -> vec2<f32> {
-    if (soil.rigid || soil.effects.bulldoze_kb == 0.0) {
+    if (soil.rigid || soil.effects.k_b_npm2 == 0.0) {
         return vec2<f32>(0.0);
     }
-    let k = soil.effects.bulldoze_kb * z_s * z_s / sqrt(vy * vy + soil.v_eps * soil.v_eps);
+    let k = soil.effects.k_b_npm2 * z_s * z_s / sqrt(vy * vy + soil.v_eps * soil.v_eps);
     return vec2<f32>(-k * vy, k);
 }
 

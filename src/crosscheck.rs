@@ -7,6 +7,7 @@
 
 use crate::data::VehicleFile;
 use crate::engine::{Backend, Batch, BatchResult, Instance};
+use crate::physics::effects::EFFECTS;
 use crate::scenario::{Integration, ModelKind, Outcome, TraceRow};
 use anyhow::Result;
 use rand::{Rng, SeedableRng};
@@ -55,8 +56,8 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
 }
 
 /// The same instances with one effect of the effects library switched on in
-/// each (in turn: velocity_shear, velocity_shear_log, nonlinear_soil,
-/// bulldozing, soil_plasticity, tire_relaxation), its parameters drawn over their useful range, so that the
+/// each (in turn, in the order of the effects table), its parameters drawn
+/// log-uniformly over their typical range, so that the
 /// cross-check covers the effects' WGSL mirrors too.
 pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -66,22 +67,9 @@ pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
         .enumerate()
         .map(|(i, inst)| {
             let mut e = crate::data::soil::EffectsSpec::default();
-            match i % 6 {
-                0 => e.shear_kv_spm = log(0.01, 1.0),
-                1 => {
-                    e.shear_klog = log(0.05, 3.0);
-                    e.shear_v0_mps = log(0.1, 2.0);
-                }
-                2 => {
-                    e.soil_n = log(0.5, 2.5);
-                    e.soil_zref_m = log(0.002, 0.05);
-                }
-                3 => e.bulldoze_kb_npm2 = log(1.0e3, 3.0e5),
-                4 => e.soil_elastic_share = log(0.1, 0.9),
-                _ => {
-                    e.tire_relax_c_npm = log(1.0e3, 1.0e5);
-                    e.tire_relax_d_nspm = log(5.0, 100.0);
-                }
+            let def = &EFFECTS[i % EFFECTS.len()];
+            for p in def.params {
+                e.set(p.name, log(p.typical.0, p.typical.1));
             }
             Instance { effects: e, ..*inst }
         })

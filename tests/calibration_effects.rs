@@ -79,12 +79,12 @@ fn assert_traced(o: &Outcome, family: &str) {
 
 #[test]
 fn velocity_shear_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("velocity_shear:k_v=0.3"), PAPER, 3, &[]), "velocity_shear");
+    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &[]), "velocity_shear");
 }
 
 #[test]
 fn bulldozing_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("bulldozing:k_b=150000"), WITH_YAW, 3, &[]), "bulldozing");
+    assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &[]), "bulldozing");
 }
 
 #[test]
@@ -119,7 +119,7 @@ fn a_model_error_outside_the_library_is_not_taken_for_an_effect() {
 fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
     // The library without its logarithmic law: only the linear one can explain it.
     let o = close_the_loop(
-        Some("velocity_shear_log:k_log=2,v0=0.5"),
+        Some("velocity_shear_log:k_log=2,v0_mps=0.5"),
         PAPER,
         3,
         &["velocity_shear", "nonlinear_soil", "bulldozing", "soil_plasticity", "tire_relaxation"],
@@ -129,12 +129,12 @@ fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
 
 #[test]
 fn tire_relaxation_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("tire_relaxation:c=3000,d=20"), PAPER, 3, &[]), "tire_relaxation");
+    assert_traced(&close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &[]), "tire_relaxation");
 }
 
 #[test]
 fn nonlinear_soil_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("nonlinear_soil:n=4"), WITH_YAW, 3, &[]), "nonlinear_soil");
+    assert_traced(&close_the_loop(Some("nonlinear_soil:soil_n=4"), WITH_YAW, 3, &[]), "nonlinear_soil");
 }
 
 #[test]
@@ -148,12 +148,12 @@ fn soil_plasticity_is_named_and_halves_the_error() {
 #[ignore]
 fn every_family_on_four_runs_with_other_seeds() {
     for (k, (effect, family)) in [
-        ("velocity_shear:k_v=0.3", "velocity_shear"),
-        ("velocity_shear_log:k_log=2,v0=0.5", "velocity_shear"),
-        ("bulldozing:k_b=150000", "bulldozing"),
-        ("nonlinear_soil:n=4", "nonlinear_soil"),
+        ("velocity_shear:k_v_spm=0.3", "velocity_shear"),
+        ("velocity_shear_log:k_log=2,v0_mps=0.5", "velocity_shear"),
+        ("bulldozing:k_b_npm2=150000", "bulldozing"),
+        ("nonlinear_soil:soil_n=4", "nonlinear_soil"),
         ("soil_plasticity:elastic_share=0.15", "soil_plasticity"),
-        ("tire_relaxation:c=3000,d=20", "tire_relaxation"),
+        ("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20", "tire_relaxation"),
     ]
     .into_iter()
     .enumerate()

@@ -54,9 +54,9 @@ fn the_residual_kernel_gives_the_cpu_objective() {
         cands.push(Candidate { mu_sn: truth.mu_sn * f, ..truth });
         cands.push(Candidate { c_s_npm: truth.c_s_npm * f, d_s_nspm: truth.d_s_nspm / f, ..truth });
     }
-    cands.push(Candidate { effects: EffectsSpec { shear_kv_spm: 0.3, ..Default::default() }, ..truth });
+    cands.push(Candidate { effects: EffectsSpec { k_v_spm: 0.3, ..Default::default() }, ..truth });
     cands.push(Candidate { effects: EffectsSpec { soil_n: 1.8, ..Default::default() }, ..truth });
-    cands.push(Candidate { effects: EffectsSpec { bulldoze_kb_npm2: 1e5, ..Default::default() }, ..truth });
+    cands.push(Candidate { effects: EffectsSpec { k_b_npm2: 1e5, ..Default::default() }, ..truth });
     let cpu = p.objectives(&cands, &Evaluator::Cpu).unwrap();
     let cpu32: Vec<f64> = cands.iter().map(|c| p.objective_f32(c)).collect();
     let gpu = p.objectives(&cands, &Evaluator::Gpu(&g)).unwrap();

@@ -41,13 +41,9 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
                 curve_fs, curve_ss, contact, sensor, scenario, scenario2, drive, points
             ]
         );
+        check_struct!(&m, "GpuEffects", GpuEffects, [lanes]);
         check_struct!(&m, "Control", GpuControl, [n_instances, steps_this_dispatch, total_steps, trace_every]);
-        check_struct!(
-            &m,
-            "InstanceParams",
-            GpuInstanceParams,
-            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects_a, effects_b, effects_c]
-        );
+        check_struct!(&m, "InstanceParams", GpuInstanceParams, [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects]);
         check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s, z_max, x_e, y_e]);
         check_struct!(
             &m,

@@ -47,9 +47,7 @@ struct InstanceParams {
     yaw: f32,
     rigid: u32,
     trace_slot: i32,    // -1: no trace
-    effects_a: vec4<f32>, // shear_kv, shear_klog, shear_v0, soil_n
-    effects_b: vec4<f32>, // soil_zref, bulldoze_kb, elastic_share, relax_c
-    effects_c: vec4<f32>, // relax_d, -, -, -
+    effects: GpuEffects, // the effects library's parameters (generated prelude)
 }
 
 // Per-instance state: the full model's degrees of freedom; the simplified

@@ -166,7 +166,7 @@ pub fn run(
         };
         candidates.push(CandidateScore {
             effect: fam.name.to_string(),
-            family: if fam.name.starts_with("velocity_shear") { "velocity_shear".into() } else { fam.name.to_string() },
+            family: fam.family.to_string(),
             words: fam.words.to_string(),
             rms_roll_rate_radps: rms,
             bic: b,

@@ -15,8 +15,8 @@ fn params_json(c: &Calibrated) -> Value {
     let fam = families().into_iter().find(|f| f.name == c.family).unwrap();
     let mut m = serde_json::Map::new();
     for (k, p) in fam.params.iter().enumerate() {
-        m.insert(p.name.into(), json!(c.x[k]));
-        m.insert(format!("{}_sigma", p.name), json!(c.sigma[k]));
+        m.insert(p.name.into(), json!(p.value(c.x[k])));
+        m.insert(format!("{}_sigma", p.name), json!(p.value_sigma(c.x[k], c.sigma[k])));
     }
     let names = ["gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "acc_x_mps2", "acc_y_mps2", "acc_z_mps2"];
     for (n, b) in names.iter().zip(c.fit.biases) {

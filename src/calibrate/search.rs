@@ -5,17 +5,22 @@
 
 use super::objective::{Candidate, Evaluator, Fit, Problem};
 use crate::data::soil::EffectsSpec;
+use crate::physics::effects::{Search, EFFECTS};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
-/// One unknown: bounds, and whether it is searched in log space.
+/// One unknown: bounds, and whether it is searched in log space. For an
+/// effect's strength the searched coordinate may be the reciprocal of the
+/// parameter (src/physics/effects.rs `Search`); `x` vectors hold coordinates.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Param {
     pub name: &'static str,
     pub lo: f64,
     pub hi: f64,
     pub log: bool,
+    /// The parameter value is 1 / coordinate (0: 0).
+    pub reciprocal: bool,
 }
 
 impl Param {
@@ -34,68 +39,48 @@ impl Param {
             (x - self.lo) / (self.hi - self.lo)
         }
     }
+    fn search(&self) -> Search {
+        Search { lo: self.lo, hi: self.hi, log: self.log, reciprocal: self.reciprocal }
+    }
+    /// The parameter value at a searched coordinate.
+    pub fn value(&self, x: f64) -> f64 {
+        self.search().value(x)
+    }
+    /// Its standard deviation from that of the coordinate (first order).
+    pub fn value_sigma(&self, x: f64, sigma: f64) -> f64 {
+        sigma * self.search().slope(x)
+    }
 }
 
 /// A model family: the baseline or the baseline with one effect of the library.
 #[derive(Clone, Debug, Serialize)]
 pub struct Family {
-    /// `baseline` or an effect: `velocity_shear`, `velocity_shear_log`, `nonlinear_soil`,
-    /// `bulldozing`, `soil_plasticity`, `tire_relaxation`.
+    /// `baseline` or an effect's name (src/physics/effects.rs).
     pub name: &'static str,
+    /// The effect's family (`baseline` for the baseline).
+    pub family: &'static str,
     /// In words, for the report.
     pub words: &'static str,
     pub params: Vec<Param>,
 }
 
 pub fn soil_params() -> Vec<Param> {
-    vec![
-        Param { name: "c_s_npm", lo: 300.0, hi: 3.0e5, log: true },
-        Param { name: "d_s_nspm", lo: 10.0, hi: 1.0e4, log: true },
-        Param { name: "mu_sn", lo: 1.0e-4, hi: 1.0, log: true },
-    ]
+    let p = |name, lo, hi| Param { name, lo, hi, log: true, reciprocal: false };
+    vec![p("c_s_npm", 300.0, 3.0e5), p("d_s_nspm", 10.0, 1.0e4), p("mu_sn", 1.0e-4, 1.0)]
 }
 
-/// The effects library as calibration candidates, one free parameter each.
+/// The baseline and the effects library as calibration candidates, one free
+/// parameter each (the effect's strength, searched as the table says).
 pub fn families() -> Vec<Family> {
-    let with = |name, words, p: Param| {
+    let mut out =
+        vec![Family { name: "baseline", family: "baseline", words: "the paper's soil model (no extra effect)", params: soil_params() }];
+    for e in EFFECTS {
         let mut params = soil_params();
-        params.push(p);
-        Family { name, words, params }
-    };
-    vec![
-        Family { name: "baseline", words: "the paper's soil model (no extra effect)", params: soil_params() },
-        with(
-            "velocity_shear",
-            "soil shear force that grows linearly with the wheel's sliding speed",
-            Param { name: "k_v", lo: 0.0, hi: 3.0, log: false },
-        ),
-        with(
-            "velocity_shear_log",
-            "soil shear force that grows with the logarithm of the sliding speed (a soil-mechanics rate law)",
-            Param { name: "k_log", lo: 0.0, hi: 5.0, log: false },
-        ),
-        with(
-            "nonlinear_soil",
-            "a nonlinear (Bekker-like) soil spring: sinkage grows as a power of the wheel load",
-            Param { name: "n", lo: 0.3, hi: 4.5, log: false },
-        ),
-        with(
-            "bulldozing",
-            "soil piled up ahead of a sideways-sliding wheel pushing back on it (bulldozing)",
-            Param { name: "k_b", lo: 0.0, hi: 2.0e5, log: false },
-        ),
-        with(
-            "soil_plasticity",
-            "plastic soil: a rut stays where a wheel has sunk in, only part of the sinkage springs back",
-            Param { name: "elastic_share", lo: 0.05, hi: 1.0, log: false },
-        ),
-        with(
-            "tire_relaxation",
-            "tire relaxation: the tire force builds up with a lag behind the slip (contact-patch stiffness)",
-            // As a compliance 1/c, so that 0 is exactly off (a rigid patch).
-            Param { name: "relax_compliance_mpn", lo: 0.0, hi: 2.0e-3, log: false },
-        ),
-    ]
+        let s = e.search;
+        params.push(Param { name: e.strength().name, lo: s.lo, hi: s.hi, log: s.log, reciprocal: s.reciprocal });
+        out.push(Family { name: e.name, family: e.family, words: e.words, params });
+    }
+    out
 }
 
 impl Family {
@@ -107,23 +92,15 @@ impl Family {
     pub fn candidate(&self, x: &[f64]) -> Candidate {
         let mut e = EffectsSpec::default();
         if let Some(p) = self.params.get(3) {
-            match p.name {
-                "k_v" => e.shear_kv_spm = x[3],
-                "k_log" => e.shear_klog = x[3],
-                "n" => e.soil_n = x[3],
-                "k_b" => e.bulldoze_kb_npm2 = x[3],
-                "elastic_share" => e.soil_elastic_share = x[3],
-                "relax_compliance_mpn" => e.tire_relax_c_npm = if x[3] > 0.0 { 1.0 / x[3] } else { 0.0 },
-                _ => unreachable!(),
-            }
+            e.set(p.name, p.value(x[3]));
         }
         Candidate { c_s_npm: x[0], d_s_nspm: x[1], mu_sn: x[2], effects: e }
     }
-    /// The neutral (off) value of the effect parameter.
+    /// The neutral (off) value of the effect parameter, as a searched coordinate.
     pub fn neutral(&self) -> Option<f64> {
-        self.params.get(3).map(|p| match p.name {
-            "n" | "elastic_share" => 1.0,
-            _ => 0.0,
+        self.params.get(3).map(|p| {
+            let neutral = crate::physics::effects::effect(self.name).expect("a family is an effect of the table").strength().neutral;
+            p.search().coordinate(neutral)
         })
     }
 }

@@ -45,10 +45,8 @@ pub struct SynthArgs {
     /// Random seed of noise and biases.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Switch on an effect the baseline lacks: velocity_shear:k_v=S/M, velocity_shear_log:k_log=-,v0=M/S,
-    /// nonlinear_soil:n=-,z_ref=M, bulldozing:k_b=N/M^2, soil_plasticity:elastic_share=-,
-    /// tire_relaxation:c=N/M,d=NS/M (repeatable).
-    #[arg(long)]
+    /// Switch on an effect the baseline lacks, NAME:param=value,... (repeatable).
+    #[arg(long, long_help = format!("Switch on an effect the baseline lacks, NAME:param=value,... (repeatable): {}", rollmap::physics::effects::effect_forms()))]
     pub effect: Vec<String>,
 }
 
@@ -110,7 +108,7 @@ pub fn synth(a: SynthArgs) -> Result<()> {
         a.name,
         a.out.display(),
         spec.runs.len(),
-        if spec.soil.effects.is_off() { String::new() } else { format!(", effects {:?}", spec.soil.effects) }
+        if spec.soil.effects.is_off() { String::new() } else { format!(", effects {}", spec.soil.effects.describe()) }
     );
     println!("  biases drawn: gyro {:.4} {:.4} {:.4} rad/s, acc {:.3} {:.3} {:.3} m/s^2", b[0], b[1], b[2], b[3], b[4], b[5]);
     Ok(())
@@ -161,9 +159,8 @@ pub struct CalibrateArgs {
     /// Output folder for report.md, report.json and the pictures.
     #[arg(long)]
     pub out: PathBuf,
-    /// Only these effect candidates (comma separated; default: the whole library: velocity_shear,
-    /// velocity_shear_log, nonlinear_soil, bulldozing, soil_plasticity, tire_relaxation).
-    #[arg(long, value_delimiter = ',')]
+    /// Only these effect candidates (comma separated; default: the whole effects library).
+    #[arg(long, value_delimiter = ',', long_help = format!("Only these effect candidates (comma separated; default: the whole library: {})", rollmap::physics::effects::effect_names()))]
     pub effects: Vec<String>,
     /// Candidates of the global stage.
     #[arg(long, default_value_t = 2000)]

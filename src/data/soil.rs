@@ -28,121 +28,9 @@ pub struct SoilFile {
     pub effects: EffectsSpec,
 }
 
-/// The effects library's parameters, named as in files and `--effect NAME:param=value`.
-#[derive(Clone, Copy, Debug, Deserialize, serde::Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct EffectsSpec {
-    #[serde(default)]
-    pub shear_kv_spm: f64,
-    #[serde(default)]
-    pub shear_klog: f64,
-    #[serde(default = "one")]
-    pub shear_v0_mps: f64,
-    #[serde(default = "one")]
-    pub soil_n: f64,
-    #[serde(default = "zref")]
-    pub soil_zref_m: f64,
-    #[serde(default)]
-    pub bulldoze_kb_npm2: f64,
-    /// soil_plasticity: share of the largest sinkage that springs back on
-    /// unloading [-]; 1 is fully elastic (off).
-    #[serde(default = "one")]
-    pub soil_elastic_share: f64,
-    /// tire_relaxation: contact-patch stiffness c_x = c_y [N/m]; 0 is off (rigid patch).
-    #[serde(default)]
-    pub tire_relax_c_npm: f64,
-    /// tire_relaxation: contact-patch damping d_x = d_y [N s/m].
-    #[serde(default = "relax_d")]
-    pub tire_relax_d_nspm: f64,
-}
-
-fn one() -> f64 {
-    1.0
-}
-fn zref() -> f64 {
-    0.01
-}
-fn relax_d() -> f64 {
-    20.0
-}
-
-impl Default for EffectsSpec {
-    fn default() -> Self {
-        EffectsSpec {
-            shear_kv_spm: 0.0,
-            shear_klog: 0.0,
-            shear_v0_mps: 1.0,
-            soil_n: 1.0,
-            soil_zref_m: 0.01,
-            bulldoze_kb_npm2: 0.0,
-            soil_elastic_share: 1.0,
-            tire_relax_c_npm: 0.0,
-            tire_relax_d_nspm: 20.0,
-        }
-    }
-}
-
-impl EffectsSpec {
-    pub fn is_off(&self) -> bool {
-        *self
-            == EffectsSpec {
-                shear_v0_mps: self.shear_v0_mps,
-                soil_zref_m: self.soil_zref_m,
-                tire_relax_d_nspm: self.tire_relax_d_nspm,
-                ..Default::default()
-            }
-    }
-
-    /// Applies `--effect NAME:param=value,...` (NAME velocity_shear, velocity_shear_log,
-    /// nonlinear_soil, bulldozing).
-    pub fn apply(&mut self, spec: &str) -> Result<(), String> {
-        let (name, params) = spec.split_once(':').unwrap_or((spec, ""));
-        let mut kv = std::collections::BTreeMap::new();
-        for p in params.split(',').filter(|p| !p.trim().is_empty()) {
-            let (k, v) = p.split_once('=').ok_or_else(|| format!("`{p}` is not param=value"))?;
-            let v: f64 = v.trim().parse().map_err(|_| format!("`{}` is not a number", v.trim()))?;
-            if !v.is_finite() {
-                return Err(format!("{k} must be finite"));
-            }
-            kv.insert(k.trim().to_string(), v);
-        }
-        let mut take = |key: &str, field: &mut f64, ok: fn(f64) -> bool| -> Result<(), String> {
-            if let Some(v) = kv.remove(key) {
-                if !ok(v) {
-                    return Err(format!("{name}: {key} = {v} is out of range"));
-                }
-                *field = v;
-            }
-            Ok(())
-        };
-        match name.trim() {
-            "velocity_shear" => take("k_v", &mut self.shear_kv_spm, |v| v >= 0.0)?,
-            "velocity_shear_log" => {
-                take("k_log", &mut self.shear_klog, |v| v >= 0.0)?;
-                take("v0", &mut self.shear_v0_mps, |v| v > 0.0)?;
-            }
-            "nonlinear_soil" => {
-                take("n", &mut self.soil_n, |v| v > 0.1 && v < 5.0)?;
-                take("z_ref", &mut self.soil_zref_m, |v| v > 0.0)?;
-            }
-            "bulldozing" => take("k_b", &mut self.bulldoze_kb_npm2, |v| v >= 0.0)?,
-            "soil_plasticity" => take("elastic_share", &mut self.soil_elastic_share, |v| v > 0.0 && v <= 1.0)?,
-            "tire_relaxation" => {
-                take("c", &mut self.tire_relax_c_npm, |v| v >= 0.0)?;
-                take("d", &mut self.tire_relax_d_nspm, |v| v > 0.0)?;
-            }
-            other => {
-                return Err(format!(
-                    "unknown effect `{other}` (known: velocity_shear, velocity_shear_log, nonlinear_soil, bulldozing, soil_plasticity, tire_relaxation)"
-                ))
-            }
-        }
-        if let Some(k) = kv.keys().next() {
-            return Err(format!("{name}: unknown parameter `{k}`"));
-        }
-        Ok(())
-    }
-}
+/// The effects of a soil file's `[effects]` table (src/physics/effects.rs
+/// names every parameter).
+pub type EffectsSpec = crate::physics::effects::Effects<f64>;
 
 fn default_v_eps() -> f64 {
     0.01
@@ -191,16 +79,9 @@ impl SoilFile {
         c.positive("c_s_npm", self.c_s_npm)?;
         c.positive("d_s_nspm", self.d_s_nspm)?;
         c.non_negative("mu_sn", self.mu_sn)?;
-        let e = &self.effects;
-        c.non_negative("effects.shear_kv_spm", e.shear_kv_spm)?;
-        c.non_negative("effects.shear_klog", e.shear_klog)?;
-        c.positive("effects.shear_v0_mps", e.shear_v0_mps)?;
-        c.range("effects.soil_n", e.soil_n, 0.1, 5.0)?;
-        c.positive("effects.soil_zref_m", e.soil_zref_m)?;
-        c.non_negative("effects.bulldoze_kb_npm2", e.bulldoze_kb_npm2)?;
-        c.rule("effects.soil_elastic_share", e.soil_elastic_share > 0.0 && e.soil_elastic_share <= 1.0, "must lie in (0, 1]")?;
-        c.non_negative("effects.tire_relax_c_npm", e.tire_relax_c_npm)?;
-        c.positive("effects.tire_relax_d_nspm", e.tire_relax_d_nspm)?;
+        if let Err((name, problem)) = self.effects.validate() {
+            c.rule(&format!("effects.{name}"), false, &problem)?;
+        }
         Ok(())
     }
 

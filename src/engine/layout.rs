@@ -3,6 +3,7 @@
 //! naga's reflection in tests/gpu_layout.rs) and the constants both sides use,
 //! which the WGSL gets from [`wgsl_constants`], so each has one source.
 
+pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
@@ -35,8 +36,9 @@ pub fn wgsl_constants() -> String {
          const STATUS_AT_REST: u32 = {STATUS_AT_REST}u;\n\
          const STATUS_END_TIME: u32 = {STATUS_END_TIME}u;\n\
          const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n\
-         const SPIN_SIDESLIP_RAD: f32 = {:?};\n",
-        spin
+         const SPIN_SIDESLIP_RAD: f32 = {:?};\n{}",
+        spin,
+        crate::physics::effects::wgsl_effects()
     )
 }
 
@@ -90,18 +92,13 @@ pub struct GpuInstanceParams {
     pub yaw: f32,
     pub rigid: u32,
     pub trace_slot: i32,
-    /// shear_kv, shear_klog, shear_v0, soil_n (src/physics/soil.rs Effects).
-    pub effects_a: [f32; 4],
-    /// soil_zref, bulldoze_kb, elastic_share, relax_c.
-    pub effects_b: [f32; 4],
-    /// relax_d, -, -, -.
-    pub effects_c: [f32; 4],
+    /// The effects library's parameters in table order (src/physics/effects.rs).
+    pub effects: GpuEffects,
 }
 
 impl GpuInstanceParams {
     /// An instance as the kernels read it (`trace_slot` -1: no trace).
     pub fn of(inst: &crate::engine::Instance, trace_slot: i32) -> Self {
-        let [effects_a, effects_b, effects_c] = Self::pack_effects(&inst.effects);
         GpuInstanceParams {
             c_s: inst.c_s_npm as f32,
             d_s: inst.d_s_nspm as f32,
@@ -111,19 +108,8 @@ impl GpuInstanceParams {
             yaw: inst.yaw_rad as f32,
             rigid: inst.rigid as u32,
             trace_slot,
-            effects_a,
-            effects_b,
-            effects_c,
+            effects: GpuEffects::of(&inst.effects),
         }
-    }
-
-    /// The effects of a soil, packed as the kernels read them.
-    pub fn pack_effects(e: &crate::data::soil::EffectsSpec) -> [[f32; 4]; 3] {
-        [
-            [e.shear_kv_spm as f32, e.shear_klog as f32, e.shear_v0_mps as f32, e.soil_n as f32],
-            [e.soil_zref_m as f32, e.bulldoze_kb_npm2 as f32, e.soil_elastic_share as f32, e.tire_relax_c_npm as f32],
-            [e.tire_relax_d_nspm as f32, 0.0, 0.0, 0.0],
-        ]
     }
 }
 

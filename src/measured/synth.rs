@@ -97,7 +97,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
     let text = format!(
         "# SYNTHETIC series (not measured): {}\n# effects: {}\n# soil c_S {} N/m, d_S {} N s/m, mu_SN {}; noise gyro {} rad/s, acc {} m/s^2; biases up to {} rad/s, {} m/s^2; seed {}\n{}",
         spec.comment,
-        if spec.soil.effects.is_off() { "none".to_string() } else { format!("{:?}", spec.soil.effects) },
+        spec.soil.effects.describe(),
         spec.soil.c_s_npm,
         spec.soil.d_s_nspm,
         spec.soil.mu_sn,

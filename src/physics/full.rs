@@ -192,7 +192,7 @@ pub fn wheel_contact<T: Real>(
     let cos_g = e_zr.z;
     let mut out = WheelContact { axis: e_yr, ..WheelContact::default() };
     // Without load the patch deflections relax to zero (tire_relaxation).
-    let (rc, rd) = (soil.effects.relax_c, soil.effects.relax_d);
+    let (rc, rd) = (soil.effects.c_patch_npm, soil.effects.d_patch_nspm);
     out.relax = TireRelax { x_ss: T::zero(), y_ss: T::zero(), lambda_x: rc / rd, lambda_y: rc / rd };
     // Open differential: each rear wheel gets half the drive torque.
     let drive = if i >= 2 { drv.drive_torque * T::c(0.5) } else { T::zero() };
@@ -226,7 +226,7 @@ pub fn wheel_contact<T: Real>(
     let (fby, kb) = bulldozing_force(soil, z_s, vy); // effect: bulldozing
                                                      // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
                                                      // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
-    if soil.effects.relax_c != T::zero() {
+    if soil.effects.c_patch_npm != T::zero() {
         out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
     }
     let (tfx, tfy, kx, ky) = tire_relaxation(soil, &out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
@@ -257,7 +257,7 @@ pub fn wheel_contact<T: Real>(
 /// steady force (fx, fy) and rate constants from its secant slopes (kx, ky) [N s/m].
 #[inline]
 pub fn tire_relax_lag<T: Real>(soil: &SoilParams<T>, fx: T, fy: T, kx: T, ky: T) -> TireRelax<T> {
-    let (c, d) = (soil.effects.relax_c, soil.effects.relax_d);
+    let (c, d) = (soil.effects.c_patch_npm, soil.effects.d_patch_nspm);
     TireRelax { x_ss: fx / c, y_ss: fy / c, lambda_x: c / (kx + d), lambda_y: c / (ky + d) }
 }
 
@@ -268,7 +268,7 @@ pub fn tire_relax_lag<T: Real>(soil: &SoilParams<T>, fx: T, fy: T, kx: T, ky: T)
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn tire_relaxation<T: Real>(soil: &SoilParams<T>, relax: &TireRelax<T>, x_e: T, y_e: T, fx: T, fy: T, kx: T, ky: T) -> (T, T, T, T) {
-    let (c, d) = (soil.effects.relax_c, soil.effects.relax_d);
+    let (c, d) = (soil.effects.c_patch_npm, soil.effects.d_patch_nspm);
     if c == T::zero() {
         return (fx, fy, kx, ky);
     }
@@ -370,7 +370,7 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
         st.wz[i] += st.wz_dot[i] * h;
         st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
         st.z_max[i] = track_max_sinkage(st.z_max[i], st.z_s[i]);
-        if soil.effects.relax_c != T::zero() {
+        if soil.effects.c_patch_npm != T::zero() {
             let rx = &r.relax[i];
             st.x_e[i] = advance_lag(st.x_e[i], rx.x_ss, rx.lambda_x, h);
             st.y_e[i] = advance_lag(st.y_e[i], rx.y_ss, rx.lambda_y, h);
@@ -407,7 +407,7 @@ mod tests {
             d_s: 500.0,
             mu_sn: 0.01,
             v_eps: 0.01,
-            effects: Effects { relax_c: 3000.0, relax_d: 20.0, ..Effects::default() },
+            effects: Effects { c_patch_npm: 3000.0, d_patch_nspm: 20.0, ..Effects::default() },
         };
         // A steady lateral force of -30 N with secant slope 30 N s/m (sliding at 1 m/s).
         let (fx, fy, kx, ky): (f64, f64, f64, f64) = (0.0, -30.0, 10.0, 30.0);

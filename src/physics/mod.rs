@@ -3,6 +3,7 @@
 
 pub mod chassis_contact;
 pub mod driver;
+pub mod effects;
 pub mod full;
 pub mod implicit;
 pub mod params;

@@ -187,24 +187,13 @@ impl<T: Real> VehicleParams<T> {
 
 impl<T: Real> SoilParams<T> {
     pub fn from_file(s: &SoilFile) -> Self {
-        let e = &s.effects;
         SoilParams {
             rigid: s.rigid,
             c_s: T::c(s.c_s_npm),
             d_s: T::c(s.d_s_nspm),
             mu_sn: T::c(s.mu_sn),
             v_eps: T::c(s.v_eps_mps),
-            effects: super::soil::Effects {
-                shear_kv: T::c(e.shear_kv_spm),
-                shear_klog: T::c(e.shear_klog),
-                shear_v0: T::c(e.shear_v0_mps),
-                soil_n: T::c(e.soil_n),
-                soil_zref: T::c(e.soil_zref_m),
-                bulldoze_kb: T::c(e.bulldoze_kb_npm2),
-                elastic_share: T::c(e.soil_elastic_share),
-                relax_c: T::c(e.tire_relax_c_npm),
-                relax_d: T::c(e.tire_relax_d_nspm),
-            },
+            effects: s.effects.cast(),
         }
     }
 }

@@ -4,6 +4,7 @@
 //! tire's vertical spring-damper (S1, S2); its shear force grows with the
 //! deformation (S3) and acts below the contact point (S4).
 
+pub use super::effects::Effects;
 use crate::real::Real;
 
 /// Soil parameters of one bed (the study and calibration variables).
@@ -23,57 +24,6 @@ pub struct SoilParams<T> {
     pub effects: Effects<T>,
 }
 
-/// The effects library of model.md ("Effects the baseline lacks"), each off
-/// at its neutral value. Mirrored in shaders/soil.wgsl.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Effects<T> {
-    /// velocity_shear, linear: mu_S (1 + k_v |v_t|) [s/m].
-    pub shear_kv: T,
-    /// velocity_shear, logarithmic rate law: mu_S (1 + k_log ln(1 + |v_t| / v_0)) [-].
-    pub shear_klog: T,
-    /// Reference speed v_0 of the logarithmic law [m/s].
-    pub shear_v0: T,
-    /// nonlinear_soil: spring c_S z_ref (z_S / z_ref)^n instead of c_S z_S; n = 1 is off.
-    pub soil_n: T,
-    /// Reference sinkage z_ref [m].
-    pub soil_zref: T,
-    /// bulldozing: lateral resistance k_b z_S^2 against lateral sliding, at depth z_S/2 [N/m^2].
-    pub bulldoze_kb: T,
-    /// soil_plasticity: share e of the largest sinkage z_max that springs back;
-    /// the rest, (1 - e) z_max, stays. 1 is off.
-    pub elastic_share: T,
-    /// tire_relaxation: contact-patch stiffness c [N/m] (0: off) and damping d [N s/m].
-    pub relax_c: T,
-    pub relax_d: T,
-}
-
-impl<T: Real> Default for Effects<T> {
-    fn default() -> Self {
-        Effects {
-            shear_kv: T::zero(),
-            shear_klog: T::zero(),
-            shear_v0: T::c(1.0),
-            soil_n: T::one(),
-            soil_zref: T::c(0.01),
-            bulldoze_kb: T::zero(),
-            elastic_share: T::one(),
-            relax_c: T::zero(),
-            relax_d: T::c(20.0),
-        }
-    }
-}
-
-impl<T: Real> Effects<T> {
-    pub fn is_off(&self) -> bool {
-        self.shear_kv == T::zero()
-            && self.shear_klog == T::zero()
-            && self.soil_n == T::one()
-            && self.bulldoze_kb == T::zero()
-            && self.elastic_share == T::one()
-            && self.relax_c == T::zero()
-    }
-}
-
 /// The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,
 /// or with nonlinear_soil c_S z_ref (z_S / z_ref)^n with stiffness
 /// n c_S (z_S / z_ref)^(n-1).
@@ -83,9 +33,9 @@ pub fn virgin_spring<T: Real>(soil: &SoilParams<T>, z_s: T) -> (T, T) {
     if e.soil_n == T::one() {
         return (soil.c_s * z_s, soil.c_s);
     }
-    let x = (z_s / e.soil_zref).max(T::c(1e-6));
+    let x = (z_s / e.z_ref_m).max(T::c(1e-6));
     let p = x.powf(e.soil_n - T::one());
-    (soil.c_s * e.soil_zref * p * x, soil.c_s * e.soil_n * p)
+    (soil.c_s * e.z_ref_m * p * x, soil.c_s * e.soil_n * p)
 }
 
 /// S1's soil spring at sinkage z_S after the largest sinkage z_max: the
@@ -179,7 +129,7 @@ pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: 
     let e = &soil.effects;
     // velocity_shear (off: factor 1): linear and logarithmic rate laws.
     let v = speed2.sqrt();
-    let rate = T::one() + e.shear_kv * v + e.shear_klog * (T::one() + v / e.shear_v0).ln();
+    let rate = T::one() + e.k_v_spm * v + e.k_log * (T::one() + v / e.v0_mps).ln();
     let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
     let k = f_s / (speed2 + soil.v_eps * soil.v_eps).sqrt();
@@ -191,10 +141,10 @@ pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: 
 /// Returns (F_By, its secant slope k). Acts at depth z_S / 2.
 #[inline]
 pub fn bulldozing_force<T: Real>(soil: &SoilParams<T>, z_s: T, vy: T) -> (T, T) {
-    if soil.rigid || soil.effects.bulldoze_kb == T::zero() {
+    if soil.rigid || soil.effects.k_b_npm2 == T::zero() {
         return (T::zero(), T::zero());
     }
-    let k = soil.effects.bulldoze_kb * z_s * z_s / (vy * vy + soil.v_eps * soil.v_eps).sqrt();
+    let k = soil.effects.k_b_npm2 * z_s * z_s / (vy * vy + soil.v_eps * soil.v_eps).sqrt();
     (-k * vy, k)
 }
 
@@ -276,12 +226,12 @@ mod tests {
     fn effects_are_neutral_when_off_and_act_as_their_laws_say() {
         let s = sand();
         let base = shear_force(&s, 0.01, 40.0, 40.0, 0.0, -2.0).1;
-        let lin = SoilParams { effects: Effects { shear_kv: 0.5, ..Effects::default() }, ..s };
+        let lin = SoilParams { effects: Effects { k_v_spm: 0.5, ..Effects::default() }, ..s };
         assert!((shear_force(&lin, 0.01, 40.0, 40.0, 0.0, -2.0).1 / base - 2.0).abs() < 1e-3, "1 + 0.5 * 2 m/s");
-        let log = SoilParams { effects: Effects { shear_klog: 1.0, shear_v0: 1.0, ..Effects::default() }, ..s };
+        let log = SoilParams { effects: Effects { k_log: 1.0, v0_mps: 1.0, ..Effects::default() }, ..s };
         assert!((shear_force(&log, 0.01, 40.0, 40.0, 0.0, -2.0).1 / base - (1.0 + 3.0f64.ln())).abs() < 1e-3);
         // Nonlinear soil: the spring passes through c_S z_ref at z_ref and is stiffer below it for n < 1.
-        let nl = SoilParams { effects: Effects { soil_n: 0.5, soil_zref: 0.01, ..Effects::default() }, ..s };
+        let nl = SoilParams { effects: Effects { soil_n: 0.5, z_ref_m: 0.01, ..Effects::default() }, ..s };
         assert!((soil_spring(&nl, 0.01, 0.0).0 - 40.0).abs() < 1e-9);
         assert!(soil_spring(&nl, 0.0025, 0.0).0 > soil_spring(&s, 0.0025, 0.0).0);
         assert_eq!(soil_spring(&s, 0.003, 0.0), (12.0, 4000.0));
@@ -294,7 +244,7 @@ mod tests {
         let (f, k) = soil_spring(&pl, 0.00875, 0.01);
         assert!((f - 20.0).abs() < 1e-9 && (k - 16000.0).abs() < 1e-6, "half way up the unloading line: {f} N, {k} N/m");
         assert_eq!(soil_spring(&s, 0.005, 0.01), soil_spring(&s, 0.005, 0.0), "fully elastic soil has no memory");
-        let bd = SoilParams { effects: Effects { bulldoze_kb: 1.0e5, ..Effects::default() }, ..s };
+        let bd = SoilParams { effects: Effects { k_b_npm2: 1.0e5, ..Effects::default() }, ..s };
         let (f, _) = bulldozing_force(&bd, 0.01, -3.0);
         assert!((f - 10.0).abs() < 1e-3, "k_b z^2 = 10 N, against the sliding: {f}");
         assert_eq!(bulldozing_force(&s, 0.01, -3.0).0, 0.0);
