@@ -1,4 +1,6 @@
 // Chassis-to-ground contact: mirror of src/physics/chassis_contact.rs.
+#define_import_path rollmap::chassis_contact
+#import rollmap::bindings
 
 fn chassis_point_force(z: f32, v: vec3<f32>, h: f32) -> vec3<f32> {
     if (z >= 0.0) {

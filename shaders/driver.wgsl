@@ -1,4 +1,6 @@
 // The driver of the on-road maneuvers: mirror of src/physics/driver.rs.
+#define_import_path rollmap::driver
+#import rollmap::bindings
 
 struct Driver {
     steer: f32,

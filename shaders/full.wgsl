@@ -1,5 +1,13 @@
 // Full model, spatial multibody: mirror of src/physics/full.rs, same functions
 // in the same order. Corners: 0 front-left, 1 front-right, 2 rear-left, 3 rear-right.
+#define_import_path rollmap::full
+#import rollmap::bindings
+#import rollmap::tmeasy
+#import rollmap::soil
+#import rollmap::implicit
+#import rollmap::rigid_body
+#import rollmap::chassis_contact
+#import rollmap::driver
 
 struct FullState {
     pos: vec3<f32>,

@@ -1,4 +1,5 @@
 // Linearly-implicit factor of stiff friction-like forces: mirror of src/physics/implicit.rs.
+#define_import_path rollmap::implicit
 
 fn implicit_scale(x: f32) -> f32 {
     let excess = x - X_EXPLICIT;

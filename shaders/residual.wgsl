@@ -6,12 +6,12 @@
 // `simulate` (a sample is taken once the time is within half a step of it)
 // and `fit_of` (sums per channel; the biases are solved on the host).
 
-@group(0) @binding(0) var<uniform> vehicle: Vehicle;
-@group(0) @binding(1) var<uniform> control: Control;
-@group(0) @binding(2) var<storage, read> params: array<InstanceParams>;
-@group(0) @binding(3) var<storage, read_write> states: array<InstanceState>;
-@group(0) @binding(4) var<storage, read_write> outcomes: array<ResidualOutcome>;
-@group(0) @binding(5) var<storage, read_write> measured: array<MeasuredSample>;
+#import rollmap::full
+#import rollmap::scenario
+
+alias KernelParams = InstanceParams;
+alias KernelOutcome = ResidualOutcome;
+alias KernelSample = MeasuredSample;
 
 fn present(mask: u32, first_bit: u32) -> vec3<f32> {
     return vec3<f32>(f32((mask >> first_bit) & 1u), f32((mask >> (first_bit + 1u)) & 1u), f32((mask >> (first_bit + 2u)) & 1u));
@@ -24,7 +24,7 @@ fn accumulate_residual(o: ptr<function, ResidualOutcome>, obs: Observation, t: f
         if ((*o).next >= (*o).count) {
             break;
         }
-        let m = measured[(*o).first + (*o).next];
+        let m = samples[(*o).first + (*o).next];
         if (t + 0.5 * h < m.t) {
             break;
         }

@@ -1,4 +1,6 @@
 // Rigid-body kinematics: mirror of src/physics/rigid_body.rs. Quaternions (x, y, z, w).
+#define_import_path rollmap::rigid_body
+#import rollmap::bindings
 
 fn quat_identity() -> vec4<f32> {
     return vec4<f32>(0.0, 0.0, 0.0, 1.0);

@@ -1,5 +1,8 @@
 // The soil-trip run loop's bookkeeping: mirror of src/scenario.rs `run`
 // (outcome accumulation and end conditions after each step).
+#define_import_path rollmap::scenario
+#import rollmap::bindings
+#import rollmap::soil
 
 fn instance_soil(p: InstanceParams) -> SoilParams {
     return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, unpack_effects(p.effects));

@@ -1,5 +1,12 @@
 // Simplified model, roll plane: mirror of src/physics/simplified.rs, same
 // functions in the same order.
+#define_import_path rollmap::simplified
+#import rollmap::bindings
+#import rollmap::tmeasy
+#import rollmap::soil
+#import rollmap::implicit
+#import rollmap::rigid_body
+#import rollmap::chassis_contact
 
 struct SimplifiedState {
     y: f32,

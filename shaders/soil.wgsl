@@ -1,4 +1,5 @@
-// Soft soil (model.md S1-S4): mirror of src/physics/soil.rs.
+// Soft soil (docs/model.md S1-S4): mirror of src/physics/soil.rs.
+#define_import_path rollmap::soil
 
 // Effects and effects_off() are generated from src/physics/effects.rs into
 // the constants prelude.

@@ -1,12 +1,13 @@
 // Kernel: the step steer on dry pavement (src/maneuver.rs run_step_steer):
 // speed controller, smoothed steering step, full model, steady-state means.
 
-@group(0) @binding(0) var<uniform> vehicle: Vehicle;
-@group(0) @binding(1) var<uniform> control: Control;
-@group(0) @binding(2) var<storage, read> params: array<SteerParams>;
-@group(0) @binding(3) var<storage, read_write> states: array<InstanceState>;
-@group(0) @binding(4) var<storage, read_write> outcomes: array<SteerOutcome>;
-@group(0) @binding(5) var<storage, read_write> trace: array<TraceSample>;
+#import rollmap::full
+#import rollmap::driver
+#import rollmap::trace
+
+alias KernelParams = SteerParams;
+alias KernelOutcome = SteerOutcome;
+alias KernelSample = TraceSample;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -64,13 +65,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             o.sum_speed += vc.x;
             o.n_window += 1u;
         }
-        if (p.pad0 >= 0.0 && o.step % control.trace_every == 0u) {
-            let sample = o.step / control.trace_every - 1u;
-            let per_slot = control.total_steps / control.trace_every;
-            if (sample < per_slot) {
-                trace[u32(p.pad0) * per_slot + sample] = TraceSample(t, obs.phi, obs.gyro.x, obs.gyro.y, obs.gyro.z, obs.acc.x, obs.acc.y, obs.acc.z, obs.speed, obs.lateral);
-            }
-        }
+        record_trace(p.trace_slot, o.step, obs);
         if (o.step >= control.total_steps) {
             o.status = STATUS_END_TIME;
             break;

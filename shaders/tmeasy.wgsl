@@ -1,5 +1,7 @@
-// TMeasy tire model (model.md T1-T7): mirror of src/physics/tmeasy.rs, same
+// TMeasy tire model (docs/model.md T1-T7): mirror of src/physics/tmeasy.rs, same
 // functions in the same order.
+#define_import_path rollmap::tmeasy
+#import rollmap::bindings
 
 struct Curve {
     df0: f32,

@@ -200,12 +200,12 @@ pub fn crosscheck_model(
     let base = batch(instances.to_vec(), vec![]);
     let cpu64 = Backend::Cpu { f64: true };
     let cpu32 = Backend::Cpu { f64: false };
-    let g: BatchResult = gpu.run(&base, None)?;
-    let c64 = cpu64.run(&base, None)?;
-    let c32 = cpu32.run(&base, None)?;
+    let g: BatchResult = gpu.soil_trips(&base, None)?;
+    let c64 = cpu64.soil_trips(&base, None)?;
+    let c32 = cpu32.soil_trips(&base, None)?;
     let scaled = |f: f64| instances.iter().map(|i| Instance { speed_mps: i.speed_mps * f, ..*i }).collect::<Vec<_>>();
-    let lo = cpu64.run(&batch(scaled(1.0 - margin), vec![]), None)?;
-    let hi = cpu64.run(&batch(scaled(1.0 + margin), vec![]), None)?;
+    let lo = cpu64.soil_trips(&batch(scaled(1.0 - margin), vec![]), None)?;
+    let hi = cpu64.soil_trips(&batch(scaled(1.0 + margin), vec![]), None)?;
     let near: Vec<bool> = (0..instances.len()).map(|i| lo.outcomes[i].rolled_over != hi.outcomes[i].rolled_over).collect();
     // Trace a few instances away from their threshold: rolling and not rolling ones.
     let mut traced: Vec<usize> = vec![];
@@ -213,8 +213,8 @@ pub fn crosscheck_model(
         traced.extend((0..instances.len()).filter(|&i| !near[i] && c64.outcomes[i].rolled_over == want).take(n_traces.div_ceil(2)));
     }
     let tb = batch(traced.iter().map(|&i| instances[i]).collect(), (0..traced.len()).collect());
-    let gt = gpu.run(&tb, None)?;
-    let ct = cpu32.run(&tb, None)?;
+    let gt = gpu.soil_trips(&tb, None)?;
+    let ct = cpu32.soil_trips(&tb, None)?;
     Ok(ModelReport {
         model: model.name(),
         n: instances.len(),
@@ -243,9 +243,9 @@ pub struct SteerCheck {
 }
 
 /// Step steers over speeds 0.5-6 m/s and inputs +-5..40 deg, GPU vs CPU f32.
-pub fn crosscheck_step_steer(gpu: &crate::engine::gpu::GpuEngine, vehicle: &VehicleFile, n: usize, seed: u64) -> Result<SteerCheck> {
-    use crate::maneuver::{run_step_steer, StepSteer};
-    use rayon::prelude::*;
+pub fn crosscheck_step_steer(gpu: &Backend, vehicle: &VehicleFile, n: usize, seed: u64) -> Result<SteerCheck> {
+    use crate::engine::SteerBatch;
+    use crate::maneuver::StepSteer;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let maneuvers: Vec<StepSteer> = (0..n)
         .map(|_| {
@@ -255,9 +255,9 @@ pub fn crosscheck_step_steer(gpu: &crate::engine::gpu::GpuEngine, vehicle: &Vehi
         })
         .collect();
     let integ = Integration { t_end_s: maneuvers[0].t_end_s, ..Integration::default() };
-    let (g, _) = gpu.run_step_steer(vehicle, &integ, &maneuvers, false)?;
-    let p = crate::physics::params::VehicleParams::<f32>::from_file(vehicle);
-    let c: Vec<_> = maneuvers.par_iter().map(|m| run_step_steer(&p, m, &integ, false).0).collect();
+    let batch = SteerBatch { vehicle: vehicle.clone(), integ, maneuvers, trace: false };
+    let g = gpu.step_steers(&batch)?.outcomes;
+    let c = Backend::Cpu { f64: false }.step_steers(&batch)?.outcomes;
     let same = g.iter().zip(&c).filter(|(a, b)| a.spun_out == b.spun_out && a.rolled_over == b.rolled_over).count();
     let both = g.iter().zip(&c).filter(|(a, b)| !a.spun_out && !b.spun_out && !a.rolled_over && !b.rolled_over);
     let (mut dy, mut da) = (0.0f64, 0.0f64);

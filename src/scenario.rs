@@ -1,4 +1,4 @@
-//! The flying-floor soil trip (scenario.md): initial state, the run loop with
+//! The flying-floor soil trip (docs/scenario.md): initial state, the run loop with
 //! its end conditions, run outcomes, sampled traces, and the critical sled
 //! speed of one cell by bisection.
 
@@ -11,8 +11,9 @@ use crate::physics::Observation;
 use crate::real::Real;
 use serde::Serialize;
 
-/// Vehicle-model fidelity (scenario.md "The two fidelities").
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+/// Vehicle-model fidelity (docs/scenario.md "The two fidelities"): the one
+/// model enum of the CLI, study files and outputs (`simplified`, `full`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
     /// Roll-plane model: lateral, vertical, roll of one rigid body.
@@ -22,11 +23,19 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
+    pub const ALL: [ModelKind; 2] = [ModelKind::Simplified, ModelKind::Full];
     pub fn name(self) -> &'static str {
         match self {
             ModelKind::Simplified => "simplified",
             ModelKind::Full => "full",
         }
+    }
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        ModelKind::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown model `{s}` (known: simplified, full)"))
     }
 }
 
@@ -63,6 +72,17 @@ impl Default for Integration {
     }
 }
 
+impl Integration {
+    /// Steps of a run to t_end (the one place this is computed, for every backend).
+    pub fn steps(&self) -> u32 {
+        (self.t_end_s / self.dt_s).round() as u32
+    }
+    /// Steps between trace samples.
+    pub fn trace_every(&self) -> u32 {
+        ((self.trace_dt_s / self.dt_s).round() as u32).max(1)
+    }
+}
+
 /// Why a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -73,7 +93,7 @@ pub enum EndReason {
     Diverged,
 }
 
-/// Outcomes of one run (scenario.md "Outcomes of one run").
+/// Outcomes of one run (docs/scenario.md "Outcomes of one run").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Outcome {
     pub rolled_over: bool,
@@ -144,8 +164,8 @@ pub fn run<T: Real>(
         ModelKind::Full => Instance::Full(vp, soil, Box::new(full_initial_state(vp, v, psi))),
     };
     let h = T::c(integ.dt_s);
-    let n_steps = (integ.t_end_s / integ.dt_s).round() as usize;
-    let trace_every = ((integ.trace_dt_s / integ.dt_s).round() as usize).max(1);
+    let n_steps = integ.steps() as usize;
+    let trace_every = integ.trace_every() as usize;
     let phi_roll = integ.phi_roll_deg.to_radians();
     let mut rows = Vec::new();
     let mut out = Outcome {
@@ -214,7 +234,7 @@ pub(crate) fn trace_row<T: Real>(t: f64, o: &Observation<T>) -> TraceRow {
     }
 }
 
-/// Result of a critical-speed search in one cell (scenario.md "The rollover-threshold map").
+/// Result of a critical-speed search in one cell (docs/scenario.md "The rollover-threshold map").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum Critical {
@@ -243,34 +263,42 @@ pub fn critical_speed<T: Real>(
     tol: f64,
     integ: &Integration,
 ) -> Critical {
-    let rolls = |v: f64| {
+    let rolls = |v: f64| -> Result<(bool, bool), std::convert::Infallible> {
         let (o, _) = run(model, vp, soil, v, yaw_rad, integ, false);
-        (o.rolled_over, o.diverged)
+        Ok((o.rolled_over, o.diverged))
     };
-    match rolls(lo) {
-        (_, true) => return Critical::Diverged { speed_mps: lo },
-        (true, _) => return Critical::RollsAtMin,
+    match bisect_critical(lo, hi, tol, rolls) {
+        Ok(c) => c,
+    }
+}
+
+/// The bisection of [`critical_speed`] over any oracle `rolls(v) = (rolled
+/// over, diverged)` (a backend's batch of one run, say).
+pub fn bisect_critical<E>(lo: f64, hi: f64, tol: f64, mut rolls: impl FnMut(f64) -> Result<(bool, bool), E>) -> Result<Critical, E> {
+    match rolls(lo)? {
+        (_, true) => return Ok(Critical::Diverged { speed_mps: lo }),
+        (true, _) => return Ok(Critical::RollsAtMin),
         _ => {}
     }
-    match rolls(hi) {
-        (_, true) => return Critical::Diverged { speed_mps: hi },
-        (false, _) => return Critical::NoneInRange,
+    match rolls(hi)? {
+        (_, true) => return Ok(Critical::Diverged { speed_mps: hi }),
+        (false, _) => return Ok(Critical::NoneInRange),
         _ => {}
     }
     let (mut a, mut b) = (lo, hi);
     while b - a > tol {
         let m = 0.5 * (a + b);
-        match rolls(m) {
-            (_, true) => return Critical::Diverged { speed_mps: m },
+        match rolls(m)? {
+            (_, true) => return Ok(Critical::Diverged { speed_mps: m }),
             (true, _) => b = m,
             (false, _) => a = m,
         }
     }
-    Critical::Threshold { v_crit_mps: b }
+    Ok(Critical::Threshold { v_crit_mps: b })
 }
 
 /// The critical sliding velocity of a rigid vehicle tripped instantaneously at
-/// its outer contact line (model.md "Reference figures"):
+/// its outer contact line (docs/model.md "Reference figures"):
 /// v_c = sqrt(2 g (L - h) I_R / (M h^2)), L = sqrt(h^2 + (s/2)^2), I_R = I_x + M L^2.
 pub fn rigid_trip_speed(mass: f64, inertia_xx: f64, cog_height: f64, track: f64, g: f64) -> f64 {
     let l = (cog_height * cog_height + 0.25 * track * track).sqrt();

@@ -10,10 +10,11 @@
 //! `cargo test --release --test calibration_effects -- --ignored`.
 
 mod common;
-use rollmap::calibrate::objective::{Evaluator, Problem, WINDOW_ROLL_DEG};
+use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
 use rollmap::calibrate::search::Budget;
 use rollmap::calibrate::{rms_roll_rate, run, Outcome};
 use rollmap::data::VehicleFile;
+use rollmap::engine::Backend;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
@@ -53,7 +54,7 @@ fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f6
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
     let library: Vec<String> = library.iter().map(|s| s.to_string()).collect();
-    let o = run(&p, &Budget::default(), seed, &library, &Evaluator::Cpu, &|_| {}).unwrap();
+    let o = run(&p, &Budget::default(), seed, &library, &Backend::Cpu { f64: true }, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {

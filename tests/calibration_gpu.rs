@@ -6,26 +6,15 @@
 //! and at the optimum by less than one unit of chi-square.
 
 mod common;
-use rollmap::calibrate::objective::{Candidate, Evaluator, Problem, WINDOW_ROLL_DEG};
+use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
 use rollmap::data::soil::EffectsSpec;
-use rollmap::engine::gpu::{GpuEngine, GpuError};
+use rollmap::engine::Backend;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
-fn gpu() -> Option<GpuEngine> {
-    match GpuEngine::new() {
-        Ok(g) => Some(g),
-        Err(GpuError::NoAdapter) if std::env::var("CI").is_err() => {
-            println!("SKIPPED: no GPU adapter on this machine (bash scripts/setup-system.sh installs lavapipe)");
-            None
-        }
-        Err(e) => panic!("GPU backend unavailable: {e}"),
-    }
-}
-
 #[test]
 fn the_residual_kernel_gives_the_cpu_objective() {
-    let Some(g) = gpu() else { return };
+    let Some(g) = common::gpu() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let soil = common::sandbed();
     let spec = SynthSpec {
@@ -57,9 +46,9 @@ fn the_residual_kernel_gives_the_cpu_objective() {
     cands.push(Candidate { effects: EffectsSpec { k_v_spm: 0.3, ..Default::default() }, ..truth });
     cands.push(Candidate { effects: EffectsSpec { soil_n: 1.8, ..Default::default() }, ..truth });
     cands.push(Candidate { effects: EffectsSpec { k_b_npm2: 1e5, ..Default::default() }, ..truth });
-    let cpu = p.objectives(&cands, &Evaluator::Cpu).unwrap();
+    let cpu = p.objectives(&cands, &Backend::Cpu { f64: true }).unwrap();
     let cpu32: Vec<f64> = cands.iter().map(|c| p.objective_f32(c)).collect();
-    let gpu = p.objectives(&cands, &Evaluator::Gpu(&g)).unwrap();
+    let gpu = p.objectives(&cands, &g).unwrap();
     let n = p.fit(&truth).samples as f64;
     let (mut gpu_err, mut precision): (f64, f64) = (0.0, 0.0);
     for k in 0..cands.len() {
@@ -75,7 +64,7 @@ fn the_residual_kernel_gives_the_cpu_objective() {
         gpu_err = gpu_err.max((g32 - c64).abs() / c64);
         precision = precision.max((c32 - c64).abs() / c64);
     }
-    println!("adapter {}: GPU vs CPU f64 {gpu_err:.1e}, CPU f32 vs f64 {precision:.1e}", g.adapter_label());
+    println!("{}: GPU vs CPU f64 {gpu_err:.1e}, CPU f32 vs f64 {precision:.1e}", g.name());
     assert!(precision < 5e-3, "CPU f32 and f64 objectives differ by {precision:.1e}");
     assert!(
         gpu_err <= 2.0 * precision + 1e-4,
@@ -90,4 +79,55 @@ fn the_residual_kernel_gives_the_cpu_objective() {
         i
     };
     assert_eq!(order(&cpu), order(&gpu));
+}
+
+/// The residual sums themselves: the GPU kernel against its CPU mirror
+/// (engine::cpu::residuals) in f32 and f64, job by job.
+#[test]
+fn the_residual_kernel_matches_its_cpu_mirror() {
+    let Some(g) = common::gpu() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let spec = SynthSpec {
+        name: "gpu-residual-sums".into(),
+        vehicle: common::suv(),
+        vehicle_ref: "scaled-suv".into(),
+        soil: soil.clone(),
+        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)],
+        sample_rate_hz: 1000.0,
+        t_end_s: 0.6,
+        sensor_position_m: [0.02, -0.01, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed: 5,
+        comment: "test".into(),
+    };
+    write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let mut jobs = vec![];
+    for (k, mu) in [0.5, 1.0, 2.0].iter().enumerate() {
+        let bed = rollmap::data::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };
+        for (i, run) in s.runs.iter().enumerate() {
+            let inst = rollmap::engine::Instance::new(&bed, run.entry.sled_speed_mps, run.entry.yaw_deg.to_radians());
+            jobs.push(rollmap::engine::ResidualJob { instance: inst, run: i, samples: p.lens[i] - k });
+        }
+    }
+    let batch = rollmap::engine::ResidualBatch { vehicle: p.vehicle.clone(), integ: p.integ, measured: p.measured_samples(), jobs };
+    let gpu = g.residuals(&batch).unwrap();
+    let c32 = Backend::Cpu { f64: false }.residuals(&batch).unwrap();
+    let c64 = Backend::Cpu { f64: true }.residuals(&batch).unwrap();
+    for (j, ((a, b), c)) in gpu.iter().zip(&c32).zip(&c64).enumerate() {
+        assert_eq!(a.n, b.n, "job {j}: samples per channel");
+        assert!(!a.diverged && !b.diverged && !c.diverged);
+        for ch in 0..6 {
+            let (ga, fb, dc) = (a.sq[ch], b.sq[ch], c.sq[ch]);
+            let prec = (fb - dc).abs() / dc;
+            let err = (ga - dc).abs() / dc;
+            assert!(err <= 2.0 * prec + 1e-3, "job {j} channel {ch}: sum of squares GPU {ga} CPU f32 {fb} f64 {dc}");
+        }
+    }
 }

@@ -4,27 +4,12 @@
 
 mod common;
 use rollmap::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
-use rollmap::engine::gpu::{GpuEngine, GpuError};
 use rollmap::engine::{Backend, Batch, Instance};
 use rollmap::scenario::{Integration, ModelKind, Outcome};
 
-fn gpu() -> Option<Backend> {
-    match GpuEngine::new() {
-        Ok(g) => {
-            println!("adapter: {}", g.adapter_label());
-            Some(Backend::Gpu(Box::new(g)))
-        }
-        Err(GpuError::NoAdapter) if std::env::var("CI").is_err() => {
-            println!("SKIPPED: no GPU adapter on this machine (install mesa-vulkan-drivers libvulkan1: bash scripts/setup-system.sh)");
-            None
-        }
-        Err(e) => panic!("GPU backend unavailable: {e}"),
-    }
-}
-
 #[test]
 fn gpu_agrees_with_the_cpu_reference_on_random_instances() {
-    let Some(gpu) = gpu() else { return };
+    let Some(gpu) = common::gpu() else { return };
     let v = common::suv();
     let instances = sample_instances(&Space::default(), 300, 11, 0.01);
     for model in [ModelKind::Simplified, ModelKind::Full] {
@@ -41,7 +26,7 @@ fn gpu_agrees_with_the_cpu_reference_on_random_instances() {
 
 #[test]
 fn gpu_agrees_with_the_cpu_reference_with_the_effects_switched_on() {
-    let Some(gpu) = gpu() else { return };
+    let Some(gpu) = common::gpu() else { return };
     let v = common::suv();
     let instances = with_random_effects(&sample_instances(&Space::default(), 200, 12, 0.01), 5);
     for model in [ModelKind::Simplified, ModelKind::Full] {
@@ -56,7 +41,7 @@ fn gpu_agrees_with_the_cpu_reference_with_the_effects_switched_on() {
 
 #[test]
 fn gpu_reproduces_the_paper_outcome() {
-    let Some(gpu) = gpu() else { return };
+    let Some(gpu) = common::gpu() else { return };
     let soil = common::sandbed();
     let batch = Batch {
         model: ModelKind::Full,
@@ -65,7 +50,7 @@ fn gpu_reproduces_the_paper_outcome() {
         instances: vec![Instance::new(&soil, 24.0 / 3.6, 0.0), Instance::new(&soil, 20.0 / 3.6, 0.0)],
         trace: vec![],
     };
-    let r = gpu.run(&batch, None).unwrap();
+    let r = gpu.soil_trips(&batch, None).unwrap();
     assert!(r.outcomes[0].rolled_over && !r.outcomes[1].rolled_over, "{:?}", r.outcomes);
 }
 
@@ -84,19 +69,19 @@ fn bits(o: &Outcome) -> [u64; 7] {
 /// Results must not depend on an instance's index, the batch size or the order.
 #[test]
 fn gpu_outcomes_are_bit_identical_whatever_the_batch_size_and_order() {
-    let Some(gpu) = gpu() else { return };
+    let Some(gpu) = common::gpu() else { return };
     let instances = sample_instances(&Space::default(), 70, 5, 0.01);
     for model in [ModelKind::Simplified, ModelKind::Full] {
         let batch =
             |insts: Vec<Instance>| Batch { model, vehicle: common::suv(), integ: Integration::default(), instances: insts, trace: vec![] };
-        let base = gpu.run(&batch(instances.clone()), None).unwrap();
+        let base = gpu.soil_trips(&batch(instances.clone()), None).unwrap();
         let mut reversed = instances.clone();
         reversed.reverse();
-        let rev = gpu.run(&batch(reversed), None).unwrap();
+        let rev = gpu.soil_trips(&batch(reversed), None).unwrap();
         let mut bigger = sample_instances(&Space::default(), 130, 99, 0.01);
         bigger.splice(37..37, instances.iter().cloned());
-        let big = gpu.run(&batch(bigger), None).unwrap();
-        let single = gpu.run(&batch(vec![instances[13]]), None).unwrap();
+        let big = gpu.soil_trips(&batch(bigger), None).unwrap();
+        let single = gpu.soil_trips(&batch(vec![instances[13]]), None).unwrap();
         for i in 0..instances.len() {
             assert_eq!(bits(&base.outcomes[i]), bits(&rev.outcomes[instances.len() - 1 - i]), "{model:?} instance {i}: reversed order");
             assert_eq!(bits(&base.outcomes[i]), bits(&big.outcomes[37 + i]), "{model:?} instance {i}: inside a bigger batch");
@@ -116,7 +101,7 @@ fn cpu_backend_gives_the_same_answers_as_the_scenario_runner() {
         instances: vec![Instance::new(&soil, 24.0 / 3.6, 0.0), Instance::new(&soil, 20.0 / 3.6, 0.0)],
         trace: vec![1],
     };
-    let r = Backend::Cpu { f64: true }.run(&batch, None).unwrap();
+    let r = Backend::Cpu { f64: true }.soil_trips(&batch, None).unwrap();
     let p = common::params::<f64>(&v);
     let s = common::soil::<f64>(&soil);
     let (o, rows) = rollmap::scenario::run(ModelKind::Full, &p, &s, 20.0 / 3.6, 0.0, &Integration::default(), true);

@@ -4,7 +4,6 @@
 
 use rollmap::engine::layout::*;
 use rollmap::engine::shaders::{validate, Kernel};
-use rollmap::scenario::ModelKind;
 use std::mem::{offset_of, size_of};
 
 fn struct_layout(module: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
@@ -52,7 +51,12 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             [status, step, phi_max, t_phi_max, t_rollover, peak_roll_rate, lateral, final_speed, rest_since, pad0, pad1, pad2]
         );
         check_struct!(&m, "TraceSample", GpuTraceSample, [t, roll, gyro_x, gyro_y, gyro_z, acc_x, acc_y, acc_z, speed, lateral]);
-        check_struct!(&m, "SteerParams", GpuSteerParams, [speed, steer_input, steer_start, steer_end, window_start, pad0, pad1, pad2]);
+        check_struct!(
+            &m,
+            "SteerParams",
+            GpuSteerParams,
+            [speed, steer_input, steer_start, steer_end, window_start, trace_slot, pad1, pad2]
+        );
         check_struct!(
             &m,
             "SteerOutcome",
@@ -69,9 +73,54 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
     }
 }
 
+/// The bind group of every kernel is the Rust table BINDINGS.
+#[test]
+fn every_kernel_binds_what_the_rust_table_says() {
+    for kernel in Kernel::ALL {
+        let (m, _) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
+        for (i, (name, kind)) in BINDINGS.iter().enumerate() {
+            let (_, var) = m
+                .global_variables
+                .iter()
+                .find(|(_, v)| v.binding.as_ref().is_some_and(|b| b.group == 0 && b.binding == i as u32))
+                .unwrap_or_else(|| panic!("{}: binding {i} missing", kernel.name()));
+            assert_eq!(var.name.as_deref(), Some(*name), "{}: binding {i}", kernel.name());
+            let space = match kind {
+                BindingKind::Uniform => naga::AddressSpace::Uniform,
+                BindingKind::StorageRead => naga::AddressSpace::Storage { access: naga::StorageAccess::LOAD },
+                BindingKind::StorageReadWrite => {
+                    naga::AddressSpace::Storage { access: naga::StorageAccess::LOAD | naga::StorageAccess::STORE }
+                }
+            };
+            assert_eq!(var.space, space, "{}: binding {i} ({name})", kernel.name());
+        }
+    }
+}
+
+/// Errors of a broken shader name the file and line where it is broken:
+/// a syntax error (parse) and a type error (validation), each injected
+/// into one module of a copy of the shipped sources.
 #[test]
 fn a_broken_shader_is_reported_with_its_file_and_line() {
-    let (src, map) = rollmap::engine::shaders::kernel_source(ModelKind::Full);
-    let line = src.lines().position(|l| l.contains("fn slips(")).unwrap() + 1;
-    assert!(rollmap::engine::shaders::locate(&map, line).starts_with("shaders/tmeasy.wgsl:"));
+    use rollmap::engine::shaders::{validate_files, FILES};
+    let break_file = |file: &str, find: &str, replace: &str, marker: &str| {
+        let files: Vec<(&str, String)> =
+            FILES.iter().map(|(n, t)| (*n, if *n == file { t.replacen(find, replace, 1) } else { t.to_string() })).collect();
+        let line = files.iter().find(|(n, _)| *n == file).unwrap().1.lines().position(|l| l.contains(marker)).unwrap() + 1;
+        let refs: Vec<(&str, &str)> = files.iter().map(|(n, t)| (*n, t.as_str())).collect();
+        (validate_files("full", "full_trip.wgsl", &refs).map(|_| ()).unwrap_err(), line)
+    };
+    // Parse error: a missing semicolon in the soil model.
+    let (e, line) = break_file("soil.wgsl", "let dz = dz_geo - z_s;", "let dz = dz_geo - z_s", "let dz = dz_geo - z_s");
+    assert!(
+        e.contains("parse error") && e.contains(&format!("shaders/soil.wgsl:{}", line + 1))
+            || e.contains(&format!("shaders/soil.wgsl:{line}")),
+        "{e}"
+    );
+    // Validation error: a bool where the tire model wants an f32.
+    let (e, line) = break_file("tmeasy.wgsl", "fn slips(", "fn slips_unused() -> f32 { return true; }\nfn slips(", "slips_unused");
+    assert!(e.contains("validation error") && e.contains(&format!("shaders/tmeasy.wgsl:{line}")), "{e}");
+    // An import nobody defines is named with its file.
+    let (e, _) = break_file("full.wgsl", "#import rollmap::soil\n", "#import rollmap::wet_soil\n", "wet_soil");
+    assert!(e.contains("shaders/full.wgsl") && e.contains("rollmap::wet_soil"), "{e}");
 }

@@ -1,4 +1,4 @@
-//! Hard-trip limit (model.md "Reference figures"): with very stiff soil, a
+//! Hard-trip limit (docs/model.md "Reference figures"): with very stiff soil, a
 //! very high shear number and stiff tires and suspension, the critical sled
 //! speed comes close to the critical sliding velocity of a rigid vehicle
 //! tripped instantaneously at its outer contact line (about 2.30 m/s).

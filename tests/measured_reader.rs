@@ -1,5 +1,5 @@
 //! The measured-series reader: a synthetic series reads back exactly, and
-//! every defect of measured-data.md gives its message with file and row.
+//! every defect of docs/measured-data.md gives its message with file and row.
 
 mod common;
 use rollmap::measured::series::{Defect, Series, SeriesError};
@@ -46,7 +46,7 @@ fn a_synthetic_series_reads_back_sample_for_sample() {
         assert!((r.channels[0][k].unwrap() - row.gyro_x_radps).abs() < 1e-6);
         assert!((r.channels[5][k].unwrap() - row.acc_z_mps2).abs() < 1e-6);
     }
-    // At rest before the trip the accelerometer reads about +9.81 on z (scenario.md).
+    // At rest before the trip the accelerometer reads about +9.81 on z (docs/scenario.md).
     assert!((r.channels[5][0].unwrap() - 9.81).abs() < 2.0);
 }
 

@@ -1,5 +1,5 @@
 //! The integrator on a free rigid body (no ground, no gravity): energy and
-//! angular momentum are kept (model.md "Integration", style.md diffsol habit).
+//! angular momentum are kept (docs/model.md "Integration").
 
 mod common;
 use nalgebra::Vector3;

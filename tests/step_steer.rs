@@ -2,7 +2,7 @@
 //! pavement with the full model, on the CPU reference and the GPU kernel.
 
 mod common;
-use rollmap::engine::gpu::GpuEngine;
+
 use rollmap::maneuver::{run_step_steer, SteerOutcome, StepSteer};
 use rollmap::physics::params::{VehicleParams, GRAVITY_MPS2};
 use rollmap::physics::tmeasy::curve_at_load;
@@ -85,19 +85,13 @@ fn lateral_acceleration_stays_within_tire_friction_and_paper_inputs_neither_spin
 
 #[test]
 fn gpu_and_cpu_agree_on_the_step_steer() {
-    let g = match GpuEngine::new() {
-        Ok(g) => g,
-        Err(e) if std::env::var("CI").is_err() => {
-            println!("SKIPPED: no GPU adapter ({e})");
-            return;
-        }
-        Err(e) => panic!("{e}"),
-    };
+    let Some(g) = common::gpu() else { return };
     let v = common::suv();
     let maneuvers: Vec<StepSteer> =
         [(2.63, 25.0), (3.75, -19.0), (1.0, 10.0), (5.0, 30.0)].iter().map(|&(s, d)| StepSteer::new(s, d)).collect();
     let integ = Integration::default();
-    let (gpu, traces) = g.run_step_steer(&v, &integ, &maneuvers, true).unwrap();
+    let r = g.step_steers(&rollmap::engine::SteerBatch { vehicle: v.clone(), integ, maneuvers: maneuvers.clone(), trace: true }).unwrap();
+    let (gpu, traces) = (r.outcomes, r.traces);
     let p32 = VehicleParams::<f32>::from_file(&v);
     for (k, (m, o)) in maneuvers.iter().zip(&gpu).enumerate() {
         let (c, rows) = run_step_steer(&p32, m, &Integration { t_end_s: m.t_end_s, ..integ }, true);

@@ -2,11 +2,11 @@
 //! resume after an interruption, shards and merge, bad study files.
 
 mod common;
-use rollmap::engine::gpu::GpuEngine;
 use rollmap::engine::Backend;
+use rollmap::scenario::ModelKind;
 use rollmap::study::outputs::{read_map_csv, MapRow};
 use rollmap::study::search::{Shard, Status};
-use rollmap::study::spec::{ModelName, Study};
+use rollmap::study::spec::Study;
 use rollmap::study::{merge, run_study};
 use std::path::{Path, PathBuf};
 
@@ -14,23 +14,12 @@ fn quick() -> Study {
     Study::load(&PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/studies/quick.toml"))).unwrap()
 }
 
-fn gpu() -> Backend {
-    match GpuEngine::new() {
-        Ok(g) => Backend::Gpu(Box::new(g)),
-        Err(e) if std::env::var("CI").is_err() => {
-            println!("no GPU adapter ({e}): the GPU side of these tests runs on the CPU f32 reference instead");
-            Backend::Cpu { f64: false }
-        }
-        Err(e) => panic!("{e}"),
-    }
-}
-
 fn run(study: &Study, backend: &Backend, shard: Shard, dir: &Path) -> Vec<MapRow> {
     run_study(study, backend, None, shard, dir, None, &mut |_| true).unwrap().expect("finished");
     read_map_csv(&dir.join("map.csv")).unwrap()
 }
 
-fn key(r: &MapRow) -> (ModelName, u64, u64, u64) {
+fn key(r: &MapRow) -> (ModelKind, u64, u64, u64) {
     (r.model, r.c_s_npm.to_bits(), r.d_s_nspm.to_bits(), r.yaw_deg.to_bits())
 }
 
@@ -38,7 +27,8 @@ fn key(r: &MapRow) -> (ModelName, u64, u64, u64) {
 fn quick_study_maps_follow_the_physics_and_agree_between_backends() {
     let study = quick();
     let tmp = tempfile::tempdir().unwrap();
-    let g = run(&study, &gpu(), Shard::whole(), &tmp.path().join("gpu"));
+    let Some(gpu) = common::gpu() else { return };
+    let g = run(&study, &gpu, Shard::whole(), &tmp.path().join("gpu"));
     let c = run(&study, &Backend::Cpu { f64: true }, Shard::whole(), &tmp.path().join("cpu"));
     assert_eq!(g.len(), study.cells_per_model() * 2);
     let res = study.spec.search.resolution_mps;
@@ -54,7 +44,7 @@ fn quick_study_maps_follow_the_physics_and_agree_between_backends() {
     let paper = g
         .iter()
         .find(|r| {
-            r.model == ModelName::Full
+            r.model == ModelKind::Full
                 && r.c_s_npm == soil.c_s_npm
                 && r.d_s_nspm == soil.d_s_nspm
                 && r.mu_sn == soil.mu_sn
@@ -86,7 +76,7 @@ fn quick_study_maps_follow_the_physics_and_agree_between_backends() {
 #[test]
 fn an_interrupted_study_resumes_to_the_same_map() {
     let study = quick();
-    let be = gpu();
+    let be = common::gpu().unwrap_or(Backend::Cpu { f64: true });
     let tmp = tempfile::tempdir().unwrap();
     let whole = run(&study, &be, Shard::whole(), &tmp.path().join("whole"));
     let dir = tmp.path().join("interrupted");
@@ -128,7 +118,7 @@ fn the_cli_study_is_killed_and_resumed() {
 #[test]
 fn shards_merge_into_the_map_of_a_single_run_and_bad_sets_are_refused() {
     let study = quick();
-    let be = gpu();
+    let be = common::gpu().unwrap_or(Backend::Cpu { f64: true });
     let tmp = tempfile::tempdir().unwrap();
     let whole = run(&study, &be, Shard::whole(), &tmp.path().join("whole"));
     let dirs: Vec<PathBuf> = (0..3).map(|i| tmp.path().join(format!("shard{i}"))).collect();
@@ -212,12 +202,10 @@ fn a_killed_study_process_resumes_to_the_same_map() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let was_interrupted = !killed.join("map.csv").exists();
+    assert!(!killed.join("map.csv").exists(), "the kill came after the study had finished: nothing was interrupted");
     let o = std::process::Command::new(bin).args(args(&killed)).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    if was_interrupted {
-        assert!(String::from_utf8_lossy(&o.stdout).contains("resumed from a checkpoint"), "{}", String::from_utf8_lossy(&o.stdout));
-    }
+    assert!(String::from_utf8_lossy(&o.stdout).contains("resumed from a checkpoint"), "{}", String::from_utf8_lossy(&o.stdout));
     assert_eq!(std::fs::read(whole.join("map.csv")).unwrap(), std::fs::read(killed.join("map.csv")).unwrap());
 }
 
@@ -228,10 +216,10 @@ fn a_killed_study_process_resumes_to_the_same_map() {
 fn paper_sandbed_study_shows_the_documented_trends() {
     let study = Study::load(&PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/studies/paper-sandbed.toml"))).unwrap();
     let tmp = tempfile::tempdir().unwrap();
-    let rows = run(&study, &gpu(), Shard::whole(), tmp.path());
+    let rows = run(&study, &common::gpu().unwrap_or(Backend::Cpu { f64: true }), Shard::whole(), tmp.path());
     let res = study.spec.search.resolution_mps;
     let vc = |r: &MapRow| if r.status == Status::Threshold { r.v_crit_mps.unwrap() } else { f64::INFINITY };
-    let full: Vec<&MapRow> = rows.iter().filter(|r| r.model == ModelName::Full).collect();
+    let full: Vec<&MapRow> = rows.iter().filter(|r| r.model == ModelKind::Full).collect();
     let mut pairs = 0;
     for r in &full {
         for s in full.iter().filter(|s| key(s) == key(r) && s.mu_sn > r.mu_sn) {

@@ -1,5 +1,5 @@
 //! A vehicle at rest on rigid ground stays at rest with the static wheel loads
-//! (model.md "Reference figures").
+//! (docs/model.md "Reference figures").
 
 mod common;
 use rollmap::data::SoilFile;

@@ -2,6 +2,7 @@
 // #[repr(C)] Pod structs of src/engine/layout.rs; tests/gpu_layout.rs
 // compares naga's reflected offsets with Rust's offset_of!. Uniform data uses
 // vec4 fields only, so no implicit padding can differ between the two.
+#define_import_path rollmap::types
 
 // Vehicle parameters (src/physics/params.rs VehicleParams), one per batch.
 struct Vehicle {
@@ -103,7 +104,7 @@ struct SteerParams {
     steer_start: f32,
     steer_end: f32,
     window_start: f32,
-    pad0: f32,
+    trace_slot: i32,    // -1: no trace
     pad1: f32,
     pad2: f32,
 }

@@ -1,4 +1,4 @@
-//! Closing the loop with measured data (measured-data.md "close the loop"):
+//! Closing the loop with measured data (docs/measured-data.md "close the loop"):
 //! calibrate the baseline soil model to all runs of a series, trace the
 //! residual to an effect of the library (recalibrate with each, select with a
 //! penalty for the extra parameter), report the error before and after.
@@ -11,7 +11,8 @@ pub mod objective;
 pub mod report;
 pub mod search;
 
-use objective::{Evaluator, Problem};
+use crate::engine::Backend;
+use objective::Problem;
 use rayon::prelude::*;
 use search::{calibrate, families, nelder_mead, polish_from, unit_of, Budget, Calibrated, Family};
 use serde::Serialize;
@@ -109,7 +110,7 @@ pub fn run(
     budget: &Budget,
     seed: u64,
     effects: &[String],
-    ev: &Evaluator,
+    ev: &Backend,
     progress: &dyn Fn(Stage),
 ) -> anyhow::Result<Outcome> {
     let fams = families();
@@ -183,5 +184,5 @@ pub fn run(
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
     progress(Stage { done: total, total, family: "done", evaluations });
-    Ok(Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.label() })
+    Ok(Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.name() })
 }

@@ -6,9 +6,9 @@
 
 use crate::data::soil::EffectsSpec;
 use crate::data::{SoilFile, VehicleFile};
-use crate::engine::gpu::{GpuEngine, ResidualJob};
 use crate::engine::layout::GpuMeasuredSample;
 use crate::engine::Instance;
+use crate::engine::{Backend, ResidualBatch, ResidualJob};
 use crate::measured::series::{Run, Series};
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_step};
@@ -19,22 +19,6 @@ use crate::scenario::Integration;
 use bytemuck::Zeroable;
 use rayon::prelude::*;
 use serde::Serialize;
-
-/// Where the objectives of a population are computed.
-#[derive(Clone, Copy)]
-pub enum Evaluator<'g> {
-    Cpu,
-    Gpu(&'g GpuEngine),
-}
-
-impl Evaluator<'_> {
-    pub fn label(&self) -> String {
-        match self {
-            Evaluator::Cpu => format!("cpu f64 ({} threads)", rayon::current_num_threads()),
-            Evaluator::Gpu(g) => format!("gpu: {} (residual kernel, f32)", g.adapter_label()),
-        }
-    }
-}
 
 /// Noise standard deviation of one signal from its second differences (a
 /// smooth signal cancels; white noise of sd s gives sd s sqrt(6)), robust to
@@ -439,14 +423,13 @@ impl<'a> Problem<'a> {
     }
 
     /// The objective of every candidate of a population: on the CPU reference
-    /// (f64, rayon over candidates) or by the residual kernel (f32, one
+    /// (f64 whatever the CPU backend's precision, rayon over candidates) or by the residual kernel (f32, one
     /// instance per candidate and run, only the sums come back). Both solve
     /// the biases in closed form the same way; a diverged candidate scores infinity.
-    pub fn objectives(&self, cands: &[Candidate], ev: &Evaluator) -> anyhow::Result<Vec<f64>> {
-        let gpu = match ev {
-            Evaluator::Cpu => return Ok(cands.par_iter().map(|c| self.fit(c).objective).collect()),
-            Evaluator::Gpu(g) => g,
-        };
+    pub fn objectives(&self, cands: &[Candidate], backend: &Backend) -> anyhow::Result<Vec<f64>> {
+        if !backend.is_gpu() {
+            return Ok(cands.par_iter().map(|c| self.fit(c).objective).collect());
+        }
         let mut jobs = vec![];
         for c in cands {
             let soil = c.soil(self.v_eps_mps);
@@ -459,7 +442,8 @@ impl<'a> Problem<'a> {
                 });
             }
         }
-        let sums = gpu.run_residuals(&self.vehicle, &self.integ, &self.measured_samples(), &jobs)?;
+        let batch = ResidualBatch { vehicle: self.vehicle.clone(), integ: self.integ, measured: self.measured_samples(), jobs };
+        let sums = backend.residuals(&batch)?;
         Ok(sums
             .chunks(self.runs.len().max(1))
             .map(|per_run| {

@@ -3,8 +3,9 @@
 //! sampling distribution, repeat), both evaluating a whole population at once
 //! (rayon over candidates), then a Gauss-Newton covariance at the optimum.
 
-use super::objective::{Candidate, Evaluator, Fit, Problem};
+use super::objective::{Candidate, Fit, Problem};
 use crate::data::soil::EffectsSpec;
+use crate::engine::Backend;
 use crate::physics::effects::{Search, EFFECTS};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -208,7 +209,7 @@ pub fn calibrate(
     budget: &Budget,
     seed: u64,
     start: Option<Vec<f64>>,
-    ev: &Evaluator,
+    ev: &Backend,
 ) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);

@@ -19,11 +19,36 @@ pub enum BackendKind {
     Cpu,
 }
 
-/// Opens the GPU engine and says which adapter it uses, in one log line.
+/// Opens the backend a command names (`--backend`, and `--f32` for the CPU reference).
+pub fn open_backend(kind: BackendKind, f32: bool) -> Result<Backend> {
+    let k = match (kind, f32) {
+        (BackendKind::Gpu, _) => rollmap::engine::BackendKind::Gpu,
+        (BackendKind::Cpu, false) => rollmap::engine::BackendKind::Cpu,
+        (BackendKind::Cpu, true) => rollmap::engine::BackendKind::CpuF32,
+    };
+    Backend::open(k).context("opening the GPU backend (no adapter? try `--backend cpu`)")
+}
+
+/// Opens the GPU backend.
 pub fn open_gpu() -> Result<Backend> {
-    let g = GpuEngine::new().context("opening the GPU backend (no adapter? try `--backend cpu`)")?;
-    eprintln!("rollmap: GPU adapter {}", g.adapter_label());
-    Ok(Backend::Gpu(Box::new(g)))
+    open_backend(BackendKind::Gpu, false)
+}
+
+/// The models a command runs (`--model simplified|full|both`).
+#[derive(Clone, Debug)]
+pub struct Models(pub Vec<ModelKind>);
+
+/// `--model`: one model, or `both`.
+pub fn parse_models(s: &str) -> std::result::Result<Models, String> {
+    if s == "both" {
+        return Ok(Models(ModelKind::ALL.to_vec()));
+    }
+    Ok(Models(vec![s.parse::<ModelKind>().map_err(|e| format!("{e} or both"))?]))
+}
+
+/// `--model` of one model.
+pub fn parse_model(s: &str) -> std::result::Result<ModelKind, String> {
+    s.parse()
 }
 
 /// An indicatif bar fed by batch progress: instances finished, instance-steps/s, ETA.
@@ -59,28 +84,11 @@ pub fn adapters(_: AdaptersArgs) -> Result<()> {
     Ok(())
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ModelChoice {
-    Full,
-    Simplified,
-    Both,
-}
-
-impl ModelChoice {
-    fn models(self) -> Vec<ModelKind> {
-        match self {
-            ModelChoice::Full => vec![ModelKind::Full],
-            ModelChoice::Simplified => vec![ModelKind::Simplified],
-            ModelChoice::Both => vec![ModelKind::Simplified, ModelKind::Full],
-        }
-    }
-}
-
 #[derive(Args, Debug)]
 pub struct CrosscheckArgs {
-    /// Which model(s).
-    #[arg(long, value_enum, default_value_t = ModelChoice::Both)]
-    pub model: ModelChoice,
+    /// Which model(s): simplified, full or both.
+    #[arg(long, default_value = "both", value_parser = parse_models)]
+    pub model: Models,
     /// Number of random instances over the parameter space (c_S 1e3-1e5 N/m, d_S 50-5000 N s/m,
     /// mu_SN 1e-3-1, sled speed 1-10 m/s, yaw 0-90 deg).
     #[arg(long, default_value_t = 500)]
@@ -113,7 +121,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
         instances = rollmap::crosscheck::with_random_effects(&instances, a.seed);
     }
     let mut reports: Vec<ModelReport> = vec![];
-    for model in a.model.models() {
+    for &model in &a.model.0 {
         let bar = ProgressBar::new_spinner();
         bar.set_message(format!(
             "cross-checking the {} model: {} instances on GPU, CPU f32, CPU f64 (x3 for the margin)",
@@ -125,9 +133,8 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
         bar.finish_and_clear();
         reports.push(r);
     }
-    let steer = if a.model != ModelChoice::Simplified {
-        let Backend::Gpu(g) = &gpu else { unreachable!() };
-        Some(rollmap::crosscheck::crosscheck_step_steer(g, &vehicle, a.n.clamp(4, 64), a.seed)?)
+    let steer = if a.model.0.contains(&ModelKind::Full) {
+        Some(rollmap::crosscheck::crosscheck_step_steer(&gpu, &vehicle, a.n.clamp(4, 64), a.seed)?)
     } else {
         None
     };
@@ -189,9 +196,9 @@ pub struct BenchArgs {
     /// Simulated time per instance [s] (the benchmark measures steps, not whole runs).
     #[arg(long, default_value_t = 0.25)]
     pub t_end_s: f64,
-    /// Which model(s).
-    #[arg(long, value_enum, default_value_t = ModelChoice::Both)]
-    pub model: ModelChoice,
+    /// Which model(s): simplified, full or both.
+    #[arg(long, default_value = "both", value_parser = parse_models)]
+    pub model: Models,
     /// Skip the CPU path at sizes above this (it is the slow one).
     #[arg(long, default_value_t = 100_000)]
     pub cpu_max: usize,
@@ -207,12 +214,12 @@ pub struct BenchArgs {
 /// The residual kernel against the CPU reference objective on one series:
 /// candidate evaluations (each all runs of the series) per second.
 fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
-    use rollmap::calibrate::objective::{Candidate, Evaluator, Problem, WINDOW_ROLL_DEG};
+    use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
     use rollmap::measured::series::Series;
     let s = Series::load(dir)?;
     let vehicle = VehicleFile::load("scaled-suv")?;
     let p = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, WINDOW_ROLL_DEG);
-    let g = GpuEngine::new().context("opening the GPU backend (no adapter?)")?;
+    let g = open_gpu()?;
     let h = p.integ.dt_s;
     let steps_per_candidate: f64 = p.runs.iter().map(|&i| s.runs[i].t_s[p.lens[i] - 1] / h).sum();
     let mut results = vec![];
@@ -222,23 +229,23 @@ fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
             .map(|i| Candidate { c_s_npm: i.c_s_npm, d_s_nspm: i.d_s_nspm, mu_sn: i.mu_sn, effects: Default::default() })
             .collect();
         let mut rates = vec![];
-        for (name, ev) in [("gpu", Evaluator::Gpu(&g)), ("cpu", Evaluator::Cpu)] {
+        for (name, ev) in [("gpu", &g), ("cpu", &Backend::Cpu { f64: true })] {
             if name == "cpu" && n > a.cpu_max {
                 continue;
             }
             let t0 = std::time::Instant::now();
-            let v = p.objectives(&cands, &ev)?;
+            let v = p.objectives(&cands, ev)?;
             let dt = t0.elapsed().as_secs_f64();
             let finite = v.iter().filter(|x| x.is_finite()).count();
             let rate = n as f64 / dt;
             rates.push(rate);
-            results.push(serde_json::json!({"backend": ev.label(), "n": n, "elapsed_s": dt, "candidates_per_s": rate,
+            results.push(serde_json::json!({"backend": ev.name(), "n": n, "elapsed_s": dt, "candidates_per_s": rate,
                 "instance_steps_per_s": rate * steps_per_candidate, "finite": finite}));
             if !a.json {
                 println!(
                     "residual {name} n={n:6}: {rate:.1} candidates/s = {:.3e} instance-steps/s ({dt:.2} s; {finite} finite; {})",
                     rate * steps_per_candidate,
-                    ev.label()
+                    ev.name()
                 );
             }
         }
@@ -250,13 +257,7 @@ fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
         let j = serde_json::json!({"series": s.spec.name, "runs": s.runs.len(), "steps_per_candidate": steps_per_candidate, "results": results});
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
-            "series `{}` ({} runs, {:.0} steps per candidate); adapter {}",
-            s.spec.name,
-            s.runs.len(),
-            steps_per_candidate,
-            g.adapter_label()
-        );
+        println!("series `{}` ({} runs, {:.0} steps per candidate); adapter {}", s.spec.name, s.runs.len(), steps_per_candidate, g.name());
     }
     Ok(())
 }
@@ -274,7 +275,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let v_eps = default_soil()?.v_eps_mps;
     let mut results = vec![];
     let mut ratios = vec![];
-    for model in a.model.models() {
+    for &model in &a.model.0 {
         for &n in &a.sizes {
             let instances = sample_instances(&Space::default(), n, 7, v_eps);
             let batch = Batch { model, vehicle: vehicle.clone(), integ, instances, trace: vec![] };
@@ -284,7 +285,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
                     continue;
                 }
                 let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
-                let r = be.run(&batch, Some(&|p| feed(&bar, p)))?;
+                let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
                 bar.finish_and_clear();
                 rates.push(r.instance_steps_per_s());
                 results.push(serde_json::json!({

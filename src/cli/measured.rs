@@ -205,18 +205,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
     let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg);
     let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
-    let gpu = match a.backend {
-        super::gpu::BackendKind::Gpu => {
-            let g = rollmap::engine::gpu::GpuEngine::new().context("opening the GPU backend (no adapter? try `--backend cpu`)")?;
-            eprintln!("rollmap: GPU adapter {}", g.adapter_label());
-            Some(g)
-        }
-        super::gpu::BackendKind::Cpu => None,
-    };
-    let ev = match &gpu {
-        Some(g) => rollmap::calibrate::objective::Evaluator::Gpu(g),
-        None => rollmap::calibrate::objective::Evaluator::Cpu,
-    };
+    let ev = super::gpu::open_backend(a.backend, false)?;
     let bar = indicatif::ProgressBar::new(1);
     bar.set_style(
         indicatif::ProgressStyle::with_template("calibrating [{bar:20}] {pos}/{len} {msg} ({elapsed})").unwrap().progress_chars("=> "),

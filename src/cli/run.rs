@@ -1,20 +1,19 @@
 //! `rollmap run` and `rollmap critical`.
 
+use crate::cli::gpu::{open_backend, BackendKind};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use rollmap::data::{soil::default_soil, SoilFile, VehicleFile};
-use rollmap::physics::params::VehicleParams;
-use rollmap::physics::soil::SoilParams;
+use rollmap::engine::{Batch, Instance, SteerBatch};
 use rollmap::plot::{stacked_panels, Panel, Series};
-use rollmap::real::Real;
-use rollmap::scenario::{critical_speed, run as run_trip, Critical, Integration, ModelKind, Outcome, TraceRow};
+use rollmap::scenario::{Critical, Integration, ModelKind, TraceRow};
 use std::path::PathBuf;
 
 /// What defines one cell: vehicle, soil, model, yaw and integration settings.
 #[derive(Args, Clone, Debug)]
 pub struct CellArgs {
     /// Vehicle model fidelity.
-    #[arg(long, value_enum, default_value_t = ModelKind::Full)]
+    #[arg(long, default_value = "full", value_parser = crate::cli::gpu::parse_model)]
     pub model: ModelKind,
     /// Yaw orientation psi [deg]: 0 slides the vehicle straight to its right side, 90 straight forward.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
@@ -77,13 +76,13 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0.2)]
     pub steer_ramp_s: f64,
     /// Where to run: the CPU reference (f64, or f32 with --f32) or the GPU kernels (f32).
-    #[arg(long, value_enum, default_value_t = crate::cli::gpu::BackendKind::Cpu)]
-    pub backend: crate::cli::gpu::BackendKind,
+    #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
+    pub backend: BackendKind,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ManeuverKind {
-    /// Slide sideways off the sled into the sand bed (scenario.md).
+    /// Slide sideways off the sled into the sand bed (docs/scenario.md).
     SoilTrip,
     /// Smoothed steering step at constant speed on dry pavement (paper section 5.1).
     StepSteer,
@@ -105,6 +104,9 @@ pub struct CriticalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Where the runs of the bisection go: the CPU reference (f64, or f32 with --f32) or the GPU kernels (f32).
+    #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
+    pub backend: BackendKind,
 }
 
 /// The loaded, validated inputs of a cell.
@@ -153,12 +155,6 @@ impl SpeedArgs {
     }
 }
 
-fn run_in<T: Real>(cell: &Cell, model: ModelKind, v: f64, yaw: f64, trace: bool) -> (Outcome, Vec<TraceRow>) {
-    let vp = VehicleParams::<T>::from_file(&cell.vehicle);
-    let sp = SoilParams::<T>::from_file(&cell.soil);
-    run_trip(model, &vp, &sp, v, yaw, &cell.integ, trace)
-}
-
 pub fn run(a: RunArgs) -> Result<()> {
     if a.maneuver == ManeuverKind::StepSteer {
         return run_step_steer_cli(a);
@@ -167,22 +163,16 @@ pub fn run(a: RunArgs) -> Result<()> {
     let v = a.speed.mps()?;
     let yaw = a.cell.yaw_deg.to_radians();
     let trace = a.out.is_some();
-    let (o, rows) = if a.backend == crate::cli::gpu::BackendKind::Gpu {
-        let gpu = crate::cli::gpu::open_gpu()?;
-        let batch = rollmap::engine::Batch {
-            model: a.cell.model,
-            vehicle: cell.vehicle.clone(),
-            integ: cell.integ,
-            instances: vec![rollmap::engine::Instance::new(&cell.soil, v, yaw)],
-            trace: if trace { vec![0] } else { vec![] },
-        };
-        let mut r = gpu.run(&batch, None)?;
-        (r.outcomes[0], r.traces.pop().unwrap_or_default())
-    } else if a.cell.f32 {
-        run_in::<f32>(&cell, a.cell.model, v, yaw, trace)
-    } else {
-        run_in::<f64>(&cell, a.cell.model, v, yaw, trace)
+    let backend = open_backend(a.backend, a.cell.f32)?;
+    let batch = Batch {
+        model: a.cell.model,
+        vehicle: cell.vehicle.clone(),
+        integ: cell.integ,
+        instances: vec![Instance::new(&cell.soil, v, yaw)],
+        trace: if trace { vec![0] } else { vec![] },
     };
+    let mut r = backend.soil_trips(&batch, None)?;
+    let (o, rows) = (r.outcomes[0], r.traces.pop().unwrap_or_default());
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         rollmap::output::write_csv(&dir.join("trace.csv"), &rows)?;
@@ -209,7 +199,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             "soil": soil_json(&cell.soil),
             "sled_speed_mps": v,
             "yaw_deg": a.cell.yaw_deg,
-            "precision": if a.cell.f32 || a.backend == crate::cli::gpu::BackendKind::Gpu { "f32" } else { "f64" },
+            "precision": if a.cell.f32 || a.backend == BackendKind::Gpu { "f32" } else { "f64" },
             "backend": format!("{:?}", a.backend).to_lowercase(),
             "rolled_over": o.rolled_over,
             "phi_max_deg": o.phi_max_deg,
@@ -252,13 +242,8 @@ pub fn critical(a: CriticalArgs) -> Result<()> {
     check("--from-mps", a.from_mps >= 0.0 && a.from_mps < a.to_mps, "must be >= 0 and below --to-mps")?;
     check("--resolution-mps", a.resolution_mps > 0.0, "must be > 0")?;
     let yaw = a.cell.yaw_deg.to_radians();
-    let c = if a.cell.f32 {
-        let vp = VehicleParams::<f32>::from_file(&cell.vehicle);
-        critical_speed(a.cell.model, &vp, &SoilParams::from_file(&cell.soil), yaw, a.from_mps, a.to_mps, a.resolution_mps, &cell.integ)
-    } else {
-        let vp = VehicleParams::<f64>::from_file(&cell.vehicle);
-        critical_speed(a.cell.model, &vp, &SoilParams::from_file(&cell.soil), yaw, a.from_mps, a.to_mps, a.resolution_mps, &cell.integ)
-    };
+    let backend = open_backend(a.backend, a.cell.f32)?;
+    let c = backend.critical_speed(a.cell.model, &cell.vehicle, &cell.soil, yaw, a.from_mps, a.to_mps, a.resolution_mps, &cell.integ)?;
     if a.json {
         let mut j = serde_json::to_value(c)?;
         j["model"] = a.cell.model.name().into();
@@ -310,7 +295,7 @@ fn plot_trace(path: &std::path::Path, title: &str, rows: &[TraceRow], phi_roll_d
 }
 
 fn run_step_steer_cli(a: RunArgs) -> Result<()> {
-    use rollmap::maneuver::{run_step_steer, StepSteer};
+    use rollmap::maneuver::StepSteer;
     if a.cell.model != ModelKind::Full {
         bail!("--maneuver step-steer needs --model full (the roll-plane model has no yaw motion)");
     }
@@ -328,16 +313,9 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
     m.validate().map_err(|e| anyhow::anyhow!("step steer: {e}"))?;
     integ.t_end_s = m.t_end_s;
     let trace = a.out.is_some();
-    let (o, rows) = if a.backend == crate::cli::gpu::BackendKind::Gpu {
-        let gpu = crate::cli::gpu::open_gpu()?;
-        let rollmap::engine::Backend::Gpu(g) = &gpu else { unreachable!() };
-        let r = g.run_step_steer(&cell.vehicle, &integ, &[m], trace)?;
-        (r.0[0], r.1.into_iter().next().unwrap_or_default())
-    } else if a.cell.f32 {
-        run_step_steer(&VehicleParams::<f32>::from_file(&cell.vehicle), &m, &integ, trace)
-    } else {
-        run_step_steer(&VehicleParams::<f64>::from_file(&cell.vehicle), &m, &integ, trace)
-    };
+    let backend = open_backend(a.backend, a.cell.f32)?;
+    let r = backend.step_steers(&SteerBatch { vehicle: cell.vehicle.clone(), integ, maneuvers: vec![m], trace })?;
+    let (o, rows) = (r.outcomes[0], r.traces.into_iter().next().unwrap_or_default());
     let kin = v * o.wheel_steer_rad / cell.vehicle.geometry.wheel_base_m;
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -402,29 +380,23 @@ pub struct SteadyArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Where the maneuvers run.
-    #[arg(long, value_enum, default_value_t = crate::cli::gpu::BackendKind::Cpu)]
-    pub backend: crate::cli::gpu::BackendKind,
+    #[arg(long, value_enum, default_value_t = BackendKind::Cpu)]
+    pub backend: BackendKind,
     /// Print the rows as JSON.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn steady_state(a: SteadyArgs) -> Result<()> {
-    use rayon::prelude::*;
-    use rollmap::maneuver::{plot_steady_state, run_step_steer, steady_rows, SteadyStateFile};
+    use rollmap::maneuver::{plot_steady_state, steady_rows, SteadyStateFile};
     let f = SteadyStateFile::load(&a.file)?;
     let vehicle = VehicleFile::load(&f.vehicle)?;
     let maneuvers = f.maneuvers();
     let integ = Integration { t_end_s: f.maneuver.t_end_s, ..Default::default() };
     let t0 = std::time::Instant::now();
-    let outcomes = if a.backend == crate::cli::gpu::BackendKind::Gpu {
-        let gpu = crate::cli::gpu::open_gpu()?;
-        let rollmap::engine::Backend::Gpu(g) = &gpu else { unreachable!() };
-        g.run_step_steer(&vehicle, &integ, &maneuvers, false)?.0
-    } else {
-        let vp = VehicleParams::<f64>::from_file(&vehicle);
-        maneuvers.par_iter().map(|m| run_step_steer(&vp, m, &integ, false).0).collect()
-    };
+    let backend = open_backend(a.backend, false)?;
+    let outcomes =
+        backend.step_steers(&SteerBatch { vehicle: vehicle.clone(), integ, maneuvers: maneuvers.clone(), trace: false })?.outcomes;
     let rows = steady_rows(&maneuvers, &outcomes, vehicle.geometry.wheel_base_m);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     rollmap::output::write_csv(&a.out.join("steady_state.csv"), &rows)?;

@@ -1,10 +1,9 @@
 //! `rollmap study` and `rollmap merge`.
 
-use super::gpu::{open_gpu, BackendKind};
+use super::gpu::{open_backend, BackendKind};
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use rollmap::engine::Backend;
 use rollmap::study::search::Shard;
 use rollmap::study::spec::Study;
 use rollmap::study::{merge as merge_shards, run_study, StudyReport};
@@ -81,18 +80,8 @@ pub fn study(a: StudyArgs) -> Result<()> {
     };
     let dir =
         a.out.clone().or_else(|| study.spec.out.clone().map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("out").join(&study.spec.name));
-    let backend = match a.backend {
-        BackendKind::Gpu => open_gpu()?,
-        BackendKind::Cpu => Backend::Cpu { f64: true },
-    };
-    let check = if a.no_check {
-        None
-    } else {
-        Some(match a.backend {
-            BackendKind::Gpu => Backend::Cpu { f64: true },
-            BackendKind::Cpu => Backend::Cpu { f64: false },
-        })
-    };
+    let backend = open_backend(a.backend, false)?;
+    let check = (!a.no_check).then(|| backend.check_backend());
     let total = study.cells_per_model() * study.spec.models.len();
     let bar = ProgressBar::new(total.div_ceil(shard.n) as u64);
     bar.set_style(

@@ -20,10 +20,10 @@ pub struct SoilFile {
     pub d_s_nspm: f64,
     #[serde(default)]
     pub mu_sn: f64,
-    /// Regularisation speed of the shear direction (model.md S3).
+    /// Regularisation speed of the shear direction (docs/model.md S3).
     #[serde(default = "default_v_eps")]
     pub v_eps_mps: f64,
-    /// Effects the baseline lacks (model.md), all off by default.
+    /// Effects the baseline lacks (docs/model.md), all off by default.
     #[serde(default)]
     pub effects: EffectsSpec,
 }

@@ -6,7 +6,7 @@
 
 use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
-use super::{Batch, BatchResult, Instance, Progress, ProgressFn};
+use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SteerBatch, SteerResult};
 use crate::physics::params::VehicleParams;
 use crate::scenario::{EndReason, ModelKind, Outcome, TraceRow};
 use bytemuck::Zeroable;
@@ -75,24 +75,16 @@ pub struct GpuEngine {
     max_binding: u64,
 }
 
-fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+fn layout_entry(binding: u32, kind: BindingKind) -> wgpu::BindGroupLayoutEntry {
+    let ty = match kind {
+        BindingKind::Uniform => wgpu::BufferBindingType::Uniform,
+        BindingKind::StorageRead => wgpu::BufferBindingType::Storage { read_only: true },
+        BindingKind::StorageReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+    };
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
-fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
         count: None,
     }
 }
@@ -127,14 +119,7 @@ impl GpuEngine {
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("batch"),
-            entries: &[
-                uniform_entry(0),
-                uniform_entry(1),
-                storage_entry(2, true),
-                storage_entry(3, false),
-                storage_entry(4, false),
-                storage_entry(5, false),
-            ],
+            entries: &BINDINGS.iter().enumerate().map(|(i, (_, kind))| layout_entry(i as u32, *kind)).collect::<Vec<_>>(),
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("batch"),
@@ -218,7 +203,7 @@ impl GpuEngine {
     }
 
     /// Runs a batch of soil trips to completion.
-    pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
+    pub fn soil_trips(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
         let start = Instant::now();
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
         let vehicle = GpuVehicle::new(&vp, &batch.integ);
@@ -258,19 +243,17 @@ impl GpuEngine {
 
     /// Runs step-steer maneuvers (full model, dry pavement); with `trace`, every
     /// maneuver's trace comes back too.
-    pub fn run_step_steer(
-        &self,
-        vehicle_file: &crate::data::VehicleFile,
-        integ: &crate::scenario::Integration,
-        maneuvers: &[crate::maneuver::StepSteer],
-        trace: bool,
-    ) -> Result<(Vec<crate::maneuver::SteerOutcome>, Vec<Vec<TraceRow>>), GpuError> {
+    pub fn step_steers(&self, batch: &SteerBatch) -> Result<SteerResult, GpuError> {
+        let (vehicle_file, maneuvers, trace) = (&batch.vehicle, &batch.maneuvers[..], batch.trace);
+        if maneuvers.is_empty() {
+            return Ok(SteerResult { outcomes: vec![], traces: vec![] });
+        }
         let vp = VehicleParams::<f32>::from_file(vehicle_file);
         let t_end = maneuvers.iter().map(|m| m.t_end_s).fold(0.0, f64::max);
-        let integ = crate::scenario::Integration { t_end_s: t_end, ..*integ };
+        let integ = crate::scenario::Integration { t_end_s: t_end, ..batch.integ };
         let vehicle = GpuVehicle::new(&vp, &integ);
-        let total_steps = (t_end / integ.dt_s).round() as u32;
-        let trace_every = ((integ.trace_dt_s / integ.dt_s).round() as u32).max(1);
+        let total_steps = integ.steps();
+        let trace_every = integ.trace_every();
         let params: Vec<GpuSteerParams> = maneuvers
             .iter()
             .enumerate()
@@ -280,7 +263,7 @@ impl GpuEngine {
                 steer_start: m.steer_start_s as f32,
                 steer_end: (m.steer_start_s + m.steer_ramp_s) as f32,
                 window_start: (m.t_end_s - m.ss_window_s) as f32,
-                pad0: if trace { i as f32 } else { -1.0 },
+                trace_slot: if trace { i as i32 } else { -1 },
                 pad1: 0.0,
                 pad2: 0.0,
             })
@@ -321,45 +304,33 @@ impl GpuEngine {
             })
             .collect();
         let traces = slice_traces(&raw, outs[..n_traced].iter().map(|o| o.step), total_steps, trace_every);
-        Ok((outcomes, traces))
+        Ok(SteerResult { outcomes, traces })
     }
 
     /// The calibration residual (kernel `residual`): every job is one candidate
     /// soil on one measured run, simulated by the full model up to its first
     /// `samples` samples of `measured[run]`; what comes back are the residual
-    /// sums per channel, never traces. `vehicle` carries the series' sensor position.
-    pub fn run_residuals(
-        &self,
-        vehicle: &crate::data::VehicleFile,
-        integ: &crate::scenario::Integration,
-        measured: &[Vec<GpuMeasuredSample>],
-        jobs: &[ResidualJob],
-    ) -> Result<Vec<ResidualSums>, GpuError> {
-        let vp = VehicleParams::<f32>::from_file(vehicle);
-        let h = integ.dt_s;
+    /// sums per channel, never traces.
+    pub fn residuals(&self, batch: &ResidualBatch) -> Result<Vec<ResidualSums>, GpuError> {
+        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
+        let h = batch.integ.dt_s;
         let mut offsets = vec![];
         let mut all: Vec<GpuMeasuredSample> = vec![];
-        for m in measured {
+        for m in &batch.measured {
             offsets.push(all.len() as u32);
             all.extend_from_slice(m);
         }
         if all.is_empty() {
             all.push(GpuMeasuredSample::zeroed());
         }
-        let mut t_last = 0.0f64;
-        let mut params = vec![];
-        let mut init = vec![];
-        for (i, j) in jobs.iter().enumerate() {
-            let samples = measured.get(j.run).ok_or_else(|| self.err(format!("job {i}: no measured run {}", j.run)))?;
-            if j.samples > samples.len() {
-                return Err(self.err(format!("job {i}: {} samples asked of a run with {}", j.samples, samples.len())));
-            }
-            if let Some(s) = samples[..j.samples].last() {
-                t_last = t_last.max(s.t as f64);
-            }
-            params.push(GpuInstanceParams::of(&j.instance, -1));
-            init.push(GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() });
-        }
+        let t_last = batch.t_last();
+        let params: Vec<GpuInstanceParams> = batch.jobs.iter().map(|j| GpuInstanceParams::of(&j.instance, -1)).collect();
+        let init: Vec<GpuResidualOutcome> = batch
+            .jobs
+            .iter()
+            .map(|j| GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() })
+            .collect();
+        let integ = &batch.integ;
         let integ = crate::scenario::Integration { t_end_s: t_last + 2.0 * h, ..*integ };
         let vehicle = GpuVehicle::new(&vp, &integ);
         let total_steps = (integ.t_end_s / h).ceil() as u32 + 1;
@@ -455,14 +426,12 @@ impl GpuEngine {
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("batch"),
             layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: vehicle_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: control_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: states_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: outcomes_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: trace_buf.as_entire_binding() },
-            ],
+            // In the order of BINDINGS.
+            entries: &[&vehicle_buf, &control_buf, &params_buf, &states_buf, &outcomes_buf, &trace_buf]
+                .iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+                .collect::<Vec<_>>(),
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(self.err(format!("creating buffers: {e}")));
@@ -509,27 +478,6 @@ impl GpuEngine {
         let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
         Ok((outcomes, traces_raw))
     }
-}
-
-/// One job of the residual kernel: a candidate (its soil, speed and yaw) on
-/// the first `samples` samples of measured run `run`.
-#[derive(Clone, Copy, Debug)]
-pub struct ResidualJob {
-    pub instance: Instance,
-    pub run: usize,
-    pub samples: usize,
-}
-
-/// Residual sums (measured - simulated) of one job, per channel (gyro xyz, acc xyz).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ResidualSums {
-    pub sum: [f64; 6],
-    pub sq: [f64; 6],
-    pub n: [f64; 6],
-    /// Sum of squared video-roll residuals [deg^2] and their count.
-    pub roll_sq: f64,
-    pub roll_n: f64,
-    pub diverged: bool,
 }
 
 /// Initial contents of a kernel's outcome buffer and of binding 5 (zeros and

@@ -14,6 +14,25 @@ use bytemuck::{Pod, Zeroable};
 /// Invocations per workgroup of every kernel.
 pub const WORKGROUP_SIZE: u32 = 64;
 
+/// What a binding of the shared bind group holds (twin of shaders/bindings.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BindingKind {
+    Uniform,
+    StorageRead,
+    StorageReadWrite,
+}
+
+/// The bind group of every kernel, in binding order: vehicle, control,
+/// params, states, outcomes, samples (trace or measured).
+pub const BINDINGS: [(&str, BindingKind); 6] = [
+    ("vehicle", BindingKind::Uniform),
+    ("control", BindingKind::Uniform),
+    ("params", BindingKind::StorageRead),
+    ("states", BindingKind::StorageReadWrite),
+    ("outcomes", BindingKind::StorageReadWrite),
+    ("samples", BindingKind::StorageReadWrite),
+];
+
 /// Instance status codes (InstanceOutcome.status).
 pub const STATUS_NEW: u32 = 0;
 pub const STATUS_RUNNING: u32 = 1;
@@ -173,7 +192,8 @@ pub struct GpuSteerParams {
     pub steer_start: f32,
     pub steer_end: f32,
     pub window_start: f32,
-    pub pad0: f32,
+    /// -1: no trace.
+    pub trace_slot: i32,
     pub pad1: f32,
     pub pad2: f32,
 }

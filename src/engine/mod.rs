@@ -8,7 +8,8 @@ pub mod layout;
 pub mod shaders;
 
 use crate::data::{SoilFile, VehicleFile};
-use crate::scenario::{Integration, ModelKind, Outcome, TraceRow};
+use crate::maneuver::{SteerOutcome, StepSteer};
+use crate::scenario::{bisect_critical, Critical, Integration, ModelKind, Outcome, TraceRow};
 use serde::Serialize;
 
 /// One instance: a soil and a sled run (a cell of a study grid at one speed).
@@ -57,10 +58,10 @@ pub struct Batch {
 
 impl Batch {
     pub fn total_steps(&self) -> u32 {
-        (self.integ.t_end_s / self.integ.dt_s).round() as u32
+        self.integ.steps()
     }
     pub fn trace_every(&self) -> u32 {
-        ((self.integ.trace_dt_s / self.integ.dt_s).round() as u32).max(1)
+        self.integ.trace_every()
     }
 }
 
@@ -95,19 +96,129 @@ pub struct Progress {
 /// A progress observer (the CLI draws an indicatif bar with it).
 pub type ProgressFn<'a> = &'a (dyn Fn(Progress) + Sync);
 
-/// Where a batch runs.
+/// Step-steer maneuvers of the full model on dry pavement (one t_end for all).
+#[derive(Clone, Debug)]
+pub struct SteerBatch {
+    pub vehicle: VehicleFile,
+    pub integ: Integration,
+    pub maneuvers: Vec<StepSteer>,
+    /// Return every maneuver's sampled trace too.
+    pub trace: bool,
+}
+
+/// Outcomes of a step-steer batch, in maneuver order, and their traces (when asked).
+#[derive(Clone, Debug)]
+pub struct SteerResult {
+    pub outcomes: Vec<SteerOutcome>,
+    pub traces: Vec<Vec<TraceRow>>,
+}
+
+/// Calibration residual jobs: candidate soils on measured runs. `vehicle`
+/// carries the series' sensor position; `measured` holds each run's samples
+/// as the residual kernel reads them.
+#[derive(Clone, Debug)]
+pub struct ResidualBatch {
+    pub vehicle: VehicleFile,
+    pub integ: Integration,
+    pub measured: Vec<Vec<layout::GpuMeasuredSample>>,
+    pub jobs: Vec<ResidualJob>,
+}
+
+/// Which backend to open.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendKind {
+    /// The WGSL kernels (f32) on the best adapter.
+    Gpu,
+    /// The CPU reference in f64.
+    Cpu,
+    /// The CPU reference in f32 (to tell precision from logic).
+    CpuF32,
+}
+
+/// Where a batch runs: every kernel (soil trips, step steers, calibration
+/// residuals) behind one call each, for the GPU and the CPU reference in f32 or f64.
 pub enum Backend {
     Cpu { f64: bool },
     Gpu(Box<gpu::GpuEngine>),
 }
 
 impl Backend {
-    pub fn run(&self, batch: &Batch, progress: Option<ProgressFn>) -> anyhow::Result<BatchResult> {
+    /// Opens a backend; the GPU one says which adapter it uses, in one log line.
+    pub fn open(kind: BackendKind) -> Result<Self, gpu::GpuError> {
+        Ok(match kind {
+            BackendKind::Gpu => {
+                let g = gpu::GpuEngine::new()?;
+                eprintln!("rollmap: GPU adapter {}", g.adapter_label());
+                Backend::Gpu(Box::new(g))
+            }
+            BackendKind::Cpu => Backend::Cpu { f64: true },
+            BackendKind::CpuF32 => Backend::Cpu { f64: false },
+        })
+    }
+
+    /// Runs a batch of soil trips to completion.
+    pub fn soil_trips(&self, batch: &Batch, progress: Option<ProgressFn>) -> anyhow::Result<BatchResult> {
         match self {
-            Backend::Cpu { f64: true } => Ok(cpu::run_batch::<f64>(batch, progress)),
-            Backend::Cpu { f64: false } => Ok(cpu::run_batch::<f32>(batch, progress)),
-            Backend::Gpu(g) => Ok(g.run(batch, progress)?),
+            Backend::Cpu { f64: true } => Ok(cpu::soil_trips::<f64>(batch, progress)),
+            Backend::Cpu { f64: false } => Ok(cpu::soil_trips::<f32>(batch, progress)),
+            Backend::Gpu(g) => Ok(g.soil_trips(batch, progress)?),
         }
+    }
+
+    /// The critical sled speed of one cell (bisection, each probe a batch of one run).
+    #[allow(clippy::too_many_arguments)]
+    pub fn critical_speed(
+        &self,
+        model: ModelKind,
+        vehicle: &VehicleFile,
+        soil: &SoilFile,
+        yaw_rad: f64,
+        lo: f64,
+        hi: f64,
+        tol: f64,
+        integ: &Integration,
+    ) -> anyhow::Result<Critical> {
+        bisect_critical(lo, hi, tol, |v| {
+            let batch =
+                Batch { model, vehicle: vehicle.clone(), integ: *integ, instances: vec![Instance::new(soil, v, yaw_rad)], trace: vec![] };
+            let o = self.soil_trips(&batch, None)?.outcomes[0];
+            Ok((o.rolled_over, o.diverged))
+        })
+    }
+
+    /// Runs step-steer maneuvers.
+    pub fn step_steers(&self, batch: &SteerBatch) -> anyhow::Result<SteerResult> {
+        for m in &batch.maneuvers {
+            m.validate().map_err(|e| anyhow::anyhow!("step steer: {e}"))?;
+        }
+        match self {
+            Backend::Cpu { f64: true } => Ok(cpu::step_steers::<f64>(batch)),
+            Backend::Cpu { f64: false } => Ok(cpu::step_steers::<f32>(batch)),
+            Backend::Gpu(g) => Ok(g.step_steers(batch)?),
+        }
+    }
+
+    /// The residual sums of every job of a calibration batch.
+    pub fn residuals(&self, batch: &ResidualBatch) -> anyhow::Result<Vec<ResidualSums>> {
+        check_residual_jobs(batch)?;
+        match self {
+            Backend::Cpu { f64: true } => Ok(cpu::residuals::<f64>(batch)),
+            Backend::Cpu { f64: false } => Ok(cpu::residuals::<f32>(batch)),
+            Backend::Gpu(g) => Ok(g.residuals(batch)?),
+        }
+    }
+
+    /// The backend that cross-checks this one: the CPU reference in f64 for
+    /// the GPU; for the CPU reference in f64, the same in f32 (precision only).
+    pub fn check_backend(&self) -> Backend {
+        match self {
+            Backend::Gpu(_) | Backend::Cpu { f64: false } => Backend::Cpu { f64: true },
+            Backend::Cpu { f64: true } => Backend::Cpu { f64: false },
+        }
+    }
+
+    pub fn is_gpu(&self) -> bool {
+        matches!(self, Backend::Gpu(_))
     }
 
     pub fn name(&self) -> String {
@@ -115,5 +226,41 @@ impl Backend {
             Backend::Cpu { f64 } => format!("cpu {} ({} threads)", if *f64 { "f64" } else { "f32" }, rayon::current_num_threads()),
             Backend::Gpu(g) => format!("gpu: {}", g.adapter_label()),
         }
+    }
+}
+
+/// One job of the residual kernel: a candidate (its soil, speed and yaw) on
+/// the first `samples` samples of measured run `run`.
+#[derive(Clone, Copy, Debug)]
+pub struct ResidualJob {
+    pub instance: Instance,
+    pub run: usize,
+    pub samples: usize,
+}
+
+/// Residual sums (measured - simulated) of one job, per channel (gyro xyz, acc xyz).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResidualSums {
+    pub sum: [f64; 6],
+    pub sq: [f64; 6],
+    pub n: [f64; 6],
+    /// Sum of squared video-roll residuals [deg^2] and their count.
+    pub roll_sq: f64,
+    pub roll_n: f64,
+    pub diverged: bool,
+}
+
+fn check_residual_jobs(b: &ResidualBatch) -> anyhow::Result<()> {
+    for (i, j) in b.jobs.iter().enumerate() {
+        let samples = b.measured.get(j.run).ok_or_else(|| anyhow::anyhow!("residual job {i}: no measured run {}", j.run))?;
+        anyhow::ensure!(j.samples <= samples.len(), "residual job {i}: {} samples asked of a run with {}", j.samples, samples.len());
+    }
+    Ok(())
+}
+
+impl ResidualBatch {
+    /// Time of the last sample any job compares [s].
+    pub fn t_last(&self) -> f64 {
+        self.jobs.iter().filter_map(|j| self.measured[j.run][..j.samples].last()).map(|s| s.t as f64).fold(0.0, f64::max)
     }
 }

@@ -1,14 +1,20 @@
-//! The WGSL sources: one kernel per file (`shaders/*_step.wgsl`, entry point
-//! `main`) and the modules it uses, concatenated in a fixed order after the
-//! constants prelude (WGSL has no `#import`). Errors from naga are reported
-//! with the line in the composed source and the file it came from.
+//! The WGSL sources and their composition. WGSL has no module system, so each
+//! file states what it is and what it uses in naga_oil's syntax:
+//! `#define_import_path rollmap::NAME` and `#import rollmap::OTHER` lines.
+//! A kernel is a root file (entry point `main`); its source is the generated
+//! constants prelude followed by every module it imports, depth first, each
+//! once, dependencies before their users, then the root. Directive lines stay
+//! in as comments, so a line of the composed source maps back to a file and
+//! line of `shaders/` for parse and validation errors alike.
 
 use super::layout::wgsl_constants;
 use crate::scenario::ModelKind;
 
-/// (file name, text) of every shader module, in composition order.
-pub const MODULES: [(&str, &str); 8] = [
+/// Every WGSL file of `shaders/` (file name, text). The order here does not
+/// matter: imports decide the composition.
+pub const FILES: [(&str, &str); 17] = [
     ("shared/types.wgsl", include_str!("../../shaders/shared/types.wgsl")),
+    ("bindings.wgsl", include_str!("../../shaders/bindings.wgsl")),
     ("tmeasy.wgsl", include_str!("../../shaders/tmeasy.wgsl")),
     ("soil.wgsl", include_str!("../../shaders/soil.wgsl")),
     ("implicit.wgsl", include_str!("../../shaders/implicit.wgsl")),
@@ -16,27 +22,18 @@ pub const MODULES: [(&str, &str); 8] = [
     ("chassis_contact.wgsl", include_str!("../../shaders/chassis_contact.wgsl")),
     ("driver.wgsl", include_str!("../../shaders/driver.wgsl")),
     ("scenario.wgsl", include_str!("../../shaders/scenario.wgsl")),
-];
-
-pub const FULL: [(&str, &str); 3] = [
+    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
     ("full.wgsl", include_str!("../../shaders/full.wgsl")),
-    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
-    ("full_step.wgsl", include_str!("../../shaders/full_step.wgsl")),
-];
-
-pub const STEP_STEER: [(&str, &str); 2] =
-    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl"))];
-
-pub const RESIDUAL: [(&str, &str); 2] =
-    [("full.wgsl", include_str!("../../shaders/full.wgsl")), ("residual.wgsl", include_str!("../../shaders/residual.wgsl"))];
-
-pub const SIMPLIFIED: [(&str, &str); 3] = [
     ("simplified.wgsl", include_str!("../../shaders/simplified.wgsl")),
-    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
-    ("simplified_step.wgsl", include_str!("../../shaders/simplified_step.wgsl")),
+    ("soil_trip.wgsl", include_str!("../../shaders/soil_trip.wgsl")),
+    ("full_trip.wgsl", include_str!("../../shaders/full_trip.wgsl")),
+    ("simplified_trip.wgsl", include_str!("../../shaders/simplified_trip.wgsl")),
+    ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl")),
+    ("residual.wgsl", include_str!("../../shaders/residual.wgsl")),
 ];
 
-/// The kernels: the soil trip of each model and the full model's step steer.
+/// The kernels: the soil trip of each model, the full model's step steer and
+/// the calibration residual.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kernel {
     Full,
@@ -56,6 +53,15 @@ impl Kernel {
             Kernel::Residual => "residual",
         }
     }
+    /// Its root file.
+    pub fn root(self) -> &'static str {
+        match self {
+            Kernel::Full => "full_trip.wgsl",
+            Kernel::Simplified => "simplified_trip.wgsl",
+            Kernel::StepSteer => "step_steer.wgsl",
+            Kernel::Residual => "residual.wgsl",
+        }
+    }
 }
 
 impl From<ModelKind> for Kernel {
@@ -67,26 +73,70 @@ impl From<ModelKind> for Kernel {
     }
 }
 
-/// The composed source of a kernel and, per file, its first line in it.
-pub fn kernel_source(kernel: impl Into<Kernel>) -> (String, Vec<(&'static str, usize)>) {
+/// Where a file's lines start in a composed source: (file, first line), in order.
+pub type SourceMap = Vec<(String, usize)>;
+
+fn import_path(text: &str) -> Option<&str> {
+    text.lines().find_map(|l| l.trim().strip_prefix("#define_import_path ").map(str::trim))
+}
+
+fn imports(text: &str) -> impl Iterator<Item = &str> {
+    text.lines().filter_map(|l| l.trim().strip_prefix("#import ").map(str::trim))
+}
+
+/// Composes the source of a root file from `files`; fails on an unknown
+/// import or an import cycle, naming the file.
+pub fn compose(root: &str, files: &[(&str, &str)]) -> Result<(String, SourceMap), String> {
+    let text_of = |name: &str| files.iter().find(|(n, _)| *n == name).map(|(_, t)| *t);
+    let file_of = |path: &str| files.iter().find(|(_, t)| import_path(t) == Some(path)).map(|(n, _)| *n);
+    fn visit<'a>(
+        file: &'a str,
+        text_of: &dyn Fn(&str) -> Option<&'a str>,
+        file_of: &dyn Fn(&str) -> Option<&'a str>,
+        stack: &mut Vec<&'a str>,
+        order: &mut Vec<&'a str>,
+    ) -> Result<(), String> {
+        if order.contains(&file) {
+            return Ok(());
+        }
+        if stack.contains(&file) {
+            return Err(format!("shaders/{file}: import cycle through {}", stack.join(" -> ")));
+        }
+        let text = text_of(file).ok_or_else(|| format!("shaders/{file}: no such shader file"))?;
+        stack.push(file);
+        for imp in imports(text) {
+            let dep = file_of(imp).ok_or_else(|| format!("shaders/{file}: `#import {imp}`: no file defines that import path"))?;
+            visit(dep, text_of, file_of, stack, order)?;
+        }
+        stack.pop();
+        order.push(file);
+        Ok(())
+    }
+    let mut order = vec![];
+    visit(root, &text_of, &file_of, &mut vec![], &mut order)?;
     let mut src = wgsl_constants();
     let mut map = vec![];
-    let model_files: &[(&str, &str)] = match kernel.into() {
-        Kernel::Full => &FULL,
-        Kernel::Simplified => &SIMPLIFIED,
-        Kernel::StepSteer => &STEP_STEER,
-        Kernel::Residual => &RESIDUAL,
-    };
-    for (name, text) in MODULES.iter().chain(model_files) {
-        map.push((*name, src.lines().count() + 1));
-        src.push_str(text);
-        src.push('\n');
+    for file in order {
+        map.push((file.to_string(), src.lines().count() + 1));
+        for line in text_of(file).unwrap_or_default().lines() {
+            let t = line.trim_start();
+            if t.starts_with("#import ") || t.starts_with("#define_import_path ") {
+                src.push_str("// ");
+            }
+            src.push_str(line);
+            src.push('\n');
+        }
     }
-    (src, map)
+    Ok((src, map))
+}
+
+/// The composed source of a kernel and its source map.
+pub fn kernel_source(kernel: impl Into<Kernel>) -> (String, SourceMap) {
+    compose(kernel.into().root(), &FILES).expect("the shipped shaders compose (tests/gpu_layout.rs)")
 }
 
 /// Which file and line of `shaders/` a line of the composed source is.
-pub fn locate(map: &[(&'static str, usize)], line: usize) -> String {
+pub fn locate(map: &SourceMap, line: usize) -> String {
     match map.iter().rev().find(|(_, start)| *start <= line) {
         Some((name, start)) => format!("shaders/{name}:{}", line - start + 1),
         None => format!("constants prelude line {line}"),
@@ -95,16 +145,23 @@ pub fn locate(map: &[(&'static str, usize)], line: usize) -> String {
 
 /// Parses and validates a kernel with naga; returns the module and its workgroup size.
 pub fn validate(kernel: impl Into<Kernel>) -> Result<(naga::Module, [u32; 3]), String> {
-    let model: Kernel = kernel.into();
-    let (src, map) = kernel_source(model);
+    let k: Kernel = kernel.into();
+    validate_files(k.name(), k.root(), &FILES)
+}
+
+/// Parses and validates the kernel of root file `root` composed from `files`;
+/// errors name the kernel and the file and line they come from.
+pub fn validate_files(name: &str, root: &str, files: &[(&str, &str)]) -> Result<(naga::Module, [u32; 3]), String> {
+    let (src, map) = compose(root, files).map_err(|e| format!("{name} kernel: {e}"))?;
     let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
         let loc = e.location(&src).map(|l| locate(&map, l.line_number as usize)).unwrap_or_default();
-        format!("{} kernel: WGSL parse error at {loc}: {}", model.name(), e.emit_to_string(&src))
+        format!("{name} kernel: WGSL parse error at {loc}: {}", e.emit_to_string(&src))
     })?;
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-        .validate(&module)
-        .map_err(|e| format!("{} kernel: WGSL validation error: {}", model.name(), e.emit_to_string(&src)))?;
-    let ep = module.entry_points.iter().find(|e| e.name == "main").ok_or_else(|| format!("{} kernel has no `main`", model.name()))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all()).validate(&module).map_err(|e| {
+        let loc = e.spans().next().map(|(span, _)| locate(&map, span.location(&src).line_number as usize)).unwrap_or_default();
+        format!("{name} kernel: WGSL validation error at {loc}: {}", e.emit_to_string(&src))
+    })?;
+    let ep = module.entry_points.iter().find(|e| e.name == "main").ok_or_else(|| format!("{name} kernel has no `main`"))?;
     let wg = ep.workgroup_size;
     Ok((module, wg))
 }

@@ -1,4 +1,4 @@
-//! Measured test series (shared/design/measured-data.md): the reader, and a
+//! Measured test series (docs/measured-data.md): the reader, and a
 //! writer for simulated series (`rollmap synth-series`).
 
 pub mod series;

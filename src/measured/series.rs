@@ -1,5 +1,5 @@
 //! Reader of a measured series: `series.toml` and one CSV per run, exactly in
-//! the format of measured-data.md. Every defect is reported with the file and
+//! the format of docs/measured-data.md. Every defect is reported with the file and
 //! the row; none is dropped or repaired silently. Defects that leave a run
 //! usable (a NaN in a sample, a repeated time stamp) are kept as findings and
 //! the affected samples are masked; defects that do not (missing columns,

@@ -1,4 +1,4 @@
-//! Chassis-to-ground contact (model.md "Full model", shared by both models):
+//! Chassis-to-ground contact (docs/model.md "Full model", shared by both models):
 //! penalty spring-damper normal force and regularised Coulomb friction of a
 //! body point against rigid ground Z = 0. The paper's chassis stops on rigid
 //! ground near 90 deg of roll; these points make that happen.

@@ -1,4 +1,4 @@
-//! The driver of the on-road maneuvers (model.md "Full model", steering and
+//! The driver of the on-road maneuvers (docs/model.md "Full model", steering and
 //! drive; paper section 5.1): a smoothed steering step and a speed controller
 //! whose drive torque goes to the rear wheels through an open differential.
 

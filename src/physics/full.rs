@@ -1,4 +1,4 @@
-//! Full model: spatial multibody vehicle (model.md "Full model", scenario.md).
+//! Full model: spatial multibody vehicle (docs/model.md "Full model", docs/scenario.md).
 //!
 //! Chassis with 6 degrees of freedom (unit quaternion, angular velocity in the
 //! chassis frame), four corners with suspension travel along the chassis z
@@ -126,7 +126,7 @@ impl<T: Real> Default for WheelContact<T> {
     }
 }
 
-/// Scenario start (scenario.md): chassis level at its static height, wheels
+/// Scenario start (docs/scenario.md): chassis level at its static height, wheels
 /// on the soil surface at their static deflections, the whole vehicle moving
 /// with the sled speed in the ground direction of the yaw orientation psi
 /// (psi = 0: towards its right side), no spin.
@@ -353,7 +353,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     rates
 }
 
-/// One step of the integrator (model.md "Integration"): semi-implicit Euler
+/// One step of the integrator (docs/model.md "Integration"): semi-implicit Euler
 /// for the bodies (velocities first, then positions; the quaternion by the
 /// exponential map), linearly-implicit Euler for the soil deformation.
 pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
@@ -379,7 +379,7 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
     r
 }
 
-/// Outputs of the state: roll angle, sensors (model.md "Sensors"), bounds check.
+/// Outputs of the state: roll angle, sensors (docs/model.md "Sensors"), bounds check.
 pub fn full_observe<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, r: &FullRates<T>) -> Observation<T> {
     let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
     let ps = &p.sensor_position;

@@ -11,7 +11,7 @@ use crate::data::{SoilFile, VehicleFile};
 use crate::real::Real;
 use nalgebra::Vector3;
 
-/// Gravitational acceleration [m/s^2] (scenario.md: along -Z).
+/// Gravitational acceleration [m/s^2] (docs/scenario.md: along -Z).
 pub const GRAVITY_MPS2: f64 = 9.81;
 
 /// One corner of the vehicle (index order: front-left, front-right, rear-left, rear-right).

@@ -1,5 +1,5 @@
-//! Simplified model: one rigid body in the roll plane (model.md "Simplified
-//! model", scenario.md "The two fidelities").
+//! Simplified model: one rigid body in the roll plane (docs/model.md "Simplified
+//! model", docs/scenario.md "The two fidelities").
 //!
 //! Lateral Y, vertical Z and roll phi of the whole vehicle (mass m, roll
 //! inertia I_x); two lumped contacts at chassis y = +-s/2, each standing for

@@ -1,4 +1,4 @@
-//! Soft-soil extension of the tire contact (model.md S1-S4, the paper's section 4.2).
+//! Soft-soil extension of the tire contact (docs/model.md S1-S4, the paper's section 4.2).
 //!
 //! The soil under a wheel is a spring c_S and damper d_S in series with the
 //! tire's vertical spring-damper (S1, S2); its shear force grows with the
@@ -102,7 +102,7 @@ pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T,
 /// Step of the stiff z_S mode, kept non-negative. The mode is linear in z_S
 /// with rate constant lambda, so it is integrated exactly for frozen inputs:
 /// z_S += f (1 - exp(-h lambda)) / lambda (the linearly-implicit form
-/// h f / (1 + h lambda) of model.md to first order, without its O(h) lag).
+/// h f / (1 + h lambda) of docs/model.md to first order, without its O(h) lag).
 #[inline]
 pub fn advance_deformation<T: Real>(z_s: T, c: &SoilContact<T>, h: T) -> T {
     let x = h * c.lambda;

@@ -1,4 +1,4 @@
-//! TMeasy tire model (model.md T1-T7), steady-state form.
+//! TMeasy tire model (docs/model.md T1-T7), steady-state form.
 //!
 //! Everything here is a pure function of the contact kinematics and the tire
 //! data, so each equation can be tested on its own and mirrored one-to-one in

@@ -110,8 +110,8 @@ pub fn sample_check(study: &Study, rows: &[MapRow], backend: &Backend) -> Result
         if instances.is_empty() {
             continue;
         }
-        let res = backend
-            .run(&Batch { model: model.kind(), vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] }, None)?;
+        let res =
+            backend.soil_trips(&Batch { model, vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] }, None)?;
         for (j, r) in picked.iter().enumerate() {
             let (at, below) = (&res.outcomes[2 * j], &res.outcomes[2 * j + 1]);
             out.checked += 1;

@@ -4,8 +4,9 @@
 
 use super::heatmap::{Heatmap, MapCell};
 use super::search::{Cell, CellResult, CellState, Checkpoint, Shard, Status};
-use super::spec::{AxisName, ModelName, Study};
+use super::spec::{AxisName, Study};
 use crate::output::{with_atomic_path, write_atomic};
+use crate::scenario::ModelKind;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -14,7 +15,7 @@ use std::path::{Path, PathBuf};
 /// One row of map.csv.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct MapRow {
-    pub model: ModelName,
+    pub model: ModelKind,
     pub cell: usize,
     pub c_s_npm: f64,
     pub d_s_nspm: f64,
@@ -147,9 +148,9 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
     let ys = &study.axes[ay.index()];
     let s = &study.spec.search;
     let mut files = vec![];
-    let by_key: BTreeMap<(ModelName, u64, u64, u64, u64), &MapRow> =
+    let by_key: BTreeMap<(ModelKind, u64, u64, u64, u64), &MapRow> =
         rows.iter().map(|r| ((r.model, r.c_s_npm.to_bits(), r.d_s_nspm.to_bits(), r.mu_sn.to_bits(), r.yaw_deg.to_bits()), r)).collect();
-    let lookup = |model: ModelName, vals: [f64; 4]| {
+    let lookup = |model: ModelKind, vals: [f64; 4]| {
         by_key.get(&(model, vals[0].to_bits(), vals[1].to_bits(), vals[2].to_bits(), vals[3].to_bits())).copied()
     };
     let combos: Vec<(f64, f64)> = {
@@ -219,7 +220,7 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
                     xs.iter()
                         .map(|&x| {
                             let v = vals(x, y, combo);
-                            match (lookup(ModelName::Simplified, v), lookup(ModelName::Full, v)) {
+                            match (lookup(ModelKind::Simplified, v), lookup(ModelKind::Full, v)) {
                                 (Some(a), Some(b)) if a.status == Status::Threshold && b.status == Status::Threshold => {
                                     let d = a.v_crit_mps.unwrap() - b.v_crit_mps.unwrap();
                                     max_abs = max_abs.max(d.abs());
@@ -356,8 +357,8 @@ pub fn write_summary(
         writeln!(md, "\n## Where the two models disagree most\n")?;
         let mut pairs: Vec<(f64, String)> = vec![];
         let full: BTreeMap<usize, &MapRow> =
-            rows.iter().filter(|r| r.model == ModelName::Full).map(|r| (r.cell % study.cells_per_model(), r)).collect();
-        for a in rows.iter().filter(|r| r.model == ModelName::Simplified) {
+            rows.iter().filter(|r| r.model == ModelKind::Full).map(|r| (r.cell % study.cells_per_model(), r)).collect();
+        for a in rows.iter().filter(|r| r.model == ModelKind::Simplified) {
             if let Some(b) = full.get(&(a.cell % study.cells_per_model())) {
                 let desc = format!(
                     "c_S {} N/m, d_S {} N s/m, mu_SN {}, yaw {} deg",

@@ -9,8 +9,9 @@
 //! study resumes where it stopped and gives the same map (every instance is
 //! independent of the others and of its place in a batch).
 
-use super::spec::{ModelName, Study};
+use super::spec::Study;
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
+use crate::scenario::ModelKind;
 use crate::scenario::Outcome;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -19,7 +20,7 @@ use std::path::Path;
 /// One cell of the grid for one model.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Cell {
-    pub model: ModelName,
+    pub model: ModelKind,
     /// Index over all models' cells (model-major, then c_S, d_S, mu_SN, yaw).
     pub index: usize,
     pub c_s_npm: f64,
@@ -299,8 +300,8 @@ pub fn advance(
                     let soil = crate::data::SoilFile::bed(c.c_s_npm, c.d_s_nspm, c.mu_sn, study.v_eps_mps, Default::default());
                     instances.extend(speeds.iter().map(|&v| Instance::new(&soil, v, c.yaw_deg.to_radians())));
                 }
-                let batch = Batch { model: model.kind(), vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] };
-                let r = backend.run(&batch, progress)?;
+                let batch = Batch { model, vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] };
+                let r = backend.soil_trips(&batch, progress)?;
                 let mut at = 0;
                 for (k, speeds) in chunk {
                     let outs = &r.outcomes[at..at + speeds.len()];

@@ -15,7 +15,7 @@ pub struct StudyFile {
     pub description: String,
     /// A vehicle name known to rollmap or a path (relative to the study file).
     pub vehicle: String,
-    pub models: Vec<ModelName>,
+    pub models: Vec<ModelKind>,
     /// Output folder (relative to the working directory); `--out` overrides.
     #[serde(default)]
     pub out: Option<String>,
@@ -32,22 +32,6 @@ pub struct StudyFile {
     /// steady-state` files with their own `[maneuver]` section).
     #[serde(default)]
     pub maneuver: Option<String>,
-}
-
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[serde(rename_all = "lowercase")]
-pub enum ModelName {
-    Simplified,
-    Full,
-}
-
-impl ModelName {
-    pub fn kind(self) -> ModelKind {
-        match self {
-            ModelName::Simplified => ModelKind::Simplified,
-            ModelName::Full => ModelKind::Full,
-        }
-    }
 }
 
 /// An axis: a list of values, or `{ from, to, steps, spacing = "linear" | "log" }`.
@@ -352,7 +336,7 @@ impl Study {
     }
 
     pub fn models(&self) -> Vec<ModelKind> {
-        self.spec.models.iter().map(|m| m.kind()).collect()
+        self.spec.models.clone()
     }
 
     /// Cells per model.

@@ -20,3 +20,22 @@ pub fn sandbed() -> SoilFile {
 pub fn soil<T: rollmap::real::Real>(s: &SoilFile) -> SoilParams<T> {
     SoilParams::from_file(s)
 }
+
+/// The GPU backend for the tests that compare it with the CPU reference. Where
+/// no adapter exists the test is skipped with a printed reason, except in CI
+/// (`CI` set, as .ci/run does), where a missing adapter fails the test: a GPU
+/// check must never pass by running the CPU against itself.
+pub fn gpu() -> Option<rollmap::engine::Backend> {
+    use rollmap::engine::gpu::GpuEngine;
+    match GpuEngine::new() {
+        Ok(g) => {
+            println!("adapter: {}", g.adapter_label());
+            Some(rollmap::engine::Backend::Gpu(Box::new(g)))
+        }
+        Err(e) if std::env::var_os("CI").is_none() => {
+            println!("SKIPPED: no GPU adapter ({e}); bash scripts/setup-system.sh installs the software one (lavapipe)");
+            None
+        }
+        Err(e) => panic!("CI is set but the GPU backend is unavailable: {e}"),
+    }
+}
