@@ -6,7 +6,11 @@
 //! on a control series without an effect it must name none; and an effect
 //! made with a functional form the library does not have (a logarithmic rate
 //! law where the library's is linear) must still be traced to its family.
-//! The heavier versions (more runs) are ignored tests, run by the README's
+//! To keep the default suite short, a test of one effect calibrates the
+//! baseline and that effect's family only (the control and the different-tire
+//! test, where nothing may be invented, calibrate the whole library); the
+//! heavier versions (every family against the whole library, more runs) are
+//! ignored tests, run by the README's
 //! `cargo test --release --test calibration_effects -- --ignored`.
 
 mod common;
@@ -54,7 +58,10 @@ fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f6
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
     let library: Vec<String> = library.iter().map(|s| s.to_string()).collect();
-    let o = run(&p, &Budget::default(), seed, &library, &Backend::Cpu { f64: true }, &|_| {}).unwrap();
+    // The populations on the GPU residual kernel where there is an adapter
+    // (faster than the CPU reference even on the software one).
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let o = run(&p, &Budget::default(), seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {
@@ -80,12 +87,12 @@ fn assert_traced(o: &Outcome, family: &str) {
 
 #[test]
 fn velocity_shear_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &[]), "velocity_shear");
+    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &["velocity_shear"]), "velocity_shear");
 }
 
 #[test]
 fn bulldozing_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &[]), "bulldozing");
+    assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &["bulldozing"]), "bulldozing");
 }
 
 #[test]
@@ -118,29 +125,48 @@ fn a_model_error_outside_the_library_is_not_taken_for_an_effect() {
 
 #[test]
 fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
-    // The library without its logarithmic law: only the linear one can explain it.
-    let o = close_the_loop(
-        Some("velocity_shear_log:k_log=2,v0_mps=0.5"),
-        PAPER,
-        3,
-        &["velocity_shear", "nonlinear_soil", "bulldozing", "soil_plasticity", "tire_relaxation"],
-    );
+    // The library without its logarithmic law: the linear one must explain it
+    // well enough to pass every acceptance rule (the heavy test runs it
+    // against the whole library).
+    let o = close_the_loop(Some("velocity_shear_log:k_log=2,v0_mps=0.5"), PAPER, 3, &["velocity_shear"]);
     assert_traced(&o, "velocity_shear");
 }
 
 #[test]
 fn tire_relaxation_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &[]), "tire_relaxation");
+    assert_traced(
+        &close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &["tire_relaxation"]),
+        "tire_relaxation",
+    );
 }
 
 #[test]
 fn nonlinear_soil_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("nonlinear_soil:soil_n=4"), WITH_YAW, 3, &[]), "nonlinear_soil");
+    assert_traced(&close_the_loop(Some("nonlinear_soil:soil_n=4"), WITH_YAW, 3, &["nonlinear_soil"]), "nonlinear_soil");
 }
 
 #[test]
 fn soil_plasticity_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("soil_plasticity:elastic_share=0.15"), WITH_YAW, 3, &[]), "soil_plasticity");
+    assert_traced(&close_the_loop(Some("soil_plasticity:elastic_share=0.15"), WITH_YAW, 3, &["soil_plasticity"]), "soil_plasticity");
+}
+
+/// Heavy: every family against the whole library on the paper pair (the
+/// default suite's cases, each calibrating its own family only) and the
+/// log law against the library without its own law.
+#[test]
+#[ignore]
+fn every_family_against_the_whole_library() {
+    for (effect, family, runs) in [
+        ("velocity_shear:k_v_spm=0.3", "velocity_shear", PAPER),
+        ("bulldozing:k_b_npm2=150000", "bulldozing", WITH_YAW),
+        ("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20", "tire_relaxation", PAPER),
+        ("nonlinear_soil:soil_n=4", "nonlinear_soil", WITH_YAW),
+        ("soil_plasticity:elastic_share=0.15", "soil_plasticity", WITH_YAW),
+    ] {
+        assert_traced(&close_the_loop(Some(effect), runs, 3, &[]), family);
+    }
+    let without_log = ["velocity_shear", "nonlinear_soil", "bulldozing", "soil_plasticity", "tire_relaxation"];
+    assert_traced(&close_the_loop(Some("velocity_shear_log:k_log=2,v0_mps=0.5"), PAPER, 3, &without_log), "velocity_shear");
 }
 
 /// Heavy: every family on four runs (two speeds, two yaw angles) with other
