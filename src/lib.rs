@@ -1,23 +1,22 @@
-//! rollmap: ensembles of vehicle soil-trip rollover simulations (CPU reference
-//! now, WGSL kernels to follow) and rollover-threshold maps.
+//! rollmap: GPU ensembles of vehicle soil-trip rollover simulations with a
+//! CPU reference, and rollover-threshold maps.
 //!
-//! Module map (see README "Architecture"):
-//! - [`data`]: vehicle and soil files, parsed and validated;
-//! - [`physics`]: TMeasy, soft soil, the simplified and full vehicle models;
-//! - [`scenario`]: the flying-floor soil trip, run outcomes, traces, the critical-speed search;
-//! - [`tire_curves`]: tire characteristic sweeps for checking a tire data set;
-//! - [`plot`]: PNG pictures.
+//! Layers, each using only those above it (docs/architecture.md; checked by
+//! tests/architecture.rs):
+//! - [`physics`]: TMeasy, soft soil, the effects table, the two vehicle models (CPU reference);
+//! - [`io`]: vehicle and soil files, model parameters from them, atomic outputs, plots;
+//! - [`simulation`]: the soil trip and the step steer, run outcomes, traces;
+//! - [`engine`]: batches on the GPU (WGSL kernels) or the CPU reference, one backend API;
+//! - [`study`]: parameter studies, threshold maps, steady-state studies, Slurm;
+//! - [`measured`]: measured series, reader and synthetic writer;
+//! - [`calibrate`]: closing the loop with measured data;
+//! - [`analysis`]: GPU vs CPU cross-check, tire curves.
 
+pub mod analysis;
 pub mod calibrate;
-pub mod crosscheck;
-pub mod data;
 pub mod engine;
-pub mod maneuver;
+pub mod io;
 pub mod measured;
-pub mod output;
 pub mod physics;
-pub mod plot;
-pub mod real;
-pub mod scenario;
+pub mod simulation;
 pub mod study;
-pub mod tire_curves;

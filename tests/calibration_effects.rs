@@ -16,9 +16,9 @@
 mod common;
 use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
 use rollmap::calibrate::search::Budget;
-use rollmap::calibrate::{rms_roll_rate, run, Outcome};
-use rollmap::data::VehicleFile;
+use rollmap::calibrate::{rms_roll_rate, Calibration};
 use rollmap::engine::Backend;
+use rollmap::io::VehicleFile;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
@@ -26,12 +26,12 @@ use rollmap::measured::synth::{write_series, SynthSpec};
 const PAPER: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0)];
 const WITH_YAW: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0), (24.0, 30.0), (20.0, 30.0)];
 
-fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Outcome {
+fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Calibration {
     close_the_loop_with(common::suv(), effect, runs, seed, library)
 }
 
 /// As [`close_the_loop`], the data made with `generator` (the calibration always assumes the scaled SUV).
-fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Outcome {
+fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Calibration {
     let tmp = tempfile::tempdir().unwrap();
     let mut soil = common::sandbed();
     if let Some(e) = effect {
@@ -61,7 +61,7 @@ fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f6
     // The populations on the GPU residual kernel where there is an adapter
     // (faster than the CPU reference even on the software one).
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
-    let o = run(&p, &Budget::default(), seed, &library, &backend, &|_| {}).unwrap();
+    let o = rollmap::calibrate::close_the_loop(&p, &Budget::default(), seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {
@@ -78,7 +78,7 @@ fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f6
     o
 }
 
-fn assert_traced(o: &Outcome, family: &str) {
+fn assert_traced(o: &Calibration, family: &str) {
     let chosen = o.chosen.map(|i| &o.candidates[i]).unwrap_or_else(|| panic!("no effect chosen; expected {family}"));
     assert_eq!(chosen.family, family, "chose {} ({})", chosen.effect, chosen.family);
     let (before, after) = (rms_roll_rate(&o.baseline), chosen.rms_roll_rate_radps);

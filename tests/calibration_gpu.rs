@@ -7,8 +7,8 @@
 
 mod common;
 use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
-use rollmap::data::soil::EffectsSpec;
 use rollmap::engine::Backend;
+use rollmap::io::soil::EffectsSpec;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
@@ -110,7 +110,7 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
     let mut jobs = vec![];
     for (k, mu) in [0.5, 1.0, 2.0].iter().enumerate() {
-        let bed = rollmap::data::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };
+        let bed = rollmap::io::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };
         for (i, run) in s.runs.iter().enumerate() {
             let inst = rollmap::engine::Instance::new(&bed, run.entry.sled_speed_mps, run.entry.yaw_deg.to_radians());
             jobs.push(rollmap::engine::ResidualJob { instance: inst, run: i, samples: p.lens[i] - k });

@@ -112,7 +112,7 @@ fn bad_cli_values_give_a_clear_error_and_non_zero_exit() {
 
 #[test]
 fn bad_vehicle_file_on_the_command_line_names_file_and_field() {
-    let text = std::fs::read_to_string(rollmap::data::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap();
+    let text = std::fs::read_to_string(rollmap::io::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("broken-car.toml");
     std::fs::write(&f, text.replace("unloaded_radius_m = 0.07", "unloaded_radius_m = -0.07")).unwrap();

@@ -1,11 +1,11 @@
 //! Bad vehicle and soil files are refused with a message naming file and field.
 
 mod common;
-use rollmap::data::{DataError, SoilFile, VehicleFile};
+use rollmap::io::{DataError, SoilFile, VehicleFile};
 use std::path::Path;
 
 fn vehicle_text() -> String {
-    std::fs::read_to_string(rollmap::data::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap()
+    std::fs::read_to_string(rollmap::io::vehicle::vehicles_dir().join("scaled-suv.toml")).unwrap()
 }
 
 fn load_modified(find: &str, replace: &str) -> Result<VehicleFile, DataError> {

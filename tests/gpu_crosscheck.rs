@@ -3,9 +3,9 @@
 //! Skipped with a printed reason only where no adapter exists, and never in CI.
 
 mod common;
-use rollmap::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
+use rollmap::analysis::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
 use rollmap::engine::{Backend, Batch, Instance};
-use rollmap::scenario::{Integration, ModelKind, Outcome};
+use rollmap::simulation::soil_trip::{Integration, ModelKind, Outcome};
 
 #[test]
 fn gpu_agrees_with_the_cpu_reference_on_random_instances() {
@@ -104,7 +104,7 @@ fn cpu_backend_gives_the_same_answers_as_the_scenario_runner() {
     let r = Backend::Cpu { f64: true }.soil_trips(&batch, None).unwrap();
     let p = common::params::<f64>(&v);
     let s = common::soil::<f64>(&soil);
-    let (o, rows) = rollmap::scenario::run(ModelKind::Full, &p, &s, 20.0 / 3.6, 0.0, &Integration::default(), true);
+    let (o, rows) = rollmap::simulation::soil_trip::run_soil_trip(ModelKind::Full, &p, &s, 20.0 / 3.6, 0.0, &Integration::default(), true);
     assert_eq!(r.outcomes[1], o);
     assert_eq!(r.traces[0], rows);
 }

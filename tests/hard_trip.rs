@@ -4,9 +4,9 @@
 //! tripped instantaneously at its outer contact line (about 2.30 m/s).
 
 mod common;
-use rollmap::data::SoilFile;
+use rollmap::io::SoilFile;
 use rollmap::physics::params::GRAVITY_MPS2;
-use rollmap::scenario::{critical_speed, rigid_trip_speed, Critical, Integration, ModelKind};
+use rollmap::simulation::soil_trip::{critical_speed, rigid_trip_speed, Critical, Integration, ModelKind};
 
 /// Accepted band of v_crit / v_c. The tripped vehicle is not perfectly rigid
 /// and the trip not instantaneous (soil and tire compliance absorb part of

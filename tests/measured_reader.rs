@@ -40,8 +40,9 @@ fn a_synthetic_series_reads_back_sample_for_sample() {
     // With no noise or bias the file holds the simulation's sensor signals (6 decimals).
     let p = common::params::<f64>(&common::suv());
     let soil = common::soil::<f64>(&common::sandbed());
-    let integ = rollmap::scenario::Integration { t_end_s: 0.2, ..Default::default() };
-    let (_, rows) = rollmap::scenario::run(rollmap::scenario::ModelKind::Full, &p, &soil, 6.0, 0.0, &integ, true);
+    let integ = rollmap::simulation::soil_trip::Integration { t_end_s: 0.2, ..Default::default() };
+    let (_, rows) =
+        rollmap::simulation::soil_trip::run_soil_trip(rollmap::simulation::soil_trip::ModelKind::Full, &p, &soil, 6.0, 0.0, &integ, true);
     for (k, row) in rows.iter().enumerate() {
         assert!((r.channels[0][k].unwrap() - row.gyro_x_radps).abs() < 1e-6);
         assert!((r.channels[5][k].unwrap() - row.acc_z_mps2).abs() < 1e-6);

@@ -2,7 +2,7 @@
 //! item 5) and the step-size convergence of the default cell.
 
 mod common;
-use rollmap::scenario::{critical_speed, run, Critical, Integration, ModelKind};
+use rollmap::simulation::soil_trip::{critical_speed, run_soil_trip, Critical, Integration, ModelKind};
 
 fn kmh(v: f64) -> f64 {
     v / 3.6
@@ -13,9 +13,9 @@ fn full_model_rolls_over_at_24_kmh_and_not_at_20_kmh() {
     let p = common::params::<f64>(&common::suv());
     let s = common::soil::<f64>(&common::sandbed());
     let integ = Integration::default();
-    let (o24, _) = run(ModelKind::Full, &p, &s, kmh(24.0), 0.0, &integ, false);
+    let (o24, _) = run_soil_trip(ModelKind::Full, &p, &s, kmh(24.0), 0.0, &integ, false);
     assert!(o24.rolled_over && !o24.diverged, "24 km/h: {o24:?}");
-    let (o20, trace) = run(ModelKind::Full, &p, &s, kmh(20.0), 0.0, &integ, true);
+    let (o20, trace) = run_soil_trip(ModelKind::Full, &p, &s, kmh(20.0), 0.0, &integ, true);
     assert!(!o20.rolled_over && !o20.diverged, "20 km/h: {o20:?}");
     // It reaches its maximum roll angle (to the right side, positive) and rolls back.
     assert!(o20.phi_max_deg > 10.0 && o20.phi_max_deg < 80.0, "phi_max {}", o20.phi_max_deg);
@@ -34,7 +34,7 @@ fn simplified_model_on_the_same_runs() {
     let s = common::soil::<f64>(&common::sandbed());
     let integ = Integration::default();
     for v in [20.0, 24.0] {
-        let (o, _) = run(ModelKind::Simplified, &p, &s, kmh(v), 0.0, &integ, false);
+        let (o, _) = run_soil_trip(ModelKind::Simplified, &p, &s, kmh(v), 0.0, &integ, false);
         println!("simplified at {v} km/h: rolled_over {}, phi_max {:.1} deg at {:.3} s", o.rolled_over, o.phi_max_deg, o.t_phi_max_s);
         assert!(!o.diverged);
         assert!(!o.rolled_over, "the simplified model now rolls at {v} km/h: update README");
@@ -66,8 +66,8 @@ fn f32_and_f64_agree_on_the_paper_runs() {
     let s64 = common::soil::<f64>(&common::sandbed());
     let integ = Integration::default();
     for v in [20.0, 24.0] {
-        let (a, _) = run(ModelKind::Full, &p32, &s32, kmh(v), 0.0, &integ, false);
-        let (b, _) = run(ModelKind::Full, &p64, &s64, kmh(v), 0.0, &integ, false);
+        let (a, _) = run_soil_trip(ModelKind::Full, &p32, &s32, kmh(v), 0.0, &integ, false);
+        let (b, _) = run_soil_trip(ModelKind::Full, &p64, &s64, kmh(v), 0.0, &integ, false);
         assert_eq!(a.rolled_over, b.rolled_over, "{v} km/h: f32 {a:?} vs f64 {b:?}");
         assert!((a.phi_max_deg - b.phi_max_deg).abs() < 2.0, "{v} km/h: phi_max f32 {} f64 {}", a.phi_max_deg, b.phi_max_deg);
     }

@@ -3,12 +3,12 @@
 
 mod common;
 
-use rollmap::maneuver::{run_step_steer, SteerOutcome, StepSteer};
 use rollmap::physics::params::{VehicleParams, GRAVITY_MPS2};
 use rollmap::physics::tmeasy::curve_at_load;
-use rollmap::scenario::Integration;
+use rollmap::simulation::soil_trip::Integration;
+use rollmap::simulation::step_steer::{run_step_steer, SteerOutcome, StepSteer};
 
-fn steer(v: &rollmap::data::VehicleFile, speed: f64, input_deg: f64) -> SteerOutcome {
+fn steer(v: &rollmap::io::VehicleFile, speed: f64, input_deg: f64) -> SteerOutcome {
     run_step_steer(&VehicleParams::<f64>::from_file(v), &StepSteer::new(speed, input_deg), &Integration::default(), false).0
 }
 
@@ -27,7 +27,7 @@ fn low_speed_small_steer_yaw_rate_is_kinematic() {
 }
 
 /// Understeer gradient K = (delta - l r / v) / a_y from a steady state.
-fn understeer(v: &rollmap::data::VehicleFile, speed: f64, input: f64) -> f64 {
+fn understeer(v: &rollmap::io::VehicleFile, speed: f64, input: f64) -> f64 {
     let o = steer(v, speed, input);
     let l = v.geometry.wheel_base_m;
     (o.wheel_steer_rad - l * o.yaw_rate_ss_radps / speed) / (speed * o.yaw_rate_ss_radps)
@@ -35,7 +35,7 @@ fn understeer(v: &rollmap::data::VehicleFile, speed: f64, input: f64) -> f64 {
 
 /// The bicycle-model gradient the tire data imply: K = m/l (b/C_f - a/C_r),
 /// axle cornering stiffness C = 2 dF0_y at the static wheel load (T2).
-fn implied(v: &rollmap::data::VehicleFile) -> f64 {
+fn implied(v: &rollmap::io::VehicleFile) -> f64 {
     let p = VehicleParams::<f64>::from_file(v);
     let (m, l, a) = (v.body.mass_kg, v.geometry.wheel_base_m, v.body.cog_to_front_axle_m);
     let b = l - a;

@@ -3,7 +3,7 @@
 
 mod common;
 use rollmap::engine::Backend;
-use rollmap::scenario::ModelKind;
+use rollmap::simulation::soil_trip::ModelKind;
 use rollmap::study::outputs::{read_map_csv, MapRow};
 use rollmap::study::search::{Shard, Status};
 use rollmap::study::spec::Study;

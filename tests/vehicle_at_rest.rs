@@ -2,7 +2,7 @@
 //! (docs/model.md "Reference figures").
 
 mod common;
-use rollmap::data::SoilFile;
+use rollmap::io::SoilFile;
 use rollmap::physics::full::{full_initial_state, full_step};
 use rollmap::physics::rigid_body::roll_angle;
 use rollmap::physics::simplified::{simplified_initial_state, simplified_step};

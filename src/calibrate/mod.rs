@@ -55,7 +55,7 @@ pub struct CandidateScore {
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Outcome {
+pub struct Calibration {
     pub baseline: Calibrated,
     pub candidates: Vec<CandidateScore>,
     pub chosen: Option<usize>,
@@ -105,14 +105,14 @@ pub struct Stage<'a> {
 }
 
 /// Calibrates the baseline and every effect family in `effects` (all when empty).
-pub fn run(
+pub fn close_the_loop(
     problem: &Problem,
     budget: &Budget,
     seed: u64,
     effects: &[String],
     ev: &Backend,
     progress: &dyn Fn(Stage),
-) -> anyhow::Result<Outcome> {
+) -> anyhow::Result<Calibration> {
     let fams = families();
     let base_fam = &fams[0];
     let chosen_fams: Vec<(usize, &Family)> =
@@ -184,5 +184,5 @@ pub fn run(
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
     progress(Stage { done: total, total, family: "done", evaluations });
-    Ok(Outcome { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.name() })
+    Ok(Calibration { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.name() })
 }

@@ -4,18 +4,18 @@
 //! of the series), channels weighted by their noise level estimated from the
 //! data itself.
 
-use crate::data::soil::EffectsSpec;
-use crate::data::{SoilFile, VehicleFile};
 use crate::engine::layout::GpuMeasuredSample;
 use crate::engine::Instance;
 use crate::engine::{Backend, ResidualBatch, ResidualJob};
+use crate::io::soil::EffectsSpec;
+use crate::io::{SoilFile, VehicleFile};
 use crate::measured::series::{Run, Series};
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_step};
 use crate::physics::params::VehicleParams;
+use crate::physics::real::Real;
 use crate::physics::soil::SoilParams;
-use crate::real::Real;
-use crate::scenario::Integration;
+use crate::simulation::soil_trip::Integration;
 use bytemuck::Zeroable;
 use rayon::prelude::*;
 use serde::Serialize;

@@ -4,9 +4,9 @@
 
 use super::objective::{Fit, Problem, RunFit};
 use super::search::{families, Calibrated};
-use super::{rms_roll_rate, Outcome, MIN_ROLL_RATE_IMPROVEMENT};
-use crate::output::{with_atomic_path, write_atomic};
-use crate::plot::{stacked_panels, Panel, Series};
+use super::{rms_roll_rate, Calibration, MIN_ROLL_RATE_IMPROVEMENT};
+use crate::io::output::{with_atomic_path, write_atomic};
+use crate::io::plot::{stacked_panels, Panel, Series};
 use anyhow::Result;
 use serde_json::{json, Value};
 use std::path::Path;
@@ -62,7 +62,7 @@ fn summary(c: &Calibrated) -> Value {
     })
 }
 
-pub fn write(dir: &Path, problem: &Problem, o: &Outcome, wall_s: f64) -> Result<Value> {
+pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Result<Value> {
     std::fs::create_dir_all(dir)?;
     let fin = o.chosen.map(|i| &o.candidates[i].calibrated).unwrap_or(&o.baseline);
     let chosen_effect = o.chosen.map(|i| o.candidates[i].effect.clone());

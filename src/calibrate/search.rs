@@ -4,8 +4,8 @@
 //! (rayon over candidates), then a Gauss-Newton covariance at the optimum.
 
 use super::objective::{Candidate, Fit, Problem};
-use crate::data::soil::EffectsSpec;
 use crate::engine::Backend;
+use crate::io::soil::EffectsSpec;
 use crate::physics::effects::{Search, EFFECTS};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;

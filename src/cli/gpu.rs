@@ -3,12 +3,12 @@
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use rollmap::crosscheck::{crosscheck_model, sample_instances, ModelReport, Space};
-use rollmap::data::{soil::default_soil, VehicleFile};
+use rollmap::analysis::crosscheck::{crosscheck_model, sample_instances, ModelReport, Space};
 use rollmap::engine::gpu::{describe, list_adapters, GpuEngine};
 use rollmap::engine::layout::BYTES_PER_INSTANCE;
 use rollmap::engine::{Backend, Batch, Progress};
-use rollmap::scenario::{Integration, ModelKind};
+use rollmap::io::{soil::default_soil, VehicleFile};
+use rollmap::simulation::soil_trip::{Integration, ModelKind};
 
 /// Where batches run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -118,7 +118,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
     let v_eps = default_soil()?.v_eps_mps;
     let mut instances = sample_instances(&Space::default(), a.n, a.seed, v_eps);
     if a.effects {
-        instances = rollmap::crosscheck::with_random_effects(&instances, a.seed);
+        instances = rollmap::analysis::crosscheck::with_random_effects(&instances, a.seed);
     }
     let mut reports: Vec<ModelReport> = vec![];
     for &model in &a.model.0 {
@@ -134,7 +134,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
         reports.push(r);
     }
     let steer = if a.model.0.contains(&ModelKind::Full) {
-        Some(rollmap::crosscheck::crosscheck_step_steer(&gpu, &vehicle, a.n.clamp(4, 64), a.seed)?)
+        Some(rollmap::analysis::crosscheck::crosscheck_step_steer(&gpu, &vehicle, a.n.clamp(4, 64), a.seed)?)
     } else {
         None
     };
@@ -224,9 +224,9 @@ fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
     let steps_per_candidate: f64 = p.runs.iter().map(|&i| s.runs[i].t_s[p.lens[i] - 1] / h).sum();
     let mut results = vec![];
     for &n in &a.sizes {
-        let cands: Vec<Candidate> = rollmap::crosscheck::sample_instances(&Space::default(), n, 3, 0.01)
+        let cands: Vec<Candidate> = rollmap::analysis::crosscheck::sample_instances(&Space::default(), n, 3, 0.01)
             .iter()
-            .map(|i| Candidate { c_s_npm: i.c_s_npm, d_s_nspm: i.d_s_nspm, mu_sn: i.mu_sn, effects: Default::default() })
+            .map(|i| Candidate { c_s_npm: i.soil.c_s, d_s_nspm: i.soil.d_s, mu_sn: i.soil.mu_sn, effects: Default::default() })
             .collect();
         let mut rates = vec![];
         for (name, ev) in [("gpu", &g), ("cpu", &Backend::Cpu { f64: true })] {

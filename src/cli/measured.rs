@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use rollmap::data::{soil::default_soil, SoilFile, VehicleFile};
+use rollmap::io::{soil::default_soil, SoilFile, VehicleFile};
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 use std::path::PathBuf;
@@ -183,7 +183,7 @@ pub struct CalibrateArgs {
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    use rollmap::calibrate::{objective::Problem, report, run, search::Budget};
+    use rollmap::calibrate::{close_the_loop, objective::Problem, report, search::Budget};
     let t0 = std::time::Instant::now();
     let s = Series::load(&a.dir)?;
     for d in &s.defects {
@@ -211,7 +211,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         indicatif::ProgressStyle::with_template("calibrating [{bar:20}] {pos}/{len} {msg} ({elapsed})").unwrap().progress_chars("=> "),
     );
     let t_bar = std::time::Instant::now();
-    let o = run(&problem, &budget, a.seed, &a.effects, &ev, &|s| {
+    let o = close_the_loop(&problem, &budget, a.seed, &a.effects, &ev, &|s| {
         bar.set_length(s.total as u64);
         bar.set_position(s.done as u64);
         let rate = s.evaluations as f64 / t_bar.elapsed().as_secs_f64().max(1e-9);

@@ -52,7 +52,7 @@ pub enum Command {
 pub fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run(a) => run::run(a),
+        Command::Run(a) => run::run_command(a),
         Command::Critical(a) => run::critical(a),
         Command::SteadyState(a) => run::steady_state(a),
         Command::Tire(a) => tire::tire(a),

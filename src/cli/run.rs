@@ -3,10 +3,10 @@
 use crate::cli::gpu::{open_backend, BackendKind};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use rollmap::data::{soil::default_soil, SoilFile, VehicleFile};
 use rollmap::engine::{Batch, Instance, SteerBatch};
-use rollmap::plot::{stacked_panels, Panel, Series};
-use rollmap::scenario::{Critical, Integration, ModelKind, TraceRow};
+use rollmap::io::plot::{stacked_panels, Panel, Series};
+use rollmap::io::{soil::default_soil, SoilFile, VehicleFile};
+use rollmap::simulation::soil_trip::{Critical, Integration, ModelKind, TraceRow};
 use std::path::PathBuf;
 
 /// What defines one cell: vehicle, soil, model, yaw and integration settings.
@@ -110,14 +110,14 @@ pub struct CriticalArgs {
 }
 
 /// The loaded, validated inputs of a cell.
-pub struct Cell {
+pub struct CellInputs {
     pub vehicle: VehicleFile,
     pub soil: SoilFile,
     pub integ: Integration,
 }
 
 impl CellArgs {
-    pub fn load(&self) -> Result<Cell> {
+    pub fn load(&self) -> Result<CellInputs> {
         let vehicle = VehicleFile::load(&self.vehicle)?;
         for note in vehicle.tire_consistency_notes() {
             eprintln!("note: {note}");
@@ -132,7 +132,7 @@ impl CellArgs {
         check("--t-end-s", integ.t_end_s > 0.0 && integ.t_end_s <= 600.0, "must lie in (0, 600] s")?;
         check("--phi-roll-deg", integ.phi_roll_deg > 0.0 && integ.phi_roll_deg <= 180.0, "must lie in (0, 180] deg")?;
         check("--yaw-deg", self.yaw_deg.is_finite() && self.yaw_deg.abs() <= 180.0, "must lie in [-180, 180] deg")?;
-        Ok(Cell { vehicle, soil, integ })
+        Ok(CellInputs { vehicle, soil, integ })
     }
 }
 
@@ -155,7 +155,7 @@ impl SpeedArgs {
     }
 }
 
-pub fn run(a: RunArgs) -> Result<()> {
+pub fn run_command(a: RunArgs) -> Result<()> {
     if a.maneuver == ManeuverKind::StepSteer {
         return run_step_steer_cli(a);
     }
@@ -175,7 +175,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let (o, rows) = (r.outcomes[0], r.traces.pop().unwrap_or_default());
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        rollmap::output::write_csv(&dir.join("trace.csv"), &rows)?;
+        rollmap::io::output::write_csv(&dir.join("trace.csv"), &rows)?;
         let title = format!(
             "{} model, {:.2} km/h, yaw {} deg, soil {}: {}",
             a.cell.model.name(),
@@ -291,11 +291,11 @@ fn plot_trace(path: &std::path::Path, title: &str, rows: &[TraceRow], phi_roll_d
             x_label: None,
         },
     ];
-    rollmap::output::with_atomic_path(path, |p| stacked_panels(p, title, "time [s]", &panels))
+    rollmap::io::output::with_atomic_path(path, |p| stacked_panels(p, title, "time [s]", &panels))
 }
 
 fn run_step_steer_cli(a: RunArgs) -> Result<()> {
-    use rollmap::maneuver::StepSteer;
+    use rollmap::simulation::step_steer::StepSteer;
     if a.cell.model != ModelKind::Full {
         bail!("--maneuver step-steer needs --model full (the roll-plane model has no yaw motion)");
     }
@@ -319,7 +319,7 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
     let kin = v * o.wheel_steer_rad / cell.vehicle.geometry.wheel_base_m;
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        rollmap::output::write_csv(&dir.join("trace.csv"), &rows)?;
+        rollmap::io::output::write_csv(&dir.join("trace.csv"), &rows)?;
         let pts = |f: fn(&TraceRow) -> f64| rows.iter().map(|r| (r.t_s, f(r))).collect::<Vec<_>>();
         let panels = [
             Panel {
@@ -339,7 +339,7 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
             },
         ];
         let title = format!("step steer {} deg at {:.2} m/s (front wheels {:.1} deg)", a.steer_deg, v, o.wheel_steer_rad.to_degrees());
-        rollmap::output::with_atomic_path(&dir.join("steer.png"), |p| stacked_panels(p, &title, "time [s]", &panels))?;
+        rollmap::io::output::with_atomic_path(&dir.join("steer.png"), |p| stacked_panels(p, &title, "time [s]", &panels))?;
     }
     if a.json {
         let mut j = serde_json::to_value(o)?;
@@ -388,7 +388,7 @@ pub struct SteadyArgs {
 }
 
 pub fn steady_state(a: SteadyArgs) -> Result<()> {
-    use rollmap::maneuver::{plot_steady_state, steady_rows, SteadyStateFile};
+    use rollmap::study::steady_state::{plot_steady_state, steady_rows, SteadyStateFile};
     let f = SteadyStateFile::load(&a.file)?;
     let vehicle = VehicleFile::load(&f.vehicle)?;
     let maneuvers = f.maneuvers();
@@ -399,9 +399,9 @@ pub fn steady_state(a: SteadyArgs) -> Result<()> {
         backend.step_steers(&SteerBatch { vehicle: vehicle.clone(), integ, maneuvers: maneuvers.clone(), trace: false })?.outcomes;
     let rows = steady_rows(&maneuvers, &outcomes, vehicle.geometry.wheel_base_m);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    rollmap::output::write_csv(&a.out.join("steady_state.csv"), &rows)?;
+    rollmap::io::output::write_csv(&a.out.join("steady_state.csv"), &rows)?;
     let title = format!("{}: steady state against speed ({})", f.name, vehicle.name);
-    rollmap::output::with_atomic_path(&a.out.join("steady_state.png"), |p| plot_steady_state(p, &title, &rows))?;
+    rollmap::io::output::with_atomic_path(&a.out.join("steady_state.png"), |p| plot_steady_state(p, &title, &rows))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
     } else {

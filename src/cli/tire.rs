@@ -2,10 +2,10 @@
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use rollmap::data::VehicleFile;
+use rollmap::analysis::tire_curves::{sweep, TireRow, COMBINED_FIXED_SLIPS};
+use rollmap::io::plot::{stacked_panels, Panel, Series};
+use rollmap::io::VehicleFile;
 use rollmap::physics::params::VehicleParams;
-use rollmap::plot::{stacked_panels, Panel, Series};
-use rollmap::tire_curves::{sweep, TireRow, COMBINED_FIXED_SLIPS};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -51,9 +51,9 @@ pub fn tire(a: TireArgs) -> Result<()> {
     }
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        rollmap::output::write_csv(&dir.join("tire.csv"), &rows)?;
+        rollmap::io::output::write_csv(&dir.join("tire.csv"), &rows)?;
         let png = dir.join("tire.png");
-        rollmap::output::with_atomic_path(&png, |path| plot(path, &v.name, &a.load_n, &rows))?;
+        rollmap::io::output::with_atomic_path(&png, |path| plot(path, &v.name, &a.load_n, &rows))?;
         if !a.csv {
             println!("wrote {} and {}", dir.join("tire.csv").display(), png.display());
         }

@@ -1,14 +1,14 @@
 //! The CPU path of the batch API: the CPU reference, parallel over instances (rayon).
 
 use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SteerBatch, SteerResult};
-use crate::maneuver::run_step_steer;
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_rates, full_step};
 use crate::physics::params::VehicleParams;
+use crate::physics::real::Real;
 use crate::physics::soil::SoilParams;
 use crate::physics::Observation;
-use crate::real::Real;
-use crate::scenario::run;
+use crate::simulation::soil_trip::run_soil_trip;
+use crate::simulation::step_steer::run_step_steer;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
@@ -25,9 +25,9 @@ pub fn soil_trips<T: Real + Send + Sync>(batch: &Batch, progress: Option<Progres
         .par_iter()
         .enumerate()
         .map(|(i, inst)| {
-            let soil = SoilParams::<T>::from_file(&inst.soil());
+            let soil: SoilParams<T> = inst.soil.cast();
             let want_trace = batch.trace.contains(&i);
-            let (o, rows) = run(batch.model, &vp, &soil, inst.speed_mps, inst.yaw_rad, &batch.integ, want_trace);
+            let (o, rows) = run_soil_trip(batch.model, &vp, &soil, inst.speed_mps, inst.yaw_rad, &batch.integ, want_trace);
             let k = (o.t_end_s / batch.integ.dt_s).round() as u64;
             let total = steps.fetch_add(k, Ordering::Relaxed) + k;
             let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -69,7 +69,7 @@ pub fn residuals<T: Real + Send + Sync>(batch: &ResidualBatch) -> Vec<ResidualSu
         .jobs
         .par_iter()
         .map(|j| {
-            let soil = SoilParams::<T>::from_file(&j.instance.soil());
+            let soil: SoilParams<T> = j.instance.soil.cast();
             let samples = &batch.measured[j.run][..j.samples];
             let mut st = full_initial_state(&vp, T::c(j.instance.speed_mps), T::c(j.instance.yaw_rad));
             let mut out = ResidualSums::default();

@@ -8,7 +8,7 @@ use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
 use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SteerBatch, SteerResult};
 use crate::physics::params::VehicleParams;
-use crate::scenario::{EndReason, ModelKind, Outcome, TraceRow};
+use crate::simulation::soil_trip::{EndReason, ModelKind, Outcome, TraceRow};
 use bytemuck::Zeroable;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -250,7 +250,7 @@ impl GpuEngine {
         }
         let vp = VehicleParams::<f32>::from_file(vehicle_file);
         let t_end = maneuvers.iter().map(|m| m.t_end_s).fold(0.0, f64::max);
-        let integ = crate::scenario::Integration { t_end_s: t_end, ..batch.integ };
+        let integ = crate::simulation::soil_trip::Integration { t_end_s: t_end, ..batch.integ };
         let vehicle = GpuVehicle::new(&vp, &integ);
         let total_steps = integ.steps();
         let trace_every = integ.trace_every();
@@ -288,7 +288,7 @@ impl GpuEngine {
             .zip(maneuvers)
             .map(|(o, m)| {
                 let n = o.n_window.max(1) as f64;
-                crate::maneuver::SteerOutcome {
+                crate::simulation::step_steer::SteerOutcome {
                     yaw_rate_ss_radps: o.sum_yaw_rate as f64 / n,
                     ay_ss_mps2: o.sum_ay as f64 / n,
                     ay_ground_ss_mps2: o.sum_ay_ground as f64 / n,
@@ -331,7 +331,7 @@ impl GpuEngine {
             .map(|j| GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() })
             .collect();
         let integ = &batch.integ;
-        let integ = crate::scenario::Integration { t_end_s: t_last + 2.0 * h, ..*integ };
+        let integ = crate::simulation::soil_trip::Integration { t_end_s: t_last + 2.0 * h, ..*integ };
         let vehicle = GpuVehicle::new(&vp, &integ);
         let total_steps = (integ.t_end_s / h).ceil() as u32 + 1;
         let (outs, _): (Vec<GpuResidualOutcome>, _) = self.run_kernel(

@@ -8,7 +8,7 @@ use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
 use crate::physics::MAX_CHASSIS_POINTS;
-use crate::scenario::Integration;
+use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
 
 /// Invocations per workgroup of every kernel.
@@ -43,7 +43,7 @@ pub const STATUS_DIVERGED: u32 = 5;
 
 /// The WGSL prelude: every constant the kernels share with Rust.
 pub fn wgsl_constants() -> String {
-    let spin = crate::maneuver::SPIN_SIDESLIP_DEG.to_radians() as f32;
+    let spin = crate::simulation::step_steer::SPIN_SIDESLIP_DEG.to_radians() as f32;
     format!(
         "const MAX_CHASSIS_POINTS: u32 = {MAX_CHASSIS_POINTS}u;\n\
          const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
@@ -119,15 +119,15 @@ impl GpuInstanceParams {
     /// An instance as the kernels read it (`trace_slot` -1: no trace).
     pub fn of(inst: &crate::engine::Instance, trace_slot: i32) -> Self {
         GpuInstanceParams {
-            c_s: inst.c_s_npm as f32,
-            d_s: inst.d_s_nspm as f32,
-            mu_sn: inst.mu_sn as f32,
-            v_eps: inst.v_eps_mps as f32,
+            c_s: inst.soil.c_s as f32,
+            d_s: inst.soil.d_s as f32,
+            mu_sn: inst.soil.mu_sn as f32,
+            v_eps: inst.soil.v_eps as f32,
             speed: inst.speed_mps as f32,
             yaw: inst.yaw_rad as f32,
-            rigid: inst.rigid as u32,
+            rigid: inst.soil.rigid as u32,
             trace_slot,
-            effects: GpuEffects::of(&inst.effects),
+            effects: GpuEffects::of(&inst.soil.effects),
         }
     }
 }

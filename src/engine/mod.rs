@@ -7,41 +7,23 @@ pub mod gpu;
 pub mod layout;
 pub mod shaders;
 
-use crate::data::{SoilFile, VehicleFile};
-use crate::maneuver::{SteerOutcome, StepSteer};
-use crate::scenario::{bisect_critical, Critical, Integration, ModelKind, Outcome, TraceRow};
-use serde::Serialize;
+use crate::io::{SoilFile, VehicleFile};
+use crate::physics::soil::SoilParams;
+use crate::simulation::soil_trip::{bisect_critical, Critical, Integration, ModelKind, Outcome, TraceRow};
+use crate::simulation::step_steer::{SteerOutcome, StepSteer};
 
-/// One instance: a soil and a sled run (a cell of a study grid at one speed).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// One instance: a soil bed and a sled run (a cell of a study grid at one speed).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Instance {
-    pub rigid: bool,
-    pub c_s_npm: f64,
-    pub d_s_nspm: f64,
-    pub mu_sn: f64,
-    pub v_eps_mps: f64,
+    /// The soil bed, effects included, as the physics reads it.
+    pub soil: SoilParams<f64>,
     pub speed_mps: f64,
     pub yaw_rad: f64,
-    /// Effects the baseline lacks (CPU backend only so far).
-    pub effects: crate::data::soil::EffectsSpec,
 }
 
 impl Instance {
     pub fn new(soil: &SoilFile, speed_mps: f64, yaw_rad: f64) -> Self {
-        Instance {
-            rigid: soil.rigid,
-            c_s_npm: soil.c_s_npm,
-            d_s_nspm: soil.d_s_nspm,
-            mu_sn: soil.mu_sn,
-            v_eps_mps: soil.v_eps_mps,
-            speed_mps,
-            yaw_rad,
-            effects: soil.effects,
-        }
-    }
-
-    pub fn soil(&self) -> SoilFile {
-        SoilFile { rigid: self.rigid, ..SoilFile::bed(self.c_s_npm, self.d_s_nspm, self.mu_sn, self.v_eps_mps, self.effects) }
+        Instance { soil: SoilParams::from_file(soil), speed_mps, yaw_rad }
     }
 }
 

@@ -8,7 +8,7 @@
 //! line of `shaders/` for parse and validation errors alike.
 
 use super::layout::wgsl_constants;
-use crate::scenario::ModelKind;
+use crate::simulation::soil_trip::ModelKind;
 
 /// Every WGSL file of `shaders/` (file name, text). The order here does not
 /// matter: imports decide the composition.

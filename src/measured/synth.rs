@@ -3,10 +3,10 @@
 //! channel, so that anyone can make test data (`rollmap synth-series`).
 
 use super::series::{RunEntry, SensorSpec, SeriesFile, CHANNELS};
-use crate::data::{SoilFile, VehicleFile};
+use crate::io::{SoilFile, VehicleFile};
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::SoilParams;
-use crate::scenario::{run, Integration, ModelKind};
+use crate::simulation::soil_trip::{run_soil_trip, Integration, ModelKind};
 use anyhow::{ensure, Context, Result};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
@@ -66,7 +66,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut entries = vec![];
     for (id, speed, yaw) in &spec.runs {
-        let (o, rows) = run(ModelKind::Full, &vp, &soil, *speed, yaw.to_radians(), &integ, true);
+        let (o, rows) = run_soil_trip(ModelKind::Full, &vp, &soil, *speed, yaw.to_radians(), &integ, true);
         ensure!(!o.diverged, "run {id}: the simulation diverged");
         let mut w = csv::Writer::from_writer(vec![]);
         let mut header = vec!["t_s"];
@@ -84,7 +84,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
             w.write_record(&rec)?;
         }
         let file = format!("{id}.csv");
-        crate::output::write_atomic(&dir.join(&file), &w.into_inner()?)?;
+        crate::io::output::write_atomic(&dir.join(&file), &w.into_inner()?)?;
         entries.push(RunEntry { id: id.clone(), file, sled_speed_mps: *speed, yaw_deg: *yaw, rolled_over: Some(o.rolled_over) });
     }
     let series = SeriesFile {
@@ -108,6 +108,6 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         spec.seed,
         toml::to_string(&series)?
     );
-    crate::output::write_atomic(&dir.join("series.toml"), text.as_bytes())?;
+    crate::io::output::write_atomic(&dir.join("series.toml"), text.as_bytes())?;
     Ok(bias)
 }

@@ -5,7 +5,7 @@
 
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
-use crate::real::Real;
+use crate::physics::real::Real;
 use nalgebra::Vector3;
 
 /// Force on the body at a point of ground-frame height `z` moving with

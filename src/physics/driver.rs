@@ -3,7 +3,7 @@
 //! whose drive torque goes to the rear wheels through an open differential.
 
 use super::params::VehicleParams;
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// What the driver applies in one step.
 #[derive(Clone, Copy, Debug, PartialEq)]

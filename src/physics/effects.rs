@@ -12,7 +12,7 @@
 //! Adding an effect: add an entry here, its CPU force law (src/physics/) and
 //! its WGSL force law (shaders/), reading `effects.<param>` in both.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 use bytemuck::{Pod, Zeroable};
 
 /// Where a parameter value is valid.

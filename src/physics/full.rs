@@ -24,7 +24,7 @@ use super::soil::{
 };
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
-use crate::real::Real;
+use crate::physics::real::Real;
 use nalgebra::Vector3;
 
 /// Below this cosine of the wheel's tilt against the road the wheel lies on

@@ -11,7 +11,7 @@
 //! is treated implicitly; the factor is continuous in x and tends to the
 //! implicit one (1/x) for stiff contacts.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// Largest h k / m_eff integrated explicitly (explicit Euler of v' = -k v / m
 /// is monotone below 1 and stable below 2).

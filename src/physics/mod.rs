@@ -1,5 +1,5 @@
 //! The CPU reference implementation of the physics, one concept per file.
-//! Generic over f32/f64 ([`crate::real::Real`]).
+//! Generic over f32/f64 ([`real::Real`]).
 
 pub mod chassis_contact;
 pub mod driver;
@@ -7,6 +7,7 @@ pub mod effects;
 pub mod full;
 pub mod implicit;
 pub mod params;
+pub mod real;
 pub mod rigid_body;
 pub mod simplified;
 pub mod soil;

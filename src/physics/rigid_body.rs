@@ -3,7 +3,7 @@
 //! Written with plain component arithmetic so that `shaders/rigid_body.wgsl`
 //! mirrors it line by line.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 use nalgebra::{Vector3, Vector4};
 
 pub type Quat<T> = Vector4<T>;

@@ -19,7 +19,7 @@ use super::soil::{
 };
 use super::tmeasy::{combined_force, curve_at_load};
 use super::Observation;
-use crate::real::Real;
+use crate::physics::real::Real;
 use nalgebra::Vector3;
 
 #[derive(Clone, Copy, Debug, PartialEq)]

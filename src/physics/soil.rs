@@ -5,7 +5,7 @@
 //! deformation (S3) and acts below the contact point (S4).
 
 pub use super::effects::Effects;
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// Soil parameters of one bed (the study and calibration variables).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,6 +22,20 @@ pub struct SoilParams<T> {
     pub v_eps: T,
     /// Effects the baseline lacks (all off by default).
     pub effects: Effects<T>,
+}
+
+impl<T: Real> SoilParams<T> {
+    /// The same soil in another precision.
+    pub fn cast<U: Real>(&self) -> SoilParams<U> {
+        SoilParams {
+            rigid: self.rigid,
+            c_s: U::c(self.c_s.f64()),
+            d_s: U::c(self.d_s.f64()),
+            mu_sn: U::c(self.mu_sn.f64()),
+            v_eps: U::c(self.v_eps.f64()),
+            effects: self.effects.cast(),
+        }
+    }
 }
 
 /// The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,

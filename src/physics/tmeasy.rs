@@ -4,7 +4,7 @@
 //! data, so each equation can be tested on its own and mirrored one-to-one in
 //! `shaders/tmeasy.wgsl`.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// Characteristic parameters of one direction (x or y) at one wheel load.
 #[derive(Clone, Copy, Debug, PartialEq)]

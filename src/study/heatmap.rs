@@ -61,7 +61,7 @@ impl Heatmap<'_> {
     }
 
     pub fn draw(&self, path: &Path) -> Result<()> {
-        crate::plot::register_font();
+        crate::io::plot::register_font();
         let nx = self.x_values.len();
         let ny = self.y_values.len();
         let root = BitMapBackend::new(path, (1150, 780)).into_drawing_area();

@@ -9,6 +9,7 @@ pub mod outputs;
 pub mod search;
 pub mod slurm;
 pub mod spec;
+pub mod steady_state;
 
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
 use anyhow::{Context, Result};
@@ -103,7 +104,7 @@ pub fn sample_check(study: &Study, rows: &[MapRow], backend: &Backend) -> Result
         let picked: Vec<&MapRow> = (0..k).map(|j| thr[j * thr.len() / k.max(1)]).collect();
         let mut instances = vec![];
         for r in &picked {
-            let soil = crate::data::SoilFile::bed(r.c_s_npm, r.d_s_nspm, r.mu_sn, study.v_eps_mps, Default::default());
+            let soil = crate::io::SoilFile::bed(r.c_s_npm, r.d_s_nspm, r.mu_sn, study.v_eps_mps, Default::default());
             instances.push(Instance::new(&soil, r.v_crit_mps.unwrap(), r.yaw_deg.to_radians()));
             instances.push(Instance::new(&soil, r.v_below_mps.unwrap(), r.yaw_deg.to_radians()));
         }

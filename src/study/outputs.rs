@@ -5,8 +5,8 @@
 use super::heatmap::{Heatmap, MapCell};
 use super::search::{Cell, CellResult, CellState, Checkpoint, Shard, Status};
 use super::spec::{AxisName, Study};
-use crate::output::{with_atomic_path, write_atomic};
-use crate::scenario::ModelKind;
+use crate::io::output::{with_atomic_path, write_atomic};
+use crate::simulation::soil_trip::ModelKind;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -74,7 +74,7 @@ pub fn rows_of(cp: &Checkpoint) -> Vec<MapRow> {
 pub fn write_map_csv(dir: &Path, rows: &[MapRow]) -> Result<()> {
     let mut rows = rows.to_vec();
     rows.sort_by_key(|r| r.cell);
-    crate::output::write_csv(&dir.join("map.csv"), &rows)
+    crate::io::output::write_csv(&dir.join("map.csv"), &rows)
 }
 
 pub fn read_map_csv(file: &Path) -> Result<Vec<MapRow>> {

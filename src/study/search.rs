@@ -11,8 +11,8 @@
 
 use super::spec::Study;
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
-use crate::scenario::ModelKind;
-use crate::scenario::Outcome;
+use crate::simulation::soil_trip::ModelKind;
+use crate::simulation::soil_trip::Outcome;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -246,7 +246,7 @@ impl Checkpoint {
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
-        crate::output::write_atomic(&dir.join(CHECKPOINT), &serde_json::to_vec(self)?)
+        crate::io::output::write_atomic(&dir.join(CHECKPOINT), &serde_json::to_vec(self)?)
     }
 }
 
@@ -297,7 +297,7 @@ pub fn advance(
                 let mut instances = Vec::with_capacity(n);
                 for (k, speeds) in chunk {
                     let c = &cp.cells[*k];
-                    let soil = crate::data::SoilFile::bed(c.c_s_npm, c.d_s_nspm, c.mu_sn, study.v_eps_mps, Default::default());
+                    let soil = crate::io::SoilFile::bed(c.c_s_npm, c.d_s_nspm, c.mu_sn, study.v_eps_mps, Default::default());
                     instances.extend(speeds.iter().map(|&v| Instance::new(&soil, v, c.yaw_deg.to_radians())));
                 }
                 let batch = Batch { model, vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] };
@@ -330,7 +330,7 @@ pub fn advance(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::EndReason;
+    use crate::simulation::soil_trip::EndReason;
 
     fn o(rolled: bool) -> Outcome {
         Outcome {

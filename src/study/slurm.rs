@@ -100,7 +100,7 @@ pub fn write_scripts(o: &SlurmOptions) -> Result<Vec<PathBuf>> {
     let mut out = vec![];
     for (name, text) in files {
         let p = o.out.join(name);
-        crate::output::write_atomic(&p, text.as_bytes())?;
+        crate::io::output::write_atomic(&p, text.as_bytes())?;
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;

@@ -2,8 +2,8 @@
 //! sled-speed search, integration settings, output folder. Parse and validate;
 //! errors name the file, line and field.
 
-use crate::data::{soil::default_soil, DataError, VehicleFile};
-use crate::scenario::{Integration, ModelKind};
+use crate::io::{soil::default_soil, DataError, VehicleFile};
+use crate::simulation::soil_trip::{Integration, ModelKind};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

@@ -1,7 +1,7 @@
 //! Shared helpers of the integration tests.
 #![allow(dead_code)]
 
-use rollmap::data::{soil::default_soil, SoilFile, VehicleFile};
+use rollmap::io::{soil::default_soil, SoilFile, VehicleFile};
 use rollmap::physics::params::VehicleParams;
 use rollmap::physics::soil::SoilParams;
 
@@ -9,7 +9,7 @@ pub fn suv() -> VehicleFile {
     VehicleFile::load("scaled-suv").expect("scaled-suv loads")
 }
 
-pub fn params<T: rollmap::real::Real>(v: &VehicleFile) -> VehicleParams<T> {
+pub fn params<T: rollmap::physics::real::Real>(v: &VehicleFile) -> VehicleParams<T> {
     VehicleParams::from_file(v)
 }
 
@@ -17,7 +17,7 @@ pub fn sandbed() -> SoilFile {
     default_soil().expect("default soil loads")
 }
 
-pub fn soil<T: rollmap::real::Real>(s: &SoilFile) -> SoilParams<T> {
+pub fn soil<T: rollmap::physics::real::Real>(s: &SoilFile) -> SoilParams<T> {
     SoilParams::from_file(s)
 }
 

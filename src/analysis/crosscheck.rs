@@ -5,10 +5,11 @@
 //! flip its outcome between precisions: such instances are found by running
 //! the f64 reference at speed (1 - m) and (1 + m) and counted apart.
 
-use crate::data::VehicleFile;
 use crate::engine::{Backend, Batch, BatchResult, Instance};
+use crate::io::VehicleFile;
 use crate::physics::effects::EFFECTS;
-use crate::scenario::{Integration, ModelKind, Outcome, TraceRow};
+use crate::physics::soil::SoilParams;
+use crate::simulation::soil_trip::{Integration, ModelKind, Outcome, TraceRow};
 use anyhow::Result;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -37,16 +38,8 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
         let c_s = log(space.c_s_npm);
         let d_s = log(space.d_s_nspm);
         let mu = log(space.mu_sn);
-        out.push(Instance {
-            rigid: false,
-            c_s_npm: c_s,
-            d_s_nspm: d_s,
-            mu_sn: mu,
-            v_eps_mps,
-            speed_mps: 0.0,
-            yaw_rad: 0.0,
-            effects: Default::default(),
-        });
+        let soil = SoilParams { rigid: false, c_s, d_s, mu_sn: mu, v_eps: v_eps_mps, effects: Default::default() };
+        out.push(Instance { soil, speed_mps: 0.0, yaw_rad: 0.0 });
     }
     for inst in out.iter_mut() {
         inst.speed_mps = space.speed_mps.0 + rng.random::<f64>() * (space.speed_mps.1 - space.speed_mps.0);
@@ -66,12 +59,12 @@ pub fn with_random_effects(instances: &[Instance], seed: u64) -> Vec<Instance> {
         .iter()
         .enumerate()
         .map(|(i, inst)| {
-            let mut e = crate::data::soil::EffectsSpec::default();
+            let mut e = crate::io::soil::EffectsSpec::default();
             let def = &EFFECTS[i % EFFECTS.len()];
             for p in def.params {
                 e.set(p.name, log(p.typical.0, p.typical.1));
             }
-            Instance { effects: e, ..*inst }
+            Instance { soil: SoilParams { effects: e, ..inst.soil }, ..*inst }
         })
         .collect()
 }
@@ -245,7 +238,7 @@ pub struct SteerCheck {
 /// Step steers over speeds 0.5-6 m/s and inputs +-5..40 deg, GPU vs CPU f32.
 pub fn crosscheck_step_steer(gpu: &Backend, vehicle: &VehicleFile, n: usize, seed: u64) -> Result<SteerCheck> {
     use crate::engine::SteerBatch;
-    use crate::maneuver::StepSteer;
+    use crate::simulation::step_steer::StepSteer;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let maneuvers: Vec<StepSteer> = (0..n)
         .map(|_| {

@@ -5,10 +5,10 @@
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_step, FullState};
 use crate::physics::params::VehicleParams;
+use crate::physics::real::Real;
 use crate::physics::simplified::{simplified_initial_state, simplified_observe, simplified_step, SimplifiedState};
 use crate::physics::soil::SoilParams;
 use crate::physics::Observation;
-use crate::real::Real;
 use serde::Serialize;
 
 /// Vehicle-model fidelity (docs/scenario.md "The two fidelities"): the one
@@ -127,19 +127,19 @@ pub struct TraceRow {
 }
 
 /// A model instance that can be stepped: the two fidelities behind one face.
-enum Instance<'a, T: Real> {
+enum ModelState<'a, T: Real> {
     Simplified(&'a VehicleParams<T>, &'a SoilParams<T>, SimplifiedState<T>),
     Full(&'a VehicleParams<T>, &'a SoilParams<T>, Box<FullState<T>>),
 }
 
-impl<T: Real> Instance<'_, T> {
+impl<T: Real> ModelState<'_, T> {
     fn step(&mut self, h: T) -> Observation<T> {
         match self {
-            Instance::Simplified(p, s, st) => {
+            ModelState::Simplified(p, s, st) => {
                 let r = simplified_step(p, s, st, h);
                 simplified_observe(p, st, &r)
             }
-            Instance::Full(p, s, st) => {
+            ModelState::Full(p, s, st) => {
                 let r = full_step(p, s, st, &Driver::none(), h);
                 full_observe(p, st, &r)
             }
@@ -149,7 +149,7 @@ impl<T: Real> Instance<'_, T> {
 
 /// Runs one soil trip at sled speed `speed_mps` and yaw orientation `yaw_rad`.
 /// Returns the outcomes and, when `trace` is set, the sampled trace.
-pub fn run<T: Real>(
+pub fn run_soil_trip<T: Real>(
     model: ModelKind,
     vp: &VehicleParams<T>,
     soil: &SoilParams<T>,
@@ -160,8 +160,8 @@ pub fn run<T: Real>(
 ) -> (Outcome, Vec<TraceRow>) {
     let (v, psi) = (T::c(speed_mps), T::c(yaw_rad));
     let mut inst = match model {
-        ModelKind::Simplified => Instance::Simplified(vp, soil, simplified_initial_state(vp, v, psi)),
-        ModelKind::Full => Instance::Full(vp, soil, Box::new(full_initial_state(vp, v, psi))),
+        ModelKind::Simplified => ModelState::Simplified(vp, soil, simplified_initial_state(vp, v, psi)),
+        ModelKind::Full => ModelState::Full(vp, soil, Box::new(full_initial_state(vp, v, psi))),
     };
     let h = T::c(integ.dt_s);
     let n_steps = integ.steps() as usize;
@@ -264,7 +264,7 @@ pub fn critical_speed<T: Real>(
     integ: &Integration,
 ) -> Critical {
     let rolls = |v: f64| -> Result<(bool, bool), std::convert::Infallible> {
-        let (o, _) = run(model, vp, soil, v, yaw_rad, integ, false);
+        let (o, _) = run_soil_trip(model, vp, soil, v, yaw_rad, integ, false);
         Ok((o.rolled_over, o.diverged))
     };
     match bisect_critical(lo, hi, tol, rolls) {

@@ -1,0 +1,4 @@
+//! Checks over the engine: GPU vs CPU cross-check, tire characteristic sweeps.
+
+pub mod crosscheck;
+pub mod tire_curves;
