@@ -22,16 +22,33 @@ use rollmap::io::VehicleFile;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::{write_series, SynthSpec};
 
+/// The search budget of the default suite: about half the library default
+/// (the CLI uses more still), enough on these series; the ignored heavy
+/// tests use the library default.
+const QUICK: Budget = Budget { global: 300, local: 32, rounds: 8, polish_starts: 4, polish_evals: 120 };
+
 /// Runs (sled speed km/h, yaw deg) of the paper's pair and of the pair at 30 deg yaw.
 const PAPER: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0)];
 const WITH_YAW: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0), (24.0, 30.0), (20.0, 30.0)];
 
 fn close_the_loop(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Calibration {
-    close_the_loop_with(common::suv(), effect, runs, seed, library)
+    close_the_loop_with(common::suv(), effect, runs, seed, library, &QUICK)
+}
+
+/// As [`close_the_loop`] with the library's default budget (the heavy tests).
+fn close_the_loop_heavy(effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Calibration {
+    close_the_loop_with(common::suv(), effect, runs, seed, library, &Budget::default())
 }
 
 /// As [`close_the_loop`], the data made with `generator` (the calibration always assumes the scaled SUV).
-fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f64, f64)], seed: u64, library: &[&str]) -> Calibration {
+fn close_the_loop_with(
+    generator: VehicleFile,
+    effect: Option<&str>,
+    runs: &[(f64, f64)],
+    seed: u64,
+    library: &[&str],
+    budget: &Budget,
+) -> Calibration {
     let tmp = tempfile::tempdir().unwrap();
     let mut soil = common::sandbed();
     if let Some(e) = effect {
@@ -61,7 +78,7 @@ fn close_the_loop_with(generator: VehicleFile, effect: Option<&str>, runs: &[(f6
     // The populations on the GPU residual kernel where there is an adapter
     // (faster than the CPU reference even on the software one).
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
-    let o = rollmap::calibrate::close_the_loop(&p, &Budget::default(), seed, &library, &backend, &|_| {}).unwrap();
+    let o = rollmap::calibrate::close_the_loop(&p, budget, seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {
@@ -117,7 +134,7 @@ fn a_model_error_outside_the_library_is_not_taken_for_an_effect() {
     v.tire.lateral.df0_n = [900.0, 1200.0];
     v.tire.lateral.fm_n = [32.0, 58.0];
     v.tire.lateral.fs_n = [31.0, 57.0];
-    let o = close_the_loop_with(v, None, PAPER, 8, &[]);
+    let o = close_the_loop_with(v, None, PAPER, 8, &[], &QUICK);
     let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
     assert!(chi2 > 2.0, "the tire difference should show (chi2/N {chi2:.2})");
     assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
@@ -163,10 +180,10 @@ fn every_family_against_the_whole_library() {
         ("nonlinear_soil:soil_n=4", "nonlinear_soil", WITH_YAW),
         ("soil_plasticity:elastic_share=0.15", "soil_plasticity", WITH_YAW),
     ] {
-        assert_traced(&close_the_loop(Some(effect), runs, 3, &[]), family);
+        assert_traced(&close_the_loop_heavy(Some(effect), runs, 3, &[]), family);
     }
     let without_log = ["velocity_shear", "nonlinear_soil", "bulldozing", "soil_plasticity", "tire_relaxation"];
-    assert_traced(&close_the_loop(Some("velocity_shear_log:k_log=2,v0_mps=0.5"), PAPER, 3, &without_log), "velocity_shear");
+    assert_traced(&close_the_loop_heavy(Some("velocity_shear_log:k_log=2,v0_mps=0.5"), PAPER, 3, &without_log), "velocity_shear");
 }
 
 /// Heavy: every family on four runs (two speeds, two yaw angles) with other
@@ -185,8 +202,8 @@ fn every_family_on_four_runs_with_other_seeds() {
     .into_iter()
     .enumerate()
     {
-        assert_traced(&close_the_loop(Some(effect), WITH_YAW, 11 + k as u64, &[]), family);
+        assert_traced(&close_the_loop_heavy(Some(effect), WITH_YAW, 11 + k as u64, &[]), family);
     }
-    let o = close_the_loop(None, WITH_YAW, 17, &[]);
+    let o = close_the_loop_heavy(None, WITH_YAW, 17, &[]);
     assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
 }

@@ -119,10 +119,13 @@ fn bad_vehicle_file_on_the_command_line_names_file_and_field() {
     fails_with(&["run", "--speed-kmh", "24", "--vehicle", f.to_str().unwrap()], "broken-car.toml: field `tire.unloaded_radius_m`");
 }
 
-/// Every `rollmap ...` line in README.md's shell blocks runs and exits 0
-/// (the README's examples cannot rot).
+/// Every `rollmap ...` line in README.md's shell blocks runs, exits 0 and
+/// does what its comment says: `# expect: TEXT` (in stdout or stderr) and
+/// `# writes: a,b` (files in its `--out` folder), `;` between the two. A
+/// command without either is refused: an example must be checked for its
+/// output, not only its exit code.
 #[test]
-fn readme_example_commands_run() {
+fn readme_example_commands_run_and_print_what_they_say() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
     let mut in_block = false;
     let mut n = 0;
@@ -132,17 +135,33 @@ fn readme_example_commands_run() {
             in_block = line.starts_with("```sh");
             continue;
         }
-        let Some(cmd) = line.trim().strip_prefix("rollmap ") else { continue };
+        let Some(rest) = line.trim().strip_prefix("rollmap ") else { continue };
         if !in_block {
             continue;
         }
-        let cmd = cmd.replace("out/", &format!("{}/", tmp.path().display()));
+        let (cmd, checks) = rest.split_once('#').unwrap_or_else(|| panic!("README: `rollmap {rest}` says nothing it prints or writes"));
+        let cmd = cmd.trim().replace("out/", &format!("{}/", tmp.path().display()));
         let args: Vec<&str> = cmd.split_whitespace().collect();
         let o = rollmap(&args);
-        assert!(o.status.success(), "README: rollmap {cmd}: {}", String::from_utf8_lossy(&o.stderr));
+        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "README: rollmap {cmd}: {text}");
+        let mut checked = 0;
+        for check in checks.split(';').map(str::trim) {
+            if let Some(want) = check.strip_prefix("expect:") {
+                assert!(text.contains(want.trim()), "README: rollmap {cmd}: output lacks `{}`:\n{text}", want.trim());
+                checked += 1;
+            } else if let Some(files) = check.strip_prefix("writes:") {
+                let out = args.iter().position(|a| *a == "--out").map(|i| args[i + 1]).expect("writes: needs --out");
+                for f in files.split(',').map(str::trim) {
+                    assert!(std::path::Path::new(out).join(f).is_file(), "README: rollmap {cmd}: did not write {f}");
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked > 0, "README: `rollmap {rest}`: no expect: or writes: in its comment");
         n += 1;
     }
-    assert!(n >= 3, "found only {n} README example commands");
+    assert!(n >= 10, "found only {n} README example commands");
 }
 
 #[test]

@@ -4,9 +4,8 @@ use crate::cli::gpu::{open_backend, BackendKind};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use rollmap::engine::{Batch, Instance, SteerBatch};
-use rollmap::io::plot::{stacked_panels, Panel, Series};
 use rollmap::io::{soil::default_soil, SoilFile, VehicleFile};
-use rollmap::simulation::soil_trip::{Critical, Integration, ModelKind, TraceRow};
+use rollmap::simulation::soil_trip::{Critical, Integration, ModelKind};
 use std::path::PathBuf;
 
 /// What defines one cell: vehicle, soil, model, yaw and integration settings.
@@ -190,7 +189,7 @@ pub fn run_command(a: RunArgs) -> Result<()> {
                 "no rollover"
             }
         );
-        plot_trace(&dir.join("roll.png"), &title, &rows, cell.integ.phi_roll_deg)?;
+        rollmap::io::trace::plot_soil_trip(&dir.join("roll.png"), &title, &rows, cell.integ.phi_roll_deg)?;
     }
     if a.json {
         let j = serde_json::json!({
@@ -275,25 +274,6 @@ fn soil_json(s: &SoilFile) -> serde_json::Value {
     serde_json::json!({"rigid": s.rigid, "c_s_npm": s.c_s_npm, "d_s_nspm": s.d_s_nspm, "mu_sn": s.mu_sn})
 }
 
-fn plot_trace(path: &std::path::Path, title: &str, rows: &[TraceRow], phi_roll_deg: f64) -> Result<()> {
-    let pts = |f: fn(&TraceRow) -> f64| rows.iter().map(|r| (r.t_s, f(r))).collect::<Vec<_>>();
-    let panels = [
-        Panel {
-            y_label: "roll angle [deg]".into(),
-            series: vec![Series { name: "roll angle phi".into(), points: pts(|r| r.roll_deg) }],
-            marks: vec![(phi_roll_deg, format!("rollover ({phi_roll_deg} deg)")), (0.0, String::new())],
-            x_label: None,
-        },
-        Panel {
-            y_label: "roll rate [rad/s]".into(),
-            series: vec![Series { name: "roll rate (gyro x)".into(), points: pts(|r| r.gyro_x_radps) }],
-            marks: vec![(0.0, String::new())],
-            x_label: None,
-        },
-    ];
-    rollmap::io::output::with_atomic_path(path, |p| stacked_panels(p, title, "time [s]", &panels))
-}
-
 fn run_step_steer_cli(a: RunArgs) -> Result<()> {
     use rollmap::simulation::step_steer::StepSteer;
     if a.cell.model != ModelKind::Full {
@@ -320,26 +300,8 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         rollmap::io::output::write_csv(&dir.join("trace.csv"), &rows)?;
-        let pts = |f: fn(&TraceRow) -> f64| rows.iter().map(|r| (r.t_s, f(r))).collect::<Vec<_>>();
-        let panels = [
-            Panel {
-                y_label: "yaw rate [rad/s]".into(),
-                series: vec![Series { name: "yaw rate (gyro z)".into(), points: pts(|r| r.gyro_z_radps) }],
-                marks: vec![
-                    (o.yaw_rate_ss_radps, format!("steady state {:.3} rad/s", o.yaw_rate_ss_radps)),
-                    (kin, format!("kinematic v delta / l = {kin:.3}")),
-                ],
-                x_label: None,
-            },
-            Panel {
-                y_label: "lateral acceleration [m/s^2]".into(),
-                series: vec![Series { name: "accelerometer y".into(), points: pts(|r| r.acc_y_mps2) }],
-                marks: vec![(o.ay_ss_mps2, format!("steady state {:.3} m/s^2", o.ay_ss_mps2))],
-                x_label: None,
-            },
-        ];
         let title = format!("step steer {} deg at {:.2} m/s (front wheels {:.1} deg)", a.steer_deg, v, o.wheel_steer_rad.to_degrees());
-        rollmap::io::output::with_atomic_path(&dir.join("steer.png"), |p| stacked_panels(p, &title, "time [s]", &panels))?;
+        rollmap::io::trace::plot_step_steer(&dir.join("steer.png"), &title, &rows, o.yaw_rate_ss_radps, kin, o.ay_ss_mps2)?;
     }
     if a.json {
         let mut j = serde_json::to_value(o)?;

@@ -111,20 +111,7 @@ pub struct Outcome {
     pub diverged: bool,
 }
 
-/// One trace sample: time, states and IMU signals.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct TraceRow {
-    pub t_s: f64,
-    pub roll_deg: f64,
-    pub gyro_x_radps: f64,
-    pub gyro_y_radps: f64,
-    pub gyro_z_radps: f64,
-    pub acc_x_mps2: f64,
-    pub acc_y_mps2: f64,
-    pub acc_z_mps2: f64,
-    pub speed_mps: f64,
-    pub lateral_m: f64,
-}
+pub use crate::io::trace::TraceRow;
 
 /// A model instance that can be stepped: the two fidelities behind one face.
 enum ModelState<'a, T: Real> {
