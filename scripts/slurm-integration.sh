@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Slurm integration test: a real single-node Slurm cluster on this machine.
+# Slurm integration test: a real single-node Slurm cluster on the local machine.
 # Installs slurm-wlm and munge when missing, starts munged, slurmctld and
 # slurmd for one node on localhost, submits studies/quick.toml as an array of
 # 4 shards plus the dependent merge job (rollmap slurm --submit), waits for

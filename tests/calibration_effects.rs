@@ -25,7 +25,7 @@ use rollmap::measured::synth::{write_series, SynthSpec};
 /// The search budget of the default suite: about half the library default
 /// (the CLI uses more still), enough on these series; the ignored heavy
 /// tests use the library default.
-const QUICK: Budget = Budget { global: 300, local: 32, rounds: 8, polish_starts: 4, polish_evals: 120 };
+const QUICK: Budget = Budget { global: 300, local: 32, rounds: 8, polish_starts: 4, polish_evals: 120, walkers: 0, mcmc_steps: 0 };
 
 /// Runs (sled speed km/h, yaw deg) of the paper's pair and of the pair at 30 deg yaw.
 const PAPER: &[(f64, f64)] = &[(24.0, 0.0), (20.0, 0.0)];
@@ -73,7 +73,7 @@ fn close_the_loop_with(
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
-    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
     let library: Vec<String> = library.iter().map(|s| s.to_string()).collect();
     // The populations on the GPU residual kernel where there is an adapter
     // (faster than the CPU reference even on the software one).

@@ -36,7 +36,7 @@ fn the_residual_kernel_gives_the_cpu_objective() {
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
-    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
     let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: EffectsSpec::default() };
     let mut cands = vec![truth];
     for f in [0.9, 1.1, 0.5, 2.0] {
@@ -107,7 +107,7 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
-    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
     let mut jobs = vec![];
     for (k, mu) in [0.5, 1.0, 2.0].iter().enumerate() {
         let bed = rollmap::io::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };

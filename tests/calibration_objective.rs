@@ -30,7 +30,7 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
     };
     let bias = write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
-    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG);
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
     for c in 0..6 {
         let want = if c < 3 { 0.02 } else { 0.15 };
         assert!((p.sigma[c] / want - 1.0).abs() < 0.15, "channel {c}: sigma {} vs {want}", p.sigma[c]);

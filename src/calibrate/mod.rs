@@ -7,7 +7,10 @@
 //! the GPU residual kernel or the CPU reference; the local polish, the
 //! outcomes and the reports always use the CPU reference in f64.
 
+pub mod adequacy;
 pub mod objective;
+pub mod posterior;
+pub mod predict;
 pub mod report;
 pub mod search;
 
@@ -60,9 +63,27 @@ pub struct Calibration {
     pub candidates: Vec<CandidateScore>,
     pub chosen: Option<usize>,
     pub noise_sigma: [f64; 6],
+    /// The tempered posterior of the final family (None with a budget of no MCMC steps),
+    /// sampled on the CPU reference in f64 whatever the search's backend.
+    pub posterior: Option<posterior::Posterior>,
+    /// Whether the final model is adequate for the series, and why not.
+    pub adequacy: adequacy::Adequacy,
     pub budget: Budget,
     /// Where the population objectives were computed.
     pub backend: String,
+}
+
+impl Calibration {
+    /// The final model: the chosen effect's calibration, or the baseline.
+    pub fn final_calibrated(&self) -> &Calibrated {
+        self.chosen.map(|i| &self.candidates[i].calibrated).unwrap_or(&self.baseline)
+    }
+    fn final_calibrated_mut(&mut self) -> &mut Calibrated {
+        match self.chosen {
+            Some(i) => &mut self.candidates[i].calibrated,
+            None => &mut self.baseline,
+        }
+    }
 }
 
 pub fn rms_roll_rate(c: &Calibrated) -> f64 {
@@ -72,7 +93,11 @@ pub fn rms_roll_rate(c: &Calibrated) -> f64 {
 
 /// Leave-one-run-out prediction error of a family: for each run, the family
 /// is recalibrated (Nelder-Mead from the all-runs optimum `x`) on the other
-/// runs and then predicts the held-out one (its biases solved on it alone).
+/// runs and then predicts the held-out one with the IMU biases of the
+/// training runs (one sensor, one bias: solving them on the held-out run
+/// itself would let its own data in, which favours the model with more
+/// parameters). The start point is still the all-runs optimum; Nelder-Mead
+/// moves from it on the training runs alone.
 pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budget) -> Option<f64> {
     if problem.runs.len() < 2 {
         return None;
@@ -85,7 +110,9 @@ pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budge
             let pt = problem.subset(&train);
             let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
             let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
-            problem.subset(&[k]).fit(&fam.candidate(&fam.at_unit(&u))).objective
+            let cand = fam.candidate(&fam.at_unit(&u));
+            let train_biases = pt.fit(&cand).biases;
+            problem.subset(&[k]).fit_with_biases(&cand, &train_biases).objective
         })
         .collect();
     Some(folds.iter().sum())
@@ -183,6 +210,28 @@ pub fn close_the_loop(
     let chosen = (0..candidates.len())
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
+    let mut o = Calibration {
+        baseline,
+        candidates,
+        chosen,
+        noise_sigma: problem.sigma,
+        posterior: None,
+        adequacy: adequacy::Adequacy { adequate: true, reasons: vec![] },
+        budget: *budget,
+        backend: ev.name(),
+    };
+    o.adequacy = adequacy::assess(problem, &o);
+    if budget.mcmc_steps > 0 {
+        progress(Stage { done: total, total, family: "posterior sampling", evaluations });
+        let fam_name = o.final_calibrated().family.clone();
+        let fam = fams.iter().find(|f| f.name == fam_name).expect("the final family is one of the library");
+        let fin = o.final_calibrated();
+        let post = posterior::sample(problem, fam, &fin.x, &fin.sigma, budget, seed)?;
+        // The reported sigmas are the posterior's (Gauss-Newton's white-noise
+        // sigmas are far too small under model error).
+        o.final_calibrated_mut().sigma = post.coordinate_sd();
+        o.posterior = Some(post);
+    }
     progress(Stage { done: total, total, family: "done", evaluations });
-    Ok(Calibration { baseline, candidates, chosen, noise_sigma: problem.sigma, budget: *budget, backend: ev.name() })
+    Ok(o)
 }

@@ -38,11 +38,24 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     v.get(v.len() / 2).copied()
 }
 
-/// Noise standard deviation of each IMU channel, the median over runs.
-pub fn noise_levels(series: &Series) -> [f64; 6] {
-    std::array::from_fn(|c| {
-        median(series.runs.iter().filter_map(|r| second_difference_sigma(&r.channels[c])).collect()).unwrap_or(1.0).max(1e-6)
-    })
+/// Noise standard deviation of each IMU channel, the median over runs. A
+/// channel whose noise cannot be estimated (fewer than 10 usable second
+/// differences in every run) is an error naming it: a stand-in value would
+/// weight it in units of its own.
+pub fn noise_levels(series: &Series) -> anyhow::Result<[f64; 6]> {
+    const NAMES: [&str; 6] = ["gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "acc_x_mps2", "acc_y_mps2", "acc_z_mps2"];
+    let mut out = [0.0; 6];
+    for (c, o) in out.iter_mut().enumerate() {
+        let s = median(series.runs.iter().filter_map(|r| second_difference_sigma(&r.channels[c])).collect()).ok_or_else(|| {
+            anyhow::anyhow!(
+                "series `{}`: the noise of {} cannot be estimated (fewer than 10 usable second differences in every run)",
+                series.spec.name,
+                NAMES[c]
+            )
+        })?;
+        *o = s.max(1e-6);
+    }
+    Ok(out)
 }
 
 /// Noise level of the video roll angle [deg], same estimator; None without roll data.
@@ -204,6 +217,8 @@ pub struct RunFit {
 /// the same window (and, for information, over the whole run).
 pub struct Problem<'a> {
     pub series: &'a Series,
+    /// The vehicle as the series names it (a name rollmap knows, or a path).
+    pub vehicle_ref: String,
     pub vehicle: VehicleFile,
     pub vp: VehicleParams<f64>,
     pub integ: Integration,
@@ -227,19 +242,20 @@ pub struct Problem<'a> {
 pub const WINDOW_ROLL_DEG: f64 = 25.0;
 
 impl<'a> Problem<'a> {
-    pub fn new(series: &'a Series, vehicle: &VehicleFile, v_eps_mps: f64, window_roll_deg: f64) -> Self {
+    pub fn new(series: &'a Series, vehicle: &VehicleFile, v_eps_mps: f64, window_roll_deg: f64) -> anyhow::Result<Self> {
         let mut vf = vehicle.clone();
         vf.sensor.position_m = series.spec.sensor.position_m;
         let vp = VehicleParams::<f64>::from_file(&vf);
         let integ = Integration::default();
         let trip_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, window_roll_deg)).collect();
         let all_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, integ.phi_roll_deg)).collect();
-        Problem {
+        Ok(Problem {
             series,
+            vehicle_ref: vehicle.name.clone(),
             vehicle: vf,
             vp,
             integ,
-            sigma: noise_levels(series),
+            sigma: noise_levels(series)?,
             sigma_roll: roll_noise_level(series),
             v_eps_mps,
             window_roll_deg,
@@ -247,12 +263,19 @@ impl<'a> Problem<'a> {
             lens: trip_lens.clone(),
             trip_lens,
             all_lens,
-        }
+        })
+    }
+
+    /// Where the vehicle came from (a name rollmap knows or a path), for the outputs.
+    pub fn with_vehicle_ref(mut self, r: &str) -> Self {
+        self.vehicle_ref = r.to_string();
+        self
     }
 
     fn with(&self, runs: Vec<usize>, lens: Vec<usize>) -> Problem<'a> {
         Problem {
             series: self.series,
+            vehicle_ref: self.vehicle_ref.clone(),
             vehicle: self.vehicle.clone(),
             vp: self.vp,
             integ: self.integ,
@@ -324,6 +347,17 @@ impl<'a> Problem<'a> {
     /// Fit of simulated runs (in the order of `runs`): the objective and the
     /// biases over the compared window, the whole-run figures over what was simulated.
     pub fn fit_of(&self, sims: &[Simulated]) -> Fit {
+        self.fit_of_with(sims, None)
+    }
+
+    /// The objective of a candidate with the biases given (estimated on
+    /// other runs: a held-out run's prediction must not fit its own biases).
+    pub fn fit_with_biases(&self, c: &Candidate, biases: &[f64; 6]) -> Fit {
+        let sims = self.simulate_runs(c, &self.lens, false);
+        self.fit_of_with(&sims, Some(biases))
+    }
+
+    fn fit_of_with(&self, sims: &[Simulated], given_biases: Option<&[f64; 6]>) -> Fit {
         if sims.iter().any(|s| s.diverged) {
             return Fit { objective: f64::INFINITY, samples: 0, biases: [0.0; 6], runs: vec![], diverged: true };
         }
@@ -341,7 +375,12 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        let biases: [f64; 6] = std::array::from_fn(|c| if cnt[c] > 0 { sum[c] / cnt[c] as f64 } else { 0.0 });
+        let biases: [f64; 6] = match given_biases {
+            Some(b) => *b,
+            None => std::array::from_fn(|c| if cnt[c] > 0 { sum[c] / cnt[c] as f64 } else { 0.0 }),
+        };
+        // Every sample the objective sums: the IMU channels' and the video roll angle's.
+        let mut roll_samples = 0usize;
         let mut objective = 0.0;
         let mut runs = vec![];
         let meas_roll: Vec<Vec<Option<f64>>> = self.runs.iter().map(|&i| measured_roll_deg(&self.series.runs[i])).collect();
@@ -366,6 +405,7 @@ impl<'a> Problem<'a> {
                     if let Some(m) = m {
                         let r = (m - sim.roll_deg[k]) / sr;
                         objective += r * r;
+                        roll_samples += 1;
                     }
                 }
             }
@@ -386,7 +426,7 @@ impl<'a> Problem<'a> {
                 peak_roll_meas_deg: mroll.iter().take(whole).flatten().fold(0.0, |a: f64, b| a.max(b.abs())),
             });
         }
-        Fit { objective, samples: cnt.iter().sum(), biases, runs, diverged: false }
+        Fit { objective, samples: cnt.iter().sum::<usize>() + roll_samples, biases, runs, diverged: false }
     }
 
     /// The measured samples of every run of the series as the residual kernel

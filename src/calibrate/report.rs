@@ -62,9 +62,87 @@ fn summary(c: &Calibrated) -> Value {
     })
 }
 
+/// The calibrated soil as a soil file: c_S, d_S, mu_SN and, in its
+/// `[effects]` table, every parameter of the chosen effect (its strength as
+/// calibrated, its shape parameters at their defaults). Loadable by
+/// `run --soil`, `critical --soil`, `synth-series --soil` and study files.
+pub fn soil_toml(problem: &Problem, o: &Calibration) -> String {
+    use std::fmt::Write;
+    let fin = o.final_calibrated();
+    let c = &fin.candidate;
+    let mut t = String::new();
+    let effect = o.chosen.map(|i| o.candidates[i].effect.as_str());
+    let _ = writeln!(
+        t,
+        "# Calibrated by `rollmap calibrate` from the series `{}` ({} runs).",
+        problem.series.spec.name,
+        problem.series.runs.len()
+    );
+    let _ = writeln!(
+        t,
+        "# Final model: the baseline{}. Uncertainty: posterior.csv and report.md beside this file.",
+        effect.map(|e| format!(" with `{e}`")).unwrap_or_default()
+    );
+    if !o.adequacy.adequate {
+        let _ = writeln!(t, "# NOT ADEQUATE (report.md): {}", o.adequacy.reasons.join(" / "));
+    }
+    let _ = writeln!(t, "name = {:?}", format!("calibrated-{}", problem.series.spec.name));
+    let _ = writeln!(
+        t,
+        "description = {:?}",
+        format!("calibrated to the series {}{}", problem.series.spec.name, effect.map(|e| format!(", effect {e}")).unwrap_or_default())
+    );
+    let _ = writeln!(t, "c_s_npm = {:?}", c.c_s_npm);
+    let _ = writeln!(t, "d_s_nspm = {:?}", c.d_s_nspm);
+    let _ = writeln!(t, "mu_sn = {:?}", c.mu_sn);
+    let _ = writeln!(t, "v_eps_mps = {:?}", problem.v_eps_mps);
+    if let Some(def) = effect.and_then(crate::physics::effects::effect) {
+        let _ = writeln!(t, "\n[effects]");
+        for p in def.params {
+            let _ = writeln!(t, "{} = {:?}  # [{}] {}", p.name, c.effects.get(p.name).unwrap_or(p.neutral), p.unit, p.words);
+        }
+    }
+    t
+}
+
+/// The posterior samples as CSV: weight, chi2, then every parameter of the
+/// final family by its soil-file name.
+pub fn posterior_csv(o: &Calibration) -> Option<String> {
+    let post = o.posterior.as_ref()?;
+    let fam = families().into_iter().find(|f| f.name == post.family)?;
+    let mut t = format!("weight,chi2,{}\n", post.names.join(","));
+    for k in 0..post.x.len() {
+        let v: Vec<String> = post.values(&fam, k).iter().map(|x| format!("{x:?}")).collect();
+        t += &format!("{:?},{:?},{}\n", post.weight[k], post.chi2[k], v.join(","));
+    }
+    Some(t)
+}
+
+fn posterior_json(o: &Calibration) -> Value {
+    let Some(post) = &o.posterior else { return Value::Null };
+    let fam = families().into_iter().find(|f| f.name == post.family).unwrap();
+    json!({
+        "method": "tempered likelihood exp(-chi2 / (2 s)), s = max(1, chi2_min/N) * tau (reduced chi-square times the residuals' integrated autocorrelation time), uniform prior on the search coordinates within the bounds, sampled by the affine-invariant stretch move (Goodman and Weare; as emcee)",
+        "family": post.family,
+        "tempering": post.tempering,
+        "walkers": post.walkers,
+        "steps": post.steps,
+        "burn_in": post.burn_in,
+        "acceptance": post.acceptance,
+        "samples": post.x.len(),
+        "params": post.summaries(&fam),
+        "correlations": {"names": post.names, "matrix": post.correlations()},
+        "ridges": post.ridges_in_words(),
+    })
+}
+
 pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Result<Value> {
     std::fs::create_dir_all(dir)?;
-    let fin = o.chosen.map(|i| &o.candidates[i].calibrated).unwrap_or(&o.baseline);
+    let fin = o.final_calibrated();
+    write_atomic(&dir.join("soil.toml"), soil_toml(problem, o).as_bytes())?;
+    if let Some(csv) = posterior_csv(o) {
+        write_atomic(&dir.join("posterior.csv"), csv.as_bytes())?;
+    }
     let chosen_effect = o.chosen.map(|i| o.candidates[i].effect.clone());
     let j = json!({
         "series": problem.series.spec.name,
@@ -86,6 +164,12 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         "chosen_effect": chosen_effect,
         "chosen_family": o.chosen.map(|i| o.candidates[i].family.clone()),
         "final": summary(fin),
+        "adequate": o.adequacy.adequate,
+        "adequacy_reasons": o.adequacy.reasons,
+        "posterior": posterior_json(o),
+        "soil_file": "soil.toml",
+        "vehicle_ref": problem.vehicle_ref,
+        "runs": problem.series.runs.iter().map(|r| json!({"id": r.entry.id, "sled_speed_mps": r.entry.sled_speed_mps, "yaw_deg": r.entry.yaw_deg, "rolled_over": r.entry.rolled_over})).collect::<Vec<_>>(),
         "per_run": o.baseline.fit.runs.iter().zip(&fin.fit.runs).map(|(b, a)| json!({
             "id": b.id,
             "rms_roll_rate_before_radps": b.rms_roll_rate_radps,
@@ -184,6 +268,13 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         }
         None => writeln!(md, "**No candidate effect explains the residual**: the baseline soil model stays (none cut the RMS roll-rate error by {:.0}% with a better BIC, as many rollover outcomes matched and a better prediction of held-out runs).\n", MIN_ROLL_RATE_IMPROVEMENT * 100.0)?,
     }
+    if !o.adequacy.adequate {
+        writeln!(md, "**Warning: the calibrated model is not adequate for this series.** Its numbers, and maps made from them, are not to be trusted as they stand:\n")?;
+        for r in &o.adequacy.reasons {
+            writeln!(md, "- {r}")?;
+        }
+        writeln!(md)?;
+    }
     writeln!(md, "## Error before and after\n")?;
     writeln!(md, "| run | RMS roll rate before [rad/s] | after | peak roll error before [deg] | after | outcome match before | after |")?;
     writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |")?;
@@ -230,13 +321,42 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             if c.accepted { "yes" } else { "no" }
         )?;
     }
+    if let Some(post) = &o.posterior {
+        let fam = families().into_iter().find(|f| f.name == post.family).unwrap();
+        let t = &post.tempering;
+        writeln!(md, "\n## Uncertainty (posterior.csv)\n")?;
+        writeln!(
+            md,
+            "The likelihood is tempered for model error: chi2 is divided by s = max(1, chi2/N) x tau = {:.2} x {:.1} = {:.1} (the residual's variance in units of the sensor noise's, times its autocorrelation time in samples), so that the posterior is as wide as the misfit and the correlated residuals warrant; {} samples from {} walkers (acceptance {:.2}). A correct model with white noise would give s = 1.\n",
+            t.chi2_per_sample.max(1.0),
+            t.tau_samples,
+            t.scale,
+            post.x.len(),
+            post.walkers,
+            post.acceptance
+        )?;
+        writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % |")?;
+        writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
+        for p in post.summaries(&fam) {
+            writeln!(md, "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} |", p.name, p.mean, p.sd, p.p05, p.median, p.p95)?;
+        }
+        let ridges = post.ridges_in_words();
+        if ridges.is_empty() {
+            writeln!(md, "\nNo two parameters are strongly correlated (all |r| < 0.7).")?;
+        } else {
+            writeln!(md)?;
+            for r in ridges {
+                writeln!(md, "- {r}.")?;
+            }
+        }
+    }
     writeln!(md, "\n## Parameters\n")?;
     for (name, c) in [("baseline", &o.baseline), ("final", fin)] {
         writeln!(md, "- {name}: {}", serde_json::to_string(&params_json(c))?)?;
     }
     writeln!(
         md,
-        "\nObjective: weighted least squares over all six IMU channels (and the video roll angle, if any) of all runs, each from first contact until its measured roll angle reaches {} deg (the trip phase; beyond it the timing of a near-threshold rollover, not the soil, dominates the residual, so the rollover outcome is matched instead); weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. The RMS errors above are over that window. Uncertainties: Gauss-Newton at the optimum. {:.1} s; populations evaluated on {}.\n",
+        "\nObjective: weighted least squares over all six IMU channels (and the video roll angle, if any) of all runs, each from first contact until its measured roll angle reaches {} deg (the trip phase; beyond it the timing of a near-threshold rollover, not the soil, dominates the residual, so the rollover outcome is matched instead); weights 1/sigma^2 with sigma from the data's second differences ({:?}); one bias per channel for the series, solved in closed form. The RMS errors above are over that window. Uncertainties: the final model's from the tempered posterior (above), the baseline's from Gauss-Newton at its optimum (white-noise weights: too small under model error). {:.1} s; populations evaluated on {}.\n",
         problem.window_roll_deg,
         o.noise_sigma.map(|s| (s * 1e4).round() / 1e4),
         wall_s,

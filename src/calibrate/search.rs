@@ -115,11 +115,15 @@ pub struct Budget {
     /// Nelder-Mead polish on the whole window: starts and evaluations per start.
     pub polish_starts: usize,
     pub polish_evals: usize,
+    /// Posterior sampling of the final family (posterior.rs): walkers and
+    /// steps of the ensemble sampler (0 steps: none, Gauss-Newton sigmas only).
+    pub walkers: usize,
+    pub mcmc_steps: usize,
 }
 
 impl Default for Budget {
     fn default() -> Self {
-        Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160 }
+        Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160, walkers: 32, mcmc_steps: 60 }
     }
 }
 
@@ -357,6 +361,11 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
         Some(inv) => (0..d).map(|i| (s2 * inv[(i, i)]).max(0.0).sqrt()).collect(),
         None => vec![f64::NAN; d],
     }
+}
+
+/// The unit coordinate of one parameter value (not clamped: outside [0, 1] when out of bounds).
+pub fn unit_of_param(p: &Param, x: f64) -> f64 {
+    p.unit_of_value(x)
 }
 
 /// Unit coordinates of a family's parameters (for seeding).

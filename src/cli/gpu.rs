@@ -218,7 +218,7 @@ fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
     use rollmap::measured::series::Series;
     let s = Series::load(dir)?;
     let vehicle = VehicleFile::load("scaled-suv")?;
-    let p = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, WINDOW_ROLL_DEG);
+    let p = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, WINDOW_ROLL_DEG)?;
     let g = open_gpu()?;
     let h = p.integ.dt_s;
     let steps_per_candidate: f64 = p.runs.iter().map(|&i| s.runs[i].t_s[p.lens[i] - 1] / h).sum();

@@ -191,19 +191,23 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     }
     let known: Vec<&str> = rollmap::calibrate::search::families().iter().skip(1).map(|f| f.name).collect();
     for e in &a.effects {
-        anyhow::ensure!(known.contains(&e.as_str()), "--effects: unknown effect `{e}` (known: {})", known.join(", "));
+        anyhow::ensure!(
+            known.contains(&e.as_str()) || (e == "none" && a.effects.len() == 1),
+            "--effects: unknown effect `{e}` (known: {}; or `none` alone: the baseline only)",
+            known.join(", ")
+        );
     }
     let vehicle_ref = {
         let p = a.dir.join(&s.spec.vehicle);
         if p.is_file() {
-            p.display().to_string()
+            p.canonicalize().unwrap_or(p).display().to_string()
         } else {
             s.spec.vehicle.clone()
         }
     };
     let vehicle = VehicleFile::load(&vehicle_ref)?;
     anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
-    let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg);
+    let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg)?.with_vehicle_ref(&vehicle_ref);
     let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
     let ev = super::gpu::open_backend(a.backend, false)?;
     let bar = indicatif::ProgressBar::new(1);
@@ -229,6 +233,103 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             j["baseline"]["rms_roll_rate_radps"].as_f64().unwrap_or(f64::NAN),
             j["final"]["rms_roll_rate_radps"].as_f64().unwrap_or(f64::NAN)
         );
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct PredictArgs {
+    /// A calibration folder (`rollmap calibrate --out`): report.json, soil.toml, posterior.csv.
+    pub dir: PathBuf,
+    /// Sled speeds [km/h], comma separated.
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["from_kmh", "to_kmh", "step_kmh"])]
+    pub speeds_kmh: Vec<f64>,
+    /// Lowest sled speed of a range [km/h].
+    #[arg(long, requires_all = ["to_kmh", "step_kmh"])]
+    pub from_kmh: Option<f64>,
+    /// Highest sled speed of a range [km/h].
+    #[arg(long)]
+    pub to_kmh: Option<f64>,
+    /// Step of the range [km/h].
+    #[arg(long)]
+    pub step_kmh: Option<f64>,
+    /// Yaw orientations [deg], comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub yaw_deg: Vec<f64>,
+    /// Write predict.csv and predict.png here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object: {"cells": [...], "v_crit": [...]}.
+    #[arg(long)]
+    pub json: bool,
+    /// Posterior samples used (evenly thinned from posterior.csv).
+    #[arg(long, default_value_t = 100)]
+    pub samples: usize,
+    /// Where the batch runs.
+    #[arg(long, value_enum, default_value_t = super::gpu::BackendKind::Gpu)]
+    pub backend: super::gpu::BackendKind,
+}
+
+pub fn predict(a: PredictArgs) -> Result<()> {
+    use rollmap::calibrate::predict;
+    let speeds: Vec<f64> = match (a.from_kmh, a.to_kmh, a.step_kmh) {
+        (Some(lo), Some(hi), Some(step)) => {
+            anyhow::ensure!(step > 0.0 && hi >= lo && lo >= 0.0, "--from-kmh/--to-kmh/--step-kmh: need 0 <= from <= to and step > 0");
+            let n = ((hi - lo) / step + 1e-9).floor() as usize;
+            (0..=n).map(|k| ((lo + k as f64 * step) * 1e6).round() / 1e6).collect()
+        }
+        _ => a.speeds_kmh.clone(),
+    };
+    anyhow::ensure!(!speeds.is_empty(), "give --speeds-kmh LIST or --from-kmh A --to-kmh B --step-kmh S");
+    anyhow::ensure!(speeds.iter().all(|v| v.is_finite() && (0.0..=180.0).contains(v)), "sled speeds must lie in [0, 180] km/h");
+    anyhow::ensure!(speeds.windows(2).all(|w| w[0] < w[1]), "sled speeds must increase");
+    anyhow::ensure!(a.yaw_deg.iter().all(|y| y.is_finite() && y.abs() <= 180.0), "--yaw-deg: each in [-180, 180]");
+    anyhow::ensure!(a.yaw_deg.windows(2).all(|w| w[0] < w[1]), "--yaw-deg must increase");
+    anyhow::ensure!(a.samples > 0, "--samples must be > 0");
+    let c = predict::load(&a.dir, a.samples)?;
+    if !c.adequate {
+        eprintln!("warning: the calibration says its model is not adequate for the series; predictions inherit that:");
+        for r in &c.adequacy_reasons {
+            eprintln!("  - {r}");
+        }
+    }
+    if c.samples.is_empty() {
+        eprintln!("note: {} has no posterior.csv: P(rollover) is that of the point estimate alone", a.dir.display());
+    }
+    let backend = super::gpu::open_backend(a.backend, false)?;
+    let n = (c.samples.len() + 1) * speeds.len() * a.yaw_deg.len();
+    let bar = super::gpu::progress_bar(n, "predict");
+    let p = predict::predict(&c, &speeds, &a.yaw_deg, &backend, Some(&|q| super::gpu::feed(&bar, q)))?;
+    bar.finish_and_clear();
+    if let Some(dir) = &a.out {
+        predict::write(dir, &c, &p, &speeds, &a.yaw_deg)?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&p)?);
+        return Ok(());
+    }
+    let kmh = |v: Option<f64>| v.map(|x| format!("{x:.1}")).unwrap_or_else(|| format!("> {:.1}", speeds[speeds.len() - 1]));
+    println!(
+        "prediction from the calibration of `{}`: {} posterior samples x {} conditions on {} ({:.1} s, {:.2e} instance-steps/s)",
+        c.series,
+        c.samples.len(),
+        speeds.len() * a.yaw_deg.len(),
+        p.backend,
+        p.elapsed_s,
+        p.instance_steps as f64 / p.elapsed_s.max(1e-9)
+    );
+    for v in &p.v_crit {
+        println!(
+            "  yaw {:5.1} deg: critical sled speed median {} km/h, 90 % interval [{}, {}] km/h (point estimate {})",
+            v.yaw_deg,
+            kmh(v.median_kmh),
+            kmh(v.p05_kmh),
+            kmh(v.p95_kmh),
+            kmh(v.at_estimate_kmh)
+        );
+    }
+    if let Some(dir) = &a.out {
+        println!("  wrote {}/predict.csv and predict.png", dir.display());
     }
     Ok(())
 }

@@ -45,6 +45,8 @@ pub enum Command {
     Series(measured::SeriesArgs),
     /// Calibrate the soil model to a measured series, trace the residual to an effect, report before/after.
     Calibrate(measured::CalibrateArgs),
+    /// Predict rollover from a calibration: the outcome at the estimate and P(rollover) over the posterior, per speed and yaw.
+    Predict(measured::PredictArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),
 }
@@ -65,5 +67,6 @@ pub fn main() -> anyhow::Result<()> {
         Command::SynthSeries(a) => measured::synth(a),
         Command::Series(a) => measured::series(a),
         Command::Calibrate(a) => measured::calibrate(a),
+        Command::Predict(a) => measured::predict(a),
     }
 }

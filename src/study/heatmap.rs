@@ -33,6 +33,9 @@ pub struct Heatmap<'a> {
     pub range: (f64, f64),
     pub diverging: bool,
     pub legend: Vec<String>,
+    /// Points drawn over the cells, at fractional cell coordinates (0.5 is a
+    /// cell's centre): (x, y, filled, label), e.g. the measured runs.
+    pub points: Vec<(f64, f64, bool, String)>,
 }
 
 fn diverging_colour(f: f64) -> RGBColor {
@@ -114,6 +117,12 @@ impl Heatmap<'_> {
                     root.draw(&Text::new(text, p, style))?;
                 }
             }
+        }
+        for (x, y, filled, label) in &self.points {
+            let style = if *filled { BLACK.filled() } else { BLACK.stroke_width(2) };
+            chart.draw_series(std::iter::once(Circle::new((*x, *y), 7, style)))?;
+            let p = chart.backend_coord(&(*x, *y));
+            root.draw(&Text::new(label.clone(), (p.0 + 10, p.1 - 18), ("sans-serif", 13).into_font()))?;
         }
         // Tick labels at the cell centres, the axis values themselves.
         let tick = |h, v| TextStyle::from(("sans-serif", 14).into_font()).pos(plotters::style::text_anchor::Pos::new(h, v));

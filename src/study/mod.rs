@@ -104,7 +104,7 @@ pub fn sample_check(study: &Study, rows: &[MapRow], backend: &Backend) -> Result
         let picked: Vec<&MapRow> = (0..k).map(|j| thr[j * thr.len() / k.max(1)]).collect();
         let mut instances = vec![];
         for r in &picked {
-            let soil = crate::io::SoilFile::bed(r.c_s_npm, r.d_s_nspm, r.mu_sn, study.v_eps_mps, Default::default());
+            let soil = study.soil_at(r.c_s_npm, r.d_s_nspm, r.mu_sn);
             instances.push(Instance::new(&soil, r.v_crit_mps.unwrap(), r.yaw_deg.to_radians()));
             instances.push(Instance::new(&soil, r.v_below_mps.unwrap(), r.yaw_deg.to_radians()));
         }

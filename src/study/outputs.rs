@@ -206,6 +206,7 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
                 range: (s.speed_min_mps, s.speed_max_mps),
                 diverging: false,
                 legend: legend(),
+                points: vec![],
             };
             with_atomic_path(&dir.join(&name), |p| hm.draw(p))?;
             files.push(name);
@@ -263,6 +264,7 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
                     "  x diverged".into(),
                     "none, <min, n-m, div: both".into(),
                 ],
+                points: vec![],
             };
             with_atomic_path(&dir.join(&name), |p| hm.draw(p))?;
             files.push(name);

@@ -297,7 +297,7 @@ pub fn advance(
                 let mut instances = Vec::with_capacity(n);
                 for (k, speeds) in chunk {
                     let c = &cp.cells[*k];
-                    let soil = crate::io::SoilFile::bed(c.c_s_npm, c.d_s_nspm, c.mu_sn, study.v_eps_mps, Default::default());
+                    let soil = study.soil_at(c.c_s_npm, c.d_s_nspm, c.mu_sn);
                     instances.extend(speeds.iter().map(|&v| Instance::new(&soil, v, c.yaw_deg.to_radians())));
                 }
                 let batch = Batch { model, vehicle: study.vehicle.clone(), integ: study.integ, instances, trace: vec![] };

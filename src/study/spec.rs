@@ -2,7 +2,7 @@
 //! sled-speed search, integration settings, output folder. Parse and validate;
 //! errors name the file, line and field.
 
-use crate::io::{soil::default_soil, DataError, VehicleFile};
+use crate::io::{soil::default_soil, DataError, SoilFile, VehicleFile};
 use crate::simulation::soil_trip::{Integration, ModelKind};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -23,8 +23,11 @@ pub struct StudyFile {
     pub search: Search,
     #[serde(default)]
     pub integration: IntegrationSpec,
+    /// `soil = "PATH"` (a soil file, e.g. a calibration's soil.toml, relative
+    /// to the study file: the base soil, effects included; a soil axis given
+    /// overrides its value) or a `[soil]` table (the default soil's settings).
     #[serde(default)]
-    pub soil: SoilSpec,
+    pub soil: SoilRef,
     #[serde(default)]
     pub plot: PlotSpec,
     /// The maneuver of every cell: `soil_trip` (the default and, for a
@@ -59,9 +62,13 @@ pub enum Spacing {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Axes {
-    pub c_s_npm: Axis,
-    pub d_s_nspm: Axis,
-    pub mu_sn: Axis,
+    /// The soil axes may be left out when the study names a soil file (its value is then the one value).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_s_npm: Option<Axis>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_s_nspm: Option<Axis>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu_sn: Option<Axis>,
     pub yaw_deg: Axis,
 }
 
@@ -103,6 +110,20 @@ fn d_phi() -> f64 {
 impl Default for IntegrationSpec {
     fn default() -> Self {
         IntegrationSpec { dt_s: d_dt(), t_end_s: d_t_end(), phi_roll_deg: d_phi() }
+    }
+}
+
+/// The soil of a study: a soil file, or settings of the default soil.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum SoilRef {
+    File(String),
+    Table(SoilSpec),
+}
+
+impl Default for SoilRef {
+    fn default() -> Self {
+        SoilRef::Table(SoilSpec::default())
     }
 }
 
@@ -210,6 +231,8 @@ pub struct Study {
     pub vehicle: VehicleFile,
     pub integ: Integration,
     pub v_eps_mps: f64,
+    /// The base soil: the soil file's (effects included), or the default soil's settings.
+    pub base_soil: SoilFile,
     /// Axis values in the order of [`AxisName::ALL`].
     pub axes: [Vec<f64>; 4],
 }
@@ -251,7 +274,38 @@ impl Study {
         if models.len() != spec.models.len() {
             return Err(fail("models", "lists a model twice".into()));
         }
-        let axes_spec = [&spec.axes.c_s_npm, &spec.axes.d_s_nspm, &spec.axes.mu_sn, &spec.axes.yaw_deg];
+        let base_soil = match &spec.soil {
+            SoilRef::File(f) => {
+                let p = file.parent().unwrap_or(Path::new(".")).join(f);
+                SoilFile::load_file(&p).map_err(|e| fail("soil", e.to_string()))?
+            }
+            SoilRef::Table(t) => {
+                let v_eps_mps = match t.v_eps_mps {
+                    Some(v) if v > 0.0 && v.is_finite() => v,
+                    Some(v) => return Err(fail("soil.v_eps_mps", format!("must be > 0, got {v}"))),
+                    None => default_soil()?.v_eps_mps,
+                };
+                SoilFile::bed(0.0, 0.0, 0.0, v_eps_mps, Default::default())
+            }
+        };
+        if base_soil.rigid {
+            return Err(fail("soil", "a threshold map needs a soft soil, not rigid ground".into()));
+        }
+        let from_file = matches!(spec.soil, SoilRef::File(_));
+        let single = |v: f64| Axis::List(vec![v]);
+        let soil_axis = |ax: &Option<Axis>, v: f64, key: &str| -> Result<Axis, DataError> {
+            match (ax, from_file) {
+                (Some(a), _) => Ok(a.clone()),
+                (None, true) => Ok(single(v)),
+                (None, false) => Err(fail(&format!("axes.{key}"), "is required (or name a soil file: soil = \"PATH\")".into())),
+            }
+        };
+        let (cs_ax, ds_ax, mu_ax) = (
+            soil_axis(&spec.axes.c_s_npm, base_soil.c_s_npm, "c_s_npm")?,
+            soil_axis(&spec.axes.d_s_nspm, base_soil.d_s_nspm, "d_s_nspm")?,
+            soil_axis(&spec.axes.mu_sn, base_soil.mu_sn, "mu_sn")?,
+        );
+        let axes_spec = [&cs_ax, &ds_ax, &mu_ax, &spec.axes.yaw_deg];
         let mut axes: [Vec<f64>; 4] = Default::default();
         for (k, (name, ax)) in AxisName::ALL.iter().zip(axes_spec).enumerate() {
             let field = format!("axes.{}", name.key());
@@ -326,17 +380,18 @@ impl Study {
         if spec.plot.x == spec.plot.y {
             return Err(fail("plot.y", "must differ from plot.x".into()));
         }
-        let v_eps_mps = match spec.soil.v_eps_mps {
-            Some(v) if v > 0.0 && v.is_finite() => v,
-            Some(v) => return Err(fail("soil.v_eps_mps", format!("must be > 0, got {v}"))),
-            None => default_soil()?.v_eps_mps,
-        };
+        let v_eps_mps = base_soil.v_eps_mps;
         let integ = Integration { dt_s: i.dt_s, t_end_s: i.t_end_s, phi_roll_deg: i.phi_roll_deg, ..Default::default() };
-        Ok(Study { file: file.to_path_buf(), spec, vehicle, integ, v_eps_mps, axes })
+        Ok(Study { file: file.to_path_buf(), spec, vehicle, integ, v_eps_mps, base_soil, axes })
     }
 
     pub fn models(&self) -> Vec<ModelKind> {
         self.spec.models.clone()
+    }
+
+    /// The soil of a cell: the base soil (effects included) with the cell's c_S, d_S, mu_SN.
+    pub fn soil_at(&self, c_s_npm: f64, d_s_nspm: f64, mu_sn: f64) -> SoilFile {
+        SoilFile { c_s_npm, d_s_nspm, mu_sn, ..self.base_soil.clone() }
     }
 
     /// Cells per model.
@@ -361,6 +416,9 @@ impl Study {
         h.update(serde_json::to_string(&self.spec.search).unwrap());
         h.update(serde_json::to_string(&self.spec.integration).unwrap());
         h.update(self.v_eps_mps.to_le_bytes());
+        for v in self.base_soil.effects.to_array() {
+            h.update(v.to_le_bytes());
+        }
         h.update(format!("{:?}", self.vehicle));
         h.update(env!("CARGO_PKG_VERSION"));
         h.finalize().iter().take(12).map(|b| format!("{b:02x}")).collect()

@@ -1,0 +1,325 @@
+//! Parameter uncertainty that holds when the model is wrong: a tempered
+//! likelihood sampled by an affine-invariant ensemble sampler.
+//!
+//! Why: the objective is a sum of squares of residuals with white-noise
+//! weights. When the model is misspecified (another simulator's tire, an
+//! effect the library lacks) the residuals are (a) larger than the sensor
+//! noise and (b) strongly autocorrelated, and the white-noise likelihood
+//! exp(-chi2/2) is then far too sharp: Gauss-Newton on it gave 0.1 % sigmas
+//! for parameters that were off by large factors, because the parameters
+//! trade off along ridges that a local quadratic does not see.
+//!
+//! What: the likelihood is tempered, exp(-chi2 / (2 s)), with
+//! s = max(1, chi2_min / N) * tau, where chi2_min / N is the reduced
+//! chi-square at the optimum (the residual variance in units of the noise
+//! variance: a "Birge ratio" scale, as for a quasi-likelihood) and tau is the
+//! integrated autocorrelation time of the normalised residuals (so N / tau
+//! is the effective number of independent samples). For a correct model with
+//! white noise s = 1 and this is the ordinary posterior. The posterior over
+//! the unit cube of the search coordinates (a uniform prior there: uniform or
+//! log-uniform in the parameters, within the search bounds) is sampled by
+//! Goodman and Weare's stretch move (as emcee does), the walkers of each half
+//! evaluated as one population by the residual kernel or the CPU reference.
+//! A ridge is then seen as what it is: a long, correlated cloud.
+
+use super::objective::Problem;
+use super::search::{Budget, Family};
+use crate::engine::Backend;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+/// How the likelihood was tempered.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Tempering {
+    /// chi2 / N at the optimum.
+    pub chi2_per_sample: f64,
+    /// Integrated autocorrelation time of the normalised residuals [samples].
+    pub tau_samples: f64,
+    /// The scale s of chi2 in the tempered log-likelihood -chi2 / (2 s).
+    pub scale: f64,
+}
+
+/// Samples of the posterior of one family, in its search coordinates.
+#[derive(Clone, Debug, Serialize)]
+pub struct Posterior {
+    pub family: String,
+    /// Parameter names (the effects table's names for an effect's strength).
+    pub names: Vec<String>,
+    /// Samples: search coordinates of the family's parameters.
+    #[serde(skip)]
+    pub x: Vec<Vec<f64>>,
+    /// Weight of each sample (equal: the sampler's draws).
+    #[serde(skip)]
+    pub weight: Vec<f64>,
+    /// chi2 of each sample.
+    #[serde(skip)]
+    pub chi2: Vec<f64>,
+    pub tempering: Tempering,
+    pub walkers: usize,
+    pub steps: usize,
+    pub burn_in: usize,
+    pub acceptance: f64,
+}
+
+/// Integrated autocorrelation time of a series by Sokal's automatic window
+/// (the smallest M with M >= 5 tau(M)), as emcee estimates it.
+pub fn autocorrelation_time(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 10 {
+        return 1.0;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+    if var <= 0.0 {
+        return 1.0;
+    }
+    let rho = |k: usize| (0..n - k).map(|i| (x[i] - mean) * (x[i + k] - mean)).sum::<f64>() / (n as f64 * var);
+    let mut tau = 1.0;
+    for m in 1..n / 2 {
+        tau += 2.0 * rho(m);
+        if m as f64 >= 5.0 * tau {
+            break;
+        }
+    }
+    tau.max(1.0)
+}
+
+/// The tempering of a family at its optimum `x`: the reduced chi-square and
+/// the autocorrelation time of the normalised residuals (the mean over runs
+/// and channels, weighted by their samples).
+pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
+    let cand = family.candidate(x);
+    let fit = problem.fit(&cand);
+    let sims = problem.simulate_window(&cand);
+    let (mut tau_sum, mut weight) = (0.0, 0.0);
+    for (&i, sim) in problem.runs.iter().zip(&sims) {
+        let run = &problem.series.runs[i];
+        for c in 0..6 {
+            let r: Vec<f64> = run.channels[c]
+                .iter()
+                .take(sim.channels[c].len())
+                .enumerate()
+                .filter_map(|(k, m)| m.map(|m| (m - fit.biases[c] - sim.channels[c][k]) / problem.sigma[c]))
+                .collect();
+            if r.len() >= 10 {
+                tau_sum += autocorrelation_time(&r) * r.len() as f64;
+                weight += r.len() as f64;
+            }
+        }
+    }
+    let tau = if weight > 0.0 { tau_sum / weight } else { 1.0 };
+    let chi2_per_sample = fit.objective / fit.samples.max(1) as f64;
+    Tempering { chi2_per_sample, tau_samples: tau, scale: chi2_per_sample.max(1.0) * tau }
+}
+
+/// Samples the tempered posterior of `family` around its optimum `x`, the
+/// walkers started from a Gaussian of the Gauss-Newton `sigma` widened by the
+/// tempering. The chi2 of the walkers is computed by the CPU reference in
+/// f64: at s near 1 the posterior's width is a few units of chi2, and the f32
+/// residual kernel's chi2 is off by about 1e-3 of some thousands (measured in
+/// tests/calibration_gpu.rs), as much as the width itself.
+pub fn sample(problem: &Problem, family: &Family, x: &[f64], sigma: &[f64], budget: &Budget, seed: u64) -> anyhow::Result<Posterior> {
+    let backend = &Backend::Cpu { f64: true };
+    let t = tempering(problem, family, x);
+    let d = family.params.len();
+    let walkers = budget.walkers.max(2 * d + 2) & !1;
+    let steps = budget.mcmc_steps.max(2);
+    let burn_in = steps / 2;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_9051);
+    let u0 = super::search::unit_of(family, x);
+    let log_post = |us: &[Vec<f64>]| -> anyhow::Result<Vec<(f64, f64)>> {
+        let inside: Vec<bool> = us.iter().map(|u| u.iter().all(|v| (0.0..=1.0).contains(v))).collect();
+        let cands: Vec<_> = us.iter().map(|u| family.candidate(&family.at_unit(u))).collect();
+        let chi2 = problem.objectives(&cands, backend)?;
+        Ok(chi2
+            .iter()
+            .zip(&inside)
+            .map(|(&c, &ok)| if ok && c.is_finite() { (-c / (2.0 * t.scale), c) } else { (f64::NEG_INFINITY, c) })
+            .collect())
+    };
+    // Start from the Gauss-Newton Gaussian, widened by sqrt(s); a small ball
+    // where Gauss-Newton has no answer.
+    let gaussian = |rng: &mut rand::rngs::StdRng| {
+        let u1: f64 = rng.random::<f64>().max(1e-300);
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos()
+    };
+    let mut pos: Vec<Vec<f64>> = (0..walkers)
+        .map(|_| {
+            let xs: Vec<f64> = (0..d)
+                .map(|i| {
+                    let sd = sigma.get(i).copied().filter(|v| v.is_finite() && *v > 0.0).map(|v| v * t.scale.sqrt());
+                    match sd {
+                        Some(sd) => x[i] + sd * gaussian(&mut rng),
+                        None => x[i],
+                    }
+                })
+                .collect();
+            // unit_of clamps into the cube; a coordinate that left its bounds
+            // (or a log parameter pushed below 0) falls back to a small ball.
+            let u: Vec<f64> = family
+                .params
+                .iter()
+                .zip(&xs)
+                .zip(&u0)
+                .map(|((p, &xv), &v0)| {
+                    let v = if p.log && xv <= 0.0 { f64::NAN } else { super::search::unit_of_param(p, xv) };
+                    if v.is_finite() && v > 0.0 && v < 1.0 && v != v0 {
+                        v
+                    } else {
+                        (v0 + 2e-3 * (rng.random::<f64>() - 0.5)).clamp(0.0, 1.0)
+                    }
+                })
+                .collect();
+            u
+        })
+        .collect();
+    let mut lp = log_post(&pos)?;
+    let (mut accepted, mut proposed) = (0usize, 0usize);
+    let (mut xs, mut chi2s) = (vec![], vec![]);
+    let a = 2.0f64; // stretch scale
+    for step in 0..steps {
+        for half in 0..2 {
+            let (active, other): (Vec<usize>, Vec<usize>) = (0..walkers).partition(|&k| k % 2 == half);
+            let mut props = vec![];
+            let mut zs = vec![];
+            for &k in &active {
+                let j = other[rng.random_range(0..other.len())];
+                let z = ((a - 1.0) * rng.random::<f64>() + 1.0).powi(2) / a;
+                props.push((0..d).map(|i| pos[j][i] + z * (pos[k][i] - pos[j][i])).collect::<Vec<f64>>());
+                zs.push(z);
+            }
+            let lq = log_post(&props)?;
+            for (n, &k) in active.iter().enumerate() {
+                proposed += 1;
+                let log_accept = (d as f64 - 1.0) * zs[n].ln() + lq[n].0 - lp[k].0;
+                if lq[n].0.is_finite() && rng.random::<f64>().ln() < log_accept {
+                    pos[k] = props[n].clone();
+                    lp[k] = lq[n];
+                    accepted += 1;
+                }
+            }
+        }
+        if step >= burn_in {
+            for k in 0..walkers {
+                xs.push(family.at_unit(&pos[k]));
+                chi2s.push(lp[k].1);
+            }
+        }
+    }
+    let n = xs.len();
+    Ok(Posterior {
+        family: family.name.to_string(),
+        names: family.params.iter().map(|p| p.name.to_string()).collect(),
+        x: xs,
+        weight: vec![1.0 / n.max(1) as f64; n],
+        chi2: chi2s,
+        tempering: t,
+        walkers,
+        steps,
+        burn_in,
+        acceptance: accepted as f64 / proposed.max(1) as f64,
+    })
+}
+
+/// Summary statistics of one parameter (in parameter values, not coordinates).
+#[derive(Clone, Debug, Serialize)]
+pub struct ParamSummary {
+    pub name: String,
+    pub mean: f64,
+    pub sd: f64,
+    pub p05: f64,
+    pub median: f64,
+    pub p95: f64,
+}
+
+impl Posterior {
+    /// Parameter values of sample `k` (a reciprocal coordinate turned into its value).
+    pub fn values(&self, family: &Family, k: usize) -> Vec<f64> {
+        family.params.iter().zip(&self.x[k]).map(|(p, &x)| p.value(x)).collect()
+    }
+
+    pub fn summaries(&self, family: &Family) -> Vec<ParamSummary> {
+        (0..family.params.len())
+            .map(|i| {
+                let mut v: Vec<(f64, f64)> = (0..self.x.len()).map(|k| (self.values(family, k)[i], self.weight[k])).collect();
+                let wsum: f64 = v.iter().map(|p| p.1).sum::<f64>().max(1e-300);
+                let mean = v.iter().map(|p| p.0 * p.1).sum::<f64>() / wsum;
+                let sd = (v.iter().map(|p| (p.0 - mean).powi(2) * p.1).sum::<f64>() / wsum).sqrt();
+                v.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
+                let q = |p: f64| {
+                    let mut acc = 0.0;
+                    for (x, w) in &v {
+                        acc += w / wsum;
+                        if acc >= p {
+                            return *x;
+                        }
+                    }
+                    v.last().map_or(f64::NAN, |x| x.0)
+                };
+                ParamSummary { name: family.params[i].name.to_string(), mean, sd, p05: q(0.05), median: q(0.5), p95: q(0.95) }
+            })
+            .collect()
+    }
+
+    /// Correlation matrix of the search coordinates (log parameters in log space).
+    pub fn correlations(&self) -> Vec<Vec<f64>> {
+        let d = self.names.len();
+        let n = self.x.len().max(1) as f64;
+        let mean: Vec<f64> = (0..d).map(|i| self.x.iter().map(|x| x[i]).sum::<f64>() / n).collect();
+        let cov = |i: usize, j: usize| self.x.iter().map(|x| (x[i] - mean[i]) * (x[j] - mean[j])).sum::<f64>() / n;
+        (0..d).map(|i| (0..d).map(|j| cov(i, j) / (cov(i, i) * cov(j, j)).sqrt().max(1e-300)).collect()).collect()
+    }
+
+    /// Standard deviation of each search coordinate (what report.json's sigmas carry over).
+    pub fn coordinate_sd(&self) -> Vec<f64> {
+        let d = self.names.len();
+        let n = self.x.len().max(1) as f64;
+        (0..d)
+            .map(|i| {
+                let m = self.x.iter().map(|x| x[i]).sum::<f64>() / n;
+                (self.x.iter().map(|x| (x[i] - m).powi(2)).sum::<f64>() / n).sqrt()
+            })
+            .collect()
+    }
+
+    /// The ridges in words: every pair of parameters correlated by |r| >= 0.7.
+    pub fn ridges_in_words(&self) -> Vec<String> {
+        let c = self.correlations();
+        let mut out = vec![];
+        for (i, row) in c.iter().enumerate() {
+            for (j, &r) in row.iter().enumerate().skip(i + 1) {
+                if r.abs() >= 0.7 {
+                    out.push(format!(
+                        "`{}` and `{}` trade off (correlation {r:+.2}): {}, so the data fix a combination of the two better than either alone",
+                        self.names[i],
+                        self.names[j],
+                        if r > 0.0 { "raising both together keeps the fit" } else { "raising one and lowering the other keeps the fit" }
+                    ));
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn autocorrelation_time_of_white_and_of_smoothed_noise() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let white: Vec<f64> = (0..4000).map(|_| rng.random::<f64>() - 0.5).collect();
+        let tau = autocorrelation_time(&white);
+        assert!((tau - 1.0).abs() < 0.3, "white noise: tau {tau}");
+        // An AR(1) process x_k = a x_{k-1} + e has tau = (1 + a) / (1 - a).
+        let a = 0.9;
+        let mut x = vec![0.0];
+        for k in 1..20000 {
+            let e = rng.random::<f64>() - 0.5;
+            x.push(a * x[k - 1] + e);
+        }
+        let tau = autocorrelation_time(&x);
+        assert!((tau / 19.0 - 1.0).abs() < 0.3, "AR(1) a = 0.9: tau {tau}, want 19");
+    }
+}

@@ -1,0 +1,194 @@
+//! From a series to a map you can trust: the calibrated soil file, the
+//! tempered posterior, `predict`, and studies over a calibrated soil.
+//!
+//! - The posterior's 90 % intervals cover the truth on series of the
+//!   project's own generator over seeds, and widen on a series made with a
+//!   different tire (ignored heavy tests: `cargo test --release --test
+//!   calibration_uncertainty -- --ignored`).
+//! - `predict` at a series' own runs reproduces their outcomes at the point
+//!   estimate; P(rollover) is 0 far below and 1 far above the threshold.
+//! - A study with `soil = ` the calibrated soil file gives the v_crit of
+//!   `critical` on that soil.
+
+mod common;
+use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
+use rollmap::calibrate::search::Budget;
+use rollmap::calibrate::{close_the_loop, report, Calibration};
+use rollmap::engine::Backend;
+use rollmap::io::VehicleFile;
+use rollmap::measured::series::Series;
+use rollmap::measured::synth::{write_series, SynthSpec};
+use std::path::Path;
+
+const BUDGET: Budget = Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160, walkers: 32, mcmc_steps: 60 };
+
+fn series(dir: &Path, generator: VehicleFile, seed: u64) {
+    let spec = SynthSpec {
+        name: format!("truth-{seed}"),
+        vehicle: generator,
+        vehicle_ref: "scaled-suv".into(),
+        soil: common::sandbed(),
+        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)],
+        sample_rate_hz: 1000.0,
+        t_end_s: 1.5,
+        sensor_position_m: [0.0, 0.0, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed,
+        comment: "test".into(),
+    };
+    write_series(&spec, dir).unwrap();
+}
+
+/// Calibrates the baseline only (no effect candidates) and writes the report into `out`.
+fn calibrate(series_dir: &Path, out: &Path, seed: u64) -> Calibration {
+    let s = Series::load(series_dir).unwrap();
+    let p = Problem::new(&s, &common::suv(), common::sandbed().v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let o = close_the_loop(&p, &BUDGET, seed, &["baseline".to_string()], &backend, &|_| {}).unwrap();
+    report::write(out, &p, &o, 0.0).unwrap();
+    o
+}
+
+/// Whether the posterior's 90 % interval of each soil parameter covers the truth.
+fn covers(o: &Calibration) -> [bool; 3] {
+    let post = o.posterior.as_ref().expect("a posterior");
+    let fam = rollmap::calibrate::search::families().into_iter().find(|f| f.name == post.family).unwrap();
+    let truth = common::sandbed();
+    let s = post.summaries(&fam);
+    let want = [truth.c_s_npm, truth.d_s_nspm, truth.mu_sn];
+    std::array::from_fn(|i| s[i].p05 <= want[i] && want[i] <= s[i].p95)
+}
+
+fn relative_sd(o: &Calibration, i: usize) -> f64 {
+    let post = o.posterior.as_ref().unwrap();
+    let fam = rollmap::calibrate::search::families().into_iter().find(|f| f.name == post.family).unwrap();
+    let s = &post.summaries(&fam)[i];
+    s.sd / s.mean.abs()
+}
+
+/// Heavy (about 30 s): three seeds (README: `--ignored`).
+#[test]
+#[ignore]
+fn intervals_cover_the_truth_on_three_seeds() {
+    let mut hits = 0;
+    for seed in [21, 22, 23] {
+        let tmp = tempfile::tempdir().unwrap();
+        series(&tmp.path().join("s"), common::suv(), seed);
+        let o = calibrate(&tmp.path().join("s"), &tmp.path().join("out"), seed);
+        let c = covers(&o);
+        println!("seed {seed}: covered {c:?}, tempering {:?}", o.posterior.as_ref().unwrap().tempering);
+        hits += c.iter().filter(|&&b| b).count();
+    }
+    assert!(hits >= 7, "90 % intervals covered the truth in only {hits} of 9 parameter-seeds");
+}
+
+/// Heavy: ten seeds, reported per parameter (README: `--ignored`).
+#[test]
+#[ignore]
+fn intervals_cover_the_truth_in_at_least_8_of_10_seeds() {
+    let mut per_param = [0; 3];
+    for seed in 31..41 {
+        let tmp = tempfile::tempdir().unwrap();
+        series(&tmp.path().join("s"), common::suv(), seed);
+        let o = calibrate(&tmp.path().join("s"), &tmp.path().join("out"), seed);
+        for (k, c) in covers(&o).iter().enumerate() {
+            per_param[k] += *c as usize;
+        }
+    }
+    println!("coverage of the 90 % intervals over 10 seeds: c_S {}, d_S {}, mu_SN {}", per_param[0], per_param[1], per_param[2]);
+    assert!(per_param.iter().all(|&n| n >= 8), "coverage {per_param:?} of 10");
+}
+
+/// A different tire than the calibration assumes: the intervals must widen
+/// (the tempered posterior) rather than claim 0.1 %. Heavy (about 25 s).
+#[test]
+#[ignore]
+fn a_misspecified_model_gets_wider_intervals() {
+    let tmp = tempfile::tempdir().unwrap();
+    series(&tmp.path().join("good"), common::suv(), 24);
+    let good = calibrate(&tmp.path().join("good"), &tmp.path().join("good-out"), 24);
+    let mut v = common::suv();
+    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
+    v.tire.lateral.df0_n = [900.0, 1200.0];
+    v.tire.lateral.fm_n = [32.0, 58.0];
+    v.tire.lateral.fs_n = [31.0, 57.0];
+    series(&tmp.path().join("bad"), v, 24);
+    let bad = calibrate(&tmp.path().join("bad"), &tmp.path().join("bad-out"), 24);
+    let tb = bad.posterior.as_ref().unwrap().tempering;
+    let tg = good.posterior.as_ref().unwrap().tempering;
+    println!("tempering good {tg:?}, different tire {tb:?}");
+    assert!(tb.scale > 3.0 * tg.scale, "the misfit must temper the likelihood more");
+    for i in 0..3 {
+        let (g, b) = (relative_sd(&good, i), relative_sd(&bad, i));
+        println!("parameter {i}: relative sd good {g:.4}, different tire {b:.4}");
+        assert!(b > 0.005, "parameter {i}: {b:.4} relative sd under model error looks falsely sure");
+    }
+}
+
+#[test]
+fn predict_reproduces_the_runs_and_is_sure_only_far_from_the_threshold() {
+    let tmp = tempfile::tempdir().unwrap();
+    series(&tmp.path().join("s"), common::suv(), 25);
+    let out = tmp.path().join("out");
+    calibrate(&tmp.path().join("s"), &out, 25);
+    for f in ["report.json", "report.md", "soil.toml", "posterior.csv"] {
+        assert!(out.join(f).is_file(), "calibrate wrote no {f}");
+    }
+    let c = rollmap::calibrate::predict::load(&out, 40).unwrap();
+    assert!(c.samples.len() >= 20);
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let speeds = [8.0, 20.0, 24.0, 60.0];
+    let p = rollmap::calibrate::predict::predict(&c, &speeds, &[0.0], &backend, None).unwrap();
+    let cell = |v: f64| p.cells.iter().find(|c| c.speed_kmh == v).unwrap();
+    assert_eq!(cell(24.0).rolled_over_at_estimate, Some(true), "the 24 km/h run rolled over");
+    assert_eq!(cell(20.0).rolled_over_at_estimate, Some(false), "the 20 km/h run did not");
+    assert_eq!(cell(8.0).p_rollover, Some(0.0), "far below the threshold");
+    assert_eq!(cell(60.0).p_rollover, Some(1.0), "far above the threshold");
+    // Near the threshold the posterior is unsure: between the runs (20 km/h
+    // does not roll, 24 does) find where P leaves 0 on a 0.1 km/h grid, then
+    // look at that interval on a 0.005 km/h grid: some cell has 0 < P < 1.
+    let grid = |lo: f64, step: f64, n: i32| (0..=n).map(|k| ((lo + step * k as f64) * 1e6).round() / 1e6).collect::<Vec<f64>>();
+    let coarse = grid(20.0, 0.1, 40);
+    let qc = rollmap::calibrate::predict::predict(&c, &coarse, &[0.0], &backend, None).unwrap();
+    let k = qc.cells.iter().position(|c| c.p_rollover.unwrap_or(0.0) > 0.0).expect("rolls somewhere between the runs");
+    assert!(k > 0, "P > 0 already at 20 km/h");
+    let fine = grid(coarse[k - 1], 0.005, 20);
+    let q = rollmap::calibrate::predict::predict(&c, &fine, &[0.0], &backend, None).unwrap();
+    let between = q.cells.iter().filter(|c| c.p_rollover.is_some_and(|p| p > 0.0 && p < 1.0)).count();
+    println!("at the threshold: {:?}", q.cells.iter().map(|c| (c.speed_kmh, c.p_rollover)).collect::<Vec<_>>());
+    assert!(between > 0, "P(rollover) jumps from 0 to 1 with no uncertainty at the threshold");
+    let v = &qc.v_crit[0];
+    assert!(v.p05_kmh.unwrap() <= v.median_kmh.unwrap() && v.median_kmh.unwrap() <= v.p95_kmh.unwrap());
+}
+
+#[test]
+fn a_study_over_the_calibrated_soil_gives_the_critical_speed_of_that_soil() {
+    let tmp = tempfile::tempdir().unwrap();
+    series(&tmp.path().join("s"), common::suv(), 26);
+    let out = tmp.path().join("out");
+    calibrate(&tmp.path().join("s"), &out, 26);
+    let study_file = tmp.path().join("study.toml");
+    std::fs::write(
+        &study_file,
+        "name = \"over-calibrated\"\nvehicle = \"scaled-suv\"\nmodels = [\"full\"]\nsoil = \"out/soil.toml\"\n\n[axes]\nyaw_deg = [0.0, 15.0]\n\n[search]\nspeed_min_mps = 3.0\nspeed_max_mps = 9.0\nresolution_mps = 0.05\nladder_steps = 8\n",
+    )
+    .unwrap();
+    let study = rollmap::study::spec::Study::load(&study_file).unwrap();
+    assert_eq!(study.cells_per_model(), 2, "soil axes from the file: one value each");
+    let backend = Backend::Cpu { f64: true };
+    let dir = tmp.path().join("map");
+    rollmap::study::run_study(&study, &backend, None, rollmap::study::search::Shard::whole(), &dir, None, &mut |_| true).unwrap().unwrap();
+    let rows = rollmap::study::outputs::read_map_csv(&dir.join("map.csv")).unwrap();
+    let soil = rollmap::io::SoilFile::load_file(&out.join("soil.toml")).unwrap();
+    for r in &rows {
+        let c = backend.critical_speed(r.model, &common::suv(), &soil, r.yaw_deg.to_radians(), 3.0, 9.0, 0.05, &study.integ).unwrap();
+        let rollmap::simulation::soil_trip::Critical::Threshold { v_crit_mps } = c else { panic!("yaw {}: {c:?}", r.yaw_deg) };
+        let v = r.v_crit_mps.expect("a threshold in the study too");
+        assert!((v - v_crit_mps).abs() <= 0.05 + 1e-9, "yaw {}: study {v} vs critical {v_crit_mps}", r.yaw_deg);
+    }
+}
