@@ -70,6 +70,7 @@ fn close_the_loop_with(
         bias_acc_mps2: 0.1,
         seed,
         comment: "test".into(),
+        realism: Default::default(),
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();

@@ -33,6 +33,7 @@ fn the_residual_kernel_gives_the_cpu_objective() {
         bias_acc_mps2: 0.1,
         seed: 4,
         comment: "test".into(),
+        realism: Default::default(),
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
@@ -104,6 +105,7 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
         bias_acc_mps2: 0.1,
         seed: 5,
         comment: "test".into(),
+        realism: Default::default(),
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();

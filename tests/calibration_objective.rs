@@ -27,6 +27,7 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
         bias_acc_mps2: 0.1,
         seed: 9,
         comment: "test".into(),
+        realism: Default::default(),
     };
     let bias = write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();

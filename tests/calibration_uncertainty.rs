@@ -39,6 +39,7 @@ fn series(dir: &Path, generator: VehicleFile, seed: u64) {
         bias_acc_mps2: 0.1,
         seed,
         comment: "test".into(),
+        realism: Default::default(),
     };
     write_series(&spec, dir).unwrap();
 }

@@ -23,6 +23,7 @@ fn make(dir: &Path, noise: bool) -> [f64; 6] {
         bias_acc_mps2: if noise { 0.1 } else { 0.0 },
         seed: 3,
         comment: "test".into(),
+        realism: Default::default(),
     };
     write_series(&spec, dir).unwrap()
 }

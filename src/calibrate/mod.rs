@@ -68,6 +68,9 @@ pub struct Calibration {
     pub posterior: Option<posterior::Posterior>,
     /// Whether the final model is adequate for the series, and why not.
     pub adequacy: adequacy::Adequacy,
+    /// Leave-one-run-out outcome predictions of the baseline and of the final model.
+    pub held_out_baseline: Vec<HeldOutOutcome>,
+    pub held_out_final: Vec<HeldOutOutcome>,
     pub budget: Budget,
     /// Where the population objectives were computed.
     pub backend: String,
@@ -116,6 +119,74 @@ pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budge
         })
         .collect();
     Some(folds.iter().sum())
+}
+
+/// A held-out run's rollover outcome as predicted by the model calibrated
+/// on the other runs (a user trusts an effect that predicts runs it has not seen).
+#[derive(Clone, Debug, Serialize)]
+pub struct HeldOutOutcome {
+    pub id: String,
+    pub measured_rolled_over: Option<bool>,
+    /// At the family's optimum on the other runs (Nelder-Mead from the all-runs optimum).
+    pub predicted_rolled_over: Option<bool>,
+    /// P(rollover) over the posterior of the other runs (the fold's own
+    /// tempered posterior; None without a posterior).
+    pub p_rollover: Option<f64>,
+    /// Posterior samples of the fold behind that P.
+    pub p_samples: Option<f64>,
+}
+
+/// Leave-one-run-out outcome prediction of a family (`posterior`: of that family).
+pub fn held_out_outcomes(
+    problem: &Problem,
+    fam: &Family,
+    x: &[f64],
+    budget: &Budget,
+    post: Option<&posterior::Posterior>,
+) -> Vec<HeldOutOutcome> {
+    if problem.runs.len() < 2 {
+        return vec![];
+    }
+    problem
+        .runs
+        .par_iter()
+        .map(|&k| {
+            let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
+            let pt = problem.subset(&train);
+            let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
+            let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+            let held = problem.subset(&[k]);
+            let fit = held.assess(&fam.candidate(&fam.at_unit(&u)));
+            let run = &problem.series.runs[k];
+            let (mut p, mut ess) = (None, None);
+            if let Some(post) = post {
+                // The fold's own posterior (the training runs' tempered
+                // likelihood, a shorter chain from the fold's optimum), then
+                // the held-out run simulated for up to 50 of its samples.
+                let x_fold = fam.at_unit(&u);
+                let sigma = post.coordinate_sd();
+                let fold_budget = Budget { walkers: 16, mcmc_steps: 30, ..*budget };
+                if let Ok(fp) = posterior::sample(&pt, fam, &x_fold, &sigma, &fold_budget, k as u64) {
+                    let stride = fp.x.len().div_ceil(50).max(1);
+                    let rolled: Vec<bool> = (0..fp.x.len())
+                        .step_by(stride)
+                        .filter_map(|i| held.assess(&fam.candidate(&fp.x[i])).runs.first()?.simulated_rolled_over)
+                        .collect();
+                    if !rolled.is_empty() {
+                        p = Some(rolled.iter().filter(|&&r| r).count() as f64 / rolled.len() as f64);
+                        ess = Some(rolled.len() as f64);
+                    }
+                }
+            }
+            HeldOutOutcome {
+                id: run.entry.id.clone(),
+                measured_rolled_over: run.entry.rolled_over,
+                predicted_rolled_over: fit.runs.first().and_then(|r| r.simulated_rolled_over),
+                p_rollover: p,
+                p_samples: ess,
+            }
+        })
+        .collect()
 }
 
 fn bic(c: &Calibrated, p: usize) -> f64 {
@@ -217,6 +288,8 @@ pub fn close_the_loop(
         noise_sigma: problem.sigma,
         posterior: None,
         adequacy: adequacy::Adequacy { adequate: true, reasons: vec![] },
+        held_out_baseline: vec![],
+        held_out_final: vec![],
         budget: *budget,
         backend: ev.name(),
     };
@@ -231,6 +304,10 @@ pub fn close_the_loop(
         // sigmas are far too small under model error).
         o.final_calibrated_mut().sigma = post.coordinate_sd();
         o.posterior = Some(post);
+        // Predictive checks: each run's outcome predicted from the others.
+        progress(Stage { done: total, total, family: "held-out outcomes", evaluations });
+        o.held_out_baseline = held_out_outcomes(problem, base_fam, &o.baseline.x, budget, None);
+        o.held_out_final = held_out_outcomes(problem, fam, &o.final_calibrated().x, budget, o.posterior.as_ref());
     }
     progress(Stage { done: total, total, family: "done", evaluations });
     Ok(o)

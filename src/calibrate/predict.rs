@@ -106,8 +106,9 @@ pub struct Cell {
     pub diverged: usize,
 }
 
-/// The critical speed at one yaw over the posterior: the lowest grid speed
-/// at which each sample rolls over; None where a quantile lies above the grid.
+/// The critical speed at one yaw over the posterior: for each sample the
+/// lowest grid speed at which it rolls over, refined by bisection towards the
+/// grid speed below; None where a quantile lies above the grid.
 #[derive(Clone, Debug, Serialize)]
 pub struct VCrit {
     pub yaw_deg: f64,
@@ -158,6 +159,7 @@ pub fn predict(
             }
         }
     }
+    let t0 = std::time::Instant::now();
     let batch = Batch { model: ModelKind::Full, vehicle: c.vehicle.clone(), integ: Integration::default(), instances, trace: vec![] };
     let r = backend.soil_trips(&batch, progress)?;
     let (ns, ny) = (speeds_kmh.len(), yaws_deg.len());
@@ -191,12 +193,48 @@ pub fn predict(
                 diverged: div,
             });
         }
-        let first_roll = |s: usize| {
-            (0..ns).find(|&iv| at(s, iy, iv).rolled_over && !at(s, iy, iv).diverged).map(|iv| speeds_kmh[iv]).unwrap_or(f64::INFINITY)
-        };
+    }
+    // The critical speed of each soil at each yaw: the lowest grid speed that
+    // rolls over, refined by bisection between it and the grid speed below
+    // (all soils and yaws in one batch per round), to 1/64 of the grid step.
+    let first = |s: usize, iy: usize| (0..ns).find(|&iv| at(s, iy, iv).rolled_over && !at(s, iy, iv).diverged);
+    let mut brackets: Vec<(usize, usize, f64, f64)> = vec![]; // (soil, yaw, lo (no roll), hi (roll))
+    let mut vc = vec![vec![f64::INFINITY; ny]; soils.len()];
+    for (s, row) in vc.iter_mut().enumerate() {
+        for (iy, v) in row.iter_mut().enumerate() {
+            match first(s, iy) {
+                Some(0) => *v = speeds_kmh[0],
+                Some(k) => brackets.push((s, iy, speeds_kmh[k - 1], speeds_kmh[k])),
+                None => {}
+            }
+        }
+    }
+    let mut steps = r.instance_steps;
+    for _ in 0..if ns > 1 { 6 } else { 0 } {
+        let instances: Vec<Instance> =
+            brackets.iter().map(|&(s, iy, lo, hi)| Instance::new(soils[s].1, 0.5 * (lo + hi) / 3.6, yaws_deg[iy].to_radians())).collect();
+        if instances.is_empty() {
+            break;
+        }
+        let b = Batch { model: ModelKind::Full, vehicle: c.vehicle.clone(), integ: Integration::default(), instances, trace: vec![] };
+        let rr = backend.soil_trips(&b, None)?;
+        steps += rr.instance_steps;
+        for (br, o) in brackets.iter_mut().zip(&rr.outcomes) {
+            let mid = 0.5 * (br.2 + br.3);
+            if o.rolled_over && !o.diverged {
+                br.3 = mid;
+            } else {
+                br.2 = mid;
+            }
+        }
+    }
+    for &(s, iy, _, hi) in &brackets {
+        vc[s][iy] = hi;
+    }
+    for (iy, &yaw) in yaws_deg.iter().enumerate() {
         let per_sample: Vec<(f64, f64)> =
-            if soils.len() > 1 { (1..soils.len()).map(|s| (first_roll(s), soils[s].0)).collect() } else { vec![(first_roll(0), 1.0)] };
-        let est = first_roll(0);
+            if soils.len() > 1 { (1..soils.len()).map(|s| (vc[s][iy], soils[s].0)).collect() } else { vec![(vc[0][iy], 1.0)] };
+        let est = vc[0][iy];
         v_crit.push(VCrit {
             yaw_deg: yaw,
             median_kmh: weighted_quantile(per_sample.clone(), 0.5),
@@ -211,8 +249,8 @@ pub fn predict(
         adequate: c.adequate,
         adequacy_reasons: c.adequacy_reasons.clone(),
         backend: r.backend,
-        instance_steps: r.instance_steps,
-        elapsed_s: r.elapsed_s,
+        instance_steps: steps,
+        elapsed_s: t0.elapsed().as_secs_f64(),
     })
 }
 

@@ -164,6 +164,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         "chosen_effect": chosen_effect,
         "chosen_family": o.chosen.map(|i| o.candidates[i].family.clone()),
         "final": summary(fin),
+        "held_out_outcomes": {"baseline": o.held_out_baseline, "final": o.held_out_final},
         "adequate": o.adequacy.adequate,
         "adequacy_reasons": o.adequacy.reasons,
         "posterior": posterior_json(o),
@@ -320,6 +321,29 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             c.delta_bic,
             if c.accepted { "yes" } else { "no" }
         )?;
+    }
+    if !o.held_out_final.is_empty() {
+        writeln!(md, "\n## Predicting runs it has not seen\n")?;
+        writeln!(md, "Each run held out in turn: the model calibrated on the other runs predicts its rollover outcome (P over the posterior of the other runs).\n")?;
+        writeln!(md, "| run | measured | baseline predicts | final predicts | final P(rollover) |")?;
+        writeln!(md, "| --- | --- | --- | --- | --- |")?;
+        let yn = |b: Option<bool>| match b {
+            Some(true) => "rollover",
+            Some(false) => "no rollover",
+            None => "-",
+        };
+        for (b, f) in o.held_out_baseline.iter().zip(&o.held_out_final) {
+            let p = f.p_rollover.map(|p| format!("{p:.2} ({:.0} samples)", f.p_samples.unwrap_or(0.0))).unwrap_or_else(|| "-".into());
+            writeln!(
+                md,
+                "| {} | {} | {} | {} | {} |",
+                f.id,
+                yn(f.measured_rolled_over),
+                yn(b.predicted_rolled_over),
+                yn(f.predicted_rolled_over),
+                p
+            )?;
+        }
     }
     if let Some(post) = &o.posterior {
         let fam = families().into_iter().find(|f| f.name == post.family).unwrap();

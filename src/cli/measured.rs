@@ -46,6 +46,21 @@ pub struct SynthArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Switch on an effect the baseline lacks, NAME:param=value,... (repeatable).
+    /// Coloured sensor noise: low-pass the white noise at this cut-off [Hz] (sd kept).
+    #[arg(long)]
+    pub noise_lowpass_hz: Option<f64>,
+    /// Trigger offset: recorded time = true time + this [s].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub trigger_offset_s: f64,
+    /// IMU mounted rotated from its nominal axes: roll,pitch,yaw [deg].
+    #[arg(long, value_delimiter = ',', default_value = "0,0,0", allow_negative_numbers = true)]
+    pub imu_misalignment_deg: Vec<f64>,
+    /// Bias drift within a run: largest rate per channel (uniform within +-), gyro [rad/s/s], acc [m/s^2/s].
+    #[arg(long, default_value = "gyro=0,acc=0")]
+    pub bias_drift: String,
+    /// Integration step of the generator [s] (default: the engine's).
+    #[arg(long)]
+    pub dt_s: Option<f64>,
     #[arg(long, long_help = format!("Switch on an effect the baseline lacks, NAME:param=value,... (repeatable): {}", rollmap::physics::effects::effect_forms()))]
     pub effect: Vec<String>,
 }
@@ -101,6 +116,20 @@ pub fn synth(a: SynthArgs) -> Result<()> {
         bias_acc_mps2: bias[1],
         seed: a.seed,
         comment,
+        realism: {
+            anyhow::ensure!(a.imu_misalignment_deg.len() == 3, "--imu-misalignment-deg: give roll,pitch,yaw");
+            anyhow::ensure!(a.noise_lowpass_hz.is_none_or(|f| f > 0.0 && f.is_finite()), "--noise-lowpass-hz must be > 0");
+            anyhow::ensure!(a.trigger_offset_s.abs() <= 0.5, "--trigger-offset-s must lie in [-0.5, 0.5] s");
+            let drift = pairs("--bias-drift", &a.bias_drift, &["gyro", "acc"])?;
+            rollmap::measured::synth::Realism {
+                noise_lowpass_hz: a.noise_lowpass_hz,
+                trigger_offset_s: a.trigger_offset_s,
+                imu_misalignment_deg: [a.imu_misalignment_deg[0], a.imu_misalignment_deg[1], a.imu_misalignment_deg[2]],
+                bias_drift_gyro_radps2: drift[0],
+                bias_drift_acc_mps3: drift[1],
+                dt_s: a.dt_s,
+            }
+        },
     };
     let b = write_series(&spec, &a.out)?;
     println!(

@@ -34,6 +34,28 @@ pub struct SynthSpec {
     pub seed: u64,
     /// How it was made (the command line), written into series.toml.
     pub comment: String,
+    /// What real recordings do beyond white noise and a constant bias.
+    pub realism: Realism,
+}
+
+/// Imperfections of real recordings (all off by default), for testing the
+/// calibration against what it was not built for.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Realism {
+    /// Coloured noise: the white noise passed through a first-order low-pass
+    /// of this cut-off [Hz] (its standard deviation kept).
+    pub noise_lowpass_hz: Option<f64>,
+    /// Trigger offset: the recorded time is the true time plus this [s]
+    /// (samples at a recorded time <= 0 are dropped).
+    pub trigger_offset_s: f64,
+    /// IMU mounted rotated from its nominal axes by (roll, pitch, yaw) [deg].
+    pub imu_misalignment_deg: [f64; 3],
+    /// Bias drift within a run: each channel's bias changes at a rate drawn
+    /// uniformly within +- this (gyro [rad/s/s], acc [m/s^2/s]).
+    pub bias_drift_gyro_radps2: f64,
+    pub bias_drift_acc_mps3: f64,
+    /// Integration step of the generator [s] (the calibration uses its own default).
+    pub dt_s: Option<f64>,
 }
 
 fn gaussian(rng: &mut impl Rng) -> f64 {
@@ -46,7 +68,9 @@ fn gaussian(rng: &mut impl Rng) -> f64 {
 /// Writes series.toml and one CSV per run into `dir`. Returns the biases drawn (per channel).
 pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
     ensure!(spec.sample_rate_hz > 0.0 && spec.sample_rate_hz <= 100_000.0, "--sample-rate-hz must lie in (0, 1e5]");
-    let integ = Integration::default();
+    let re = &spec.realism;
+    let integ = Integration { dt_s: re.dt_s.unwrap_or(Integration::default().dt_s), ..Integration::default() };
+    ensure!(integ.dt_s > 0.0 && integ.dt_s <= 0.01, "the generator's step must lie in (0, 0.01] s");
     let every = 1.0 / spec.sample_rate_hz / integ.dt_s;
     ensure!(
         (every - every.round()).abs() < 1e-9 && every.round() >= 1.0,
@@ -63,6 +87,14 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         let b = if c < 3 { spec.bias_gyro_radps } else { spec.bias_acc_mps2 };
         (2.0 * rng.random::<f64>() - 1.0) * b
     });
+    let drift: [f64; 6] = std::array::from_fn(|c| {
+        let d = if c < 3 { re.bias_drift_gyro_radps2 } else { re.bias_drift_acc_mps3 };
+        (2.0 * rng.random::<f64>() - 1.0) * d
+    });
+    // Sensor axes rotated by the misalignment: a vector v reads R^T v.
+    let [r, p, y] = re.imu_misalignment_deg.map(f64::to_radians);
+    let rot = nalgebra::Rotation3::from_euler_angles(r, p, y);
+    let a_lp = re.noise_lowpass_hz.map(|f| (-2.0 * std::f64::consts::PI * f / spec.sample_rate_hz).exp());
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut entries = vec![];
     for (id, speed, yaw) in &spec.runs {
@@ -73,15 +105,30 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         header.extend(CHANNELS);
         header.push("roll_deg");
         w.write_record(&header)?;
-        for r in &rows {
-            let clean = [r.gyro_x_radps, r.gyro_y_radps, r.gyro_z_radps, r.acc_x_mps2, r.acc_y_mps2, r.acc_z_mps2];
-            let mut rec = vec![format!("{:.6}", r.t_s)];
+        let mut coloured = [0.0f64; 7];
+        for (k, r) in rows.iter().enumerate() {
+            let g = rot.inverse() * nalgebra::Vector3::new(r.gyro_x_radps, r.gyro_y_radps, r.gyro_z_radps);
+            let acc = rot.inverse() * nalgebra::Vector3::new(r.acc_x_mps2, r.acc_y_mps2, r.acc_z_mps2);
+            let clean = [g.x, g.y, g.z, acc.x, acc.y, acc.z];
+            // White noise, or a stationary first-order low-pass of it with the same sd.
+            let mut noise = |c: usize| match a_lp {
+                None => gaussian(&mut rng),
+                Some(a) => {
+                    let e = gaussian(&mut rng);
+                    coloured[c] = if k == 0 { e } else { a * coloured[c] + (1.0 - a * a).sqrt() * e };
+                    coloured[c]
+                }
+            };
+            let t_rec = r.t_s + re.trigger_offset_s;
+            let mut rec = vec![format!("{:.6}", t_rec)];
             for (c, v) in clean.iter().enumerate() {
                 let sd = if c < 3 { spec.noise_gyro_radps } else { spec.noise_acc_mps2 };
-                rec.push(format!("{:.6}", v + bias[c] + sd * gaussian(&mut rng)));
+                rec.push(format!("{:.6}", v + bias[c] + drift[c] * r.t_s + sd * noise(c)));
             }
-            rec.push(format!("{:.4}", r.roll_deg + spec.noise_roll_deg * gaussian(&mut rng)));
-            w.write_record(&rec)?;
+            rec.push(format!("{:.4}", r.roll_deg + spec.noise_roll_deg * noise(6)));
+            if t_rec > 0.0 {
+                w.write_record(&rec)?;
+            }
         }
         let file = format!("{id}.csv");
         crate::io::output::write_atomic(&dir.join(&file), &w.into_inner()?)?;
@@ -95,7 +142,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         runs: entries,
     };
     let text = format!(
-        "# SYNTHETIC series (not measured): {}\n# effects: {}\n# soil c_S {} N/m, d_S {} N s/m, mu_SN {}; noise gyro {} rad/s, acc {} m/s^2; biases up to {} rad/s, {} m/s^2; seed {}\n{}",
+        "# SYNTHETIC series (not measured): {}\n# effects: {}\n# soil c_S {} N/m, d_S {} N s/m, mu_SN {}; noise gyro {} rad/s, acc {} m/s^2; biases up to {} rad/s, {} m/s^2; seed {}\n# recording: {:?}\n{}",
         spec.comment,
         spec.soil.effects.describe(),
         spec.soil.c_s_npm,
@@ -106,6 +153,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         spec.bias_gyro_radps,
         spec.bias_acc_mps2,
         spec.seed,
+        spec.realism,
         toml::to_string(&series)?
     );
     crate::io::output::write_atomic(&dir.join("series.toml"), text.as_bytes())?;
