@@ -54,24 +54,8 @@ fn close_the_loop_with(
     if let Some(e) = effect {
         soil.effects.apply(e).unwrap();
     }
-    let spec = SynthSpec {
-        name: "hidden-effect".into(),
-        vehicle: generator,
-        vehicle_ref: "scaled-suv".into(),
-        soil: soil.clone(),
-        runs: runs.iter().map(|&(v, y)| (format!("v{v}-psi{y}"), v / 3.6, y)).collect(),
-        sample_rate_hz: 1000.0,
-        t_end_s: 1.5,
-        sensor_position_m: [0.0, 0.0, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed,
-        comment: "test".into(),
-        realism: Default::default(),
-    };
+    let run_list = runs.iter().map(|&(v, y)| (format!("v{v}-psi{y}"), v / 3.6, y)).collect();
+    let spec = SynthSpec { vehicle: generator, ..common::synth_spec("hidden-effect", soil.clone(), run_list, seed) };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();

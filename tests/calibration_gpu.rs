@@ -17,24 +17,8 @@ fn the_residual_kernel_gives_the_cpu_objective() {
     let Some(g) = common::gpu() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let soil = common::sandbed();
-    let spec = SynthSpec {
-        name: "gpu-residual".into(),
-        vehicle: common::suv(),
-        vehicle_ref: "scaled-suv".into(),
-        soil: soil.clone(),
-        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)],
-        sample_rate_hz: 1000.0,
-        t_end_s: 1.5,
-        sensor_position_m: [0.02, -0.01, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed: 4,
-        comment: "test".into(),
-        realism: Default::default(),
-    };
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)];
+    let spec = SynthSpec { sensor_position_m: [0.02, -0.01, 0.05], ..common::synth_spec("gpu-residual", soil.clone(), runs, 4) };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
@@ -89,23 +73,11 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
     let Some(g) = common::gpu() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let soil = common::sandbed();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)];
     let spec = SynthSpec {
-        name: "gpu-residual-sums".into(),
-        vehicle: common::suv(),
-        vehicle_ref: "scaled-suv".into(),
-        soil: soil.clone(),
-        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)],
-        sample_rate_hz: 1000.0,
-        t_end_s: 0.6,
         sensor_position_m: [0.02, -0.01, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed: 5,
-        comment: "test".into(),
-        realism: Default::default(),
+        t_end_s: 0.6,
+        ..common::synth_spec("gpu-residual-sums", soil.clone(), runs, 5)
     };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();

@@ -5,30 +5,14 @@
 mod common;
 use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
 use rollmap::measured::series::Series;
-use rollmap::measured::synth::{write_series, SynthSpec};
+use rollmap::measured::synth::write_series;
 
 #[test]
 fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_data() {
     let tmp = tempfile::tempdir().unwrap();
     let soil = common::sandbed();
-    let spec = SynthSpec {
-        name: "truth".into(),
-        vehicle: common::suv(),
-        vehicle_ref: "scaled-suv".into(),
-        soil: soil.clone(),
-        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)],
-        sample_rate_hz: 1000.0,
-        t_end_s: 1.5,
-        sensor_position_m: [0.0, 0.0, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed: 9,
-        comment: "test".into(),
-        realism: Default::default(),
-    };
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    let spec = common::synth_spec("truth", soil.clone(), runs, 9);
     let bias = write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();

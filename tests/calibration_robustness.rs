@@ -24,24 +24,8 @@ fn case(name: &str, realism: Realism) -> (Option<String>, f64, f64, Vec<bool>) {
     let tmp = tempfile::tempdir().unwrap();
     let mut soil = common::sandbed();
     soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
-    let spec = SynthSpec {
-        name: name.into(),
-        vehicle: common::suv(),
-        vehicle_ref: "scaled-suv".into(),
-        soil: soil.clone(),
-        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)],
-        sample_rate_hz: 1000.0,
-        t_end_s: 1.5,
-        sensor_position_m: [0.0, 0.0, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed: 3,
-        comment: "test".into(),
-        realism,
-    };
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    let spec = SynthSpec { realism, ..common::synth_spec(name, soil.clone(), runs, 3) };
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();

@@ -23,24 +23,8 @@ use std::path::Path;
 const BUDGET: Budget = Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160, walkers: 32, mcmc_steps: 60 };
 
 fn series(dir: &Path, generator: VehicleFile, seed: u64) {
-    let spec = SynthSpec {
-        name: format!("truth-{seed}"),
-        vehicle: generator,
-        vehicle_ref: "scaled-suv".into(),
-        soil: common::sandbed(),
-        runs: vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)],
-        sample_rate_hz: 1000.0,
-        t_end_s: 1.5,
-        sensor_position_m: [0.0, 0.0, 0.05],
-        noise_gyro_radps: 0.02,
-        noise_acc_mps2: 0.15,
-        noise_roll_deg: 0.5,
-        bias_gyro_radps: 0.01,
-        bias_acc_mps2: 0.1,
-        seed,
-        comment: "test".into(),
-        realism: Default::default(),
-    };
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    let spec = SynthSpec { vehicle: generator, ..common::synth_spec(&format!("truth-{seed}"), common::sandbed(), runs, seed) };
     write_series(&spec, dir).unwrap();
 }
 

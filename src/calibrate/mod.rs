@@ -109,16 +109,23 @@ pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budge
         .runs
         .par_iter()
         .map(|&k| {
-            let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
-            let pt = problem.subset(&train);
-            let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
-            let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+            let (pt, u) = fold_optimum(problem, fam, x, budget, k);
             let cand = fam.candidate(&fam.at_unit(&u));
             let train_biases = pt.fit(&cand).biases;
             problem.subset(&[k]).fit_with_biases(&cand, &train_biases).objective
         })
         .collect();
     Some(folds.iter().sum())
+}
+
+/// The fold without run `k`: its problem and the family's optimum on it
+/// (unit coordinates; Nelder-Mead from the all-runs optimum `x`).
+fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], budget: &Budget, k: usize) -> (Problem<'a>, Vec<f64>) {
+    let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
+    let pt = problem.subset(&train);
+    let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
+    let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+    (pt, u)
 }
 
 /// A held-out run's rollover outcome as predicted by the model calibrated
@@ -151,10 +158,7 @@ pub fn held_out_outcomes(
         .runs
         .par_iter()
         .map(|&k| {
-            let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
-            let pt = problem.subset(&train);
-            let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
-            let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+            let (pt, u) = fold_optimum(problem, fam, x, budget, k);
             let held = problem.subset(&[k]);
             let fit = held.assess(&fam.candidate(&fam.at_unit(&u)));
             let run = &problem.series.runs[k];

@@ -116,6 +116,10 @@ pub struct VCrit {
     pub p05_kmh: Option<f64>,
     pub p95_kmh: Option<f64>,
     pub at_estimate_kmh: Option<f64>,
+    /// Shares of the samples that roll over already at the lowest grid speed
+    /// and that do not roll over within the grid (a quantile there is null).
+    pub below_grid: f64,
+    pub above_grid: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -203,7 +207,8 @@ pub fn predict(
     for (s, row) in vc.iter_mut().enumerate() {
         for (iy, v) in row.iter_mut().enumerate() {
             match first(s, iy) {
-                Some(0) => *v = speeds_kmh[0],
+                Some(0) => *v = f64::NEG_INFINITY, // rolls over already at the lowest speed
+
                 Some(k) => brackets.push((s, iy, speeds_kmh[k - 1], speeds_kmh[k])),
                 None => {}
             }
@@ -235,12 +240,17 @@ pub fn predict(
         let per_sample: Vec<(f64, f64)> =
             if soils.len() > 1 { (1..soils.len()).map(|s| (vc[s][iy], soils[s].0)).collect() } else { vec![(vc[0][iy], 1.0)] };
         let est = vc[0][iy];
+        let wsum: f64 = per_sample.iter().map(|p| p.1).sum::<f64>().max(1e-300);
+        let share = |f: fn(f64) -> bool| per_sample.iter().filter(|p| f(p.0)).map(|p| p.1).sum::<f64>() / wsum;
+        let (below_grid, above_grid) = (share(|v| v == f64::NEG_INFINITY), share(|v| v == f64::INFINITY));
         v_crit.push(VCrit {
             yaw_deg: yaw,
             median_kmh: weighted_quantile(per_sample.clone(), 0.5),
             p05_kmh: weighted_quantile(per_sample.clone(), 0.05),
             p95_kmh: weighted_quantile(per_sample, 0.95),
             at_estimate_kmh: est.is_finite().then_some(est),
+            below_grid,
+            above_grid,
         });
     }
     Ok(Prediction {

@@ -337,7 +337,7 @@ pub fn predict(a: PredictArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&p)?);
         return Ok(());
     }
-    let kmh = |v: Option<f64>| v.map(|x| format!("{x:.1}")).unwrap_or_else(|| format!("> {:.1}", speeds[speeds.len() - 1]));
+    let (lo, hi) = (speeds[0], speeds[speeds.len() - 1]);
     println!(
         "prediction from the calibration of `{}`: {} posterior samples x {} conditions on {} ({:.1} s, {:.2e} instance-steps/s)",
         c.series,
@@ -348,6 +348,11 @@ pub fn predict(a: PredictArgs) -> Result<()> {
         p.instance_steps as f64 / p.elapsed_s.max(1e-9)
     );
     for v in &p.v_crit {
+        // A null quantile lies outside the grid: below it where most samples roll at the lowest speed.
+        let below = v.below_grid > 0.5;
+        let kmh = |x: Option<f64>| {
+            x.map(|x| format!("{x:.1}")).unwrap_or_else(|| if below { format!("< {lo:.1}") } else { format!("> {hi:.1}") })
+        };
         println!(
             "  yaw {:5.1} deg: critical sled speed median {} km/h, 90 % interval [{}, {}] km/h (point estimate {})",
             v.yaw_deg,

@@ -39,3 +39,28 @@ pub fn gpu() -> Option<rollmap::engine::Backend> {
         Err(e) => panic!("CI is set but the GPU backend is unavailable: {e}"),
     }
 }
+
+/// A synthetic series spec of the scaled SUV on `soil` with the noise and
+/// biases of real sensors (gyro 0.02 rad/s, accelerometer 0.15 m/s^2, video
+/// roll 0.5 deg; biases up to 0.01 rad/s and 0.1 m/s^2), 1 kHz, 1.5 s;
+/// runs as (id, sled speed [m/s], yaw [deg]).
+pub fn synth_spec(name: &str, soil: SoilFile, runs: Vec<(String, f64, f64)>, seed: u64) -> rollmap::measured::synth::SynthSpec {
+    rollmap::measured::synth::SynthSpec {
+        name: name.into(),
+        vehicle: suv(),
+        vehicle_ref: "scaled-suv".into(),
+        soil,
+        runs,
+        sample_rate_hz: 1000.0,
+        t_end_s: 1.5,
+        sensor_position_m: [0.0, 0.0, 0.05],
+        noise_gyro_radps: 0.02,
+        noise_acc_mps2: 0.15,
+        noise_roll_deg: 0.5,
+        bias_gyro_radps: 0.01,
+        bias_acc_mps2: 0.1,
+        seed,
+        comment: "test".into(),
+        realism: Default::default(),
+    }
+}
