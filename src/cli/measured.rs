@@ -197,6 +197,12 @@ pub struct CalibrateArgs {
     /// Rounds of the local refinement.
     #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
     pub rounds: usize,
+    /// Walkers of the posterior's ensemble sampler.
+    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().walkers)]
+    pub walkers: usize,
+    /// Steps of the ensemble sampler (half of them burn-in; 0: no posterior, Gauss-Newton sigmas only).
+    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().mcmc_steps)]
+    pub mcmc_steps: usize,
     /// Where the search's populations are evaluated: the GPU residual kernel or the CPU reference.
     #[arg(long, value_enum, default_value_t = super::gpu::BackendKind::Gpu)]
     pub backend: super::gpu::BackendKind,
@@ -237,7 +243,8 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let vehicle = VehicleFile::load(&vehicle_ref)?;
     anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
     let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg)?.with_vehicle_ref(&vehicle_ref);
-    let budget = Budget { global: a.global.max(16), rounds: a.rounds.max(1), ..Budget::default() };
+    let budget =
+        Budget { global: a.global.max(16), rounds: a.rounds.max(1), walkers: a.walkers, mcmc_steps: a.mcmc_steps, ..Budget::default() };
     let ev = super::gpu::open_backend(a.backend, false)?;
     let bar = indicatif::ProgressBar::new(1);
     bar.set_style(
