@@ -176,4 +176,28 @@ fn a_study_over_the_calibrated_soil_gives_the_critical_speed_of_that_soil() {
         let v = r.v_crit_mps.expect("a threshold in the study too");
         assert!((v - v_crit_mps).abs() <= 0.05 + 1e-9, "yaw {}: study {v} vs critical {v_crit_mps}", r.yaw_deg);
     }
+    // The same grid over the posterior (`posterior = `): the estimate's
+    // critical speed is the soil study's, and the quantiles bracket the median.
+    let post_file = tmp.path().join("posterior-study.toml");
+    std::fs::write(
+        &post_file,
+        "name = \"over-posterior\"\nvehicle = \"scaled-suv\"\nmodels = [\"full\"]\nposterior = \"out\"\n\n[axes]\nyaw_deg = [0.0, 15.0]\n\n[search]\nspeed_min_mps = 3.0\nspeed_max_mps = 9.0\nresolution_mps = 0.05\nladder_steps = 8\n",
+    )
+    .unwrap();
+    let ps = rollmap::study::spec::Study::load(&post_file).unwrap();
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let pdir = tmp.path().join("posterior-map");
+    let rep = rollmap::calibrate::posterior_study::run(&ps, &backend, &pdir, 30, None).unwrap();
+    assert_eq!(rep.cells, 2);
+    for f in ["posterior_map.csv", "vcrit.csv", "summary.md", "p_rollover_full.png", "vcrit_full.png"] {
+        assert!(pdir.join(f).is_file(), "posterior study wrote no {f}");
+    }
+    let vc = std::fs::read_to_string(pdir.join("vcrit.csv")).unwrap();
+    for (line, r) in vc.lines().skip(1).zip(&rows) {
+        let f: Vec<f64> = line.split(',').skip(2).take(4).map(|x| x.parse().unwrap()).collect();
+        let (median, p05, p95, est) = (f[0], f[1], f[2], f[3]);
+        assert!(p05 <= median && median <= p95, "{line}");
+        let v = r.v_crit_mps.unwrap();
+        assert!((est - v).abs() <= 0.05 + 1e-9, "yaw {}: posterior study's estimate {est} vs soil study {v}", r.yaw_deg);
+    }
 }

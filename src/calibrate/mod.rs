@@ -10,6 +10,7 @@
 pub mod adequacy;
 pub mod objective;
 pub mod posterior;
+pub mod posterior_study;
 pub mod predict;
 pub mod report;
 pub mod search;

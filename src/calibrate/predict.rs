@@ -154,6 +154,22 @@ pub fn predict(
     backend: &Backend,
     progress: Option<ProgressFn>,
 ) -> Result<Prediction> {
+    predict_with(c, ModelKind::Full, &Integration::default(), speeds_kmh, yaws_deg, 6, backend, progress)
+}
+
+/// [`predict`] with a model, integration settings and `rounds` of bisection
+/// of each sample's critical speed (grid step / 2^rounds).
+#[allow(clippy::too_many_arguments)]
+pub fn predict_with(
+    c: &Calibrated,
+    model: ModelKind,
+    integ: &Integration,
+    speeds_kmh: &[f64],
+    yaws_deg: &[f64],
+    rounds: usize,
+    backend: &Backend,
+    progress: Option<ProgressFn>,
+) -> Result<Prediction> {
     let soils: Vec<(f64, &SoilFile)> = std::iter::once((0.0, &c.estimate)).chain(c.samples.iter().map(|(w, s)| (*w, s))).collect();
     let mut instances = vec![];
     for (_, soil) in &soils {
@@ -164,7 +180,7 @@ pub fn predict(
         }
     }
     let t0 = std::time::Instant::now();
-    let batch = Batch { model: ModelKind::Full, vehicle: c.vehicle.clone(), integ: Integration::default(), instances, trace: vec![] };
+    let batch = Batch { model, vehicle: c.vehicle.clone(), integ: *integ, instances, trace: vec![] };
     let r = backend.soil_trips(&batch, progress)?;
     let (ns, ny) = (speeds_kmh.len(), yaws_deg.len());
     let at = |s: usize, iy: usize, iv: usize| &r.outcomes[(s * ny + iy) * ns + iv];
@@ -215,13 +231,13 @@ pub fn predict(
         }
     }
     let mut steps = r.instance_steps;
-    for _ in 0..if ns > 1 { 6 } else { 0 } {
+    for _ in 0..if ns > 1 { rounds } else { 0 } {
         let instances: Vec<Instance> =
             brackets.iter().map(|&(s, iy, lo, hi)| Instance::new(soils[s].1, 0.5 * (lo + hi) / 3.6, yaws_deg[iy].to_radians())).collect();
         if instances.is_empty() {
             break;
         }
-        let b = Batch { model: ModelKind::Full, vehicle: c.vehicle.clone(), integ: Integration::default(), instances, trace: vec![] };
+        let b = Batch { model, vehicle: c.vehicle.clone(), integ: *integ, instances, trace: vec![] };
         let rr = backend.soil_trips(&b, None)?;
         steps += rr.instance_steps;
         for (br, o) in brackets.iter_mut().zip(&rr.outcomes) {

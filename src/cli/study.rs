@@ -81,6 +81,36 @@ pub fn study(a: StudyArgs) -> Result<()> {
     let dir =
         a.out.clone().or_else(|| study.spec.out.clone().map(PathBuf::from)).unwrap_or_else(|| PathBuf::from("out").join(&study.spec.name));
     let backend = open_backend(a.backend, false)?;
+    if study.posterior_dir().is_some() {
+        anyhow::ensure!(a.shard.is_none(), "{}: a posterior study runs whole (no --shard)", a.file.display());
+        let bar = super::gpu::progress_bar(0, &format!("study {}", study.spec.name));
+        let r = rollmap::calibrate::posterior_study::run(
+            &study,
+            &backend,
+            &dir,
+            100,
+            Some(&|p| {
+                bar.set_length(p.total as u64);
+                super::gpu::feed(&bar, p)
+            }),
+        )?;
+        bar.finish_and_clear();
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!("wrote {}/posterior_map.csv, vcrit.csv, summary.md and {} images", r.out.display(), r.images.len());
+            println!(
+                "  {} cells x {} posterior samples; {:.1} s, {:.3e} instance-steps/s on {}{}",
+                r.cells,
+                r.samples,
+                r.wall_s,
+                r.instance_steps as f64 / r.wall_s.max(1e-9),
+                r.backend,
+                if r.adequate { "" } else { "; the calibration's model is NOT adequate (summary.md)" }
+            );
+        }
+        return Ok(());
+    }
     let check = (!a.no_check).then(|| backend.check_backend());
     let total = study.cells_per_model() * study.spec.models.len();
     let bar = ProgressBar::new(total.div_ceil(shard.n) as u64);

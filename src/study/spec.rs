@@ -28,6 +28,12 @@ pub struct StudyFile {
     /// overrides its value) or a `[soil]` table (the default soil's settings).
     #[serde(default)]
     pub soil: SoilRef,
+    /// `posterior = "CALIBRATION_OUT"` (a `rollmap calibrate --out` folder,
+    /// relative to the study file): each cell's P(rollover) over the
+    /// calibration's posterior and its critical speed's quantiles, over sled
+    /// speed (the search range) and yaw; no soil axes.
+    #[serde(default)]
+    pub posterior: Option<String>,
     #[serde(default)]
     pub plot: PlotSpec,
     /// The maneuver of every cell: `soil_trip` (the default and, for a
@@ -274,12 +280,17 @@ impl Study {
         if models.len() != spec.models.len() {
             return Err(fail("models", "lists a model twice".into()));
         }
-        let base_soil = match &spec.soil {
-            SoilRef::File(f) => {
+        let base_soil = match (&spec.soil, &spec.posterior) {
+            (_, Some(dir)) => {
+                // The calibration's point estimate (its soil.toml) stands for the cell's soil.
+                let p = file.parent().unwrap_or(Path::new(".")).join(dir).join("soil.toml");
+                SoilFile::load_file(&p).map_err(|e| fail("posterior", format!("{e} (a `rollmap calibrate --out` folder?)")))?
+            }
+            (SoilRef::File(f), None) => {
                 let p = file.parent().unwrap_or(Path::new(".")).join(f);
                 SoilFile::load_file(&p).map_err(|e| fail("soil", e.to_string()))?
             }
-            SoilRef::Table(t) => {
+            (SoilRef::Table(t), None) => {
                 let v_eps_mps = match t.v_eps_mps {
                     Some(v) if v > 0.0 && v.is_finite() => v,
                     Some(v) => return Err(fail("soil.v_eps_mps", format!("must be > 0, got {v}"))),
@@ -291,7 +302,18 @@ impl Study {
         if base_soil.rigid {
             return Err(fail("soil", "a threshold map needs a soft soil, not rigid ground".into()));
         }
-        let from_file = matches!(spec.soil, SoilRef::File(_));
+        if spec.posterior.is_some() {
+            if spec.axes.c_s_npm.is_some() || spec.axes.d_s_nspm.is_some() || spec.axes.mu_sn.is_some() {
+                return Err(fail(
+                    "posterior",
+                    "a posterior study takes its soil from the calibration: give no soil axes, only axes.yaw_deg".into(),
+                ));
+            }
+            if matches!(spec.soil, SoilRef::File(_)) {
+                return Err(fail("posterior", "give either `soil = ` or `posterior = `, not both".into()));
+            }
+        }
+        let from_file = matches!(spec.soil, SoilRef::File(_)) || spec.posterior.is_some();
         let single = |v: f64| Axis::List(vec![v]);
         let soil_axis = |ax: &Option<Axis>, v: f64, key: &str| -> Result<Axis, DataError> {
             match (ax, from_file) {
@@ -387,6 +409,11 @@ impl Study {
 
     pub fn models(&self) -> Vec<ModelKind> {
         self.spec.models.clone()
+    }
+
+    /// The calibration folder of a posterior study, resolved against the study file.
+    pub fn posterior_dir(&self) -> Option<PathBuf> {
+        self.spec.posterior.as_ref().map(|p| self.file.parent().unwrap_or(Path::new(".")).join(p))
     }
 
     /// The soil of a cell: the base soil (effects included) with the cell's c_S, d_S, mu_SN.
