@@ -73,21 +73,16 @@ pub fn assess(problem: &Problem, o: &Calibration) -> Adequacy {
         let mut words = vec![];
         let mut chi_by_channel = [0.0f64; 6];
         for ((&i, sim), rf) in problem.runs.iter().zip(&sims).zip(&fin.fit.runs) {
-            let run = &problem.series.runs[i];
             for (c, chi) in chi_by_channel.iter_mut().enumerate() {
-                for (k, m) in run.channels[c].iter().take(sim.channels[c].len()).enumerate() {
-                    if let Some(m) = m {
-                        *chi += ((m - fin.fit.biases[c] - sim.channels[c][k]) / problem.sigma[c]).powi(2);
-                    }
-                }
+                *chi += problem.normalised_residuals(i, sim, &fin.fit.biases, c).flatten().map(|r| r * r).sum::<f64>();
             }
             if rf.rms_roll_rate_radps > FAR_ABOVE_NOISE * sigma {
                 // Where in the compared window the roll-rate residual is largest (thirds).
                 let n = sim.channels[0].len();
                 let mut third = [0.0f64; 3];
-                for (k, m) in run.channels[0].iter().take(n).enumerate() {
-                    if let Some(m) = m {
-                        third[(3 * k / n.max(1)).min(2)] += (m - fin.fit.biases[0] - sim.channels[0][k]).powi(2);
+                for (k, r) in problem.normalised_residuals(i, sim, &fin.fit.biases, 0).enumerate() {
+                    if let Some(r) = r {
+                        third[(3 * k / n.max(1)).min(2)] += r * r;
                     }
                 }
                 let worst = (0..3).max_by(|&a, &b| third[a].partial_cmp(&third[b]).unwrap()).unwrap();

@@ -350,6 +350,24 @@ impl<'a> Problem<'a> {
         self.fit_of_with(sims, None)
     }
 
+    /// Normalised residuals (measured - bias - simulated) / sigma of channel
+    /// `c` of series run `i`, sample by sample over what was simulated (None
+    /// where the measured sample is missing).
+    pub fn normalised_residuals<'s>(
+        &'s self,
+        i: usize,
+        sim: &'s Simulated,
+        biases: &'s [f64; 6],
+        c: usize,
+    ) -> impl Iterator<Item = Option<f64>> + 's {
+        let n = sim.channels.get(c).map_or(0, |v| v.len());
+        self.series.runs[i].channels[c]
+            .iter()
+            .take(n)
+            .enumerate()
+            .map(move |(k, m)| m.map(|m| (m - biases[c] - sim.channels[c][k]) / self.sigma[c]))
+    }
+
     /// The objective of a candidate with the biases given (estimated on
     /// other runs: a held-out run's prediction must not fit its own biases).
     pub fn fit_with_biases(&self, c: &Candidate, biases: &[f64; 6]) -> Fit {

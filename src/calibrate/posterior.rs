@@ -88,19 +88,13 @@ pub fn autocorrelation_time(x: &[f64]) -> f64 {
 /// the autocorrelation time of the normalised residuals (the mean over runs
 /// and channels, weighted by their samples).
 pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
-    let cand = family.candidate(x);
-    let fit = problem.fit(&cand);
-    let sims = problem.simulate_window(&cand);
+    // One simulation serves the fit and the residuals.
+    let sims = problem.simulate_window(&family.candidate(x));
+    let fit = problem.fit_of(&sims);
     let (mut tau_sum, mut weight) = (0.0, 0.0);
     for (&i, sim) in problem.runs.iter().zip(&sims) {
-        let run = &problem.series.runs[i];
         for c in 0..6 {
-            let r: Vec<f64> = run.channels[c]
-                .iter()
-                .take(sim.channels[c].len())
-                .enumerate()
-                .filter_map(|(k, m)| m.map(|m| (m - fit.biases[c] - sim.channels[c][k]) / problem.sigma[c]))
-                .collect();
+            let r: Vec<f64> = problem.normalised_residuals(i, sim, &fit.biases, c).flatten().collect();
             if r.len() >= 10 {
                 tau_sum += autocorrelation_time(&r) * r.len() as f64;
                 weight += r.len() as f64;

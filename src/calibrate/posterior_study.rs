@@ -37,7 +37,7 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
         study.vehicle.name,
         c.vehicle.name
     );
-    let c = predict::Calibrated { vehicle: study.vehicle.clone(), ..c };
+    let c = predict::CalibrationFolder { vehicle: study.vehicle.clone(), ..c };
     let s = &study.spec.search;
     let ladder = study.ladder();
     let speeds_kmh: Vec<f64> = ladder.iter().map(|v| v * 3.6).collect();

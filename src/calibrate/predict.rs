@@ -13,7 +13,7 @@ use std::path::Path;
 
 /// What a calibration folder gives a prediction.
 #[derive(Clone, Debug)]
-pub struct Calibrated {
+pub struct CalibrationFolder {
     pub series: String,
     pub vehicle: VehicleFile,
     /// The point estimate (OUT/soil.toml).
@@ -28,7 +28,7 @@ pub struct Calibrated {
 
 /// Reads OUT/report.json, OUT/soil.toml and OUT/posterior.csv; keeps at
 /// most `max_samples` posterior samples (evenly thinned).
-pub fn load(dir: &Path, max_samples: usize) -> Result<Calibrated> {
+pub fn load(dir: &Path, max_samples: usize) -> Result<CalibrationFolder> {
     let report_path = dir.join("report.json");
     let text = std::fs::read_to_string(&report_path)
         .with_context(|| format!("{}: not a calibration folder (run `rollmap calibrate --out`)", report_path.display()))?;
@@ -51,7 +51,7 @@ pub fn load(dir: &Path, max_samples: usize) -> Result<Calibrated> {
         Ok(csv) => posterior_soils(&csv, &estimate, max_samples).with_context(|| format!("{}", dir.join("posterior.csv").display()))?,
         Err(_) => vec![],
     };
-    Ok(Calibrated {
+    Ok(CalibrationFolder {
         series: j["series"].as_str().unwrap_or("?").to_string(),
         vehicle,
         estimate,
@@ -148,7 +148,7 @@ fn weighted_quantile(mut v: Vec<(f64, f64)>, q: f64) -> Option<f64> {
 
 /// Predicts every (speed, yaw) of the grid with the full model.
 pub fn predict(
-    c: &Calibrated,
+    c: &CalibrationFolder,
     speeds_kmh: &[f64],
     yaws_deg: &[f64],
     backend: &Backend,
@@ -161,7 +161,7 @@ pub fn predict(
 /// of each sample's critical speed (grid step / 2^rounds).
 #[allow(clippy::too_many_arguments)]
 pub fn predict_with(
-    c: &Calibrated,
+    c: &CalibrationFolder,
     model: ModelKind,
     integ: &Integration,
     speeds_kmh: &[f64],
@@ -281,7 +281,7 @@ pub fn predict_with(
 }
 
 /// predict.csv and predict.png (P(rollover) over speed x yaw, the measured runs marked).
-pub fn write(dir: &Path, c: &Calibrated, p: &Prediction, speeds_kmh: &[f64], yaws_deg: &[f64]) -> Result<()> {
+pub fn write(dir: &Path, c: &CalibrationFolder, p: &Prediction, speeds_kmh: &[f64], yaws_deg: &[f64]) -> Result<()> {
     use crate::io::output::{with_atomic_path, write_atomic};
     use crate::study::heatmap::{Heatmap, MapCell};
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -330,13 +330,8 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
         let sims = problem.simulate_window(&family.candidate(x));
         let mut out = vec![];
         for (&i, sim) in problem.runs.iter().zip(&sims) {
-            let run = &problem.series.runs[i];
             for c in 0..6 {
-                for (k, m) in run.channels[c].iter().take(sim.channels.get(c).map_or(0, |v| v.len())).enumerate() {
-                    if let Some(m) = m {
-                        out.push((m - fit.biases[c] - sim.channels[c][k]) / problem.sigma[c]);
-                    }
-                }
+                out.extend(problem.normalised_residuals(i, sim, &fit.biases, c).flatten());
             }
         }
         out
