@@ -38,8 +38,8 @@ fn case(name: &str, realism: Realism) -> (Option<String>, f64, f64, Vec<bool>) {
     let truth = [soil.c_s_npm, soil.d_s_nspm, soil.mu_sn, 0.3];
     let cover: Vec<bool> = post.summaries(&fam).iter().zip(truth).map(|(q, t)| q.p05 <= t && t <= q.p95).collect();
     println!(
-        "{name}: chosen {chosen:?}, RMS roll rate {before:.4} -> {after:.4} rad/s, 90 % intervals cover the truth {cover:?}, tempering {:?}, adequate {} {:?}",
-        post.tempering, o.adequacy.adequate, o.adequacy.reasons
+        "{name}: chosen {chosen:?}, RMS roll rate {before:.4} -> {after:.4} rad/s, 90 % intervals cover the truth {cover:?}, tempering {:?}, adequate {} {:?}, trigger offsets {:?} s, IMU mount {:?} deg",
+        post.tempering, o.adequacy.adequate, o.adequacy.reasons, o.time_offsets_s, o.mount_rad.map(f64::to_degrees)
     );
     (chosen, before, after, cover)
 }
@@ -77,4 +77,11 @@ fn bias_drifting_within_a_run() {
 #[ignore]
 fn generated_at_half_the_step() {
     assert_named(&case("half-step", Realism { dt_s: Some(1.25e-4), ..Default::default() }));
+}
+
+/// The same series recorded without any of these: the reference the cases compare with.
+#[test]
+#[ignore]
+fn control_without_imperfections() {
+    assert_named(&case("control", Realism::default()));
 }

@@ -1,10 +1,10 @@
 //! From a series to a map you can trust: the calibrated soil file, the
 //! tempered posterior, `predict`, and studies over a calibrated soil.
 //!
-//! - The posterior's 90 % intervals cover the truth on series of the
-//!   project's own generator over seeds, and widen on a series made with a
-//!   different tire (ignored heavy tests: `cargo test --release --test
-//!   calibration_uncertainty -- --ignored`).
+//! - The posterior's 90 % intervals cover the truth in at least 8 of 10
+//!   seeds of the project's own generator (the baseline, and a series with
+//!   an effect and its parameter), and widen on a series made with a
+//!   different tire.
 //! - `predict` at a series' own runs reproduces their outcomes at the point
 //!   estimate; P(rollover) is 0 far below and 1 far above the threshold.
 //! - A study with `soil = ` the calibrated soil file gives the v_crit of
@@ -23,29 +23,54 @@ use std::path::Path;
 const BUDGET: Budget = Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160, walkers: 32, mcmc_steps: 60 };
 
 fn series(dir: &Path, generator: VehicleFile, seed: u64) {
+    series_on(dir, generator, common::sandbed(), seed)
+}
+
+fn series_on(dir: &Path, generator: VehicleFile, soil: rollmap::io::SoilFile, seed: u64) {
     let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
-    let spec = SynthSpec { vehicle: generator, ..common::synth_spec(&format!("truth-{seed}"), common::sandbed(), runs, seed) };
+    let spec = SynthSpec { vehicle: generator, ..common::synth_spec(&format!("truth-{seed}"), soil, runs, seed) };
     write_series(&spec, dir).unwrap();
 }
 
 /// Calibrates the baseline only (no effect candidates) and writes the report into `out`.
 fn calibrate(series_dir: &Path, out: &Path, seed: u64) -> Calibration {
+    calibrate_with(series_dir, out, seed, &[])
+}
+
+/// Calibrates the baseline and the `effects` named (none: the baseline only).
+fn calibrate_with(series_dir: &Path, out: &Path, seed: u64, effects: &[&str]) -> Calibration {
     let s = Series::load(series_dir).unwrap();
     let p = Problem::new(&s, &common::suv(), common::sandbed().v_eps_mps, WINDOW_ROLL_DEG).unwrap();
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
-    let o = close_the_loop(&p, &BUDGET, seed, &["baseline".to_string()], &backend, &|_| {}).unwrap();
+    let library: Vec<String> =
+        if effects.is_empty() { vec!["baseline".to_string()] } else { effects.iter().map(|e| e.to_string()).collect() };
+    let o = close_the_loop(&p, &BUDGET, seed, &library, &backend, &|_| {}).unwrap();
     report::write(out, &p, &o, 0.0).unwrap();
     o
 }
 
 /// Whether the posterior's 90 % interval of each soil parameter covers the truth.
 fn covers(o: &Calibration) -> [bool; 3] {
+    let c = covers_values(o, &{
+        let t = common::sandbed();
+        [t.c_s_npm, t.d_s_nspm, t.mu_sn]
+    });
+    [c[0], c[1], c[2]]
+}
+
+/// Whether the posterior's 90 % interval of each of the final family's parameters covers `want` (in order).
+fn covers_values(o: &Calibration, want: &[f64]) -> Vec<bool> {
     let post = o.posterior.as_ref().expect("a posterior");
     let fam = rollmap::calibrate::search::families().into_iter().find(|f| f.name == post.family).unwrap();
-    let truth = common::sandbed();
     let s = post.summaries(&fam);
-    let want = [truth.c_s_npm, truth.d_s_nspm, truth.mu_sn];
-    std::array::from_fn(|i| s[i].p05 <= want[i] && want[i] <= s[i].p95)
+    assert_eq!(s.len(), want.len(), "family {} has {} parameters", post.family, s.len());
+    s.iter()
+        .zip(want)
+        .map(|(s, &w)| {
+            println!("  {}: truth {w:.5}, 90 % [{:.5}, {:.5}], median {:.5}", s.name, s.p05, s.p95, s.median);
+            s.p05 <= w && w <= s.p95
+        })
+        .collect()
 }
 
 fn relative_sd(o: &Calibration, i: usize) -> f64 {
@@ -55,25 +80,8 @@ fn relative_sd(o: &Calibration, i: usize) -> f64 {
     s.sd / s.mean.abs()
 }
 
-/// Heavy (about 30 s): three seeds (README: `--ignored`).
+/// Ten seeds, reported per parameter (about two minutes).
 #[test]
-#[ignore]
-fn intervals_cover_the_truth_on_three_seeds() {
-    let mut hits = 0;
-    for seed in [21, 22, 23] {
-        let tmp = tempfile::tempdir().unwrap();
-        series(&tmp.path().join("s"), common::suv(), seed);
-        let o = calibrate(&tmp.path().join("s"), &tmp.path().join("out"), seed);
-        let c = covers(&o);
-        println!("seed {seed}: covered {c:?}, tempering {:?}", o.posterior.as_ref().unwrap().tempering);
-        hits += c.iter().filter(|&&b| b).count();
-    }
-    assert!(hits >= 7, "90 % intervals covered the truth in only {hits} of 9 parameter-seeds");
-}
-
-/// Heavy: ten seeds, reported per parameter (README: `--ignored`).
-#[test]
-#[ignore]
 fn intervals_cover_the_truth_in_at_least_8_of_10_seeds() {
     let mut per_param = [0; 3];
     for seed in 31..41 {
@@ -88,10 +96,33 @@ fn intervals_cover_the_truth_in_at_least_8_of_10_seeds() {
     assert!(per_param.iter().all(|&n| n >= 8), "coverage {per_param:?} of 10");
 }
 
-/// A different tire than the calibration assumes: the intervals must widen
-/// (the tempered posterior) rather than claim 0.1 %. Heavy (about 25 s).
+/// Ten seeds of a series with an effect (velocity shear, k_v 0.3 s/m),
+/// calibrated with that effect: the four parameters' coverage (about two minutes).
 #[test]
-#[ignore]
+fn intervals_cover_the_truth_with_an_effect_in_at_least_8_of_10_seeds() {
+    let mut soil = common::sandbed();
+    soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
+    let want = [soil.c_s_npm, soil.d_s_nspm, soil.mu_sn, 0.3];
+    let mut per_param = [0; 4];
+    for seed in 51..61 {
+        let tmp = tempfile::tempdir().unwrap();
+        series_on(&tmp.path().join("s"), common::suv(), soil.clone(), seed);
+        let o = calibrate_with(&tmp.path().join("s"), &tmp.path().join("out"), seed, &["velocity_shear"]);
+        assert_eq!(o.chosen.map(|k| o.candidates[k].effect.as_str()), Some("velocity_shear"), "seed {seed}");
+        for (k, c) in covers_values(&o, &want).iter().enumerate() {
+            per_param[k] += *c as usize;
+        }
+    }
+    println!(
+        "coverage of the 90 % intervals over 10 seeds: c_S {}, d_S {}, mu_SN {}, k_v {}",
+        per_param[0], per_param[1], per_param[2], per_param[3]
+    );
+    assert!(per_param.iter().all(|&n| n >= 8), "coverage {per_param:?} of 10");
+}
+
+/// A different tire than the calibration assumes: the intervals must widen
+/// (the tempered posterior) rather than claim 0.1 %. About 25 s.
+#[test]
 fn a_misspecified_model_gets_wider_intervals() {
     let tmp = tempfile::tempdir().unwrap();
     series(&tmp.path().join("good"), common::suv(), 24);

@@ -51,6 +51,17 @@ pub fn assess(problem: &Problem, o: &Calibration) -> Adequacy {
             ));
         }
     }
+    // 1b. A trigger offset at the bound of its search: the real one may be larger.
+    for (r, &dt) in problem.series.runs.iter().zip(&o.time_offsets_s) {
+        if super::trigger::at_bound(dt) {
+            reasons.push(format!(
+                "run `{}`: its time zero was found {:+.1} ms off, at the limit of the search (+-{:.0} ms): check the trigger of that recording",
+                r.entry.id,
+                dt * 1e3,
+                super::trigger::MAX_OFFSET_S * 1e3
+            ));
+        }
+    }
     // 2. Rollover outcomes it does not reproduce.
     for r in &fin.fit.runs {
         if let (Some(m), Some(s)) = (r.measured_rolled_over, r.simulated_rolled_over) {

@@ -8,12 +8,15 @@
 //! outcomes and the reports always use the CPU reference in f64.
 
 pub mod adequacy;
+pub mod least_squares;
+pub mod mount;
 pub mod objective;
 pub mod posterior;
 pub mod posterior_study;
 pub mod predict;
 pub mod report;
 pub mod search;
+pub mod trigger;
 
 use crate::engine::Backend;
 use objective::Problem;
@@ -64,6 +67,12 @@ pub struct Calibration {
     pub candidates: Vec<CandidateScore>,
     pub chosen: Option<usize>,
     pub noise_sigma: [f64; 6],
+    /// Each series run's trigger offset [s] as estimated (trigger.rs; all 0
+    /// when none paid for itself): the fit compares its samples at t - offset.
+    pub time_offsets_s: Vec<f64>,
+    /// The IMU's mount angles (roll, pitch, yaw [rad]) as estimated (mount.rs;
+    /// 0 when they did not pay for themselves), taken out of the readings.
+    pub mount_rad: [f64; 3],
     /// The tempered posterior of the final family (None with a budget of no MCMC steps),
     /// sampled on the CPU reference in f64 whatever the search's backend.
     pub posterior: Option<posterior::Posterior>,
@@ -126,6 +135,7 @@ fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], budget: &Bud
     let pt = problem.subset(&train);
     let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
     let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
+    let u = least_squares::levenberg_marquardt(&pt, fam, &u).u;
     (pt, u)
 }
 
@@ -194,6 +204,144 @@ pub fn held_out_outcomes(
         .collect()
 }
 
+/// Estimates each run's trigger offset at the baseline optimum and, where
+/// one is found, aligns the runs ([`align`]). The aligned problem is
+/// returned, and the baseline replaced, only when the offsets pay for their
+/// parameters: the chi2 they save beats a BIC penalty of ln N per run.
+fn align_triggers<'a>(
+    problem: &Problem<'a>,
+    fam: &Family,
+    baseline: &mut Calibrated,
+    budget: &Budget,
+) -> anyhow::Result<Option<Problem<'a>>> {
+    if !trigger::any_offset(&trigger::estimate_offsets(problem, &baseline.candidate)) {
+        return Ok(None);
+    }
+    let (p, c) = align(problem, fam, baseline, budget)?;
+    Ok(keep_if_it_pays(problem.runs.len(), baseline, p, c))
+}
+
+/// The same for the IMU's mount angles (mount.rs): three parameters.
+fn align_mount<'a>(problem: &Problem<'a>, fam: &Family, baseline: &mut Calibrated, budget: &Budget) -> anyhow::Result<Option<Problem<'a>>> {
+    let (p, c) = match nuisance(
+        problem,
+        fam,
+        baseline,
+        budget,
+        mount::ROUNDS,
+        mount::estimate_mount,
+        |p, a| p.with_mount(*a),
+        |a, b, _| a.iter().zip(b).any(|(x, y)| (x - y).abs() >= 0.5 * mount::MIN_ANGLE_RAD),
+        mount::any_angle,
+    )? {
+        Some(pc) => pc,
+        None => return Ok(None),
+    };
+    Ok(keep_if_it_pays(3, baseline, p, c))
+}
+
+/// The mount angles again for the family of `current` (calibrated on
+/// `problem`, whose mount came from another family): re-estimated from
+/// there, then kept only when they still pay against no mount at all.
+fn remount<'a>(problem: &Problem<'a>, fam: &Family, current: &Calibrated, budget: &Budget) -> anyhow::Result<(Problem<'a>, Calibrated)> {
+    let (pm, cm) = nuisance(
+        problem,
+        fam,
+        current,
+        budget,
+        mount::ROUNDS,
+        mount::estimate_mount,
+        |p, a| p.with_mount(*a),
+        |a, b, _| a.iter().zip(b).any(|(x, y)| (x - y).abs() >= 0.5 * mount::MIN_ANGLE_RAD),
+        |_| true,
+    )?
+    .expect("always worth it");
+    let p0 = problem.with_mount([0.0; 3]);
+    let here = Calibrated { fit: p0.assess(&cm.candidate), ..cm.clone() };
+    let mut c0 = polish_from(&p0, fam, here, &[unit_of(fam, &cm.x)], &lm_only(budget));
+    Ok(match keep_if_it_pays(3, &mut c0, pm, cm) {
+        Some(pm) => (pm, c0),
+        None => (p0, c0),
+    })
+}
+
+/// A polish by Levenberg-Marquardt alone (no Nelder-Mead steps): near an
+/// optimum that only a small correction moved, it converges in a few
+/// iterations.
+fn lm_only(budget: &Budget) -> Budget {
+    Budget { polish_evals: 0, ..*budget }
+}
+
+/// The aligned problem when its calibration `c` beats `baseline` by more
+/// than a BIC penalty of `params` ln N and matches as many outcomes (then
+/// `baseline` becomes `c`).
+fn keep_if_it_pays<'a>(params: usize, baseline: &mut Calibrated, p: Problem<'a>, c: Calibrated) -> Option<Problem<'a>> {
+    let penalty = params as f64 * (baseline.fit.samples.max(2) as f64).ln();
+    let pays = c.fit.objective + penalty < baseline.fit.objective
+        && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit);
+    pays.then(|| {
+        *baseline = c;
+        p
+    })
+}
+
+/// Trigger offsets for a family from `start` ([`nuisance`]); the problem as it
+/// is when no offset is found.
+fn align<'a>(problem: &Problem<'a>, fam: &Family, start: &Calibrated, budget: &Budget) -> anyhow::Result<(Problem<'a>, Calibrated)> {
+    let r = nuisance(
+        problem,
+        fam,
+        start,
+        budget,
+        trigger::ROUNDS,
+        trigger::estimate_offsets,
+        |p, o| p.with_time_offsets(o),
+        |a, b, p| a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.5 * p.integ.dt_s),
+        |_| true,
+    )?;
+    Ok(r.unwrap_or_else(|| (problem.with_time_offsets(&problem.time_offsets_s), start.clone())))
+}
+
+/// Nuisance parameters of the recording (trigger offsets, mount angles):
+/// alternates their estimate at a family's optimum and the family's
+/// calibration on the data so corrected, from `start`, until the estimate
+/// stays (`moved` false) or `rounds` are done. None when the first estimate
+/// is not `worth` applying.
+#[allow(clippy::too_many_arguments)]
+fn nuisance<'a, A>(
+    problem: &Problem<'a>,
+    fam: &Family,
+    start: &Calibrated,
+    budget: &Budget,
+    rounds: usize,
+    estimate: impl Fn(&Problem, &objective::Candidate) -> A,
+    apply: impl Fn(&Problem<'a>, &A) -> Problem<'a>,
+    moved: impl Fn(&A, &A, &Problem) -> bool,
+    worth: impl Fn(&A) -> bool,
+) -> anyhow::Result<Option<(Problem<'a>, Calibrated)>> {
+    let mut value = estimate(problem, &start.candidate);
+    if !worth(&value) {
+        return Ok(None);
+    }
+    let mut best: Option<(Problem<'a>, Calibrated)> = None;
+    for round in 0..rounds {
+        let p = apply(problem, &value);
+        // Each round polishes from the last optimum (Nelder-Mead and
+        // Levenberg-Marquardt): the correction moves the optimum along its valley.
+        let prev = best.as_ref().map_or(start, |b| &b.1);
+        let here = Calibrated { fit: p.assess(&prev.candidate), ..prev.clone() };
+        let c = polish_from(&p, fam, here, &[unit_of(fam, &prev.x)], &lm_only(budget));
+        let next = estimate(&p, &c.candidate);
+        let again = moved(&next, &value, &p);
+        best = Some((p, c));
+        if !again || round + 1 == rounds {
+            break;
+        }
+        value = next;
+    }
+    Ok(best)
+}
+
 fn bic(c: &Calibrated, p: usize) -> f64 {
     c.fit.objective + p as f64 * (c.fit.samples.max(2) as f64).ln()
 }
@@ -224,6 +372,12 @@ pub fn close_the_loop(
     progress(Stage { done: 0, total, family: base_fam.name, evaluations: 0 });
     let mut baseline = calibrate(problem, base_fam, budget, seed, None, ev)?;
     let mut evaluations = baseline.evaluations;
+    // Trigger offsets (trigger.rs), estimated with the baseline; from here on
+    // every family is fitted to the aligned runs.
+    let aligned = align_triggers(problem, base_fam, &mut baseline, budget)?;
+    let problem = aligned.as_ref().unwrap_or(problem);
+    let mounted = align_mount(problem, base_fam, &mut baseline, budget)?;
+    let problem = mounted.as_ref().unwrap_or(problem);
     let mut fitted = vec![];
     for (n, &(k, fam)) in chosen_fams.iter().enumerate() {
         progress(Stage { done: n + 1, total, family: fam.name, evaluations });
@@ -286,11 +440,37 @@ pub fn close_the_loop(
     let chosen = (0..candidates.len())
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
+    // The offsets and the mount were estimated with the baseline, which
+    // lacks the effect (and may bend them towards it): with an effect
+    // chosen, they are estimated again with it.
+    let mut problem = problem;
+    let (realigned, remounted);
+    if let Some(k) = chosen {
+        let fam = fams.iter().find(|f| f.name == candidates[k].effect).expect("a family of the library");
+        if aligned.is_some() {
+            let (p, c) = align(problem, fam, &candidates[k].calibrated, budget)?;
+            if p.time_offsets_s != problem.time_offsets_s && c.fit.objective < candidates[k].calibrated.fit.objective {
+                candidates[k].rms_roll_rate_radps = rms_roll_rate(&c);
+                candidates[k].calibrated = c;
+                realigned = p;
+                problem = &realigned;
+            }
+        }
+        if mount::any_angle(&problem.mount_rad) {
+            let (p, c) = remount(problem, fam, &candidates[k].calibrated, budget)?;
+            candidates[k].rms_roll_rate_radps = rms_roll_rate(&c);
+            candidates[k].calibrated = c;
+            remounted = p;
+            problem = &remounted;
+        }
+    }
     let mut o = Calibration {
         baseline,
         candidates,
         chosen,
         noise_sigma: problem.sigma,
+        time_offsets_s: problem.time_offsets_s.clone(),
+        mount_rad: problem.mount_rad,
         posterior: None,
         adequacy: adequacy::Adequacy { adequate: true, reasons: vec![] },
         held_out_baseline: vec![],

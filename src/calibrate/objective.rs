@@ -216,7 +216,15 @@ pub struct RunFit {
 /// constraint on the calibration. The error figures of the report are over
 /// the same window (and, for information, over the whole run).
 pub struct Problem<'a> {
-    pub series: &'a Series,
+    /// The series, its time stamps moved by `time_offsets_s` when those are
+    /// not zero (then an owned, shifted copy).
+    pub series: std::borrow::Cow<'a, Series>,
+    /// Each series run's trigger offset [s] (trigger.rs): its time stamps
+    /// are compared as t - offset.
+    pub time_offsets_s: Vec<f64>,
+    /// The IMU's mount angles (roll, pitch, yaw about the body axes [rad],
+    /// mount.rs) taken out of the measured gyro and accelerometer vectors.
+    pub mount_rad: [f64; 3],
     /// The vehicle as the series names it (a name rollmap knows, or a path).
     pub vehicle_ref: String,
     pub vehicle: VehicleFile,
@@ -250,7 +258,9 @@ impl<'a> Problem<'a> {
         let trip_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, window_roll_deg)).collect();
         let all_lens: Vec<usize> = series.runs.iter().map(|r| samples_until_roll(r, integ.phi_roll_deg)).collect();
         Ok(Problem {
-            series,
+            series: std::borrow::Cow::Borrowed(series),
+            time_offsets_s: vec![0.0; series.runs.len()],
+            mount_rad: [0.0; 3],
             vehicle_ref: vehicle.name.clone(),
             vehicle: vf,
             vp,
@@ -274,7 +284,9 @@ impl<'a> Problem<'a> {
 
     fn with(&self, runs: Vec<usize>, lens: Vec<usize>) -> Problem<'a> {
         Problem {
-            series: self.series,
+            series: self.series.clone(),
+            time_offsets_s: self.time_offsets_s.clone(),
+            mount_rad: self.mount_rad,
             vehicle_ref: self.vehicle_ref.clone(),
             vehicle: self.vehicle.clone(),
             vp: self.vp,
@@ -288,6 +300,56 @@ impl<'a> Problem<'a> {
             trip_lens: self.trip_lens.clone(),
             all_lens: self.all_lens.clone(),
         }
+    }
+
+    /// The same problem with each series run's time stamps compared as
+    /// t - `offsets_s[i]` (a trigger offset; the offsets replace the current ones).
+    pub fn with_time_offsets(&self, offsets_s: &[f64]) -> Problem<'a> {
+        let mut p = self.with(self.runs.clone(), self.lens.clone());
+        if offsets_s.iter().zip(&self.time_offsets_s).all(|(a, b)| a == b) {
+            return p;
+        }
+        let mut series = self.series.clone().into_owned();
+        for ((run, &new), &old) in series.runs.iter_mut().zip(offsets_s).zip(&self.time_offsets_s) {
+            for t in run.t_s.iter_mut() {
+                *t -= new - old;
+            }
+        }
+        p.series = std::borrow::Cow::Owned(series);
+        p.time_offsets_s = offsets_s.to_vec();
+        p
+    }
+
+    /// The same problem with the measured gyro and accelerometer vectors
+    /// turned back by the IMU mount angles `mount_rad` (roll, pitch, yaw; they
+    /// replace the current ones). A sensor turned by R reads R^T v, so the
+    /// body-frame vector is R times the reading; a sample with a component
+    /// missing loses the other two of that sensor.
+    pub fn with_mount(&self, mount_rad: [f64; 3]) -> Problem<'a> {
+        let mut p = self.with(self.runs.clone(), self.lens.clone());
+        if mount_rad == self.mount_rad {
+            return p;
+        }
+        let rot = |a: [f64; 3]| nalgebra::Rotation3::from_euler_angles(a[0], a[1], a[2]);
+        let turn = rot(mount_rad) * rot(self.mount_rad).inverse();
+        let mut series = self.series.clone().into_owned();
+        for run in series.runs.iter_mut() {
+            for k in 0..run.t_s.len() {
+                for s in [0, 3] {
+                    let v = (run.channels[s][k], run.channels[s + 1][k], run.channels[s + 2][k]);
+                    let w = match v {
+                        (Some(x), Some(y), Some(z)) => Some(turn * nalgebra::Vector3::new(x, y, z)),
+                        _ => None,
+                    };
+                    for j in 0..3 {
+                        run.channels[s + j][k] = w.map(|w| w[j]);
+                    }
+                }
+            }
+        }
+        p.series = std::borrow::Cow::Owned(series);
+        p.mount_rad = mount_rad;
+        p
     }
 
     /// The same problem compared only up to `t_s` of each run's window (all
@@ -366,6 +428,30 @@ impl<'a> Problem<'a> {
             .take(n)
             .enumerate()
             .map(move |(k, m)| m.map(|m| (m - biases[c] - sim.channels[c][k]) / self.sigma[c]))
+    }
+
+    /// The residual vector whose squared norm is the objective: every
+    /// normalised IMU residual (the biases eliminated, as the objective does)
+    /// and every normalised video roll residual of the compared window, in a
+    /// fixed order (the measured samples decide it, not the simulation). None
+    /// when the simulation diverged.
+    pub fn residual_vector(&self, c: &Candidate) -> Option<Vec<f64>> {
+        let sims = self.simulate_window(c);
+        let fit = self.fit_of(&sims);
+        if fit.diverged {
+            return None;
+        }
+        let mut out = Vec::with_capacity(fit.samples);
+        for (&i, sim) in self.runs.iter().zip(&sims) {
+            let n = self.lens[i].min(sim.channels[0].len());
+            for ch in 0..6 {
+                out.extend(self.normalised_residuals(i, sim, &fit.biases, ch).take(n).flatten());
+            }
+            if let (Some(sr), Some(meas)) = (self.sigma_roll, &self.series.runs[i].roll_deg) {
+                out.extend(meas.iter().take(n).enumerate().filter_map(|(k, m)| m.map(|m| (m - sim.roll_deg[k]) / sr)));
+            }
+        }
+        Some(out)
     }
 
     /// The objective of a candidate with the biases given (estimated on

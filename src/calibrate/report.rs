@@ -138,6 +138,9 @@ fn posterior_json(o: &Calibration) -> Value {
 
 pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Result<Value> {
     std::fs::create_dir_all(dir)?;
+    // The runs as they were fitted: moved by their trigger offsets.
+    let aligned = problem.with_time_offsets(&o.time_offsets_s).with_mount(o.mount_rad);
+    let problem = &aligned;
     let fin = o.final_calibrated();
     write_atomic(&dir.join("soil.toml"), soil_toml(problem, o).as_bytes())?;
     if let Some(csv) = posterior_csv(o) {
@@ -170,7 +173,13 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         "posterior": posterior_json(o),
         "soil_file": "soil.toml",
         "vehicle_ref": problem.vehicle_ref,
-        "runs": problem.series.runs.iter().map(|r| json!({"id": r.entry.id, "sled_speed_mps": r.entry.sled_speed_mps, "yaw_deg": r.entry.yaw_deg, "rolled_over": r.entry.rolled_over})).collect::<Vec<_>>(),
+        "runs": problem.series.runs.iter().zip(&o.time_offsets_s).map(|(r, dt)| json!({"id": r.entry.id, "sled_speed_mps": r.entry.sled_speed_mps, "yaw_deg": r.entry.yaw_deg, "rolled_over": r.entry.rolled_over, "trigger_offset_s": dt})).collect::<Vec<_>>(),
+        "imu_mount_deg": o.mount_rad.map(f64::to_degrees),
+        "imu_mount": "roll, pitch, yaw [deg] of the IMU off the body axes as estimated (nuisance parameters, kept only when they beat a BIC penalty of 3 ln N; 0: none), taken out of the gyro and accelerometer readings before the fit",
+        "trigger_offsets": {
+            "estimated": o.time_offsets_s.iter().any(|d| *d != 0.0),
+            "meaning": format!("each run's time zero as recorded minus the model's (a nuisance parameter per run, searched within +-{} s on the integration step's grid; kept only when it beats a BIC penalty of ln N per run); its samples are compared at t - offset", super::trigger::MAX_OFFSET_S),
+        },
         "per_run": o.baseline.fit.runs.iter().zip(&fin.fit.runs).map(|(b, a)| json!({
             "id": b.id,
             "rms_roll_rate_before_radps": b.rms_roll_rate_radps,
@@ -268,6 +277,29 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             writeln!(md, "Adding it cuts the RMS roll-rate error from {:.4} to {:.4} rad/s ({:.0}% less).\n", rms_roll_rate(&o.baseline), c.rms_roll_rate_radps, 100.0 * c.roll_rate_improvement)?;
         }
         None => writeln!(md, "**No candidate effect explains the residual**: the baseline soil model stays (none cut the RMS roll-rate error by {:.0}% with a better BIC, as many rollover outcomes matched and a better prediction of held-out runs).\n", MIN_ROLL_RATE_IMPROVEMENT * 100.0)?,
+    }
+    if o.time_offsets_s.iter().any(|d| *d != 0.0) {
+        writeln!(md, "**Trigger offsets estimated**: the recorded time zero of these runs is off from the moment the vehicle meets the soil; each run was compared at t - offset (a nuisance parameter per run):\n")?;
+        for (r, dt) in problem.series.runs.iter().zip(&o.time_offsets_s) {
+            writeln!(
+                md,
+                "- `{}`: {:+.2} ms ({})",
+                r.entry.id,
+                dt * 1e3,
+                if *dt > 0.0 {
+                    "the recording starts late"
+                } else if *dt < 0.0 {
+                    "the recording starts early"
+                } else {
+                    "none"
+                }
+            )?;
+        }
+        writeln!(md)?;
+    }
+    if o.mount_rad.iter().any(|a| *a != 0.0) {
+        let d = o.mount_rad.map(f64::to_degrees);
+        writeln!(md, "**IMU mount estimated**: the sensor sits {:+.2} deg in roll, {:+.2} deg in pitch and {:+.2} deg in yaw off the body axes; its readings were turned back by that before the fit.\n", d[0], d[1], d[2])?;
     }
     if !o.adequacy.adequate {
         writeln!(md, "**Warning: the calibrated model is not adequate for this series.** Its numbers, and maps made from them, are not to be trusted as they stand:\n")?;

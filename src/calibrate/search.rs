@@ -1,8 +1,10 @@
 //! The search: a global stage (Latin hypercube over the bounds) and a local
 //! refinement (cross-entropy method: sample around the elite, refit the
 //! sampling distribution, repeat), both evaluating a whole population at once
-//! (rayon over candidates), then a Gauss-Newton covariance at the optimum.
+//! (rayon over candidates), a Nelder-Mead and a Levenberg-Marquardt polish
+//! (least_squares.rs), then a Gauss-Newton covariance at the optimum.
 
+use super::least_squares::{levenberg_marquardt, Minimum};
 use super::objective::{Candidate, Fit, Problem};
 use crate::engine::Backend;
 use crate::io::soil::EffectsSpec;
@@ -297,6 +299,16 @@ pub fn calibrate(
         pop.push(u);
         scores.push(sc);
     }
+    // Then down the valley by Levenberg-Marquardt from the best two points.
+    let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
+    idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+    let lm: Vec<Minimum> =
+        idx.iter().take(2).collect::<Vec<_>>().par_iter().map(|&&i| levenberg_marquardt(&stages[full], family, &pop[i])).collect();
+    for m in lm {
+        evaluations += m.evaluations;
+        pop.push(m.u);
+        scores.push(m.chi2);
+    }
     // The seed (for an effect: the baseline optimum with the effect off) stays
     // a candidate, so that a family that contains the baseline never ends worse.
     if let Some(s) = &start {
@@ -373,7 +385,12 @@ pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
     let to_x = |u: &[f64]| family.at_unit(u);
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
-    let results: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+    let mut results: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+    // Then Levenberg-Marquardt from the best of them.
+    if let Some(b) = results.iter().filter(|r| r.1.is_finite()).min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal)) {
+        let m = levenberg_marquardt(problem, family, &b.0);
+        results.push((m.u, m.chi2, m.evaluations));
+    }
     let mut best = current;
     for (u, score, n) in results {
         best.evaluations += n;

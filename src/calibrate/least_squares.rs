@@ -1,0 +1,103 @@
+//! Levenberg-Marquardt on the residual vector: the last stage of the search.
+//!
+//! Why: the soil parameters trade off along narrow curved valleys (c_S
+//! against mu_SN and d_S). The population stages find the valley and
+//! Nelder-Mead walks along it, but slowly: measured on ten seeds of the
+//! project's own generator, four ended 27 to 520 units of chi2 above the
+//! generator's own parameters, which made the posterior (sampled around the
+//! end point) miss the truth. A Gauss-Newton step uses the residuals'
+//! Jacobian, so it follows the valley in a few iterations; the damping
+//! (Marquardt's diagonal scaling) keeps it safe far from the minimum.
+//!
+//! The residual vector is the objective's (src/calibrate/objective.rs
+//! `residual_vector`: the biases eliminated at every point, a variable
+//! projection), the coordinates are the search's unit cube (log parameters
+//! in log space), the Jacobian central differences evaluated in parallel.
+
+use super::objective::Problem;
+use super::search::Family;
+use rayon::prelude::*;
+
+/// Half-width of the central differences in unit coordinates (a relative
+/// change of about 7e-4 in a log-searched parameter over three decades).
+const STEP_UNIT: f64 = 1e-4;
+/// Iterations at most, and the decrease of chi2 that ends them (a hundredth
+/// of a unit: the posterior is some units wide).
+const MAX_ITERATIONS: usize = 25;
+const TOLERANCE_CHI2: f64 = 1e-2;
+
+/// The result: the end point (unit coordinates), its chi2, and simulations spent.
+pub struct Minimum {
+    pub u: Vec<f64>,
+    pub chi2: f64,
+    pub evaluations: usize,
+}
+
+fn sum_sq(r: &[f64]) -> f64 {
+    r.iter().map(|v| v * v).sum()
+}
+
+/// Minimises the objective of `family` from `u0` (unit coordinates, kept
+/// within [0, 1]). Never ends worse than it started.
+pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Minimum {
+    let d = u0.len();
+    let res = |u: &[f64]| problem.residual_vector(&family.candidate(&family.at_unit(u)));
+    let mut u = u0.to_vec();
+    let Some(mut r) = res(&u) else {
+        return Minimum { u, chi2: f64::INFINITY, evaluations: 1 };
+    };
+    let mut chi2 = sum_sq(&r);
+    let mut evaluations = 1;
+    let mut lambda = 1e-3;
+    for _ in 0..MAX_ITERATIONS {
+        // Central differences (one-sided at a bound), the columns in parallel.
+        let cols: Vec<Option<Vec<f64>>> = (0..d)
+            .into_par_iter()
+            .map(|k| {
+                let (lo, hi) = ((u[k] - STEP_UNIT).max(0.0), (u[k] + STEP_UNIT).min(1.0));
+                let at = |v: f64| {
+                    let mut w = u.clone();
+                    w[k] = v;
+                    res(&w)
+                };
+                let (a, b) = (at(lo)?, at(hi)?);
+                (a.len() == r.len() && b.len() == r.len()).then(|| a.iter().zip(&b).map(|(p, q)| (q - p) / (hi - lo)).collect())
+            })
+            .collect();
+        evaluations += 2 * d;
+        let Some(cols) = cols.into_iter().collect::<Option<Vec<Vec<f64>>>>() else { break };
+        let jtj = nalgebra::DMatrix::from_fn(d, d, |i, j| cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum::<f64>());
+        let jtr = nalgebra::DVector::from_fn(d, |i, _| cols[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>());
+        // Damped steps, the damping raised until chi2 falls.
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj.clone();
+            for i in 0..d {
+                a[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
+            }
+            let Some(step) = a.lu().solve(&-&jtr) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial: Vec<f64> = (0..d).map(|i| (u[i] + step[i]).clamp(0.0, 1.0)).collect();
+            evaluations += 1;
+            match res(&trial) {
+                Some(rt) if rt.len() == r.len() && sum_sq(&rt) < chi2 => {
+                    let c = sum_sq(&rt);
+                    let gain = chi2 - c;
+                    u = trial;
+                    r = rt;
+                    chi2 = c;
+                    lambda = (lambda / 3.0).max(1e-9);
+                    improved = gain > TOLERANCE_CHI2;
+                    break;
+                }
+                _ => lambda *= 4.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    Minimum { u, chi2, evaluations }
+}
