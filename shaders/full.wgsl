@@ -31,6 +31,7 @@ struct FullRates {
     spin_dot: vec4<f32>,
     soil: array<SoilContact, 4>,
     relax: array<TireRelax, 4>,
+    slide: f32,
 }
 
 // tire_relaxation of one wheel (Rill 2006): x_e' = lambda (x_ss - x_e).
@@ -49,6 +50,7 @@ struct WheelContact {
     axis: vec3<f32>,
     soil: SoilContact,
     relax: TireRelax,
+    slide: f32,
 }
 
 // The full state in the shared per-instance buffer (the controller integral in pos.w).
@@ -180,6 +182,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
         + cross(arm - e_n * depth.x, f_bull) + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
+    out.slide = abs(vy);
     return out;
 }
 
@@ -268,6 +271,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
         rates.spin_dot[i] = wheels[i].spin_torque / vehicle.wheel.y;
         rates.soil[i] = wheels[i].soil;
         rates.relax[i] = wheels[i].relax;
+        rates.slide = max(rates.slide, wheels[i].slide);
     }
     return rates;
 }
@@ -307,5 +311,5 @@ fn full_observe(st: FullState, r: FullRates) -> Observation {
     let z0 = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
     let travel_ok = all(abs(st.wz - z0) < vec4<f32>(0.5));
     let physical = length(st.vel) < 100.0 && length(st.omega) < 500.0 && abs(st.pos.z) < 10.0 && travel_ok;
-    return Observation(roll_angle(st.q), st.omega, acc, length(st.vel), st.pos.y, !(finite && physical));
+    return Observation(roll_angle(st.q), st.omega, acc, length(st.vel), st.pos.y, r.slide, !(finite && physical));
 }

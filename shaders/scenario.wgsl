@@ -9,7 +9,7 @@ fn instance_soil(p: InstanceParams) -> SoilParams {
 }
 
 fn new_outcome(speed: f32) -> InstanceOutcome {
-    return InstanceOutcome(STATUS_RUNNING, 0u, 0.0, 0.0, -1.0, 0.0, 0.0, speed, -1.0, 0.0, 0.0, 0.0);
+    return InstanceOutcome(STATUS_RUNNING, 0u, 0.0, 0.0, -1.0, 0.0, 0.0, speed, -1.0, -1.0, 0.0, 0.0);
 }
 
 // Records one step's observation; returns true when the run has ended.
@@ -42,6 +42,20 @@ fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
     }
     if ((*o).rest_since >= 0.0 && t - (*o).rest_since >= vehicle.scenario2.x) {
         (*o).status = STATUS_AT_REST;
+        return true;
+    }
+    // Settled: no patch sliding sideways, roll angle and rate small (rolling
+    // forward on its wheels counts), for the rest time.
+    let settled = obs.slide < vehicle.scenario2.y && abs(obs.phi) < vehicle.scenario2.z && abs(obs.gyro.x) < vehicle.scenario2.w;
+    if (settled) {
+        if ((*o).settled_since < 0.0) {
+            (*o).settled_since = t;
+        }
+    } else {
+        (*o).settled_since = -1.0;
+    }
+    if ((*o).settled_since >= 0.0 && t - (*o).settled_since >= vehicle.scenario2.x) {
+        (*o).status = STATUS_SETTLED;
         return true;
     }
     if ((*o).step >= control.total_steps) {

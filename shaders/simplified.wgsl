@@ -25,6 +25,7 @@ struct SimplifiedRates {
     az: f32,
     alpha: f32,
     soil: array<SoilContact, 2>,
+    slide: f32,
 }
 
 // (Y, Z, v_Y, v_Z) of a chassis-frame roll-plane point relative to the CoG.
@@ -80,6 +81,16 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideCo
     return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc);
 }
 
+// |v_Y| of side j's contact patch (its sliding across the wheels).
+fn side_slide(st: SimplifiedState, j: u32) -> f32 {
+    var side = 1.0;
+    if (j == 1u) {
+        side = -1.0;
+    }
+    let dz0 = (vehicle.corner_b[0].y + vehicle.corner_b[2].y) * 0.5;
+    return abs(point_kinematics(st, side * vehicle.body.z * 0.5, -(vehicle.body.x + dz0)).z);
+}
+
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
     var fy = 0.0;
     var fz = -vehicle.mass.x * vehicle.mass.z;
@@ -91,6 +102,9 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
         fz += c.fz;
         mx += c.moment;
         rates.soil[j] = c.soil;
+        if (c.soil.fz > 0.0) {
+            rates.slide = max(rates.slide, side_slide(st, j));
+        }
     }
     let n_points = u32(vehicle.mass.w);
     for (var k = 0u; k < n_points; k++) {
@@ -138,5 +152,5 @@ fn simplified_observe(st: SimplifiedState, r: SimplifiedRates) -> Observation {
     let finite = all(abs(v) < vec4<f32>(3.0e38)) && all(abs(w) < vec4<f32>(3.0e38));
     let physical = abs(st.vy) < 100.0 && abs(st.wx) < 500.0 && abs(st.z) < 10.0;
     let speed = sqrt(st.vy * st.vy + st.vz * st.vz + st.u * st.u);
-    return Observation(st.phi, vec3<f32>(st.wx, 0.0, 0.0), acc, speed, st.y, !(finite && physical));
+    return Observation(st.phi, vec3<f32>(st.wx, 0.0, 0.0), acc, speed, st.y, r.slide, !(finite && physical));
 }

@@ -5,8 +5,8 @@
 //! velocity-shear series (k_v 0.3 s/m, the paper's pair) and calibrated
 //! against the whole library; each case prints the chosen effect, the RMS
 //! roll-rate error before and after and whether the 90 % intervals cover
-//! the truth. Heavy (about a minute per case): ignored tests
-//! (`cargo test --release --test calibration_robustness -- --ignored --nocapture`).
+//! the truth (about 20 s per case;
+//! `cargo test --release --test calibration_robustness -- --nocapture` prints them).
 
 mod common;
 use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
@@ -50,38 +50,32 @@ fn assert_named(r: &(Option<String>, f64, f64, Vec<bool>)) {
 }
 
 #[test]
-#[ignore]
 fn coloured_noise() {
     assert_named(&case("coloured-noise", Realism { noise_lowpass_hz: Some(30.0), ..Default::default() }));
 }
 
 #[test]
-#[ignore]
 fn trigger_offset_of_20_ms() {
     assert_named(&case("trigger-offset", Realism { trigger_offset_s: 0.02, ..Default::default() }));
 }
 
 #[test]
-#[ignore]
 fn imu_mounted_2_deg_off() {
     assert_named(&case("imu-misaligned", Realism { imu_misalignment_deg: [2.0, 2.0, 0.0], ..Default::default() }));
 }
 
 #[test]
-#[ignore]
 fn bias_drifting_within_a_run() {
     assert_named(&case("bias-drift", Realism { bias_drift_gyro_radps2: 0.01, bias_drift_acc_mps3: 0.1, ..Default::default() }));
 }
 
 #[test]
-#[ignore]
 fn generated_at_half_the_step() {
     assert_named(&case("half-step", Realism { dt_s: Some(1.25e-4), ..Default::default() }));
 }
 
 /// The same series recorded without any of these: the reference the cases compare with.
 #[test]
-#[ignore]
 fn control_without_imperfections() {
     assert_named(&case("control", Realism::default()));
 }

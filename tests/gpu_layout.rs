@@ -48,7 +48,7 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             &m,
             "InstanceOutcome",
             GpuInstanceOutcome,
-            [status, step, phi_max, t_phi_max, t_rollover, peak_roll_rate, lateral, final_speed, rest_since, pad0, pad1, pad2]
+            [status, step, phi_max, t_phi_max, t_rollover, peak_roll_rate, lateral, final_speed, rest_since, settled_since, pad1, pad2]
         );
         check_struct!(&m, "TraceSample", GpuTraceSample, [t, roll, gyro_x, gyro_y, gyro_z, acc_x, acc_y, acc_z, speed, lateral]);
         check_struct!(

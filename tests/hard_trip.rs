@@ -27,7 +27,7 @@ pub fn hard_trip_ratio(model: ModelKind) -> (f64, f64) {
     let soil = SoilFile { c_s_npm: 1.0e7, d_s_nspm: 1.0e4, mu_sn: 10.0, ..common::sandbed() };
     let p = common::params::<f64>(&v);
     let s = common::soil::<f64>(&soil);
-    let integ = Integration { dt_s: 1e-4, t_end_s: 2.0, ..Default::default() };
+    let integ = Integration { dt_s: 1e-4, ..Default::default() };
     let vc = rigid_trip_speed(v.body.mass_kg, v.body.inertia_xx_kgm2, v.body.cog_height_m, v.geometry.track_m, GRAVITY_MPS2);
     match critical_speed(model, &p, &s, 0.0, 0.5, 8.0, 0.005, &integ) {
         Critical::Threshold { v_crit_mps } => (v_crit_mps, vc),

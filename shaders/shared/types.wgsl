@@ -25,7 +25,7 @@ struct Vehicle {
     contact: vec4<f32>,      // stiffness, damping, friction, v_eps
     sensor: vec4<f32>,       // IMU position xyz, -
     scenario: vec4<f32>,     // h, phi_roll [rad], rest_speed, rest_omega
-    scenario2: vec4<f32>,    // rest_time, t_end, -, -
+    scenario2: vec4<f32>,    // rest_time, settle_slide, settle_roll [rad], settle_roll_rate
     drive: vec4<f32>,        // steering_ratio, drive_max_torque, drive_kp, drive_ki
     points: array<vec4<f32>, MAX_CHASSIS_POINTS>,
 }
@@ -78,7 +78,7 @@ struct InstanceOutcome {
     lateral: f32,
     final_speed: f32,
     rest_since: f32,    // -1: not resting
-    pad0: f32,
+    settled_since: f32, // -1: not settled
     pad1: f32,
     pad2: f32,
 }
@@ -132,6 +132,7 @@ struct Observation {
     acc: vec3<f32>,
     speed: f32,
     lateral: f32,
+    slide: f32,
     diverged: bool,
 }
 

@@ -15,7 +15,7 @@ use crate::physics::full::{full_initial_state, full_observe, full_step};
 use crate::physics::params::VehicleParams;
 use crate::physics::real::Real;
 use crate::physics::soil::SoilParams;
-use crate::simulation::soil_trip::Integration;
+use crate::simulation::soil_trip::{EndCheck, EndReason, Integration};
 use bytemuck::Zeroable;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -114,24 +114,26 @@ pub fn simulate<T: Real>(
 ) -> Simulated {
     let h = integ.dt_s;
     let hh = T::c(h);
-    let phi_roll = T::c(integ.phi_roll_deg.to_radians());
     let mut st = full_initial_state(vp, T::c(run.entry.sled_speed_mps), T::c(run.entry.yaw_deg.to_radians()));
     let mut out = Simulated { channels: Default::default(), roll_deg: vec![], rolled_over: None, diverged: false };
-    let mut rolled = false;
+    let mut end = None;
+    let mut check = EndCheck::default();
     let mut t = 0.0;
     let mut last = None;
-    // One step; None when it diverged.
-    let step = |st: &mut _, t: &mut f64, rolled: &mut bool| {
+    // One step; None when it diverged. `end` keeps the first end condition met.
+    let step = |st: &mut _, t: &mut f64, end: &mut Option<EndReason>, check: &mut EndCheck| {
         let r = full_step(vp, soil, st, &Driver::none(), hh);
         *t += h;
         let o = full_observe(vp, st, &r);
-        *rolled |= o.phi.abs() >= phi_roll;
+        if end.is_none() {
+            *end = check.after_step(integ, *t, &o);
+        }
         (!o.diverged).then_some(o)
     };
     for k in 0..n {
         // Advance until the sample time is within half a step.
         while t + 0.5 * h < run.t_s[k] {
-            let Some(o) = step(&mut st, &mut t, &mut rolled) else {
+            let Some(o) = step(&mut st, &mut t, &mut end, &mut check) else {
                 out.diverged = true;
                 return out;
             };
@@ -148,14 +150,19 @@ pub fn simulate<T: Real>(
         out.roll_deg.push(o.phi.f64().to_degrees());
     }
     if outcome {
+        // On until it rolls over or settles (the cap: undecided, None).
         let t_stop = integ.t_end_s.max(run.t_s[n - 1]);
-        while !rolled && t < t_stop {
-            if step(&mut st, &mut t, &mut rolled).is_none() {
+        while end.is_none() && t < t_stop {
+            if step(&mut st, &mut t, &mut end, &mut check).is_none() {
                 out.diverged = true;
                 return out;
             }
         }
-        out.rolled_over = Some(rolled);
+        out.rolled_over = match end {
+            Some(EndReason::RolledOver) => Some(true),
+            Some(_) => Some(false),
+            None => None,
+        };
     }
     out
 }

@@ -45,7 +45,7 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
     let step = ladder.get(1).map_or(s.speed_max_mps - s.speed_min_mps, |v| v - ladder[0]);
     let rounds = (step / s.resolution_mps).log2().ceil().max(0.0) as usize;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut map = String::from("model,yaw_deg,speed_mps,p_rollover,rolled_over_at_estimate,samples,diverged\n");
+    let mut map = String::from("model,yaw_deg,speed_mps,p_rollover,rolled_over_at_estimate,samples,diverged,undecided\n");
     let mut vc =
         String::from("model,yaw_deg,v_crit_median_mps,v_crit_p05_mps,v_crit_p95_mps,v_crit_at_estimate_mps,below_grid,above_grid\n");
     let mut images = vec![];
@@ -57,14 +57,15 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
         steps += p.instance_steps;
         for cell in &p.cells {
             map += &format!(
-                "{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{}\n",
                 model.name(),
                 cell.yaw_deg,
                 cell.speed_kmh / 3.6,
                 cell.p_rollover.map(|x| x.to_string()).unwrap_or_default(),
-                cell.rolled_over_at_estimate.map(|b| b.to_string()).unwrap_or_else(|| "diverged".into()),
+                cell.rolled_over_at_estimate.map(|b| b.to_string()).unwrap_or_else(|| "undecided".into()),
                 cell.samples,
-                cell.diverged
+                cell.diverged,
+                cell.undecided
             );
         }
         for v in &p.v_crit {

@@ -100,10 +100,12 @@ pub struct Cell {
     pub speed_kmh: f64,
     pub yaw_deg: f64,
     pub rolled_over_at_estimate: Option<bool>,
-    /// Over the posterior samples that did not diverge (the estimate alone without a posterior).
+    /// Over the posterior samples that decided their outcome (the estimate alone without a posterior).
     pub p_rollover: Option<f64>,
     pub samples: usize,
     pub diverged: usize,
+    /// Samples cut at the cap still moving (neither outcome; left out of P).
+    pub undecided: usize,
 }
 
 /// The critical speed at one yaw over the posterior: for each sample the
@@ -189,11 +191,15 @@ pub fn predict_with(
     for (iy, &yaw) in yaws_deg.iter().enumerate() {
         for (iv, &v) in speeds_kmh.iter().enumerate() {
             let e = at(0, iy, iv);
-            let (mut wr, mut wt, mut n, mut div) = (0.0, 0.0, 0, 0);
+            let (mut wr, mut wt, mut n, mut div, mut und) = (0.0, 0.0, 0, 0, 0);
             for (s, (w, _)) in soils.iter().enumerate().skip(1) {
                 let o = at(s, iy, iv);
                 if o.diverged {
                     div += 1;
+                    continue;
+                }
+                if !o.decided() {
+                    und += 1;
                     continue;
                 }
                 n += 1;
@@ -203,14 +209,15 @@ pub fn predict_with(
                 }
             }
             let p =
-                if soils.len() > 1 { (wt > 0.0).then(|| wr / wt) } else { (!e.diverged).then_some(if e.rolled_over { 1.0 } else { 0.0 }) };
+                if soils.len() > 1 { (wt > 0.0).then(|| wr / wt) } else { e.decided().then_some(if e.rolled_over { 1.0 } else { 0.0 }) };
             cells.push(Cell {
                 speed_kmh: v,
                 yaw_deg: yaw,
-                rolled_over_at_estimate: (!e.diverged).then_some(e.rolled_over),
+                rolled_over_at_estimate: e.decided().then_some(e.rolled_over),
                 p_rollover: p,
                 samples: n,
                 diverged: div,
+                undecided: und,
             });
         }
     }
@@ -285,17 +292,18 @@ pub fn write(dir: &Path, c: &CalibrationFolder, p: &Prediction, speeds_kmh: &[f6
     use crate::io::output::{with_atomic_path, write_atomic};
     use crate::study::heatmap::{Heatmap, MapCell};
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut csv = String::from("speed_kmh,yaw_deg,rolled_over_at_estimate,p_rollover,samples,diverged\n");
+    let mut csv = String::from("speed_kmh,yaw_deg,rolled_over_at_estimate,p_rollover,samples,diverged,undecided\n");
     for cell in &p.cells {
         let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
         csv += &format!(
-            "{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{}\n",
             cell.speed_kmh,
             cell.yaw_deg,
-            cell.rolled_over_at_estimate.map(|b| b.to_string()).unwrap_or_else(|| "diverged".into()),
+            cell.rolled_over_at_estimate.map(|b| b.to_string()).unwrap_or_else(|| "undecided".into()),
             opt(cell.p_rollover),
             cell.samples,
-            cell.diverged
+            cell.diverged,
+            cell.undecided
         );
     }
     write_atomic(&dir.join("predict.csv"), csv.as_bytes())?;

@@ -257,6 +257,12 @@ pub fn critical(a: CriticalArgs) -> Result<()> {
             Critical::NoneInRange => println!("no rollover up to {} m/s", a.to_mps),
             Critical::RollsAtMin => println!("rolls over already at {} m/s", a.from_mps),
             Critical::Diverged { speed_mps } => println!("DIVERGED at {speed_mps} m/s (no result)"),
+            Critical::Undecided { speed_mps } => {
+                println!(
+                    "UNDECIDED at {speed_mps} m/s: still moving at the cap of {} s (no result; raise integration.t_end_s)",
+                    cell.integ.t_end_s
+                )
+            }
         }
     }
     Ok(())

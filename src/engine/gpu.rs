@@ -526,7 +526,8 @@ pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
     let end = match o.status {
         STATUS_ROLLED_OVER => EndReason::RolledOver,
         STATUS_AT_REST => EndReason::AtRest,
-        STATUS_END_TIME => EndReason::EndTime,
+        STATUS_SETTLED => EndReason::Settled,
+        STATUS_END_TIME => EndReason::Undecided,
         _ => EndReason::Diverged,
     };
     Outcome {

@@ -40,6 +40,8 @@ pub const STATUS_ROLLED_OVER: u32 = 2;
 pub const STATUS_AT_REST: u32 = 3;
 pub const STATUS_END_TIME: u32 = 4;
 pub const STATUS_DIVERGED: u32 = 5;
+/// A soil trip that settled (simulation/soil_trip.rs EndCheck): no rollover, decided.
+pub const STATUS_SETTLED: u32 = 6;
 
 /// The WGSL prelude: every constant the kernels share with Rust.
 pub fn wgsl_constants() -> String {
@@ -55,6 +57,7 @@ pub fn wgsl_constants() -> String {
          const STATUS_AT_REST: u32 = {STATUS_AT_REST}u;\n\
          const STATUS_END_TIME: u32 = {STATUS_END_TIME}u;\n\
          const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n\
+         const STATUS_SETTLED: u32 = {STATUS_SETTLED}u;\n\
          const SPIN_SIDESLIP_RAD: f32 = {:?};\n{}",
         spin,
         crate::physics::effects::wgsl_effects()
@@ -162,7 +165,7 @@ pub struct GpuInstanceOutcome {
     pub lateral: f32,
     pub final_speed: f32,
     pub rest_since: f32,
-    pub pad0: f32,
+    pub settled_since: f32,
     pub pad1: f32,
     pub pad2: f32,
 }
@@ -289,7 +292,12 @@ impl GpuVehicle {
                 integ.rest_speed_mps as f32,
                 integ.rest_omega_radps as f32,
             ],
-            scenario2: [integ.rest_time_s as f32, integ.t_end_s as f32, 0.0, 0.0],
+            scenario2: [
+                integ.rest_time_s as f32,
+                integ.settle_slide_mps as f32,
+                integ.settle_roll_deg.to_radians() as f32,
+                integ.settle_roll_rate_radps as f32,
+            ],
             drive: [p.steering_ratio, p.drive_max_torque, p.drive_kp, p.drive_ki],
             points,
         }

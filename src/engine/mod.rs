@@ -163,8 +163,7 @@ impl Backend {
         bisect_critical(lo, hi, tol, |v| {
             let batch =
                 Batch { model, vehicle: vehicle.clone(), integ: *integ, instances: vec![Instance::new(soil, v, yaw_rad)], trace: vec![] };
-            let o = self.soil_trips(&batch, None)?.outcomes[0];
-            Ok((o.rolled_over, o.diverged))
+            Ok(self.soil_trips(&batch, None)?.outcomes[0])
         })
     }
 

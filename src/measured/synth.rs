@@ -77,7 +77,8 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
         "the sample interval must be a multiple of the integration step {} s",
         integ.dt_s
     );
-    let integ = Integration { t_end_s: spec.t_end_s, trace_dt_s: 1.0 / spec.sample_rate_hz, ..integ };
+    // The run goes on to its outcome (up to the cap); the record ends at t_end_s.
+    let integ = Integration { t_end_s: spec.t_end_s.max(integ.t_end_s), trace_dt_s: 1.0 / spec.sample_rate_hz, ..integ };
     let mut vf = spec.vehicle.clone();
     vf.sensor.position_m = spec.sensor_position_m;
     let vp = VehicleParams::<f64>::from_file(&vf);
@@ -126,13 +127,19 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
                 rec.push(format!("{:.6}", v + bias[c] + drift[c] * r.t_s + sd * noise(c)));
             }
             rec.push(format!("{:.4}", r.roll_deg + spec.noise_roll_deg * noise(6)));
-            if t_rec > 0.0 {
+            if t_rec > 0.0 && r.t_s <= spec.t_end_s + 1e-9 {
                 w.write_record(&rec)?;
             }
         }
         let file = format!("{id}.csv");
         crate::io::output::write_atomic(&dir.join(&file), &w.into_inner()?)?;
-        entries.push(RunEntry { id: id.clone(), file, sled_speed_mps: *speed, yaw_deg: *yaw, rolled_over: Some(o.rolled_over) });
+        entries.push(RunEntry {
+            id: id.clone(),
+            file,
+            sled_speed_mps: *speed,
+            yaw_deg: *yaw,
+            rolled_over: o.decided().then_some(o.rolled_over),
+        });
     }
     let series = SeriesFile {
         name: spec.name.clone(),

@@ -67,6 +67,8 @@ pub struct FullRates<T: Real> {
     pub spin_dot: [T; 4],
     pub soil: [SoilContact<T>; 4],
     pub relax: [TireRelax<T>; 4],
+    /// Fastest sideways sliding of a loaded contact patch [m/s] (Observation::slide).
+    pub slide: T,
 }
 
 /// tire_relaxation of one wheel (Rill 2006, first-order tire dynamics): the
@@ -97,6 +99,8 @@ pub struct WheelContact<T: Real> {
     pub axis: Vector3<T>,
     pub soil: SoilContact<T>,
     pub relax: TireRelax<T>,
+    /// |v_y| of the loaded patch [m/s] (0 unloaded).
+    pub slide: T,
 }
 
 impl<T: Real> Default for FullRates<T> {
@@ -108,6 +112,7 @@ impl<T: Real> Default for FullRates<T> {
             spin_dot: [T::zero(); 4],
             soil: [SoilContact::default(); 4],
             relax: [TireRelax::default(); 4],
+            slide: T::zero(),
         }
     }
 }
@@ -122,6 +127,7 @@ impl<T: Real> Default for WheelContact<T> {
             axis: Vector3::zeros(),
             soil: SoilContact::default(),
             relax: TireRelax::default(),
+            slide: T::zero(),
         }
     }
 }
@@ -250,6 +256,7 @@ pub fn wheel_contact<T: Real>(
         + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
+    out.slide = vy.abs();
     out
 }
 
@@ -349,6 +356,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         rates.spin_dot[i] = wheels[i].spin_torque / p.wheel_spin_inertia;
         rates.soil[i] = wheels[i].soil;
         rates.relax[i] = wheels[i].relax;
+        rates.slide = rates.slide.max(wheels[i].slide);
     }
     rates
 }
@@ -391,7 +399,15 @@ pub fn full_observe<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, r: &FullRa
     }
     let travel_ok = (0..4).all(|i| (st.wz[i] - p.corners[i].z0).abs() < T::c(0.5));
     let physical = st.vel.norm() < T::c(100.0) && st.omega.norm() < T::c(500.0) && st.pos.z.abs() < T::c(10.0) && travel_ok;
-    Observation { phi: roll_angle(&st.q), gyro: st.omega, acc, speed: st.vel.norm(), lateral: st.pos.y, diverged: !(finite && physical) }
+    Observation {
+        phi: roll_angle(&st.q),
+        gyro: st.omega,
+        acc,
+        speed: st.vel.norm(),
+        lateral: st.pos.y,
+        slide: r.slide,
+        diverged: !(finite && physical),
+    }
 }
 
 #[cfg(test)]

@@ -32,6 +32,10 @@ pub struct Observation<T> {
     pub speed: T,
     /// Lateral (ground Y) position of the CoG [m].
     pub lateral: T,
+    /// Fastest sideways sliding of a loaded tire contact patch (its velocity
+    /// across the wheel heading, in the road plane) [m/s]: 0 when no wheel
+    /// is loaded. What tells a run still sliding from a settled one.
+    pub slide: T,
     /// Non-finite state or a state outside physical bounds.
     pub diverged: bool,
 }

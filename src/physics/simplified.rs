@@ -47,6 +47,8 @@ pub struct SimplifiedRates<T> {
     pub az: T,
     pub alpha: T,
     pub soil: [SoilContact<T>; 2],
+    /// Fastest sideways sliding of a loaded contact patch [m/s] (Observation::slide).
+    pub slide: T,
 }
 
 /// Where a chassis-frame point (y_c, z_c) of the roll plane is and how fast it
@@ -116,6 +118,14 @@ pub fn side_contact<T: Real>(
     (fy_tire + fy_soil + fy_bull, fz, moment, sc)
 }
 
+/// |v_Y| of side `j`'s contact patch [m/s] (its sliding across the wheels).
+#[inline]
+pub fn side_slide<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, j: usize) -> T {
+    let side = if j == 0 { T::one() } else { -T::one() };
+    let dz0 = (p.corners[0].dz0 + p.corners[2].dz0) * T::c(0.5);
+    point_kinematics(st, side * p.track * T::c(0.5), -(p.cog_height + dz0)).2.abs()
+}
+
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let mut fy = T::zero();
     let mut fz = -p.mass * p.gravity;
@@ -127,6 +137,9 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
         fz += b;
         mx += m;
         rates.soil[j] = sc;
+        if sc.fz > T::zero() {
+            rates.slide = rates.slide.max(side_slide(p, st, j));
+        }
     }
     // Chassis points projected onto the roll plane (each keeps its own stiffness).
     for k in 0..p.n_points {
@@ -173,6 +186,7 @@ pub fn simplified_observe<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>
         acc,
         speed: (st.vy * st.vy + st.vz * st.vz + st.u * st.u).sqrt(),
         lateral: st.y,
+        slide: r.slide,
         diverged: !(finite && physical),
     }
 }

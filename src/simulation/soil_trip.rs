@@ -44,7 +44,8 @@ impl std::str::FromStr for ModelKind {
 pub struct Integration {
     /// Fixed step h [s].
     pub dt_s: f64,
-    /// End of the run [s].
+    /// The cap [s]: a soil trip that has neither rolled over nor settled by
+    /// then is `undecided` (a maneuver ends there).
     pub t_end_s: f64,
     /// Roll angle that counts as rollover [deg].
     pub phi_roll_deg: f64,
@@ -54,20 +55,29 @@ pub struct Integration {
     pub rest_speed_mps: f64,
     /// ... and |omega| below this [rad/s] ...
     pub rest_omega_radps: f64,
-    /// ... for this long [s].
+    /// ... for this long [s] (also how long a run must stay settled).
     pub rest_time_s: f64,
+    /// Settled: no loaded contact patch sliding sideways faster than this [m/s] ...
+    pub settle_slide_mps: f64,
+    /// ... |roll angle| below this [deg] ...
+    pub settle_roll_deg: f64,
+    /// ... and |roll rate| below this [rad/s].
+    pub settle_roll_rate_radps: f64,
 }
 
 impl Default for Integration {
     fn default() -> Self {
         Integration {
             dt_s: 2.5e-4,
-            t_end_s: 1.5,
+            t_end_s: 5.0,
             phi_roll_deg: 90.0,
             trace_dt_s: 1e-3,
             rest_speed_mps: 0.01,
             rest_omega_radps: 0.05,
             rest_time_s: 0.1,
+            settle_slide_mps: 0.05,
+            settle_roll_deg: 10.0,
+            settle_roll_rate_radps: 0.1,
         }
     }
 }
@@ -89,8 +99,48 @@ impl Integration {
 pub enum EndReason {
     RolledOver,
     AtRest,
-    EndTime,
+    /// No patch sliding sideways, roll angle and rate small: it will not roll over.
+    Settled,
+    /// Cut at the cap still moving: neither outcome can be claimed.
+    Undecided,
     Diverged,
+}
+
+/// The end conditions checked after every step of a soil trip (docs/scenario.md
+/// "Outcomes of one run"); the twin of scenario.wgsl `record_step`'s.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EndCheck {
+    rest_since: Option<f64>,
+    settled_since: Option<f64>,
+}
+
+impl EndCheck {
+    /// Why the run ends after the step that ended at `t`, if it does.
+    pub fn after_step<T: Real>(&mut self, integ: &Integration, t: f64, o: &Observation<T>) -> Option<EndReason> {
+        let phi = o.phi.f64().abs();
+        if phi >= integ.phi_roll_deg.to_radians() {
+            return Some(EndReason::RolledOver);
+        }
+        let held = |since: &mut Option<f64>, now: bool| {
+            *since = if now { since.or(Some(t)) } else { None };
+            since.is_some_and(|t0| t - t0 >= integ.rest_time_s)
+        };
+        let resting = o.speed.f64() < integ.rest_speed_mps && o.gyro.norm().f64() < integ.rest_omega_radps;
+        if held(&mut self.rest_since, resting) {
+            return Some(EndReason::AtRest);
+        }
+        let settled = o.slide.f64() < integ.settle_slide_mps
+            && phi < integ.settle_roll_deg.to_radians()
+            && o.gyro.x.f64().abs() < integ.settle_roll_rate_radps;
+        held(&mut self.settled_since, settled).then_some(EndReason::Settled)
+    }
+}
+
+impl Outcome {
+    /// Whether the run decided its outcome (rolled over, at rest or settled).
+    pub fn decided(&self) -> bool {
+        !matches!(self.end, EndReason::Undecided | EndReason::Diverged)
+    }
 }
 
 /// Outcomes of one run (docs/scenario.md "Outcomes of one run").
@@ -153,7 +203,6 @@ pub fn run_soil_trip<T: Real>(
     let h = T::c(integ.dt_s);
     let n_steps = integ.steps() as usize;
     let trace_every = integ.trace_every() as usize;
-    let phi_roll = integ.phi_roll_deg.to_radians();
     let mut rows = Vec::new();
     let mut out = Outcome {
         rolled_over: false,
@@ -164,10 +213,10 @@ pub fn run_soil_trip<T: Real>(
         lateral_slide_m: 0.0,
         final_speed_mps: speed_mps,
         t_end_s: 0.0,
-        end: EndReason::EndTime,
+        end: EndReason::Undecided,
         diverged: false,
     };
-    let mut rest_since: Option<f64> = None;
+    let mut check = EndCheck::default();
     let mut y0 = None;
     for k in 1..=n_steps {
         let t = k as f64 * integ.dt_s;
@@ -190,16 +239,12 @@ pub fn run_soil_trip<T: Real>(
         if trace && k % trace_every == 0 {
             rows.push(trace_row(t, &o));
         }
-        if phi.abs() >= phi_roll {
-            out.rolled_over = true;
-            out.t_rollover_s = Some(t);
-            out.end = EndReason::RolledOver;
-            break;
-        }
-        let resting = o.speed.f64() < integ.rest_speed_mps && o.gyro.norm().f64() < integ.rest_omega_radps;
-        rest_since = if resting { rest_since.or(Some(t)) } else { None };
-        if rest_since.is_some_and(|t0| t - t0 >= integ.rest_time_s) {
-            out.end = EndReason::AtRest;
+        if let Some(end) = check.after_step(integ, t, &o) {
+            out.end = end;
+            if end == EndReason::RolledOver {
+                out.rolled_over = true;
+                out.t_rollover_s = Some(t);
+            }
             break;
         }
     }
@@ -231,6 +276,10 @@ pub enum Critical {
     },
     NoneInRange,
     RollsAtMin,
+    /// A probe was cut at the cap still moving (neither rolled over nor settled).
+    Undecided {
+        speed_mps: f64,
+    },
     Diverged {
         speed_mps: f64,
     },
@@ -250,35 +299,45 @@ pub fn critical_speed<T: Real>(
     tol: f64,
     integ: &Integration,
 ) -> Critical {
-    let rolls = |v: f64| -> Result<(bool, bool), std::convert::Infallible> {
-        let (o, _) = run_soil_trip(model, vp, soil, v, yaw_rad, integ, false);
-        Ok((o.rolled_over, o.diverged))
-    };
-    match bisect_critical(lo, hi, tol, rolls) {
+    let run = |v: f64| -> Result<Outcome, std::convert::Infallible> { Ok(run_soil_trip(model, vp, soil, v, yaw_rad, integ, false).0) };
+    match bisect_critical(lo, hi, tol, run) {
         Ok(c) => c,
     }
 }
 
-/// The bisection of [`critical_speed`] over any oracle `rolls(v) = (rolled
-/// over, diverged)` (a backend's batch of one run, say).
-pub fn bisect_critical<E>(lo: f64, hi: f64, tol: f64, mut rolls: impl FnMut(f64) -> Result<(bool, bool), E>) -> Result<Critical, E> {
+/// The bisection of [`critical_speed`] over any oracle `run(v)`, the
+/// outcome at sled speed v (a backend's batch of one run, say). A diverged
+/// or undecided probe ends it with that status: neither is a "no rollover".
+pub fn bisect_critical<E>(lo: f64, hi: f64, tol: f64, mut run: impl FnMut(f64) -> Result<Outcome, E>) -> Result<Critical, E> {
+    let mut rolls = |v: f64| -> Result<Result<bool, Critical>, E> {
+        let o = run(v)?;
+        Ok(if o.diverged {
+            Err(Critical::Diverged { speed_mps: v })
+        } else if o.rolled_over {
+            Ok(true)
+        } else if !o.decided() {
+            Err(Critical::Undecided { speed_mps: v })
+        } else {
+            Ok(false)
+        })
+    };
     match rolls(lo)? {
-        (_, true) => return Ok(Critical::Diverged { speed_mps: lo }),
-        (true, _) => return Ok(Critical::RollsAtMin),
-        _ => {}
+        Err(c) => return Ok(c),
+        Ok(true) => return Ok(Critical::RollsAtMin),
+        Ok(false) => {}
     }
     match rolls(hi)? {
-        (_, true) => return Ok(Critical::Diverged { speed_mps: hi }),
-        (false, _) => return Ok(Critical::NoneInRange),
-        _ => {}
+        Err(c) => return Ok(c),
+        Ok(false) => return Ok(Critical::NoneInRange),
+        Ok(true) => {}
     }
     let (mut a, mut b) = (lo, hi);
     while b - a > tol {
         let m = 0.5 * (a + b);
         match rolls(m)? {
-            (_, true) => return Ok(Critical::Diverged { speed_mps: m }),
-            (true, _) => b = m,
-            (false, _) => a = m,
+            Err(c) => return Ok(c),
+            Ok(true) => b = m,
+            Ok(false) => a = m,
         }
     }
     Ok(Critical::Threshold { v_crit_mps: b })

@@ -96,6 +96,7 @@ impl Heatmap<'_> {
                             Status::NoneInRange => RGBColor(215, 215, 215),
                             Status::RollsAtMin => RGBColor(60, 60, 60),
                             Status::NonMonotone => RGBColor(230, 130, 230),
+                            Status::Undecided => RGBColor(214, 110, 40),
                             Status::Diverged => RGBColor(230, 30, 30),
                             Status::Threshold => RGBColor(170, 170, 120),
                         },

@@ -79,7 +79,19 @@ pub fn run_study(
     };
     let images = if whole { write_heatmaps(dir, study, &rows)? } else { vec![] };
     let wall_s = wall.elapsed().as_secs_f64();
-    write_summary(dir, study, &rows, wall_s, cp.compute_s, cp.instance_steps, &cp.backend, &images, sample_check.as_ref(), 1)?;
+    write_summary(
+        dir,
+        study,
+        &rows,
+        wall_s,
+        cp.compute_s,
+        cp.instance_steps,
+        &cp.backend,
+        &images,
+        sample_check.as_ref(),
+        1,
+        Some(&cp.run_ends),
+    )?;
     Ok(Some(StudyReport {
         out: dir.to_path_buf(),
         cells: cp.cells.len(),
@@ -162,7 +174,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<StudyReport> {
     write_map_csv(out, &rows)?;
     let images = write_heatmaps(out, &study, &rows)?;
     let wall_s = wall.elapsed().as_secs_f64();
-    write_summary(out, &study, &rows, wall_s, compute_s, instance_steps, &backend, &images, None, infos.len())?;
+    write_summary(out, &study, &rows, wall_s, compute_s, instance_steps, &backend, &images, None, infos.len(), None)?;
     write_shard_info(
         out,
         &ShardInfo {

@@ -126,6 +126,7 @@ fn letter(s: Status) -> &'static str {
         Status::NoneInRange => "n",
         Status::RollsAtMin => "<",
         Status::NonMonotone => "~",
+        Status::Undecided => "?",
         Status::Diverged => "x",
     }
 }
@@ -136,6 +137,7 @@ fn short(s: Status) -> &'static str {
         Status::NoneInRange => "none",
         Status::RollsAtMin => "<min",
         Status::NonMonotone => "n-m",
+        Status::Undecided => "undec",
         Status::Diverged => "div",
     }
 }
@@ -165,6 +167,7 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
             "none: no rollover in range".into(),
             "<min: rolls at the lowest speed".into(),
             "n-m: non-monotone in speed".into(),
+            "undec: a run still moving at the cap".into(),
             "div: diverged (no number)".into(),
         ]
     };
@@ -295,6 +298,7 @@ pub fn write_summary(
     images: &[String],
     check: Option<&SampleCheck>,
     shards: usize,
+    run_ends: Option<&super::search::RunEnds>,
 ) -> Result<()> {
     use std::fmt::Write;
     let mut md = String::new();
@@ -332,9 +336,16 @@ pub fn write_summary(
         "- time: {wall_s:.1} s wall for this command, {compute_s:.1} s of batch compute in all; {instance_steps} instance-steps, **{:.3e} instance-steps/s**\n",
         instance_steps as f64 / compute_s.max(1e-9)
     )?;
+    if let Some(e) = run_ends {
+        writeln!(
+            md,
+            "- runs: {} rolled over, {} settled, {} at rest, {} undecided (cut at the {} s cap still moving), {} diverged; {} decided runs needed more than 1.5 s, the longest {:.2} s\n",
+            e.rolled_over, e.settled, e.at_rest, e.undecided, study.integ.t_end_s, e.diverged, e.decided_after_1_5_s, e.longest_decided_s
+        )?;
+    }
     writeln!(md, "## Cells by status\n")?;
-    writeln!(md, "| model | threshold | none_in_range | rolls_at_min | non_monotone | diverged | v_crit min .. max [m/s] |")?;
-    writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |")?;
+    writeln!(md, "| model | threshold | none_in_range | rolls_at_min | non_monotone | undecided | diverged | v_crit min .. max [m/s] |")?;
+    writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |")?;
     for &m in &sp.models {
         let mr: Vec<&MapRow> = rows.iter().filter(|r| r.model == m).collect();
         let count = |s: Status| mr.iter().filter(|r| r.status == s).count();
@@ -346,12 +357,13 @@ pub fn write_summary(
         };
         writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {range} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {range} |",
             format!("{m:?}").to_lowercase(),
             count(Status::Threshold),
             count(Status::NoneInRange),
             count(Status::RollsAtMin),
             count(Status::NonMonotone),
+            count(Status::Undecided),
             count(Status::Diverged)
         )?;
     }

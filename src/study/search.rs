@@ -36,6 +36,9 @@ pub enum Status {
     NoneInRange,
     RollsAtMin,
     NonMonotone,
+    /// A run of the cell was cut at the cap still moving (neither rolled
+    /// over nor settled): no threshold can be claimed.
+    Undecided,
     Diverged,
 }
 
@@ -46,6 +49,7 @@ impl Status {
             Status::NoneInRange => "none_in_range",
             Status::RollsAtMin => "rolls_at_min",
             Status::NonMonotone => "non_monotone",
+            Status::Undecided => "undecided",
             Status::Diverged => "diverged",
         }
     }
@@ -75,7 +79,8 @@ pub struct CellResult {
     pub v_below_mps: Option<f64>,
     /// Details of the run at v_crit (threshold cells) or at the lowest rolling rung.
     pub at: Option<RunSummary>,
-    /// Ladder outcomes from the lowest speed up: `.` no rollover, `R` rollover, `D` diverged.
+    /// Ladder outcomes from the lowest speed up: `.` no rollover (settled or
+    /// at rest), `R` rollover, `U` undecided (cut at the cap), `D` diverged.
     pub ladder: String,
 }
 
@@ -96,6 +101,8 @@ pub fn classify_ladder(speeds: &[f64], outcomes: &[Outcome]) -> CellState {
                 'D'
             } else if o.rolled_over {
                 'R'
+            } else if !o.decided() {
+                'U'
             } else {
                 '.'
             }
@@ -106,6 +113,9 @@ pub fn classify_ladder(speeds: &[f64], outcomes: &[Outcome]) -> CellState {
     };
     if ladder.contains('D') {
         return done(Status::Diverged, None);
+    }
+    if ladder.contains('U') {
+        return done(Status::Undecided, None);
     }
     let Some(first) = ladder.find('R') else { return done(Status::NoneInRange, None) };
     let at = RunSummary::from(&outcomes[first]);
@@ -124,6 +134,8 @@ pub fn bisect_step(state: &CellState, mid_outcome: &Outcome, resolution: f64) ->
     let mid = 0.5 * (lo + hi);
     let (lo, hi, hi_run) = if mid_outcome.diverged {
         return CellState::Done(CellResult { status: Status::Diverged, v_crit_mps: None, v_below_mps: None, at: None, ladder });
+    } else if !mid_outcome.rolled_over && !mid_outcome.decided() {
+        return CellState::Done(CellResult { status: Status::Undecided, v_crit_mps: None, v_below_mps: None, at: None, ladder });
     } else if mid_outcome.rolled_over {
         (lo, mid, RunSummary::from(mid_outcome))
     } else {
@@ -189,6 +201,9 @@ impl Shard {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Checkpoint {
     pub fingerprint: String,
+    /// How the runs so far ended (across resumes).
+    #[serde(default)]
+    pub run_ends: RunEnds,
     pub shard: Shard,
     pub cells: Vec<Cell>,
     pub states: Vec<CellState>,
@@ -199,12 +214,45 @@ pub struct Checkpoint {
     pub backend: String,
 }
 
+/// How the runs of a study ended: counts by end reason, and how long the
+/// decided ones took (before runs were ended by settling, every run was
+/// cut at a fixed 1.5 s and counted as "no rollover").
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct RunEnds {
+    pub rolled_over: u64,
+    pub at_rest: u64,
+    pub settled: u64,
+    pub undecided: u64,
+    pub diverged: u64,
+    /// Decided runs (rolled over, at rest, settled) that ended after 1.5 s.
+    pub decided_after_1_5_s: u64,
+    pub longest_decided_s: f64,
+}
+
+impl RunEnds {
+    pub fn add(&mut self, o: &Outcome) {
+        use crate::simulation::soil_trip::EndReason;
+        match o.end {
+            EndReason::RolledOver => self.rolled_over += 1,
+            EndReason::AtRest => self.at_rest += 1,
+            EndReason::Settled => self.settled += 1,
+            EndReason::Undecided => self.undecided += 1,
+            EndReason::Diverged => self.diverged += 1,
+        }
+        if o.decided() {
+            self.decided_after_1_5_s += (o.t_end_s > 1.5 + 1e-9) as u64;
+            self.longest_decided_s = self.longest_decided_s.max(o.t_end_s);
+        }
+    }
+}
+
 impl Checkpoint {
     pub fn new(study: &Study, shard: Shard) -> Self {
         let cells: Vec<Cell> = all_cells(study).into_iter().filter(|c| shard.contains(c)).collect();
         let states = vec![CellState::Ladder; cells.len()];
         Checkpoint {
             fingerprint: study.fingerprint(),
+            run_ends: RunEnds::default(),
             shard,
             cells,
             states,
@@ -315,6 +363,7 @@ pub fn advance(
                 }
                 cp.compute_s += r.elapsed_s;
                 cp.instance_steps += r.instance_steps;
+                r.outcomes.iter().for_each(|o| cp.run_ends.add(o));
                 cp.batches += 1;
                 cp.save(dir)?;
                 if !after(cp) {
@@ -342,7 +391,7 @@ mod tests {
             lateral_slide_m: -1.0,
             final_speed_mps: 0.0,
             t_end_s: 1.0,
-            end: if rolled { EndReason::RolledOver } else { EndReason::EndTime },
+            end: if rolled { EndReason::RolledOver } else { EndReason::Settled },
             diverged: false,
         }
     }
