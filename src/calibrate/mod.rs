@@ -217,8 +217,9 @@ fn align_triggers<'a>(
     if !trigger::any_offset(&trigger::estimate_offsets(problem, &baseline.candidate)) {
         return Ok(None);
     }
+    let scale = posterior::tempering(problem, fam, &baseline.x).scale;
     let (p, c) = align(problem, fam, baseline, budget)?;
-    Ok(keep_if_it_pays(problem.runs.len(), baseline, p, c))
+    Ok(keep_if_it_pays(problem.runs.len(), scale, baseline, p, c))
 }
 
 /// The same for the IMU's mount angles (mount.rs): three parameters.
@@ -237,32 +238,48 @@ fn align_mount<'a>(problem: &Problem<'a>, fam: &Family, baseline: &mut Calibrate
         Some(pc) => pc,
         None => return Ok(None),
     };
-    Ok(keep_if_it_pays(3, baseline, p, c))
+    let scale = posterior::tempering(problem, fam, &baseline.x).scale;
+    Ok(keep_if_it_pays(3, scale, baseline, p, c))
 }
 
-/// The mount angles again for the family of `current` (calibrated on
-/// `problem`, whose mount came from another family): re-estimated from
-/// there, then kept only when they still pay against no mount at all.
-fn remount<'a>(problem: &Problem<'a>, fam: &Family, current: &Calibrated, budget: &Budget) -> anyhow::Result<(Problem<'a>, Calibrated)> {
-    let (pm, cm) = nuisance(
-        problem,
+/// The recording's nuisance parameters decided again for the family of
+/// `current`, from the data as recorded (`problem0`: no offsets, no mount):
+/// the family polished there, then trigger offsets, then mount angles, each
+/// kept only when it beats its BIC penalty (in units of the tempering).
+fn nuisances_again<'a>(
+    problem0: &Problem<'a>,
+    fam: &Family,
+    current: &Calibrated,
+    budget: &Budget,
+) -> anyhow::Result<(Problem<'a>, Calibrated)> {
+    let mut p = problem0.with_time_offsets(&problem0.time_offsets_s);
+    let here = Calibrated { fit: p.assess(&current.candidate), ..current.clone() };
+    let mut c = polish_from(&p, fam, here, &[unit_of(fam, &current.x)], &lm_only(budget));
+    if trigger::any_offset(&trigger::estimate_offsets(&p, &c.candidate)) {
+        let scale = posterior::tempering(&p, fam, &c.x).scale;
+        let (pt, ct) = align(&p, fam, &c, budget)?;
+        if let Some(pt) = keep_if_it_pays(p.runs.len(), scale, &mut c, pt, ct) {
+            p = pt;
+        }
+    }
+    let mounted = nuisance(
+        &p,
         fam,
-        current,
+        &c,
         budget,
         mount::ROUNDS,
         mount::estimate_mount,
         |p, a| p.with_mount(*a),
         |a, b, _| a.iter().zip(b).any(|(x, y)| (x - y).abs() >= 0.5 * mount::MIN_ANGLE_RAD),
-        |_| true,
-    )?
-    .expect("always worth it");
-    let p0 = problem.with_mount([0.0; 3]);
-    let here = Calibrated { fit: p0.assess(&cm.candidate), ..cm.clone() };
-    let mut c0 = polish_from(&p0, fam, here, &[unit_of(fam, &cm.x)], &lm_only(budget));
-    Ok(match keep_if_it_pays(3, &mut c0, pm, cm) {
-        Some(pm) => (pm, c0),
-        None => (p0, c0),
-    })
+        mount::any_angle,
+    )?;
+    if let Some((pm, cm)) = mounted {
+        let scale = posterior::tempering(&p, fam, &c.x).scale;
+        if let Some(pm) = keep_if_it_pays(3, scale, &mut c, pm, cm) {
+            p = pm;
+        }
+    }
+    Ok((p, c))
 }
 
 /// A polish by Levenberg-Marquardt alone (no Nelder-Mead steps): near an
@@ -274,10 +291,13 @@ fn lm_only(budget: &Budget) -> Budget {
 
 /// The aligned problem when its calibration `c` beats `baseline` by more
 /// than a BIC penalty of `params` ln N and matches as many outcomes (then
-/// `baseline` becomes `c`).
-fn keep_if_it_pays<'a>(params: usize, baseline: &mut Calibrated, p: Problem<'a>, c: Calibrated) -> Option<Problem<'a>> {
+/// `baseline` becomes `c`). The chi2 saved counts in units of `scale`, the
+/// tempering of the fit without the nuisance (posterior.rs): under coloured
+/// noise or model error, chi2 differences are inflated by it (measured: a
+/// spurious 1 deg mount "paid" on a series with 30 Hz low-passed noise).
+fn keep_if_it_pays<'a>(params: usize, scale: f64, baseline: &mut Calibrated, p: Problem<'a>, c: Calibrated) -> Option<Problem<'a>> {
     let penalty = params as f64 * (baseline.fit.samples.max(2) as f64).ln();
-    let pays = c.fit.objective + penalty < baseline.fit.objective
+    let pays = (baseline.fit.objective - c.fit.objective) / scale.max(1.0) > penalty
         && Problem::outcome_mismatches(&c.fit) <= Problem::outcome_mismatches(&baseline.fit);
     pays.then(|| {
         *baseline = c;
@@ -370,6 +390,7 @@ pub fn close_the_loop(
         fams.iter().enumerate().skip(1).filter(|(_, f)| effects.is_empty() || effects.iter().any(|e| e == f.name)).collect();
     let total = chosen_fams.len() + 2;
     progress(Stage { done: 0, total, family: base_fam.name, evaluations: 0 });
+    let problem0 = problem;
     let mut baseline = calibrate(problem, base_fam, budget, seed, None, ev)?;
     let mut evaluations = baseline.evaluations;
     // Trigger offsets (trigger.rs), estimated with the baseline; from here on
@@ -441,28 +462,19 @@ pub fn close_the_loop(
         .filter(|&i| candidates[i].accepted)
         .max_by(|&a, &b| candidates[a].delta_bic.partial_cmp(&candidates[b].delta_bic).unwrap_or(std::cmp::Ordering::Equal));
     // The offsets and the mount were estimated with the baseline, which
-    // lacks the effect (and may bend them towards it): with an effect
-    // chosen, they are estimated again with it.
+    // lacks the effect and bends them towards it (on the bulldozing series
+    // the baseline asked for 1.25 ms offsets and a 0.3 deg mount that the
+    // data do not have): with an effect chosen, both are decided again from
+    // scratch with it, each kept only when it pays for itself.
     let mut problem = problem;
-    let (realigned, remounted);
+    let redone;
     if let Some(k) = chosen {
         let fam = fams.iter().find(|f| f.name == candidates[k].effect).expect("a family of the library");
-        if aligned.is_some() {
-            let (p, c) = align(problem, fam, &candidates[k].calibrated, budget)?;
-            if p.time_offsets_s != problem.time_offsets_s && c.fit.objective < candidates[k].calibrated.fit.objective {
-                candidates[k].rms_roll_rate_radps = rms_roll_rate(&c);
-                candidates[k].calibrated = c;
-                realigned = p;
-                problem = &realigned;
-            }
-        }
-        if mount::any_angle(&problem.mount_rad) {
-            let (p, c) = remount(problem, fam, &candidates[k].calibrated, budget)?;
-            candidates[k].rms_roll_rate_radps = rms_roll_rate(&c);
-            candidates[k].calibrated = c;
-            remounted = p;
-            problem = &remounted;
-        }
+        let (p, c) = nuisances_again(problem0, fam, &candidates[k].calibrated, budget)?;
+        candidates[k].rms_roll_rate_radps = rms_roll_rate(&c);
+        candidates[k].calibrated = c;
+        redone = p;
+        problem = &redone;
     }
     let mut o = Calibration {
         baseline,
