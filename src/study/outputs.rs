@@ -391,6 +391,17 @@ pub fn write_summary(
             }
         }
         let mismatched = pairs.iter().filter(|p| p.0.is_infinite()).count();
+        let cells = rows.iter().filter(|r| r.model == ModelKind::Simplified).count();
+        let mut diffs: Vec<f64> = pairs.iter().map(|p| p.0).filter(|d| d.is_finite()).collect();
+        diffs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let median = diffs.get(diffs.len() / 2).map_or("-".to_string(), |d| format!("{d:.2} m/s"));
+        writeln!(
+            md,
+            "**Simplified against full**: the cell status agrees in {} of {cells} cells ({:.1} %); where both have a threshold ({} cells) the median |v_crit difference| is {median}.\n",
+            cells - mismatched,
+            100.0 * (cells - mismatched) as f64 / cells.max(1) as f64,
+            diffs.len()
+        )?;
         writeln!(md, "{mismatched} cells differ in status between the models.\n")?;
         pairs.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
         for (d, line) in pairs.iter().take(8) {
