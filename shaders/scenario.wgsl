@@ -1,4 +1,4 @@
-// The soil-trip run loop's bookkeeping: mirror of src/scenario.rs `run`
+// The soil-trip run loop's bookkeeping: mirror of src/simulation/soil_trip.rs `run_soil_trip` and `EndCheck`
 // (outcome accumulation and end conditions after each step).
 #define_import_path rollmap::scenario
 #import rollmap::bindings
@@ -10,6 +10,18 @@ fn instance_soil(p: InstanceParams) -> SoilParams {
 
 fn new_outcome(speed: f32) -> InstanceOutcome {
     return InstanceOutcome(STATUS_RUNNING, 0u, 0.0, 0.0, -1.0, 0.0, 0.0, speed, -1.0, -1.0, 0.0, 0.0);
+}
+
+// Since when a condition has held (-1: it does not now), as the CPU
+// EndCheck's `held`: kept while it holds, reset when it breaks.
+fn held_since(since: f32, now: bool, t: f32) -> f32 {
+    if (!now) {
+        return -1.0;
+    }
+    if (since < 0.0) {
+        return t;
+    }
+    return since;
 }
 
 // Records one step's observation; returns true when the run has ended.
@@ -33,13 +45,7 @@ fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
         return true;
     }
     let resting = obs.speed < vehicle.scenario.z && length(obs.gyro) < vehicle.scenario.w;
-    if (resting) {
-        if ((*o).rest_since < 0.0) {
-            (*o).rest_since = t;
-        }
-    } else {
-        (*o).rest_since = -1.0;
-    }
+    (*o).rest_since = held_since((*o).rest_since, resting, t);
     if ((*o).rest_since >= 0.0 && t - (*o).rest_since >= vehicle.scenario2.x) {
         (*o).status = STATUS_AT_REST;
         return true;
@@ -47,13 +53,7 @@ fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
     // Settled: no patch sliding sideways, roll angle and rate small (rolling
     // forward on its wheels counts), for the rest time.
     let settled = obs.slide < vehicle.scenario2.y && abs(obs.phi) < vehicle.scenario2.z && abs(obs.gyro.x) < vehicle.scenario2.w;
-    if (settled) {
-        if ((*o).settled_since < 0.0) {
-            (*o).settled_since = t;
-        }
-    } else {
-        (*o).settled_since = -1.0;
-    }
+    (*o).settled_since = held_since((*o).settled_since, settled, t);
     if ((*o).settled_since >= 0.0 && t - (*o).settled_since >= vehicle.scenario2.x) {
         (*o).status = STATUS_SETTLED;
         return true;

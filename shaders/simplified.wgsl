@@ -46,6 +46,7 @@ struct SideContact {
     fz: f32,
     moment: f32,
     soil: SoilContact,
+    slide: f32, // |v_Y| of the loaded patch, 0 unloaded
 }
 
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
@@ -60,7 +61,7 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideCo
     let dz_geo = -(st.z + k.y);
     let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -k.w); // S1, S2, T5
     if (sc.fz <= 0.0) {
-        return SideContact(0.0, 0.0, 0.0, sc);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0);
     }
     let q_load = sc.fz / fz_nom;
     let cx = curve_at_load(0u, q_load); // T2
@@ -78,17 +79,7 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideCo
     let z_contact = -st.z_s[j] - st.z;
     let depth = shear_depths(st.z_s[j]);
     let moment = k.x * fz - z_contact * fy_tire - (z_contact - depth.y) * fy_soil - (z_contact - depth.x) * fy_bull;
-    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc);
-}
-
-// |v_Y| of side j's contact patch (its sliding across the wheels).
-fn side_slide(st: SimplifiedState, j: u32) -> f32 {
-    var side = 1.0;
-    if (j == 1u) {
-        side = -1.0;
-    }
-    let dz0 = (vehicle.corner_b[0].y + vehicle.corner_b[2].y) * 0.5;
-    return abs(point_kinematics(st, side * vehicle.body.z * 0.5, -(vehicle.body.x + dz0)).z);
+    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(k.z));
 }
 
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
@@ -102,9 +93,7 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
         fz += c.fz;
         mx += c.moment;
         rates.soil[j] = c.soil;
-        if (c.soil.fz > 0.0) {
-            rates.slide = max(rates.slide, side_slide(st, j));
-        }
+        rates.slide = max(rates.slide, c.slide);
     }
     let n_points = u32(vehicle.mass.w);
     for (var k = 0u; k < n_points; k++) {

@@ -204,80 +204,84 @@ pub fn held_out_outcomes(
         .collect()
 }
 
-/// Estimates each run's trigger offset at the baseline optimum and, where
-/// one is found, aligns the runs ([`align`]). The aligned problem is
-/// returned, and the baseline replaced, only when the offsets pay for their
-/// parameters: the chi2 they save beats a BIC penalty of ln N per run.
-fn align_triggers<'a>(
+/// Trigger offsets (trigger.rs) for a family from `start` ([`nuisance`]);
+/// None when no run's offset reaches `trigger::MIN_OFFSET_S`.
+fn trigger_rounds<'a>(
     problem: &Problem<'a>,
     fam: &Family,
-    baseline: &mut Calibrated,
+    start: &Calibrated,
     budget: &Budget,
-) -> anyhow::Result<Option<Problem<'a>>> {
-    if !trigger::any_offset(&trigger::estimate_offsets(problem, &baseline.candidate)) {
-        return Ok(None);
-    }
-    let scale = posterior::tempering(problem, fam, &baseline.x).scale;
-    let (p, c) = align(problem, fam, baseline, budget)?;
-    Ok(keep_if_it_pays(problem.runs.len(), scale, baseline, p, c))
-}
-
-/// The same for the IMU's mount angles (mount.rs): three parameters.
-fn align_mount<'a>(problem: &Problem<'a>, fam: &Family, baseline: &mut Calibrated, budget: &Budget) -> anyhow::Result<Option<Problem<'a>>> {
-    let (p, c) = match nuisance(
+) -> anyhow::Result<Option<(Problem<'a>, Calibrated)>> {
+    nuisance(
         problem,
         fam,
-        baseline,
+        start,
+        budget,
+        trigger::ROUNDS,
+        trigger::estimate_offsets,
+        |p, o| p.with_time_offsets(o),
+        |a, b, p| a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.5 * p.integ.dt_s),
+        |o| trigger::any_offset(o),
+    )
+}
+
+/// The IMU's mount angles (mount.rs) for a family from `start`; None when
+/// no angle reaches `mount::MIN_ANGLE_RAD`.
+fn mount_rounds<'a>(
+    problem: &Problem<'a>,
+    fam: &Family,
+    start: &Calibrated,
+    budget: &Budget,
+) -> anyhow::Result<Option<(Problem<'a>, Calibrated)>> {
+    nuisance(
+        problem,
+        fam,
+        start,
         budget,
         mount::ROUNDS,
         mount::estimate_mount,
         |p, a| p.with_mount(*a),
         |a, b, _| a.iter().zip(b).any(|(x, y)| (x - y).abs() >= 0.5 * mount::MIN_ANGLE_RAD),
         mount::any_angle,
-    )? {
-        Some(pc) => pc,
-        None => return Ok(None),
-    };
-    let scale = posterior::tempering(problem, fam, &baseline.x).scale;
-    Ok(keep_if_it_pays(3, scale, baseline, p, c))
+    )
+}
+
+/// The corrected problem of `rounds` (one kind of nuisance, `params`
+/// parameters, found from `cal` on `problem`) when it pays for itself
+/// ([`keep_if_it_pays`], in units of `cal`'s tempering); then `cal` becomes
+/// its calibration.
+fn keep_nuisance<'a>(
+    problem: &Problem<'a>,
+    fam: &Family,
+    cal: &mut Calibrated,
+    params: usize,
+    rounds: Option<(Problem<'a>, Calibrated)>,
+) -> Option<Problem<'a>> {
+    let (p, c) = rounds?;
+    let scale = posterior::tempering(problem, fam, &cal.x).scale;
+    keep_if_it_pays(params, scale, cal, p, c)
 }
 
 /// The recording's nuisance parameters decided again for the family of
 /// `current`, from the data as recorded (`problem0`: no offsets, no mount):
-/// the family polished there, then trigger offsets, then mount angles, each
-/// kept only when it beats its BIC penalty (in units of the tempering).
+/// the family polished there, then trigger offsets (one per run), then
+/// mount angles (three), each kept only when it pays for itself.
 fn nuisances_again<'a>(
     problem0: &Problem<'a>,
     fam: &Family,
     current: &Calibrated,
     budget: &Budget,
 ) -> anyhow::Result<(Problem<'a>, Calibrated)> {
-    let mut p = problem0.with_time_offsets(&problem0.time_offsets_s);
+    let mut p = problem0.clone();
     let here = Calibrated { fit: p.assess(&current.candidate), ..current.clone() };
     let mut c = polish_from(&p, fam, here, &[unit_of(fam, &current.x)], &lm_only(budget));
-    if trigger::any_offset(&trigger::estimate_offsets(&p, &c.candidate)) {
-        let scale = posterior::tempering(&p, fam, &c.x).scale;
-        let (pt, ct) = align(&p, fam, &c, budget)?;
-        if let Some(pt) = keep_if_it_pays(p.runs.len(), scale, &mut c, pt, ct) {
-            p = pt;
-        }
+    let rounds = trigger_rounds(&p, fam, &c, budget)?;
+    if let Some(pt) = keep_nuisance(&p, fam, &mut c, p.runs.len(), rounds) {
+        p = pt;
     }
-    let mounted = nuisance(
-        &p,
-        fam,
-        &c,
-        budget,
-        mount::ROUNDS,
-        mount::estimate_mount,
-        |p, a| p.with_mount(*a),
-        |a, b, _| a.iter().zip(b).any(|(x, y)| (x - y).abs() >= 0.5 * mount::MIN_ANGLE_RAD),
-        mount::any_angle,
-    )?;
-    if let Some((pm, cm)) = mounted {
-        let scale = posterior::tempering(&p, fam, &c.x).scale;
-        if let Some(pm) = keep_if_it_pays(3, scale, &mut c, pm, cm) {
-            p = pm;
-        }
+    let rounds = mount_rounds(&p, fam, &c, budget)?;
+    if let Some(pm) = keep_nuisance(&p, fam, &mut c, 3, rounds) {
+        p = pm;
     }
     Ok((p, c))
 }
@@ -303,23 +307,6 @@ fn keep_if_it_pays<'a>(params: usize, scale: f64, baseline: &mut Calibrated, p: 
         *baseline = c;
         p
     })
-}
-
-/// Trigger offsets for a family from `start` ([`nuisance`]); the problem as it
-/// is when no offset is found.
-fn align<'a>(problem: &Problem<'a>, fam: &Family, start: &Calibrated, budget: &Budget) -> anyhow::Result<(Problem<'a>, Calibrated)> {
-    let r = nuisance(
-        problem,
-        fam,
-        start,
-        budget,
-        trigger::ROUNDS,
-        trigger::estimate_offsets,
-        |p, o| p.with_time_offsets(o),
-        |a, b, p| a.iter().zip(b).any(|(x, y)| (x - y).abs() > 0.5 * p.integ.dt_s),
-        |_| true,
-    )?;
-    Ok(r.unwrap_or_else(|| (problem.with_time_offsets(&problem.time_offsets_s), start.clone())))
 }
 
 /// Nuisance parameters of the recording (trigger offsets, mount angles):
@@ -395,9 +382,11 @@ pub fn close_the_loop(
     let mut evaluations = baseline.evaluations;
     // Trigger offsets (trigger.rs), estimated with the baseline; from here on
     // every family is fitted to the aligned runs.
-    let aligned = align_triggers(problem, base_fam, &mut baseline, budget)?;
+    let rounds = trigger_rounds(problem, base_fam, &baseline, budget)?;
+    let aligned = keep_nuisance(problem, base_fam, &mut baseline, problem.runs.len(), rounds);
     let problem = aligned.as_ref().unwrap_or(problem);
-    let mounted = align_mount(problem, base_fam, &mut baseline, budget)?;
+    let rounds = mount_rounds(problem, base_fam, &baseline, budget)?;
+    let mounted = keep_nuisance(problem, base_fam, &mut baseline, 3, rounds);
     let problem = mounted.as_ref().unwrap_or(problem);
     let mut fitted = vec![];
     for (n, &(k, fam)) in chosen_fams.iter().enumerate() {

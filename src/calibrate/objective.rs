@@ -222,6 +222,7 @@ pub struct RunFit {
 /// by tenths of a second; there the rollover outcome is compared instead, as a
 /// constraint on the calibration. The error figures of the report are over
 /// the same window (and, for information, over the whole run).
+#[derive(Clone)]
 pub struct Problem<'a> {
     /// The series, its time stamps moved by `time_offsets_s` when those are
     /// not zero (then an owned, shifted copy).
@@ -290,23 +291,7 @@ impl<'a> Problem<'a> {
     }
 
     fn with(&self, runs: Vec<usize>, lens: Vec<usize>) -> Problem<'a> {
-        Problem {
-            series: self.series.clone(),
-            time_offsets_s: self.time_offsets_s.clone(),
-            mount_rad: self.mount_rad,
-            vehicle_ref: self.vehicle_ref.clone(),
-            vehicle: self.vehicle.clone(),
-            vp: self.vp,
-            integ: self.integ,
-            sigma: self.sigma,
-            sigma_roll: self.sigma_roll,
-            v_eps_mps: self.v_eps_mps,
-            window_roll_deg: self.window_roll_deg,
-            runs,
-            lens,
-            trip_lens: self.trip_lens.clone(),
-            all_lens: self.all_lens.clone(),
-        }
+        Problem { runs, lens, ..self.clone() }
     }
 
     /// The same problem with each series run's time stamps compared as

@@ -76,15 +76,16 @@ pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T)
 }
 
 /// Contact of side `j` (0 left, 1 right): force (F_Y, F_Z) on the body, its
-/// roll moment about the CoG, and the soil rates. T1-T5, S1-S4 as in the full
-/// model, for one wheel, times two.
+/// roll moment about the CoG, the soil rates, and how fast the loaded patch
+/// slides sideways, |v_Y| (0 unloaded; Observation::slide). T1-T5, S1-S4 as
+/// in the full model, for one wheel, times two.
 pub fn side_contact<T: Real>(
     p: &VehicleParams<T>,
     soil: &SoilParams<T>,
     st: &SimplifiedState<T>,
     j: usize,
     h: T,
-) -> (T, T, T, SoilContact<T>) {
+) -> (T, T, T, SoilContact<T>, T) {
     let t = &p.tire;
     let two = T::c(2.0);
     let side = if j == 0 { T::one() } else { -T::one() };
@@ -94,7 +95,7 @@ pub fn side_contact<T: Real>(
     let dz_geo = -(st.z + rz);
     let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], dz_geo, -vz); // S1, S2, T5
     if sc.fz <= T::zero() {
-        return (T::zero(), T::zero(), T::zero(), sc);
+        return (T::zero(), T::zero(), T::zero(), sc, T::zero());
     }
     let q_load = sc.fz / t.fz_nom;
     let cx = curve_at_load(&t.x, q_load); // T2
@@ -115,15 +116,7 @@ pub fn side_contact<T: Real>(
     let z_contact = -st.z_s[j] - st.z;
     let (depth_x, depth_y) = shear_depths(st.z_s[j]);
     let moment = ry * fz - z_contact * fy_tire - (z_contact - depth_y) * fy_soil - (z_contact - depth_x) * fy_bull;
-    (fy_tire + fy_soil + fy_bull, fz, moment, sc)
-}
-
-/// |v_Y| of side `j`'s contact patch [m/s] (its sliding across the wheels).
-#[inline]
-pub fn side_slide<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, j: usize) -> T {
-    let side = if j == 0 { T::one() } else { -T::one() };
-    let dz0 = (p.corners[0].dz0 + p.corners[2].dz0) * T::c(0.5);
-    point_kinematics(st, side * p.track * T::c(0.5), -(p.cog_height + dz0)).2.abs()
+    (fy_tire + fy_soil + fy_bull, fz, moment, sc, vy.abs())
 }
 
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
@@ -132,14 +125,12 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     let mut mx = T::zero();
     let mut rates = SimplifiedRates::default();
     for j in 0..2 {
-        let (a, b, m, sc) = side_contact(p, soil, st, j, h);
+        let (a, b, m, sc, slide) = side_contact(p, soil, st, j, h);
         fy += a;
         fz += b;
         mx += m;
         rates.soil[j] = sc;
-        if sc.fz > T::zero() {
-            rates.slide = rates.slide.max(side_slide(p, st, j));
-        }
+        rates.slide = rates.slide.max(slide);
     }
     // Chassis points projected onto the roll plane (each keeps its own stiffness).
     for k in 0..p.n_points {

@@ -134,7 +134,7 @@ pub fn bisect_step(state: &CellState, mid_outcome: &Outcome, resolution: f64) ->
     let mid = 0.5 * (lo + hi);
     let (lo, hi, hi_run) = if mid_outcome.diverged {
         return CellState::Done(CellResult { status: Status::Diverged, v_crit_mps: None, v_below_mps: None, at: None, ladder });
-    } else if !mid_outcome.rolled_over && !mid_outcome.decided() {
+    } else if !mid_outcome.decided() {
         return CellState::Done(CellResult { status: Status::Undecided, v_crit_mps: None, v_below_mps: None, at: None, ladder });
     } else if mid_outcome.rolled_over {
         (lo, mid, RunSummary::from(mid_outcome))
