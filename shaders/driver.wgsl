@@ -26,6 +26,22 @@ fn steer_angle(input: f32, t: f32, t0: f32, t1: f32) -> f32 {
     return input * vehicle.drive.x * smoothed_step(t, t0, t1);
 }
 
+fn sine_with_dwell(t: f32, t0: f32, freq: f32, dwell: f32) -> f32 {
+    let tau = t - t0;
+    let period = 1.0 / freq;
+    let w = 6.283185307179586 * freq;
+    if (tau <= 0.0 || tau >= period + dwell) {
+        return 0.0;
+    }
+    if (tau < 0.75 * period) {
+        return sin(w * tau);
+    }
+    if (tau < 0.75 * period + dwell) {
+        return -1.0;
+    }
+    return sin(w * (tau - dwell));
+}
+
 // (drive torque, new error integral), anti-windup.
 fn speed_controller(v_set: f32, v_forward: f32, integral: f32, h: f32) -> vec2<f32> {
     let e = v_set - v_forward;

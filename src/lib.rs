@@ -18,5 +18,6 @@ pub mod engine;
 pub mod io;
 pub mod measured;
 pub mod physics;
+pub mod sensing;
 pub mod simulation;
 pub mod study;

@@ -6,8 +6,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer of each top-level module: a module may use only lower layers.
-const LAYERS: [(&str, u32); 8] =
-    [("physics", 0), ("io", 1), ("simulation", 2), ("engine", 3), ("study", 4), ("measured", 4), ("analysis", 4), ("calibrate", 5)];
+const LAYERS: [(&str, u32); 9] = [
+    ("physics", 0),
+    ("io", 1),
+    ("simulation", 2),
+    ("engine", 3),
+    ("study", 4),
+    ("measured", 4),
+    ("analysis", 4),
+    ("calibrate", 5),
+    ("sensing", 5),
+];
 
 fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

@@ -70,6 +70,41 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             GpuResidualOutcome,
             [status, step, first, count, next, pad0, pad1, pad2, sum_gyro, sum_acc, sq_gyro, sq_acc, n_gyro, n_acc, roll]
         );
+        check_struct!(
+            &m,
+            "SensingParams",
+            GpuSensingParams,
+            [
+                c_s,
+                d_s,
+                mu_sn,
+                v_eps,
+                speed,
+                yaw,
+                rigid,
+                maneuver,
+                steer_input,
+                steer_start,
+                steer_b,
+                steer_c,
+                end_step,
+                seed,
+                sample_every,
+                n_settings,
+                gyro_bias,
+                bias_hat,
+                gyro_sigma,
+                gyro_range,
+                alpha,
+                deadline,
+                v_y_hat,
+                pad0,
+                v_crit_lat,
+                effects
+            ]
+        );
+        check_struct!(&m, "DetectorSetting", GpuDetectorSetting, [kind, slot, a, b]);
+        check_struct!(&m, "SensingOutcome", GpuSensingOutcome, [run, t_deadline, phi_hat, rate_f, acc_f, fire]);
     }
 }
 

@@ -166,3 +166,54 @@ struct ResidualOutcome {
     n_acc: vec4<f32>,
     roll: vec4<f32>,      // sum of squared roll residuals [deg^2], samples, -, -
 }
+
+// Per-instance inputs of a sensing run (src/simulation/sensing_run.rs
+// SensingInstance and UnitSpec): the maneuver, the unit's errors and its
+// pre-crash information.
+struct SensingParams {
+    c_s: f32,
+    d_s: f32,
+    mu_sn: f32,
+    v_eps: f32,
+    speed: f32,
+    yaw: f32,
+    rigid: u32,
+    maneuver: u32,      // MANEUVER_* constants
+    steer_input: f32,   // [rad], before the steering ratio
+    steer_start: f32,
+    steer_b: f32,       // step: ramp [s]; sine with dwell: frequency [Hz]
+    steer_c: f32,       // sine with dwell: dwell [s]
+    end_step: u32,
+    seed: u32,
+    sample_every: u32,
+    n_settings: u32,
+    gyro_bias: f32,
+    bias_hat: f32,
+    gyro_sigma: f32,
+    gyro_range: f32,
+    alpha: f32,         // rate filter dt / (tau + dt)
+    deadline: f32,      // [rad]
+    v_y_hat: f32,
+    pad0: f32,
+    v_crit_lat: vec4<f32>, // per detector slot [m/s]
+    effects: GpuEffects,
+}
+
+// One threshold setting of one detector (src/physics/detectors.rs Setting).
+struct DetectorSetting {
+    kind: u32,
+    slot: u32,
+    a: f32,
+    b: f32,
+}
+
+// Per-instance outcome of a sensing run: the run's bookkeeping, the deadline,
+// the unit's state between dispatches and the fire time per setting (-1: none).
+struct SensingOutcome {
+    run: InstanceOutcome,
+    t_deadline: f32,
+    phi_hat: f32,
+    rate_f: f32,
+    acc_f: f32,
+    fire: array<vec4<f32>, MAX_FIRE_VEC4S>,
+}

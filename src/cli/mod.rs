@@ -3,6 +3,7 @@
 mod gpu;
 mod measured;
 mod run;
+mod sensing;
 mod study;
 mod tire;
 
@@ -47,6 +48,8 @@ pub enum Command {
     Calibrate(measured::CalibrateArgs),
     /// Predict rollover from a calibration: the outcome at the estimate and P(rollover) over the posterior, per speed and yaw.
     Predict(measured::PredictArgs),
+    /// Rollover sensing: detectors over an ensemble of soil trips and misuse maneuvers (events, ROC, tuned settings), or a tuned detector on a measured series.
+    Sensing(sensing::SensingArgs),
     /// Write (and with --submit, submit) a Slurm job array that runs a study in shards plus a merge job.
     Slurm(study::SlurmArgs),
 }
@@ -68,5 +71,6 @@ pub fn main() -> anyhow::Result<()> {
         Command::Series(a) => measured::series(a),
         Command::Calibrate(a) => measured::calibrate(a),
         Command::Predict(a) => measured::predict(a),
+        Command::Sensing(a) => sensing::sensing(a),
     }
 }

@@ -1,12 +1,14 @@
 //! The CPU path of the batch API: the CPU reference, parallel over instances (rayon).
 
-use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SteerBatch, SteerResult};
+use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SensingBatch, SensingResult, SteerBatch, SteerResult};
+use crate::physics::detectors::Setting;
 use crate::physics::driver::Driver;
 use crate::physics::full::{full_initial_state, full_observe, full_rates, full_step};
 use crate::physics::params::VehicleParams;
 use crate::physics::real::Real;
 use crate::physics::soil::SoilParams;
 use crate::physics::Observation;
+use crate::simulation::sensing_run::run_sensing;
 use crate::simulation::soil_trip::run_soil_trip;
 use crate::simulation::step_steer::run_step_steer;
 use rayon::prelude::*;
@@ -46,6 +48,39 @@ pub fn soil_trips<T: Real + Send + Sync>(batch: &Batch, progress: Option<Progres
         traces,
         instance_steps: steps.into_inner(),
         elapsed_s,
+        backend: format!("cpu {} ({} threads)", std::any::type_name::<T>(), rayon::current_num_threads()),
+    }
+}
+
+/// Sensing runs on the CPU reference, parallel over instances.
+pub fn sensing_runs<T: Real + Send + Sync>(batch: &SensingBatch, progress: Option<ProgressFn>) -> SensingResult {
+    let vp = VehicleParams::<T>::from_file(&batch.vehicle);
+    let settings: Vec<Setting<T>> =
+        batch.settings.iter().map(|s| Setting { kind: s.kind, slot: s.slot, a: T::c(s.a), b: T::c(s.b) }).collect();
+    let start = Instant::now();
+    let done = AtomicUsize::new(0);
+    let steps = AtomicU64::new(0);
+    let n = batch.instances.len();
+    let outcomes: Vec<_> = batch
+        .instances
+        .par_iter()
+        .map(|inst| {
+            let o = run_sensing(&vp, inst, &settings, &batch.unit, &batch.integ);
+            let k = (o.t_end_s / batch.integ.dt_s).round() as u64;
+            let total = steps.fetch_add(k, Ordering::Relaxed) + k;
+            let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if let Some(p) = progress {
+                if finished.is_multiple_of(64) || finished == n {
+                    p(Progress { finished, total: n, instance_steps: total, elapsed_s: start.elapsed().as_secs_f64() });
+                }
+            }
+            o
+        })
+        .collect();
+    SensingResult {
+        outcomes,
+        instance_steps: steps.into_inner(),
+        elapsed_s: start.elapsed().as_secs_f64(),
         backend: format!("cpu {} ({} threads)", std::any::type_name::<T>(), rayon::current_num_threads()),
     }
 }

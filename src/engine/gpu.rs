@@ -6,8 +6,9 @@
 
 use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
-use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SteerBatch, SteerResult};
+use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SensingBatch, SensingResult, SteerBatch, SteerResult};
 use crate::physics::params::VehicleParams;
+use crate::simulation::sensing_run::{Label, Maneuver, SensingOutcome};
 use crate::simulation::soil_trip::{EndReason, ModelKind, Outcome, TraceRow};
 use bytemuck::Zeroable;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -70,6 +71,7 @@ pub struct GpuEngine {
     simplified: wgpu::ComputePipeline,
     step_steer: wgpu::ComputePipeline,
     residual: wgpu::ComputePipeline,
+    sensing: wgpu::ComputePipeline,
     workgroup_size: u32,
     lost: Arc<Mutex<Option<String>>>,
     max_binding: u64,
@@ -153,8 +155,9 @@ impl GpuEngine {
         let simplified = pipeline(Kernel::Simplified)?;
         let step_steer = pipeline(Kernel::StepSteer)?;
         let residual = pipeline(Kernel::Residual)?;
+        let sensing = pipeline(Kernel::Sensing)?;
         let max_binding = limits.max_storage_buffer_binding_size;
-        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, residual, workgroup_size, lost, max_binding })
+        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, residual, sensing, workgroup_size, lost, max_binding })
     }
 
     pub fn adapter_label(&self) -> String {
@@ -359,6 +362,117 @@ impl GpuEngine {
                 }
             })
             .collect())
+    }
+
+    /// Sensing runs (kernel `sensing`): the detector settings go to binding 5;
+    /// per instance only the label, the deadline and the fire times come back.
+    pub fn sensing_runs(&self, batch: &SensingBatch, progress: Option<ProgressFn>) -> Result<SensingResult, GpuError> {
+        let start = Instant::now();
+        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
+        let total_steps = batch.total_steps();
+        let vehicle = GpuVehicle::new(&vp, &batch.integ);
+        let u = &batch.unit;
+        let dt = batch.integ.dt_s * u.sample_every as f64;
+        let params: Vec<GpuSensingParams> = batch
+            .instances
+            .iter()
+            .map(|inst| {
+                let (soil, speed, yaw, steer) = match inst.maneuver {
+                    Maneuver::SoilTrip { soil, speed_mps, yaw_rad } => (Some(soil), speed_mps, yaw_rad, [0.0; 4]),
+                    Maneuver::StepSteer { speed_mps, steer_rad, start_s, ramp_s, .. } => {
+                        (None, speed_mps, 0.0, [steer_rad, start_s, ramp_s, 0.0])
+                    }
+                    Maneuver::SineWithDwell { speed_mps, steer_rad, start_s, freq_hz, dwell_s, .. } => {
+                        (None, speed_mps, 0.0, [steer_rad, start_s, freq_hz, dwell_s])
+                    }
+                };
+                let road = crate::physics::soil::SoilParams::<f64> {
+                    rigid: true,
+                    c_s: 0.0,
+                    d_s: 0.0,
+                    mu_sn: 0.0,
+                    v_eps: 0.01,
+                    effects: Default::default(),
+                };
+                let s = soil.unwrap_or(road);
+                GpuSensingParams {
+                    c_s: s.c_s as f32,
+                    d_s: s.d_s as f32,
+                    mu_sn: s.mu_sn as f32,
+                    v_eps: s.v_eps as f32,
+                    speed: speed as f32,
+                    yaw: yaw as f32,
+                    rigid: s.rigid as u32,
+                    maneuver: inst.maneuver.code(),
+                    steer_input: steer[0] as f32,
+                    steer_start: steer[1] as f32,
+                    steer_b: steer[2] as f32,
+                    steer_c: steer[3] as f32,
+                    end_step: inst.maneuver.end_step(&batch.integ),
+                    seed: inst.seed,
+                    sample_every: u.sample_every,
+                    n_settings: batch.settings.len() as u32,
+                    gyro_bias: inst.gyro_bias_radps as f32,
+                    bias_hat: inst.bias_hat_radps as f32,
+                    gyro_sigma: u.gyro_noise_radps as f32,
+                    gyro_range: u.gyro_range_radps as f32,
+                    alpha: (dt / (u.rate_filter_tau_s + dt)) as f32,
+                    deadline: u.deadline_roll_deg.to_radians() as f32,
+                    v_y_hat: inst.v_y_hat_mps as f32,
+                    pad0: 0.0,
+                    v_crit_lat: inst.v_crit_lat_mps.map(|v| v as f32),
+                    effects: GpuEffects::of(&s.effects),
+                }
+            })
+            .collect();
+        let mut settings: Vec<GpuDetectorSetting> =
+            batch.settings.iter().map(|s| GpuDetectorSetting { kind: s.kind, slot: s.slot, a: s.a as f32, b: s.b as f32 }).collect();
+        if settings.is_empty() {
+            settings.push(GpuDetectorSetting::zeroed());
+        }
+        let (outs, _): (Vec<GpuSensingOutcome>, _) = self.run_kernel(
+            &self.sensing,
+            &vehicle,
+            &params,
+            total_steps,
+            total_steps.max(1),
+            0,
+            progress,
+            |o: &GpuSensingOutcome| (o.run.status, o.run.step),
+            KernelInit { outcomes: None, binding5: Some(bytemuck::cast_slice(&settings)) },
+        )?;
+        let h = batch.integ.dt_s;
+        let n_settings = batch.settings.len();
+        let outcomes = outs
+            .iter()
+            .map(|o| {
+                let label = match o.run.status {
+                    STATUS_ROLLED_OVER => Label::Rollover,
+                    STATUS_AT_REST | STATUS_SETTLED => Label::Misuse,
+                    STATUS_END_TIME => Label::Undecided,
+                    _ => Label::Diverged,
+                };
+                SensingOutcome {
+                    label,
+                    t_end_s: o.run.step as f64 * h,
+                    t_rollover_s: (label == Label::Rollover).then_some(o.run.t_rollover as f64),
+                    t_deadline_s: (o.t_deadline >= 0.0).then_some(o.t_deadline as f64),
+                    phi_max_deg: (o.run.phi_max as f64).to_degrees(),
+                    fire_s: (0..n_settings)
+                        .map(|j| {
+                            let f = o.fire[j / 4][j % 4];
+                            (f >= 0.0).then_some(f as f64)
+                        })
+                        .collect(),
+                }
+            })
+            .collect();
+        Ok(SensingResult {
+            instance_steps: outs.iter().map(|o| o.run.step as u64).sum(),
+            outcomes,
+            elapsed_s: start.elapsed().as_secs_f64(),
+            backend: format!("gpu: {}", self.adapter_label()),
+        })
     }
 
     /// The chunked dispatch loop shared by every kernel: uploads the vehicle and

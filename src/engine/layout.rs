@@ -3,11 +3,13 @@
 //! naga's reflection in tests/gpu_layout.rs) and the constants both sides use,
 //! which the WGSL gets from [`wgsl_constants`], so each has one source.
 
+use crate::physics::detectors::{KIND_ENERGY, KIND_MAP_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_FIRES};
 pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
 use crate::physics::MAX_CHASSIS_POINTS;
+use crate::simulation::sensing_run::{MANEUVER_SINE_WITH_DWELL, MANEUVER_SOIL_TRIP, MANEUVER_STEP_STEER};
 use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
 
@@ -58,8 +60,17 @@ pub fn wgsl_constants() -> String {
          const STATUS_END_TIME: u32 = {STATUS_END_TIME}u;\n\
          const STATUS_DIVERGED: u32 = {STATUS_DIVERGED}u;\n\
          const STATUS_SETTLED: u32 = {STATUS_SETTLED}u;\n\
-         const SPIN_SIDESLIP_RAD: f32 = {:?};\n{}",
+         const SPIN_SIDESLIP_RAD: f32 = {:?};\n\
+         const MAX_FIRE_VEC4S: u32 = {}u;\n\
+         const KIND_PHASE_PLANE: u32 = {KIND_PHASE_PLANE}u;\n\
+         const KIND_ENERGY: u32 = {KIND_ENERGY}u;\n\
+         const KIND_MAP_PRECRASH: u32 = {KIND_MAP_PRECRASH}u;\n\
+         const KIND_TIME_TO_ROLLOVER: u32 = {KIND_TIME_TO_ROLLOVER}u;\n\
+         const MANEUVER_SOIL_TRIP: u32 = {MANEUVER_SOIL_TRIP}u;\n\
+         const MANEUVER_STEP_STEER: u32 = {MANEUVER_STEP_STEER}u;\n\
+         const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n{}",
         spin,
+        MAX_FIRES / 4,
         crate::physics::effects::wgsl_effects()
     )
 }
@@ -250,6 +261,60 @@ pub struct GpuResidualOutcome {
     pub n_gyro: [f32; 4],
     pub n_acc: [f32; 4],
     pub roll: [f32; 4],
+}
+
+/// Twin of WGSL `SensingParams`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuSensingParams {
+    pub c_s: f32,
+    pub d_s: f32,
+    pub mu_sn: f32,
+    pub v_eps: f32,
+    pub speed: f32,
+    pub yaw: f32,
+    pub rigid: u32,
+    pub maneuver: u32,
+    pub steer_input: f32,
+    pub steer_start: f32,
+    pub steer_b: f32,
+    pub steer_c: f32,
+    pub end_step: u32,
+    pub seed: u32,
+    pub sample_every: u32,
+    pub n_settings: u32,
+    pub gyro_bias: f32,
+    pub bias_hat: f32,
+    pub gyro_sigma: f32,
+    pub gyro_range: f32,
+    pub alpha: f32,
+    pub deadline: f32,
+    pub v_y_hat: f32,
+    pub pad0: f32,
+    pub v_crit_lat: [f32; 4],
+    pub effects: GpuEffects,
+}
+
+/// Twin of WGSL `DetectorSetting`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuDetectorSetting {
+    pub kind: u32,
+    pub slot: u32,
+    pub a: f32,
+    pub b: f32,
+}
+
+/// Twin of WGSL `SensingOutcome`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+pub struct GpuSensingOutcome {
+    pub run: GpuInstanceOutcome,
+    pub t_deadline: f32,
+    pub phi_hat: f32,
+    pub rate_f: f32,
+    pub acc_f: f32,
+    pub fire: [[f32; 4]; MAX_FIRES / 4],
 }
 
 /// Device memory per instance [bytes]: parameters, state and outcome (traces extra).

@@ -8,7 +8,9 @@ pub mod layout;
 pub mod shaders;
 
 use crate::io::{SoilFile, VehicleFile};
+use crate::physics::detectors::{Setting, MAX_DETECTORS, MAX_FIRES};
 use crate::physics::soil::SoilParams;
+use crate::simulation::sensing_run::{SensingInstance, SensingOutcome, UnitSpec};
 use crate::simulation::soil_trip::{bisect_critical, Critical, Integration, ModelKind, Outcome, TraceRow};
 use crate::simulation::step_steer::{SteerOutcome, StepSteer};
 
@@ -106,6 +108,49 @@ pub struct ResidualBatch {
     pub jobs: Vec<ResidualJob>,
 }
 
+/// Sensing runs of the full model (soil trips and road maneuvers) with the
+/// simulated unit evaluating every setting at every IMU sample.
+#[derive(Clone, Debug)]
+pub struct SensingBatch {
+    pub vehicle: VehicleFile,
+    pub integ: Integration,
+    pub unit: UnitSpec,
+    /// Every setting of every detector, in the order of the fire times returned.
+    pub settings: Vec<Setting<f64>>,
+    pub instances: Vec<SensingInstance>,
+}
+
+/// Outcomes of a sensing batch, in instance order.
+#[derive(Clone, Debug)]
+pub struct SensingResult {
+    pub outcomes: Vec<SensingOutcome>,
+    pub instance_steps: u64,
+    pub elapsed_s: f64,
+    pub backend: String,
+}
+
+impl SensingBatch {
+    fn check(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.settings.len() <= MAX_FIRES,
+            "sensing: {} settings in all, at most {MAX_FIRES} ({} detectors x {} settings)",
+            self.settings.len(),
+            MAX_DETECTORS,
+            MAX_FIRES / MAX_DETECTORS
+        );
+        anyhow::ensure!(
+            self.settings.iter().all(|s| (s.slot as usize) < MAX_DETECTORS),
+            "sensing: a setting's detector slot is >= {MAX_DETECTORS}"
+        );
+        anyhow::ensure!(self.unit.sample_every >= 1, "sensing: the IMU sample interval must be at least one integration step");
+        Ok(())
+    }
+    /// The steps of the longest run.
+    pub fn total_steps(&self) -> u32 {
+        self.instances.iter().map(|i| i.maneuver.end_step(&self.integ)).max().unwrap_or(0)
+    }
+}
+
 /// Which backend to open.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BackendKind {
@@ -186,6 +231,16 @@ impl Backend {
             Backend::Cpu { f64: true } => Ok(cpu::residuals::<f64>(batch)),
             Backend::Cpu { f64: false } => Ok(cpu::residuals::<f32>(batch)),
             Backend::Gpu(g) => Ok(g.residuals(batch)?),
+        }
+    }
+
+    /// Runs sensing runs to completion: per instance the label, the deadline and one fire time per setting.
+    pub fn sensing_runs(&self, batch: &SensingBatch, progress: Option<ProgressFn>) -> anyhow::Result<SensingResult> {
+        batch.check()?;
+        match self {
+            Backend::Cpu { f64: true } => Ok(cpu::sensing_runs::<f64>(batch, progress)),
+            Backend::Cpu { f64: false } => Ok(cpu::sensing_runs::<f32>(batch, progress)),
+            Backend::Gpu(g) => Ok(g.sensing_runs(batch, progress)?),
         }
     }
 

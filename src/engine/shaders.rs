@@ -12,7 +12,7 @@ use crate::simulation::soil_trip::ModelKind;
 
 /// Every WGSL file of `shaders/` (file name, text). The order here does not
 /// matter: imports decide the composition.
-pub const FILES: [(&str, &str); 17] = [
+pub const FILES: [(&str, &str); 20] = [
     ("shared/types.wgsl", include_str!("../../shaders/shared/types.wgsl")),
     ("bindings.wgsl", include_str!("../../shaders/bindings.wgsl")),
     ("tmeasy.wgsl", include_str!("../../shaders/tmeasy.wgsl")),
@@ -30,6 +30,9 @@ pub const FILES: [(&str, &str); 17] = [
     ("simplified_trip.wgsl", include_str!("../../shaders/simplified_trip.wgsl")),
     ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl")),
     ("residual.wgsl", include_str!("../../shaders/residual.wgsl")),
+    ("noise.wgsl", include_str!("../../shaders/noise.wgsl")),
+    ("detectors.wgsl", include_str!("../../shaders/detectors.wgsl")),
+    ("sensing_run.wgsl", include_str!("../../shaders/sensing_run.wgsl")),
 ];
 
 /// The kernels: the soil trip of each model, the full model's step steer and
@@ -41,16 +44,19 @@ pub enum Kernel {
     StepSteer,
     /// The calibration residual of the full model against measured runs.
     Residual,
+    /// Sensing runs: soil trips and road maneuvers with the detectors online.
+    Sensing,
 }
 
 impl Kernel {
-    pub const ALL: [Kernel; 4] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer, Kernel::Residual];
+    pub const ALL: [Kernel; 5] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer, Kernel::Residual, Kernel::Sensing];
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Full => "full",
             Kernel::Simplified => "simplified",
             Kernel::StepSteer => "step_steer",
             Kernel::Residual => "residual",
+            Kernel::Sensing => "sensing",
         }
     }
     /// Its root file.
@@ -60,6 +66,7 @@ impl Kernel {
             Kernel::Simplified => "simplified_trip.wgsl",
             Kernel::StepSteer => "step_steer.wgsl",
             Kernel::Residual => "residual.wgsl",
+            Kernel::Sensing => "sensing_run.wgsl",
         }
     }
 }

@@ -41,6 +41,25 @@ pub fn steer_angle<T: Real>(p: &VehicleParams<T>, input: T, t: T, t0: T, t1: T) 
     input * p.steering_ratio * smoothed_step(t, t0, t1)
 }
 
+/// The sine-with-dwell steering shape (NHTSA's FMVSS 126 limit maneuver),
+/// unit amplitude: sin(2 pi f (t - t0)) for three quarters of a period, held
+/// at -1 for the dwell, then the last quarter period back to 0.
+#[inline]
+pub fn sine_with_dwell<T: Real>(t: T, t0: T, freq: T, dwell: T) -> T {
+    let tau = t - t0;
+    let period = T::one() / freq;
+    let w = T::two_pi() * freq;
+    if tau <= T::zero() || tau >= period + dwell {
+        T::zero()
+    } else if tau < T::c(0.75) * period {
+        (w * tau).sin()
+    } else if tau < T::c(0.75) * period + dwell {
+        -T::one()
+    } else {
+        (w * (tau - dwell)).sin()
+    }
+}
+
 /// PI speed controller on the forward speed: returns (drive torque, new error
 /// integral). The integral only grows while the torque is not saturated
 /// (anti-windup).

@@ -2,10 +2,12 @@
 //! Generic over f32/f64 ([`real::Real`]).
 
 pub mod chassis_contact;
+pub mod detectors;
 pub mod driver;
 pub mod effects;
 pub mod full;
 pub mod implicit;
+pub mod noise;
 pub mod params;
 pub mod real;
 pub mod rigid_body;

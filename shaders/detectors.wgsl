@@ -1,0 +1,97 @@
+// Rollover detectors as an airbag control unit runs them: mirror of
+// src/physics/detectors.rs (same functions, same order).
+#define_import_path rollmap::detectors
+#import rollmap::bindings
+#import rollmap::noise
+
+struct UnitState {
+    phi_hat: f32,
+    rate: f32,
+    rate_f: f32,
+    acc_f: f32,
+}
+
+fn imu_gyro_x(true_rate: f32, bias: f32, sigma: f32, range: f32, seed: u32, n: u32) -> f32 {
+    let g = true_rate + bias + sigma * gaussian(seed, n);
+    return min(max(g, -range), range);
+}
+
+fn unit_update(u: ptr<function, UnitState>, measured: f32, bias_hat: f32, dt: f32, alpha: f32) {
+    let rate = measured - bias_hat;
+    (*u).phi_hat += rate * dt;
+    (*u).rate = rate;
+    let prev = (*u).rate_f;
+    (*u).rate_f += alpha * (rate - (*u).rate_f);
+    (*u).acc_f += alpha * (((*u).rate_f - prev) / dt - (*u).acc_f);
+}
+
+struct Tip {
+    b: f32,
+    h: f32,
+    phi_tip: f32,
+    i_e: f32,
+    weight: f32,
+}
+
+fn tip_geometry() -> Tip {
+    let b = 0.5 * vehicle.body.z;
+    let h = vehicle.body.x;
+    let m = vehicle.mass.x;
+    return Tip(b, h, atan2(b, h), vehicle.inertia.x + m * (b * b + h * h), m * vehicle.mass.z);
+}
+
+fn barrier_height(tip: Tip, phi: f32) -> f32 {
+    if (phi >= tip.phi_tip) {
+        return 0.0;
+    }
+    return sqrt(tip.b * tip.b + tip.h * tip.h) - (tip.h * cos(phi) + tip.b * sin(phi));
+}
+
+fn phase_plane_fires(p0: f32, phi0: f32, rate: f32, phi: f32) -> bool {
+    return rate >= p0 * (1.0 - phi / phi0);
+}
+
+fn energy_fires(tip: Tip, k: f32, rate: f32, phi: f32) -> bool {
+    return rate > 0.0 && 0.5 * tip.i_e * rate * rate >= k * tip.weight * barrier_height(tip, phi);
+}
+
+fn map_precrash_fires(v_y_hat: f32, v_crit_lat: f32, margin: f32, confirm: f32, rate: f32) -> bool {
+    return abs(v_y_hat) >= v_crit_lat - margin && rate >= confirm;
+}
+
+fn time_to_rollover_fires(tip: Tip, horizon: f32, phi: f32, rate: f32, acc: f32) -> bool {
+    if (rate <= 0.0) {
+        return false;
+    }
+    var reach = phi + rate * horizon + 0.5 * acc * horizon * horizon;
+    if (acc < 0.0) {
+        let tau = -rate / acc;
+        if (tau < horizon) {
+            reach = max(reach, phi + rate * tau + 0.5 * acc * tau * tau);
+        }
+    }
+    return reach >= tip.phi_tip;
+}
+
+fn setting_fires(s: DetectorSetting, tip: Tip, v_y_hat: f32, v_crit_lat: f32, u: UnitState) -> bool {
+    var d = 1.0;
+    for (var side = 0u; side < 2u; side++) {
+        let phi = d * u.phi_hat;
+        let rate = d * u.rate;
+        var fires = false;
+        if (s.kind == KIND_PHASE_PLANE) {
+            fires = phase_plane_fires(s.a, s.b, rate, phi);
+        } else if (s.kind == KIND_ENERGY) {
+            fires = energy_fires(tip, s.a, rate, phi);
+        } else if (s.kind == KIND_MAP_PRECRASH) {
+            fires = map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate);
+        } else {
+            fires = time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f);
+        }
+        if (fires) {
+            return true;
+        }
+        d = -d;
+    }
+    return false;
+}

@@ -1,0 +1,136 @@
+// Kernel: a sensing run (src/simulation/sensing_run.rs run_sensing): a soil
+// trip or a road maneuver of the full model with the simulated airbag control
+// unit evaluating every detector setting at every IMU sample. Only the label,
+// the deadline and one fire time per setting come back.
+
+#import rollmap::full
+#import rollmap::driver
+#import rollmap::scenario
+#import rollmap::detectors
+
+alias KernelParams = SensingParams;
+alias KernelOutcome = SensingOutcome;
+alias KernelSample = DetectorSetting;
+
+fn road_steer(p: SensingParams, t: f32) -> f32 {
+    if (p.maneuver == MANEUVER_STEP_STEER) {
+        return p.steer_input * smoothed_step(t, p.steer_start, p.steer_start + p.steer_b);
+    }
+    if (p.maneuver == MANEUVER_SINE_WITH_DWELL) {
+        return p.steer_input * sine_with_dwell(t, p.steer_start, p.steer_b, p.steer_c);
+    }
+    return 0.0;
+}
+
+// A road maneuver's end: rollover, or its end step upright (a misuse run).
+fn record_road_step(o: ptr<function, InstanceOutcome>, obs: Observation, end_step: u32) -> bool {
+    (*o).step += 1u;
+    let t = f32((*o).step) * vehicle.scenario.x;
+    if (obs.diverged) {
+        (*o).status = STATUS_DIVERGED;
+        return true;
+    }
+    if (abs(obs.phi) > abs((*o).phi_max)) {
+        (*o).phi_max = obs.phi;
+        (*o).t_phi_max = t;
+    }
+    if (abs(obs.phi) >= vehicle.scenario.y) {
+        (*o).status = STATUS_ROLLED_OVER;
+        (*o).t_rollover = t;
+        return true;
+    }
+    if ((*o).step >= end_step) {
+        (*o).status = STATUS_SETTLED;
+        return true;
+    }
+    return false;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= control.n_instances) {
+        return;
+    }
+    var o = outcomes[i];
+    if (o.run.status != STATUS_RUNNING && o.run.status != STATUS_NEW) {
+        return;
+    }
+    let p = params[i];
+    let road = p.maneuver != MANEUVER_SOIL_TRIP;
+    var soil = SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, unpack_effects(p.effects));
+    var st: FullState;
+    if (o.run.status == STATUS_NEW) {
+        if (road) {
+            st = full_driving_state(p.speed);
+        } else {
+            st = full_initial_state(p.speed, p.yaw);
+        }
+        o.run = new_outcome(p.speed);
+        o.t_deadline = -1.0;
+        o.phi_hat = 0.0;
+        o.rate_f = 0.0;
+        o.acc_f = 0.0;
+        for (var j = 0u; j < MAX_FIRE_VEC4S; j++) {
+            o.fire[j] = vec4<f32>(-1.0);
+        }
+    } else {
+        st = load_full(states[i]);
+    }
+    // The run's bookkeeping in its own variable: naga's SPIR-V writer fails on
+    // a pointer to a member of `o` passed to a function ("not cached").
+    var run = o.run;
+    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f);
+    let tip = tip_geometry();
+    let h = vehicle.scenario.x;
+    let dt = f32(p.sample_every) * h;
+    for (var k = 0u; k < control.steps_this_dispatch; k++) {
+        let t_prev = f32(run.step) * h;
+        var drv = driver_none();
+        if (road) {
+            let v_c = quat_rotate_inv(st.q, st.vel);
+            let ctl = speed_controller(p.speed, v_c.x, st.drive_int, h);
+            st.drive_int = ctl.y;
+            drv = Driver(road_steer(p, t_prev) * vehicle.drive.x, ctl.x);
+        }
+        let r = full_step(soil, &st, drv, h);
+        let obs = full_observe(st, r);
+        var done = false;
+        if (road) {
+            done = record_road_step(&run, obs, p.end_step);
+        } else {
+            done = record_step(&run, obs);
+            if (!done && run.step >= p.end_step) {
+                run.status = STATUS_END_TIME;
+                done = true;
+            }
+        }
+        if (obs.diverged) {
+            break;
+        }
+        let t = f32(run.step) * h;
+        if (o.t_deadline < 0.0 && abs(obs.phi) >= p.deadline) {
+            o.t_deadline = t;
+        }
+        if (run.step % p.sample_every == 0u) {
+            let n = run.step / p.sample_every;
+            let g = imu_gyro_x(obs.gyro.x, p.gyro_bias, p.gyro_sigma, p.gyro_range, p.seed, n);
+            unit_update(&u, g, p.bias_hat, dt, p.alpha);
+            for (var j = 0u; j < p.n_settings; j++) {
+                let s = samples[j];
+                if (o.fire[j / 4u][j % 4u] < 0.0 && setting_fires(s, tip, p.v_y_hat, p.v_crit_lat[s.slot], u)) {
+                    o.fire[j / 4u][j % 4u] = t;
+                }
+            }
+        }
+        if (done) {
+            break;
+        }
+    }
+    o.run = run;
+    o.phi_hat = u.phi_hat;
+    o.rate_f = u.rate_f;
+    o.acc_f = u.acc_f;
+    states[i] = store_full(st);
+    outcomes[i] = o;
+}

@@ -1,0 +1,194 @@
+//! Rollover detectors as an airbag control unit runs them (docs/sensing.md):
+//! the unit's state (roll angle integrated from its own gyro, filtered roll
+//! rate and acceleration), the rigid-tipping geometry the energy and
+//! time-to-rollover criteria need, and each criterion's firing condition.
+//! WGSL twin: shaders/detectors.wgsl (same functions, same order).
+
+use crate::physics::noise::gaussian;
+use crate::physics::params::VehicleParams;
+use crate::physics::real::Real;
+
+/// Most detectors one sensing study runs at once.
+pub const MAX_DETECTORS: usize = 4;
+/// Most threshold settings (the sweep) of one detector.
+pub const MAX_SETTINGS: usize = 16;
+/// Fire times one instance returns.
+pub const MAX_FIRES: usize = MAX_DETECTORS * MAX_SETTINGS;
+
+/// Detector kinds as the kernels read them (`Setting::kind`).
+pub const KIND_PHASE_PLANE: u32 = 0;
+pub const KIND_ENERGY: u32 = 1;
+pub const KIND_MAP_PRECRASH: u32 = 2;
+pub const KIND_TIME_TO_ROLLOVER: u32 = 3;
+
+/// One threshold setting of one detector. `a`, `b` by kind: phase plane
+/// (p0 [rad/s], phi0 [rad]); energy (k [-], -); map-based pre-crash (margin
+/// [m/s], confirm rate [rad/s]); time to rollover (horizon T [s], -).
+/// `slot` is the detector's index (its pre-crash threshold in the instance).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setting<T> {
+    pub kind: u32,
+    pub slot: u32,
+    pub a: T,
+    pub b: T,
+}
+
+/// What the unit knows after each IMU sample (docs/sensing.md "What a detector may use").
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UnitState<T> {
+    /// Roll angle estimate: the integral of (gyro_x - bias estimate) since event start [rad].
+    pub phi_hat: T,
+    /// Bias-corrected gyro_x of this sample [rad/s].
+    pub rate: T,
+    /// First-order low-pass of `rate` [rad/s] ...
+    pub rate_f: T,
+    /// ... and of its derivative: the roll acceleration estimate [rad/s^2].
+    pub acc_f: T,
+}
+
+/// The simulated gyro x of sample `n` (docs/model.md "Sensors"): the true
+/// roll rate plus the unit's constant bias and white noise from the
+/// instance's stream, clipped at the sensor's range.
+#[inline]
+pub fn imu_gyro_x<T: Real>(true_rate: T, bias: T, sigma: T, range: T, seed: u32, n: u32) -> T {
+    let g = true_rate + bias + sigma * gaussian::<T>(seed, n);
+    g.max(-range).min(range)
+}
+
+/// Advances the unit by one sample of gyro x `measured`, `dt` after the last;
+/// `alpha` = dt / (tau + dt) of the rate filter.
+#[inline]
+pub fn unit_update<T: Real>(u: &mut UnitState<T>, measured: T, bias_hat: T, dt: T, alpha: T) {
+    let rate = measured - bias_hat;
+    u.phi_hat += rate * dt;
+    u.rate = rate;
+    let prev = u.rate_f;
+    u.rate_f += alpha * (rate - u.rate_f);
+    u.acc_f += alpha * ((u.rate_f - prev) / dt - u.acc_f);
+}
+
+/// A rigid vehicle tipping about its outer contact line (docs/sensing.md "Energy").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tip<T> {
+    /// Half track b = s / 2 and CoG height h [m].
+    pub b: T,
+    pub h: T,
+    /// Tipping angle atan(b / h) [rad].
+    pub phi_tip: T,
+    /// Roll inertia about the edge, I_xx + m (b^2 + h^2) [kg m^2].
+    pub i_e: T,
+    /// m g [N].
+    pub weight: T,
+}
+
+/// The tipping geometry of the vehicle file's whole vehicle at rest.
+pub fn tip_geometry<T: Real>(p: &VehicleParams<T>) -> Tip<T> {
+    let b = T::c(0.5) * p.track;
+    let h = p.cog_height;
+    Tip { b, h, phi_tip: b.atan2(h), i_e: p.inertia.xx + p.mass * (b * b + h * h), weight: p.mass * p.gravity }
+}
+
+/// dH(phi): how far the CoG still has to rise to the tipping point [m]
+/// (0 beyond it): sqrt(b^2 + h^2) - (h cos phi + b sin phi).
+#[inline]
+pub fn barrier_height<T: Real>(tip: &Tip<T>, phi: T) -> T {
+    if phi >= tip.phi_tip {
+        return T::zero();
+    }
+    (tip.b * tip.b + tip.h * tip.h).sqrt() - (tip.h * phi.cos() + tip.b * phi.sin())
+}
+
+/// Phase plane: rate >= p0 (1 - phi / phi0).
+#[inline]
+pub fn phase_plane_fires<T: Real>(p0: T, phi0: T, rate: T, phi: T) -> bool {
+    rate >= p0 * (T::one() - phi / phi0)
+}
+
+/// Energy: rolling towards the edge with 0.5 I_e rate^2 >= k m g dH(phi).
+#[inline]
+pub fn energy_fires<T: Real>(tip: &Tip<T>, k: T, rate: T, phi: T) -> bool {
+    rate > T::zero() && T::c(0.5) * tip.i_e * rate * rate >= k * tip.weight * barrier_height(tip, phi)
+}
+
+/// Map-based pre-crash: armed at event start when the observed lateral speed
+/// reaches the map's critical lateral speed less the margin; then fires on a
+/// confirming roll rate.
+#[inline]
+pub fn map_precrash_fires<T: Real>(v_y_hat: T, v_crit_lat: T, margin: T, confirm: T, rate: T) -> bool {
+    v_y_hat.abs() >= v_crit_lat - margin && rate >= confirm
+}
+
+/// Time to rollover: the roll angle extrapolated with the filtered rate and
+/// acceleration reaches phi_tip within the horizon (its largest value on
+/// [0, T] is at T or at the turning point).
+#[inline]
+pub fn time_to_rollover_fires<T: Real>(tip: &Tip<T>, horizon: T, phi: T, rate: T, acc: T) -> bool {
+    if rate <= T::zero() {
+        return false;
+    }
+    let half = T::c(0.5);
+    let mut reach = phi + rate * horizon + half * acc * horizon * horizon;
+    if acc < T::zero() {
+        let tau = -rate / acc;
+        if tau < horizon {
+            reach = reach.max(phi + rate * tau + half * acc * tau * tau);
+        }
+    }
+    reach >= tip.phi_tip
+}
+
+/// Whether setting `s` fires on the unit's state, watching both roll
+/// directions (a unit does not know to which side a vehicle will trip).
+#[inline]
+pub fn setting_fires<T: Real>(s: &Setting<T>, tip: &Tip<T>, v_y_hat: T, v_crit_lat: T, u: &UnitState<T>) -> bool {
+    let mut d = T::one();
+    for _ in 0..2 {
+        let (phi, rate) = (d * u.phi_hat, d * u.rate);
+        let fires = match s.kind {
+            KIND_PHASE_PLANE => phase_plane_fires(s.a, s.b, rate, phi),
+            KIND_ENERGY => energy_fires(tip, s.a, rate, phi),
+            KIND_MAP_PRECRASH => map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate),
+            _ => time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f),
+        };
+        if fires {
+            return true;
+        }
+        d = -d;
+    }
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn suv() -> Tip<f64> {
+        // docs/sensing.md's figures for the scaled SUV: m 16 kg, I_xx 0.364 kg m^2, s 0.321 m, h 0.136 m.
+        let (m, ixx, b, h) = (16.0, 0.364, 0.1605, 0.136);
+        Tip { b, h, phi_tip: f64::atan2(b, h), i_e: ixx + m * (b * b + h * h), weight: m * 9.81 }
+    }
+
+    #[test]
+    fn the_scaled_suvs_tipping_figures() {
+        let t = suv();
+        assert!((t.phi_tip.to_degrees() - 49.7).abs() < 0.05, "{}", t.phi_tip.to_degrees());
+        assert!((barrier_height(&t, 0.0) - 0.0744).abs() < 1e-4);
+        assert!((t.i_e - 1.072).abs() < 1e-3);
+        let p_crit = (2.0 * t.weight * barrier_height(&t, 0.0) / t.i_e).sqrt();
+        assert!((p_crit - 4.67).abs() < 0.01, "{p_crit}");
+        assert_eq!(barrier_height(&t, t.phi_tip + 0.1), 0.0);
+    }
+
+    #[test]
+    fn detectors_watch_both_sides() {
+        let t = suv();
+        let s = Setting { kind: KIND_PHASE_PLANE, slot: 0, a: 2.0, b: 0.7 };
+        let left = UnitState { phi_hat: 0.3, rate: 1.5, rate_f: 1.5, acc_f: 0.0 };
+        let right = UnitState { phi_hat: -0.3, rate: -1.5, rate_f: -1.5, acc_f: 0.0 };
+        assert!(setting_fires(&s, &t, 0.0, 0.0, &left));
+        assert!(setting_fires(&s, &t, 0.0, 0.0, &right));
+        // Rolling back towards level at the same rate does not fire.
+        let back = UnitState { phi_hat: 0.3, rate: -0.9, rate_f: -0.9, acc_f: 0.0 };
+        assert!(!setting_fires(&s, &t, 0.0, 0.0, &back));
+    }
+}

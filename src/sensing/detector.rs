@@ -1,0 +1,238 @@
+//! Detector files (`studies/detectors/*.toml`): one detector, its
+//! thresholds with their units, and the sweep of threshold settings a sensing
+//! study evaluates at once. A tuned detector is written back in the same
+//! format, without a sweep, so `rollmap sensing --series DIR --detector FILE`
+//! loads it. See docs/sensing.md "Detector files".
+
+use super::map_lookup::{PrecrashMap, SoilClass};
+use crate::io::{error::Checker, DataError};
+use crate::physics::detectors::{Setting, KIND_ENERGY, KIND_MAP_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_SETTINGS};
+use crate::simulation::soil_trip::ModelKind;
+use crate::study::spec::Axis;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The detector kinds (docs/sensing.md "Detectors").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorKind {
+    /// gyro_x >= p0 (1 - phi_hat / phi0).
+    PhasePlane,
+    /// 0.5 I_e gyro_x^2 >= k m g dH(phi_hat).
+    Energy,
+    /// Armed at event start from the threshold map, fired on a confirming roll rate.
+    MapPrecrash,
+    /// The extrapolated roll angle reaches the tipping angle within the horizon.
+    TimeToRollover,
+}
+
+impl DetectorKind {
+    pub fn code(self) -> u32 {
+        match self {
+            DetectorKind::PhasePlane => KIND_PHASE_PLANE,
+            DetectorKind::Energy => KIND_ENERGY,
+            DetectorKind::MapPrecrash => KIND_MAP_PRECRASH,
+            DetectorKind::TimeToRollover => KIND_TIME_TO_ROLLOVER,
+        }
+    }
+    /// The one parameter a sweep of this kind varies.
+    pub fn swept(self) -> &'static str {
+        match self {
+            DetectorKind::PhasePlane => "scale",
+            DetectorKind::Energy => "k",
+            DetectorKind::MapPrecrash => "margin_mps",
+            DetectorKind::TimeToRollover => "horizon_s",
+        }
+    }
+}
+
+/// A sweep: the values of the kind's swept parameter (`scale` multiplies
+/// p0 and phi0 together; the others replace the parameter).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    pub parameter: String,
+    pub values: Axis,
+}
+
+/// A detector file as written.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub kind: DetectorKind,
+    /// Phase plane: roll-rate threshold at phi_hat = 0 [rad/s] ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p0_radps: Option<f64>,
+    /// ... and the roll angle where the line reaches rate 0 [deg].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi0_deg: Option<f64>,
+    /// Energy: factor on the potential barrier [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<f64>,
+    /// Map-based pre-crash: arm when |v_y_hat| >= v_crit,lat - margin [m/s] ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_mps: Option<f64>,
+    /// ... fire once armed when the roll rate reaches this [rad/s] ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confirm_radps: Option<f64>,
+    /// ... reading this map.csv (relative to the detector file) ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<String>,
+    /// ... its rows of this model ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelKind>,
+    /// ... at the soil the unit assumes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soil_class: Option<SoilClass>,
+    /// Time to rollover: horizon T [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<Sweep>,
+}
+
+/// A loaded, validated detector.
+#[derive(Clone, Debug)]
+pub struct Detector {
+    pub file: PathBuf,
+    pub spec: DetectorFile,
+    /// The map (map-based pre-crash only).
+    pub map: Option<PrecrashMap>,
+}
+
+impl Detector {
+    pub fn load(file: &Path) -> Result<Self, DataError> {
+        let spec: DetectorFile = crate::io::error::read_toml(file)?;
+        let c = Checker { file };
+        let need = |field: &str, v: Option<f64>| -> Result<f64, DataError> {
+            v.ok_or_else(|| DataError::Field {
+                file: file.to_path_buf(),
+                field: field.into(),
+                problem: format!("is required for kind {:?}", spec.kind),
+            })
+        };
+        c.rule(
+            "name",
+            !spec.name.is_empty() && spec.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_'),
+            "must be non-empty letters, digits, - or _",
+        )?;
+        let mut map = None;
+        match spec.kind {
+            DetectorKind::PhasePlane => {
+                c.positive("p0_radps", need("p0_radps", spec.p0_radps)?)?;
+                c.range("phi0_deg", need("phi0_deg", spec.phi0_deg)?, 1.0, 180.0)?;
+            }
+            DetectorKind::Energy => c.non_negative("k", need("k", spec.k)?)?,
+            DetectorKind::MapPrecrash => {
+                c.finite("margin_mps", need("margin_mps", spec.margin_mps)?)?;
+                c.finite("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
+                let m = spec.map.as_ref().ok_or_else(|| DataError::Field {
+                    file: file.to_path_buf(),
+                    field: "map".into(),
+                    problem: "is required for kind map_precrash (a study's map.csv)".into(),
+                })?;
+                let soil = spec.soil_class.ok_or_else(|| DataError::Field {
+                    file: file.to_path_buf(),
+                    field: "soil_class".into(),
+                    problem: "is required for kind map_precrash: { c_s_npm, d_s_nspm, mu_sn } of a soil in the map".into(),
+                })?;
+                let path = file.parent().unwrap_or(Path::new(".")).join(m);
+                let model = spec.model.unwrap_or(ModelKind::Full);
+                map = Some(PrecrashMap::load(&path, model, soil).map_err(|e| DataError::Field {
+                    file: file.to_path_buf(),
+                    field: "map".into(),
+                    problem: format!("{e:#}"),
+                })?);
+            }
+            DetectorKind::TimeToRollover => c.positive("horizon_s", need("horizon_s", spec.horizon_s)?)?,
+        }
+        if let Some(s) = &spec.sweep {
+            c.rule(
+                "sweep.parameter",
+                s.parameter == spec.kind.swept(),
+                format!("a {:?} detector sweeps `{}`, not `{}`", spec.kind, spec.kind.swept(), s.parameter),
+            )?;
+            let v = s.values.values();
+            c.rule("sweep.values", !v.is_empty() && v.len() <= MAX_SETTINGS, format!("needs 1 to {MAX_SETTINGS} values, got {}", v.len()))?;
+            for x in &v {
+                c.finite("sweep.values", *x)?;
+            }
+        }
+        Ok(Detector { file: file.to_path_buf(), spec, map })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.spec.name
+    }
+
+    /// The swept values (one: the file's own setting, when there is no sweep).
+    pub fn sweep_values(&self) -> Vec<f64> {
+        match &self.spec.sweep {
+            Some(s) => s.values.values(),
+            None => vec![self.base_value()],
+        }
+    }
+
+    /// The file's value of the swept parameter.
+    pub fn base_value(&self) -> f64 {
+        let s = &self.spec;
+        match s.kind {
+            DetectorKind::PhasePlane => 1.0,
+            DetectorKind::Energy => s.k.unwrap_or_default(),
+            DetectorKind::MapPrecrash => s.margin_mps.unwrap_or_default(),
+            DetectorKind::TimeToRollover => s.horizon_s.unwrap_or_default(),
+        }
+    }
+
+    /// The kernel setting of swept value `v`, for detector slot `slot`.
+    pub fn setting(&self, slot: usize, v: f64) -> Setting<f64> {
+        let s = &self.spec;
+        let (a, b) = match s.kind {
+            DetectorKind::PhasePlane => (v * s.p0_radps.unwrap_or_default(), v * s.phi0_deg.unwrap_or_default().to_radians()),
+            DetectorKind::Energy => (v, 0.0),
+            DetectorKind::MapPrecrash => (v, s.confirm_radps.unwrap_or_default()),
+            DetectorKind::TimeToRollover => (v, 0.0),
+        };
+        Setting { kind: s.kind.code(), slot: slot as u32, a, b }
+    }
+
+    /// The setting in words, e.g. `p0 2.40 rad/s, phi0 48.0 deg`.
+    pub fn describe(&self, v: f64) -> String {
+        let s = &self.spec;
+        match s.kind {
+            DetectorKind::PhasePlane => {
+                format!(
+                    "p0 {:.2} rad/s, phi0 {:.1} deg (scale {v:.3})",
+                    v * s.p0_radps.unwrap_or_default(),
+                    v * s.phi0_deg.unwrap_or_default()
+                )
+            }
+            DetectorKind::Energy => format!("k {v:.3}"),
+            DetectorKind::MapPrecrash => format!("margin {v:.2} m/s, confirm {:.2} rad/s", s.confirm_radps.unwrap_or_default()),
+            DetectorKind::TimeToRollover => format!("horizon {v:.3} s"),
+        }
+    }
+
+    /// The detector file of one tuned setting: the swept value folded into the
+    /// parameters, no sweep, the map referenced as `map_ref`.
+    pub fn tuned(&self, v: f64, map_ref: Option<String>) -> DetectorFile {
+        let mut f = self.spec.clone();
+        f.sweep = None;
+        match f.kind {
+            DetectorKind::PhasePlane => {
+                f.p0_radps = f.p0_radps.map(|p| p * v);
+                f.phi0_deg = f.phi0_deg.map(|p| p * v);
+            }
+            DetectorKind::Energy => f.k = Some(v),
+            DetectorKind::MapPrecrash => {
+                f.margin_mps = Some(v);
+                f.map = map_ref;
+            }
+            DetectorKind::TimeToRollover => f.horizon_s = Some(v),
+        }
+        f
+    }
+}

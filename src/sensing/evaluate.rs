@@ -1,0 +1,199 @@
+//! The evaluation of a sensing study (docs/sensing.md "Events and labels"):
+//! per detector and setting, the in-time detections over the rollovers and
+//! the misuse fires over the runs that did not roll over, the time margins,
+//! the tuned setting, and the lead of the map-based detector over the phase plane.
+
+use super::detector::{Detector, DetectorKind};
+use super::ensemble::Condition;
+use crate::simulation::sensing_run::Label;
+use serde::{Deserialize, Serialize};
+
+/// One instance's result, as the checkpoint keeps it and events.csv lists it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Event {
+    pub condition: Condition,
+    pub label: Label,
+    pub t_end_s: f64,
+    pub t_rollover_s: Option<f64>,
+    pub t_deadline_s: Option<f64>,
+    pub phi_max_deg: f64,
+    /// Per setting, in the study's order: the first fire [s from event start].
+    pub fire_s: Vec<Option<f64>>,
+}
+
+/// The figures of one setting of one detector.
+#[derive(Clone, Debug, Serialize)]
+pub struct SettingStats {
+    /// The swept value and the setting in words.
+    pub value: f64,
+    pub setting: String,
+    pub rollovers: usize,
+    pub in_time: usize,
+    pub late: usize,
+    pub missed: usize,
+    pub misuse_runs: usize,
+    pub misuse_fires: usize,
+    /// Deadline - fire time of the in-time detections [s], ascending.
+    #[serde(skip)]
+    pub margins_s: Vec<f64>,
+}
+
+impl SettingStats {
+    pub fn detection_rate(&self) -> f64 {
+        self.in_time as f64 / self.rollovers.max(1) as f64
+    }
+    pub fn misuse_rate(&self) -> f64 {
+        self.misuse_fires as f64 / self.misuse_runs.max(1) as f64
+    }
+    pub fn margin_quantile_s(&self, q: f64) -> Option<f64> {
+        quantile(&self.margins_s, q)
+    }
+}
+
+/// Quantile of sorted values (linear between order statistics).
+pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let x = q * (sorted.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x - x.floor());
+    Some(if i + 1 < sorted.len() { sorted[i] * (1.0 - f) + sorted[i + 1] * f } else { sorted[i] })
+}
+
+/// One detector's sweep and its tuned setting.
+#[derive(Clone, Debug, Serialize)]
+pub struct DetectorReport {
+    pub name: String,
+    pub kind: DetectorKind,
+    pub settings: Vec<SettingStats>,
+    /// Index of the tuned setting: the most in-time detections with no misuse
+    /// fire (ties: the larger median margin); with none clean, the fewest misuse fires.
+    pub tuned: usize,
+    /// Whether the tuned setting has no misuse fire.
+    pub clean: bool,
+}
+
+/// Counts of the ensemble's labels.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct LabelCounts {
+    pub rollovers: usize,
+    pub misuse_soil_trips: usize,
+    pub misuse_road: usize,
+    pub undecided: usize,
+    pub diverged: usize,
+}
+
+pub fn label_counts(events: &[Event]) -> LabelCounts {
+    let mut c = LabelCounts::default();
+    for e in events {
+        match e.label {
+            Label::Rollover => c.rollovers += 1,
+            Label::Misuse if e.condition.maneuver == "soil_trip" => c.misuse_soil_trips += 1,
+            Label::Misuse => c.misuse_road += 1,
+            Label::Undecided => c.undecided += 1,
+            Label::Diverged => c.diverged += 1,
+        }
+    }
+    c
+}
+
+/// The figures of the setting at `column` of the events' fire times.
+pub fn setting_stats(events: &[Event], column: usize, value: f64, setting: String) -> SettingStats {
+    let mut s =
+        SettingStats { value, setting, rollovers: 0, in_time: 0, late: 0, missed: 0, misuse_runs: 0, misuse_fires: 0, margins_s: vec![] };
+    for e in events {
+        let fire = e.fire_s[column];
+        match e.label {
+            Label::Rollover => {
+                s.rollovers += 1;
+                // A rollover always passes the deadline angle before the rollover angle.
+                let deadline = e.t_deadline_s.or(e.t_rollover_s).unwrap_or(e.t_end_s);
+                match fire {
+                    Some(t) if t <= deadline => {
+                        s.in_time += 1;
+                        s.margins_s.push(deadline - t);
+                    }
+                    Some(_) => s.late += 1,
+                    None => s.missed += 1,
+                }
+            }
+            Label::Misuse => {
+                s.misuse_runs += 1;
+                s.misuse_fires += fire.is_some() as usize;
+            }
+            Label::Undecided | Label::Diverged => {}
+        }
+    }
+    s.margins_s.sort_by(f64::total_cmp);
+    s
+}
+
+/// Every detector's sweep evaluated; `columns[d]` are detector d's setting columns with their swept values.
+pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> Vec<DetectorReport> {
+    detectors
+        .iter()
+        .zip(columns)
+        .map(|(d, cols)| {
+            let settings: Vec<SettingStats> = cols.iter().map(|&(c, v)| setting_stats(events, c, v, d.describe(v))).collect();
+            let (tuned, clean) = tune(&settings);
+            DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuned, clean }
+        })
+        .collect()
+}
+
+/// The tuned setting (see [`DetectorReport::tuned`]).
+pub fn tune(settings: &[SettingStats]) -> (usize, bool) {
+    let key = |s: &SettingStats| (s.misuse_fires == 0, s.in_time, s.margin_quantile_s(0.5).unwrap_or(f64::NEG_INFINITY));
+    let clean = settings.iter().any(|s| s.misuse_fires == 0);
+    let best = (0..settings.len())
+        .max_by(|&a, &b| {
+            let (sa, sb) = (&settings[a], &settings[b]);
+            if clean {
+                let (ka, kb) = (key(sa), key(sb));
+                ka.0.cmp(&kb.0).then(ka.1.cmp(&kb.1)).then(ka.2.total_cmp(&kb.2))
+            } else {
+                sb.misuse_fires.cmp(&sa.misuse_fires).then(sa.in_time.cmp(&sb.in_time))
+            }
+        })
+        .unwrap_or(0);
+    (best, clean)
+}
+
+/// The lead of one detector's tuned setting over another's on the rollovers both detect in time.
+#[derive(Clone, Debug, Serialize)]
+pub struct Lead {
+    pub early: String,
+    pub late: String,
+    /// Rollovers both detected in time.
+    pub both: usize,
+    /// Detected in time by `early` only / by `late` only.
+    pub early_only: usize,
+    pub late_only: usize,
+    /// t_late - t_early [s], per rollover both detected, ascending.
+    #[serde(skip)]
+    pub leads_s: Vec<f64>,
+    /// (t_late - t_early) / t_late, ascending.
+    #[serde(skip)]
+    pub shares: Vec<f64>,
+}
+
+pub fn lead(events: &[Event], early: (&str, usize), late: (&str, usize)) -> Lead {
+    let mut l = Lead { early: early.0.into(), late: late.0.into(), both: 0, early_only: 0, late_only: 0, leads_s: vec![], shares: vec![] };
+    for e in events.iter().filter(|e| e.label == Label::Rollover) {
+        let deadline = e.t_deadline_s.or(e.t_rollover_s).unwrap_or(e.t_end_s);
+        let in_time = |c: usize| e.fire_s[c].filter(|&t| t <= deadline);
+        match (in_time(early.1), in_time(late.1)) {
+            (Some(a), Some(b)) => {
+                l.both += 1;
+                l.leads_s.push(b - a);
+                l.shares.push(if b > 0.0 { (b - a) / b } else { 0.0 });
+            }
+            (Some(_), None) => l.early_only += 1,
+            (None, Some(_)) => l.late_only += 1,
+            (None, None) => {}
+        }
+    }
+    l.leads_s.sort_by(f64::total_cmp);
+    l.shares.sort_by(f64::total_cmp);
+    l
+}
