@@ -64,3 +64,31 @@ fn top_level_modules_form_layers_without_cycles() {
         assert!(layer.contains_key(stem) || ["lib", "main", "cli"].contains(&stem), "src/{name} sits outside the layers");
     }
 }
+
+/// The functions of a WGSL twin, in its order, as they appear in the Rust file's order.
+fn wgsl_functions_follow_the_rust_order(rust: &str, wgsl: &str) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let names = |text: &str, prefix: &str| -> Vec<String> {
+        text.lines()
+            .filter_map(|l| l.trim_start().strip_prefix(prefix))
+            .map(|rest| rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect())
+            .collect()
+    };
+    let r = names(&std::fs::read_to_string(root.join(rust)).unwrap(), "pub fn ");
+    let w = names(&std::fs::read_to_string(root.join(wgsl)).unwrap(), "fn ");
+    let mut at = 0;
+    for f in &w {
+        // A method (`Driver::none`) is a prefixed free function in WGSL (`driver_none`).
+        match r[at..].iter().position(|x| x == f || f.ends_with(&format!("_{x}"))) {
+            Some(p) => at += p + 1,
+            None => panic!("{wgsl}: fn {f} is not in {rust} after the functions before it (Rust order: {r:?})"),
+        }
+    }
+}
+
+#[test]
+fn sensing_twins_have_the_same_functions_in_the_same_order() {
+    wgsl_functions_follow_the_rust_order("src/physics/detectors.rs", "shaders/detectors.wgsl");
+    wgsl_functions_follow_the_rust_order("src/physics/noise.rs", "shaders/noise.wgsl");
+    wgsl_functions_follow_the_rust_order("src/physics/driver.rs", "shaders/driver.wgsl");
+}

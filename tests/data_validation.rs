@@ -85,3 +85,29 @@ fn bad_soil_file_names_the_field() {
     let e = SoilFile::load_file(Path::new("/nonexistent/soil.toml")).unwrap_err().to_string();
     assert!(e.contains("/nonexistent/soil.toml") && e.contains("cannot read"), "{e}");
 }
+
+/// A shipped detector file with one change, loaded from a temporary copy beside the shipped map.
+fn detector_modified(name: &str, find: &str, replace: &str) -> String {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/detectors");
+    let text = std::fs::read_to_string(dir.join(name)).unwrap();
+    assert!(text.contains(find), "test fixture: `{find}` not in {name}");
+    let tmp = tempfile::Builder::new().prefix(".bad-").suffix(".toml").tempfile_in(&dir).unwrap();
+    std::fs::write(tmp.path(), text.replacen(find, replace, 1)).unwrap();
+    rollmap::sensing::detector::Detector::load(tmp.path()).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_detector_files_name_the_file_and_field() {
+    for f in ["phase-plane.toml", "energy.toml", "map-precrash.toml", "time-to-rollover.toml"] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/detectors").join(f);
+        rollmap::sensing::detector::Detector::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+    let e = detector_modified("phase-plane.toml", "parameter = \"scale\"", "parameter = \"p0_radps\"");
+    assert!(e.contains(".bad-") && e.contains("sweep.parameter") && e.contains("`scale`"), "{e}");
+    let e = detector_modified("energy.toml", "k = 1.0", "k = -1.0");
+    assert!(e.contains("field `k`") && e.contains(">= 0"), "{e}");
+    let e = detector_modified("map-precrash.toml", "mu_sn = 0.0098", "mu_sn = 0.05");
+    assert!(e.contains("field `map`") && e.contains("no rows of model full at soil class") && e.contains("0.05"), "{e}");
+    let e = detector_modified("time-to-rollover.toml", "horizon_s = 0.2\n", "");
+    assert!(e.contains("horizon_s") && e.contains("required"), "{e}");
+}

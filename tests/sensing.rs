@@ -268,3 +268,21 @@ fn a_tuned_detector_on_synth_series_at_other_soils_and_speeds() {
         }
     }
 }
+
+#[test]
+fn the_shipped_precrash_map_is_what_its_study_gives() {
+    let Some(gpu) = common::gpu() else { return };
+    let study = rollmap::study::spec::Study::load(&studies().join("sensing-map.toml")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    rollmap::study::run_study(&study, &gpu, None, Shard::whole(), tmp.path(), None, &mut |_| true).unwrap().unwrap();
+    let fresh = rollmap::study::outputs::read_map_csv(&tmp.path().join("map.csv")).unwrap();
+    let shipped = rollmap::study::outputs::read_map_csv(&studies().join("maps/paper-sandbed-yaw.csv")).unwrap();
+    assert_eq!(fresh.len(), shipped.len());
+    for (a, b) in fresh.iter().zip(&shipped) {
+        assert_eq!(
+            (a.yaw_deg, a.status, a.v_crit_mps),
+            (b.yaw_deg, b.status, b.v_crit_mps),
+            "studies/maps/paper-sandbed-yaw.csv is stale: regenerate it (studies/sensing-map.toml says how)"
+        );
+    }
+}

@@ -131,7 +131,7 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
         let s = &r.settings[r.tuned];
         let map_ref = match &d.map {
             Some(m) => {
-                let name = format!("map-{}.csv", d.name());
+                let name = format!("{}-map.csv", d.name());
                 write_atomic(&dir.join(&name), &std::fs::read(&m.file)?)?;
                 Some(name)
             }
@@ -282,9 +282,17 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
         }
         let _ = writeln!(o);
     }
-    let misuse_fired: Vec<&Event> =
-        events.iter().filter(|e| e.label == crate::simulation::sensing_run::Label::Misuse && e.phi_max_deg.abs() > 20.0).collect();
-    let _ = writeln!(o, "Misuse runs that tipped beyond 20 deg (the hard cases): {}.", misuse_fired.len());
+    let tip_deg = crate::physics::detectors::tip_geometry(&crate::physics::params::VehicleParams::<f64>::from_file(&study.vehicle))
+        .phi_tip
+        .to_degrees();
+    let misuse =
+        |lo: f64| events.iter().filter(|e| e.label == crate::simulation::sensing_run::Label::Misuse && e.phi_max_deg.abs() >= lo).count();
+    let _ = writeln!(
+        o,
+        "The hard misuse cases: {} runs that did not roll over tipped beyond 20 deg, {} beyond the rigid tipping angle atan(b/h) = {tip_deg:.1} deg and fell back (a criterion that fires at the tipping angle, as the energy and time-to-rollover criteria do, cannot stay silent on those).",
+        misuse(20.0),
+        misuse(tip_deg)
+    );
     let _ = writeln!(o, "\nPictures: roc.png (in-time detection vs misuse fires over each sweep), margin.png (margins of the tuned settings). Tuned detectors: detector-NAME.toml.");
     o
 }
