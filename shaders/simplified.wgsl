@@ -18,27 +18,51 @@ struct SimplifiedState {
     u: f32,
     z_s: vec2<f32>,
     z_max: vec2<f32>,
+    wz: vec2<f32>,
+    wz_dot: vec2<f32>,
 }
 
 struct SimplifiedRates {
+    ax: f32,
     ay: f32,
     az: f32,
     alpha: f32,
+    wz_ddot: vec2<f32>,
     soil: array<SoilContact, 2>,
     slide: f32,
 }
 
 // (Y, Z, v_Y, v_Z) of a chassis-frame roll-plane point relative to the CoG.
-fn point_kinematics(st: SimplifiedState, yc: f32, zc: f32) -> vec4<f32> {
-    let s = sin(st.phi);
-    let c = cos(st.phi);
+// s, c: sin and cos of the roll angle, computed once per step.
+fn point_kinematics(st: SimplifiedState, s: f32, c: f32, yc: f32, zc: f32) -> vec4<f32> {
     let ry = yc * c - zc * s;
     let rz = yc * s + zc * c;
     return vec4<f32>(ry, rz, st.vy - st.wx * rz, st.vz + st.wx * ry);
 }
 
+fn side_z0(j: u32) -> f32 {
+    return (vehicle.corner_a[j].z + vehicle.corner_a[j + 2u].z) * 0.5;
+}
+
 fn simplified_initial_state(speed: f32, yaw: f32) -> SimplifiedState {
-    return SimplifiedState(0.0, vehicle.body.x, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0));
+    return SimplifiedState(0.0, vehicle.body.y, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0));
+}
+
+fn side_suspension_force(st: SimplifiedState, j: u32) -> f32 {
+    let other = 1u - j;
+    var f = 0.0;
+    for (var n = 0u; n < 2u; n++) {
+        let i = j + 2u * n;
+        let travel = st.wz[j] - vehicle.corner_a[i].z;
+        f += vehicle.corner_a[i].w + vehicle.susp.x * travel + vehicle.susp.y * st.wz_dot[j];
+        if (travel > vehicle.susp.z) {
+            f += vehicle.susp2.x * (travel - vehicle.susp.z);
+        } else if (travel < -vehicle.susp.w) {
+            f += vehicle.susp2.x * (travel + vehicle.susp.w);
+        }
+        f += vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[i ^ 1u].z));
+    }
+    return f;
 }
 
 struct SideContact {
@@ -47,78 +71,138 @@ struct SideContact {
     moment: f32,
     soil: SoilContact,
     slide: f32, // |v_Y| of the loaded patch, 0 unloaded
+    fx: f32,
 }
 
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
-fn side_contact(soil: SoilParams, st: SimplifiedState, j: u32, h: f32) -> SideContact {
+fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideContact {
     let fz_nom = vehicle.tire_a.x;
     var side = 1.0;
     if (j == 1u) {
         side = -1.0;
     }
-    let dz0 = (vehicle.corner_b[0].y + vehicle.corner_b[2].y) * 0.5;
-    let k = point_kinematics(st, side * vehicle.body.z * 0.5, -(vehicle.body.x + dz0));
-    let dz_geo = -(st.z + k.y);
-    let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -k.w); // S1, S2, T5
-    if (sc.fz <= 0.0) {
-        return SideContact(0.0, 0.0, 0.0, sc, 0.0);
+    let k = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
+    let vy_w = k.z - s * st.wz_dot[j];
+    let vz_w = k.w + c * st.wz_dot[j];
+    let centre_z = st.z + k.y;
+    if (c < MIN_WHEEL_COS) {
+        let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], -1.0, 0.0);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0);
     }
+    let dz_geo = vehicle.tire_a.y - centre_z / c;
+    let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
+    if (sc.fz <= 0.0) {
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0);
+    }
+    let r_s = (centre_z + st.z_s[j]) / c;
+    let ay_arm = k.x + s * r_s;
+    let az_arm = k.y - c * r_s;
+    let vy = vy_w - st.wx * (az_arm - k.y);
     let q_load = sc.fz / fz_nom;
-    let cx = curve_at_load(0u, q_load); // T2
-    let cy = curve_at_load(1u, q_load);
+    let cy = curve_at_load(1u, q_load); // T2
     let v_t = abs(st.u) + vehicle.tire_b.y;
-    let f = combined_force(0.0, -k.z / v_t, cx, cy); // T3, T4
-    let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, k.z); // S3
-    let bd = bulldozing_force(soil, st.z_s[j], k.z); // effect: bulldozing
+    let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
+    let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, vy); // S3
+    let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
     let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x);
-    let scale = implicit_scale(h * 2.0 * (f.ky / v_t + sh.z + bd.y) * inv_m);
-    let fy_tire = 2.0 * f.fy * scale;
+    let scale = implicit_scale(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
+    let fy_tire = 2.0 * f.x * scale;
     let fy_soil = 2.0 * sh.y * scale;
     let fy_bull = 2.0 * bd.x * scale;
     let fz = 2.0 * sc.fz;
-    let z_contact = -st.z_s[j] - st.z;
     let depth = shear_depths(st.z_s[j]);
-    let moment = k.x * fz - z_contact * fy_tire - (z_contact - depth.y) * fy_soil - (z_contact - depth.x) * fy_bull;
-    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(k.z));
+    let moment = ay_arm * fz - az_arm * fy_tire - (az_arm - depth.y) * fy_soil - (az_arm - depth.x) * fy_bull;
+    let r0 = vehicle.tire_a.y;
+    let f_roll = 2.0 * rolling_resistance(sc.fz, st.u / r0) / r0;
+    let fx = 2.0 * sh.x * implicit_scale(h * 4.0 * sh.z / vehicle.mass.x) + f_roll;
+    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx);
 }
 
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
+    let s = sin(st.phi);
+    let c = cos(st.phi);
     var fy = 0.0;
-    var fz = -vehicle.mass.x * vehicle.mass.z;
+    var fz = 0.0;
     var mx = 0.0;
+    var fx = 0.0;
     var rates: SimplifiedRates;
+    var along = vec2<f32>(0.0);
+    var susp = vec2<f32>(0.0);
+    let m_pair = 2.0 * vehicle.wheel.x;
+    let g = vehicle.mass.z;
     for (var j = 0u; j < 2u; j++) {
-        let c = side_contact(soil, st, j, h);
-        fy += c.fy;
-        fz += c.fz;
-        mx += c.moment;
-        rates.soil[j] = c.soil;
-        rates.slide = max(rates.slide, c.slide);
+        let sc = side_contact(soil, st, s, c, j, h);
+        fx += sc.fx;
+        var side = 1.0;
+        if (j == 1u) {
+            side = -1.0;
+        }
+        let kin = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
+        let fs = side_suspension_force(st, j);
+        let f_along = -s * sc.fy + c * sc.fz;
+        along[j] = f_along;
+        susp[j] = fs;
+        let ny = (fs - f_along) * -s;
+        let nz = (fs - f_along) * c;
+        fy += sc.fy + ny;
+        fz += sc.fz + nz;
+        let g_perp = -g * m_pair;
+        let gy = g_perp * s * c;
+        let gz = g_perp * s * s;
+        mx += sc.moment + kin.x * nz - kin.y * ny + kin.x * gz - kin.y * gy;
+        rates.soil[j] = sc.soil;
+        rates.slide = max(rates.slide, sc.slide);
     }
     let n_points = u32(vehicle.mass.w);
     for (var k = 0u; k < n_points; k++) {
         let pt = vehicle.points[k];
-        let kin = point_kinematics(st, pt.y, pt.z);
-        let f = chassis_point_force(st.z + kin.y, vec3<f32>(0.0, kin.z, kin.w), h);
+        if (pt.w == 0.0) {
+            continue;
+        }
+        let kin = point_kinematics(st, s, c, pt.y, pt.z);
+        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.w;
+        fx += f.x;
         fy += f.y;
         fz += f.z;
         mx += kin.x * f.z - kin.y * f.y;
     }
-    rates.ay = fy / vehicle.mass.x;
-    rates.az = fz / vehicle.mass.x;
+    let f_cy = c * fy + s * fz;
+    let f_cz = -s * fy + c * fz;
+    let a_cy = f_cy / vehicle.mass.x - g * s;
+    let a_cz = f_cz / vehicle.mass.y - g * c;
+    rates.ay = c * a_cy - s * a_cz;
+    rates.az = s * a_cy + c * a_cz;
     rates.alpha = mx / vehicle.inertia.x;
+    rates.ax = fx / vehicle.mass.x;
+    for (var j = 0u; j < 2u; j++) {
+        var side = 1.0;
+        if (j == 1u) {
+            side = -1.0;
+        }
+        let kin = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
+        let w2 = st.wx * st.wx;
+        let a_ty = rates.ay - rates.alpha * kin.y - w2 * kin.x;
+        let a_tz = rates.az + rates.alpha * kin.x - w2 * kin.y;
+        let rel = -s * (-a_ty) + c * (-g - a_tz);
+        rates.wz_ddot[j] = (along[j] - susp[j]) / m_pair + rel;
+    }
     return rates;
 }
 
 fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32) -> SimplifiedRates {
     let r = simplified_rates(soil, *st, h);
+    (*st).u += r.ax * h;
     (*st).vy += r.ay * h;
     (*st).vz += r.az * h;
     (*st).wx += r.alpha * h;
+    for (var j = 0u; j < 2u; j++) {
+        (*st).wz_dot[j] += r.wz_ddot[j] * h;
+    }
     (*st).y += (*st).vy * h;
     (*st).z += (*st).vz * h;
     (*st).phi += (*st).wx * h;
     for (var j = 0u; j < 2u; j++) {
+        (*st).wz[j] += (*st).wz_dot[j] * h;
         (*st).z_s[j] = advance_deformation((*st).z_s[j], r.soil[j], h);
         (*st).z_max[j] = track_max_sinkage((*st).z_max[j], (*st).z_s[j]);
     }
@@ -138,8 +222,10 @@ fn simplified_observe(st: SimplifiedState, r: SimplifiedRates) -> Observation {
     );
     let v = vec4<f32>(st.y, st.z, st.phi, st.vy);
     let w = vec4<f32>(st.vz, st.wx, st.z_s.x, st.z_s.y);
-    let finite = all(abs(v) < vec4<f32>(3.0e38)) && all(abs(w) < vec4<f32>(3.0e38));
-    let physical = abs(st.vy) < 100.0 && abs(st.wx) < 500.0 && abs(st.z) < 10.0;
+    let wv = vec4<f32>(st.wz, st.wz_dot);
+    let finite = all(abs(v) < vec4<f32>(3.0e38)) && all(abs(w) < vec4<f32>(3.0e38)) && all(abs(wv) < vec4<f32>(3.0e38));
+    let travel_ok = abs(st.wz.x - side_z0(0u)) < 0.5 && abs(st.wz.y - side_z0(1u)) < 0.5;
+    let physical = abs(st.vy) < 100.0 && abs(st.wx) < 500.0 && abs(st.z) < 10.0 && travel_ok;
     let speed = sqrt(st.vy * st.vy + st.vz * st.vz + st.u * st.u);
     return Observation(st.phi, vec3<f32>(st.wx, 0.0, 0.0), acc, speed, st.y, r.slide, !(finite && physical));
 }

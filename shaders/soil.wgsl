@@ -94,7 +94,10 @@ fn shear_force(soil: SoilParams, z_s: f32, fz: f32, fz_nom: f32, vx: f32, vy: f3
     let e = soil.effects;
     // velocity_shear (off: factor 1): linear and logarithmic rate laws.
     let v = sqrt(speed2);
-    let rate = 1.0 + e.k_v_spm * v + e.k_log * log(1.0 + v / e.v0_mps);
+    var rate = 1.0 + e.k_v_spm * v;
+    if (e.k_log != 0.0) {
+        rate += e.k_log * log(1.0 + v / e.v0_mps);
+    }
     let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
     let k = f_s / sqrt(speed2 + soil.v_eps * soil.v_eps);

@@ -113,6 +113,12 @@ fn combined_force(sx: f32, sy: f32, cx: Curve, cy: Curve) -> CombinedForce {
     return CombinedForce(fs.x * cphi, fs.x * sphi, fs.y / sx_hat, fs.y / sy_hat);
 }
 
+// T4 at s_x = 0: T3 of the consistent lateral curve at |s_y|: (F_y, F_y / s_y).
+fn lateral_force(sy: f32, cy: Curve) -> vec2<f32> {
+    let f = characteristic(abs(sy), consistent_curve(cy));
+    return vec2<f32>(sign(sy) * f.x, f.y);
+}
+
 // T6: dynamic rolling radius.
 fn dynamic_radius(dz: f32) -> f32 {
     let r0 = vehicle.tire_a.y;

@@ -27,18 +27,33 @@ fn full_model_rolls_over_at_24_kmh_and_not_at_20_kmh() {
 }
 
 #[test]
-fn simplified_model_on_the_same_runs() {
-    // Documented in README whatever it is: the roll-plane model with a rigid
-    // suspension does not roll over on this soil at either speed.
+fn simplified_model_on_the_same_runs_rolls_at_24_not_at_20_and_stays_close_to_the_full_model() {
+    // With its suspension, the roll-plane model is a stand-in for the full
+    // one (issue 13): the same outcome at both speeds, the same peak roll at
+    // 20 km/h within 3 deg and the same critical speed within 0.1 m/s.
     let p = common::params::<f64>(&common::suv());
     let s = common::soil::<f64>(&common::sandbed());
     let integ = Integration::default();
-    for v in [20.0, 24.0] {
+    for (v, rolls) in [(20.0, false), (24.0, true)] {
         let (o, _) = run_soil_trip(ModelKind::Simplified, &p, &s, kmh(v), 0.0, &integ, false);
-        println!("simplified at {v} km/h: rolled_over {}, phi_max {:.1} deg at {:.3} s", o.rolled_over, o.phi_max_deg, o.t_phi_max_s);
+        let (f, _) = run_soil_trip(ModelKind::Full, &p, &s, kmh(v), 0.0, &integ, false);
+        println!(
+            "{v} km/h: simplified rolled_over {} phi_max {:.1} deg; full rolled_over {} phi_max {:.1} deg",
+            o.rolled_over, o.phi_max_deg, f.rolled_over, f.phi_max_deg
+        );
         assert!(!o.diverged);
-        assert!(!o.rolled_over, "the simplified model now rolls at {v} km/h: update README");
+        assert_eq!(o.rolled_over, rolls, "simplified at {v} km/h: {o:?}");
+        if !rolls {
+            assert!((o.phi_max_deg - f.phi_max_deg).abs() < 3.0, "phi_max simplified {} full {}", o.phi_max_deg, f.phi_max_deg);
+        }
     }
+    let vc = |m| match critical_speed(m, &p, &s, 0.0, 3.0, 10.0, 0.01, &integ) {
+        Critical::Threshold { v_crit_mps } => v_crit_mps,
+        other => panic!("{m:?}: no threshold: {other:?}"),
+    };
+    let (vs, vf) = (vc(ModelKind::Simplified), vc(ModelKind::Full));
+    println!("paper cell v_crit: simplified {vs:.3} m/s, full {vf:.3} m/s");
+    assert!((vs - vf).abs() < 0.1, "v_crit simplified {vs} full {vf}");
 }
 
 #[test]

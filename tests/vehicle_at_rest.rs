@@ -55,7 +55,12 @@ fn simplified_model_stays_at_rest() {
     }
     let mg = v.body.mass_kg * 9.81;
     assert!((sum - mg).abs() / mg < 1e-3, "sum of wheel loads {sum} N, m g = {mg} N");
-    assert!((st.z - p.cog_height).abs() < 1e-4 && st.phi.abs() < 1e-6 && st.vy.abs() < 1e-6);
+    // The chassis stays at its static height, the wheel pairs at their static travel.
+    assert!((st.z - p.chassis_cog_height).abs() < 1e-4 && st.phi.abs() < 1e-6 && st.vy.abs() < 1e-6);
+    for j in 0..2 {
+        let z0 = 0.5 * (p.corners[j].z0 + p.corners[j + 2].z0);
+        assert!((st.wz[j] - z0).abs() < 1e-4 && st.wz_dot[j].abs() < 1e-6, "wheel pair {j} left its static position");
+    }
 }
 
 #[test]

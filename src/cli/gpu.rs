@@ -202,6 +202,10 @@ pub struct BenchArgs {
     /// Skip the CPU path at sizes above this (it is the slow one).
     #[arg(long, default_value_t = 100_000)]
     pub cpu_max: usize,
+    /// Time each measurement this many times and keep the fastest (the
+    /// least disturbed by whatever else the machine runs).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -275,6 +279,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let v_eps = default_soil()?.v_eps_mps;
     let mut results = vec![];
     let mut ratios = vec![];
+    let mut per_model = vec![];
     for &model in &a.model.0 {
         for &n in &a.sizes {
             let instances = sample_instances(&Space::default(), n, 7, v_eps);
@@ -284,9 +289,17 @@ pub fn bench(a: BenchArgs) -> Result<()> {
                 if name == "cpu" && n > a.cpu_max {
                     continue;
                 }
-                let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
-                let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
-                bar.finish_and_clear();
+                let mut best: Option<rollmap::engine::BatchResult> = None;
+                for _ in 0..a.repeat.max(1) {
+                    let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
+                    let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
+                    bar.finish_and_clear();
+                    if best.as_ref().is_none_or(|b| r.elapsed_s < b.elapsed_s) {
+                        best = Some(r);
+                    }
+                }
+                let r = best.expect("at least one repeat");
+                per_model.push((model, n, name, r.instance_steps_per_s()));
                 rates.push(r.instance_steps_per_s());
                 results.push(serde_json::json!({
                     "model": model.name(), "backend": name, "backend_detail": be.name(), "n": n,
@@ -312,8 +325,26 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             }
         }
     }
+    // The cost of one full-model instance-step in simplified ones, per path and size.
+    let mut cost = vec![];
+    for &(m, n, name, full_rate) in per_model.iter().filter(|r| r.0 == ModelKind::Full) {
+        if let Some(&(_, _, _, simp_rate)) = per_model.iter().find(|r| r.0 == ModelKind::Simplified && r.1 == n && r.2 == name) {
+            cost.push(serde_json::json!({"n": n, "backend": name, "full_over_simplified_cost": simp_rate / full_rate}));
+            if !a.json {
+                println!(
+                    "cost per instance-step, full/simplified {name} n={n:7}: {:.2} ({} {:.3e} vs {} {:.3e})",
+                    simp_rate / full_rate,
+                    m.name(),
+                    full_rate,
+                    ModelKind::Simplified.name(),
+                    simp_rate
+                );
+            }
+        }
+    }
     if a.json {
         let j = serde_json::json!({
+            "cost_ratios": cost,
             "adapter": gpu.name(),
             "cpu": cpu.name(),
             "bytes_per_instance": BYTES_PER_INSTANCE,

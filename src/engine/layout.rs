@@ -328,7 +328,7 @@ impl GpuVehicle {
         let four = |f: &dyn Fn(usize) -> [f32; 4]| std::array::from_fn(f);
         let mut points = [[0.0; 4]; MAX_CHASSIS_POINTS];
         for (j, pt) in p.points.iter().enumerate().take(p.n_points) {
-            points[j] = [pt.x, pt.y, pt.z, 0.0];
+            points[j] = [pt.x, pt.y, pt.z, p.plane_weight[j]];
         }
         let curves =
             |f: &dyn Fn(&crate::physics::tmeasy::Curve<f32>) -> f32| [f(&t.x.at_nom), f(&t.x.at_2nom), f(&t.y.at_nom), f(&t.y.at_2nom)];

@@ -72,6 +72,13 @@ impl<T: Real> VehicleParams<T> {
             points[i] = Vector3::new(T::c(p[0]), T::c(p[1]), T::c(p[2]));
             worst = worst.max(inv_m(*p, [1.0, 0.0, 0.0])).max(inv_m(*p, [0.0, 1.0, 0.0]));
         }
+        let mut plane_weight = [T::zero(); MAX_CHASSIS_POINTS];
+        for (i, p) in cc.points_m.iter().enumerate() {
+            let same = |q: &[f64; 3]| q[1] == p[1] && q[2] == p[2];
+            if !cc.points_m[..i].iter().any(same) {
+                plane_weight[i] = T::c(cc.points_m.iter().filter(|q| same(q)).count() as f64);
+            }
+        }
         VehicleParams {
             mass: T::c(m),
             mass_chassis: T::c(mc),
@@ -112,6 +119,7 @@ impl<T: Real> VehicleParams<T> {
             contact_inv_m: T::c(worst),
             n_points: cc.points_m.len(),
             points,
+            plane_weight,
             sensor_position: Vector3::new(T::c(v.sensor.position_m[0]), T::c(v.sensor.position_m[1]), T::c(v.sensor.position_m[2])),
             gravity: T::c(g),
             steering_ratio: T::c(v.steering.ratio),

@@ -62,6 +62,10 @@ pub struct VehicleParams<T> {
     pub contact_inv_m: T,
     pub n_points: usize,
     pub points: [Vector3<T>; MAX_CHASSIS_POINTS],
+    /// Roll-plane weight of each point for the simplified model: how many
+    /// points share its (y, z) on the first of them, 0 on the others (points
+    /// that differ only in x are one point in the roll plane).
+    pub plane_weight: [T; MAX_CHASSIS_POINTS],
     pub sensor_position: Vector3<T>,
     pub gravity: T,
     /// Front-wheel steer angle per steering input [-].

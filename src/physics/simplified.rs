@@ -1,13 +1,16 @@
 //! Simplified model: one rigid body in the roll plane (docs/model.md "Simplified
 //! model", docs/scenario.md "The two fidelities").
 //!
-//! Lateral Y, vertical Z and roll phi of the whole vehicle (mass m, roll
-//! inertia I_x); two lumped contacts at chassis y = +-s/2, each standing for
-//! the two wheels of its side: one representative wheel's tire and soil,
-//! doubled. The sled speed enters as v cos psi; the forward part v sin psi
-//! rolls freely (it sets the tire's transport velocity and the direction of
-//! the soil shear, and is held constant). Suspension: rigid (a documented
-//! choice: the model is the cheap one; its roll stiffness is the tires').
+//! Lateral Y, vertical Z and roll phi of the sprung body (the chassis: mass
+//! m_c = m - 4 m_w along its z axis, m across it, as in the full model whose
+//! wheels move with the chassis sideways; roll inertia I_x); per side a wheel
+//! pair at chassis y = +-s/2 on its own suspension travel along the chassis z
+//! axis (unsprung mass 2 m_w), with the two corners' springs, dampers, stops
+//! and anti-roll bars of the vehicle file (the same numbers the full model
+//! uses), and one lumped contact standing for the two wheels of the side: one
+//! representative wheel's tire and soil, doubled. The sled speed enters as
+//! v cos psi; the forward part v sin psi rolls freely (it sets the tire's
+//! transport velocity and the direction of the soil shear, and is held constant).
 //!
 //! `shaders/simplified.wgsl` mirrors this file function by function.
 
@@ -17,7 +20,7 @@ use super::params::VehicleParams;
 use super::soil::{
     advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
 };
-use super::tmeasy::{combined_force, curve_at_load};
+use super::tmeasy::{curve_at_load, lateral_force, rolling_resistance};
 use super::Observation;
 use crate::physics::real::Real;
 use nalgebra::Vector3;
@@ -33,38 +36,54 @@ pub struct SimplifiedState<T> {
     pub vz: T,
     /// Roll rate [rad/s].
     pub wx: T,
-    /// Forward speed v sin psi, held [m/s].
+    /// Forward speed, v sin psi at the start, slowed by the soil's
+    /// longitudinal shear (the wheels roll freely) [m/s].
     pub u: T,
     /// Soil deformation under the left [0] and right [1] wheels [m].
     pub z_s: [T; 2],
     /// Largest soil deformation so far (soil_plasticity) [m].
     pub z_max: [T; 2],
+    /// Wheel-pair centre z in the chassis frame [m] and its rate, per side.
+    pub wz: [T; 2],
+    pub wz_dot: [T; 2],
 }
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SimplifiedRates<T> {
+    /// Forward (chassis x) acceleration.
+    pub ax: T,
     pub ay: T,
     pub az: T,
     pub alpha: T,
+    /// Suspension travel accelerations of the wheel pairs.
+    pub wz_ddot: [T; 2],
     pub soil: [SoilContact<T>; 2],
     /// Fastest sideways sliding of a loaded contact patch [m/s] (Observation::slide).
     pub slide: T,
 }
 
 /// Where a chassis-frame point (y_c, z_c) of the roll plane is and how fast it
-/// moves: (Y, Z, v_Y, v_Z) in the ground frame.
+/// moves: (Y, Z, v_Y, v_Z) in the ground frame, relative to the CoG. `s`, `c`:
+/// sin and cos of the roll angle, computed once per step (most of this model's cost).
 #[inline]
-fn point_kinematics<T: Real>(st: &SimplifiedState<T>, yc: T, zc: T) -> (T, T, T, T) {
-    let (s, c) = (st.phi.sin(), st.phi.cos());
+fn point_kinematics<T: Real>(st: &SimplifiedState<T>, s: T, c: T, yc: T, zc: T) -> (T, T, T, T) {
     let ry = yc * c - zc * s;
     let rz = yc * s + zc * c;
     (ry, rz, st.vy - st.wx * rz, st.vz + st.wx * ry)
 }
 
+/// Static wheel-centre z of side j's corners (front j, rear j + 2), averaged.
+#[inline]
+fn side_z0<T: Real>(p: &VehicleParams<T>, j: usize) -> T {
+    (p.corners[j].z0 + p.corners[j + 2].z0) * T::c(0.5)
+}
+
+/// The chassis at its static height, wheels at their static travel, tires at
+/// their static deflection (docs/scenario.md), moving with the sled.
 pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> SimplifiedState<T> {
     SimplifiedState {
         y: T::zero(),
-        z: p.cog_height,
+        z: p.chassis_cog_height,
         phi: T::zero(),
         vy: -speed * yaw.cos(),
         vz: T::zero(),
@@ -72,91 +91,190 @@ pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T)
         u: speed * yaw.sin(),
         z_s: [T::zero(); 2],
         z_max: [T::zero(); 2],
+        wz: [side_z0(p, 0), side_z0(p, 1)],
+        wz_dot: [T::zero(); 2],
     }
 }
 
-/// Contact of side `j` (0 left, 1 right): force (F_Y, F_Z) on the body, its
-/// roll moment about the CoG, the soil rates, and how fast the loaded patch
-/// slides sideways, |v_Y| (0 unloaded; Observation::slide). T1-T5, S1-S4 as
-/// in the full model, for one wheel, times two.
+/// Suspension force of side j along chassis z (on the chassis +, on the
+/// wheel pair -): the two corners' preload, springs, dampers, stops and
+/// anti-roll bars (the full model's suspension_force, per side).
+pub fn side_suspension_force<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, j: usize) -> T {
+    let other = 1 - j;
+    let mut f = T::zero();
+    for i in [j, j + 2] {
+        let c = &p.corners[i];
+        let travel = st.wz[j] - c.z0; // compression positive
+        f += c.preload + p.spring * travel + p.damper * st.wz_dot[j];
+        if travel > p.bump_travel {
+            f += p.stop_stiffness * (travel - p.bump_travel);
+        } else if travel < -p.rebound_travel {
+            f += p.stop_stiffness * (travel + p.rebound_travel);
+        }
+        let oc = &p.corners[i ^ 1];
+        f += c.arb * (travel - (st.wz[other] - oc.z0));
+    }
+    f
+}
+
+/// What the contact of one side gives: force (F_Y, F_Z) and roll moment about
+/// the CoG in the ground frame, the forward force F_X, the soil rates, and how
+/// fast the loaded patch slides sideways, |v_Y| (0 unloaded; Observation::slide).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SideContact<T> {
+    pub fy: T,
+    pub fz: T,
+    pub moment: T,
+    pub soil: SoilContact<T>,
+    pub slide: T,
+    pub fx: T,
+}
+
+/// Contact of side `j` (0 left, 1 right). T1-T5, S1-S4 as in the full model's
+/// wheel_contact, for one wheel, times two.
+/// `s`, `c`: sin and cos of the roll angle.
 pub fn side_contact<T: Real>(
     p: &VehicleParams<T>,
     soil: &SoilParams<T>,
     st: &SimplifiedState<T>,
+    s: T,
+    c: T,
     j: usize,
     h: T,
-) -> (T, T, T, SoilContact<T>, T) {
+) -> SideContact<T> {
     let t = &p.tire;
     let two = T::c(2.0);
     let side = if j == 0 { T::one() } else { -T::one() };
-    // Undeformed tire bottom: static deflection below the ground at rest.
-    let dz0 = (p.corners[0].dz0 + p.corners[2].dz0) * T::c(0.5);
-    let (ry, rz, vy, vz) = point_kinematics(st, side * p.track * T::c(0.5), -(p.cog_height + dz0));
-    let dz_geo = -(st.z + rz);
-    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], dz_geo, -vz); // S1, S2, T5
-    if sc.fz <= T::zero() {
-        return (T::zero(), T::zero(), T::zero(), sc, T::zero());
+    // Wheel centre: on its travel along chassis z (direction (-sin, cos) in the ground frame).
+    let (ry, rz, vy_w, vz_w) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
+    let (vy_w, vz_w) = (vy_w - s * st.wz_dot[j], vz_w + c * st.wz_dot[j]);
+    let centre_z = st.z + rz;
+    if c < T::c(super::full::MIN_WHEEL_COS) {
+        let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], -T::one(), T::zero());
+        return SideContact { soil: sc, ..Default::default() };
     }
+    // Deflection against the undeformed surface Z = 0 along the wheel plane.
+    let dz_geo = t.r0 - centre_z / c;
+    let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
+    if sc.fz <= T::zero() {
+        return SideContact { soil: sc, ..Default::default() };
+    }
+    // Contact point on the deformed surface, straight below the centre in the wheel plane.
+    let r_s = (centre_z + st.z_s[j]) / c;
+    let (ay_arm, az_arm) = (ry + s * r_s, rz - c * r_s);
+    let vy = vy_w - st.wx * (az_arm - rz);
     let q_load = sc.fz / t.fz_nom;
-    let cx = curve_at_load(&t.x, q_load); // T2
-    let cy = curve_at_load(&t.y, q_load);
-    // T1 with the wheel rolling freely forward: s_x = 0, v_T = |u| + v_N.
+    let cy = curve_at_load(&t.y, q_load); // T2
+                                          // T1 with the wheel rolling freely forward: s_x = 0, v_T = |u| + v_N.
     let v_t = st.u.abs() + t.v_n;
-    let f = combined_force(T::zero(), -vy / v_t, &cx, &cy); // T3, T4
-    let (_, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
+    let (f_y, k_y) = lateral_force(-vy / v_t, &cy); // T3, T4 at s_x = 0
+    let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
     let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
                                                            // Stiffness of the lateral contact of both wheels (see full.rs).
     let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx);
-    let scale = implicit_scale(h * two * (f.ky / v_t + ks + kb) * inv_m);
-    let fy_tire = two * f.fy * scale;
+    let scale = implicit_scale(h * two * (k_y / v_t + ks + kb) * inv_m);
+    let fy_tire = two * f_y * scale;
     let fy_soil = two * fsy * scale;
     let fy_bull = two * fby * scale;
     let fz = two * sc.fz;
-    // Tire force at the contact point on the deformed surface, soil force 2 z_S/3 below (S4).
-    let z_contact = -st.z_s[j] - st.z;
+    // Tire force at the contact point, soil force 2 z_S/3 (bulldozing z_S/2) below it (S4).
     let (depth_x, depth_y) = shear_depths(st.z_s[j]);
-    let moment = ry * fz - z_contact * fy_tire - (z_contact - depth_y) * fy_soil - (z_contact - depth_x) * fy_bull;
-    (fy_tire + fy_soil + fy_bull, fz, moment, sc, vy.abs())
+    let moment = ay_arm * fz - az_arm * fy_tire - (az_arm - depth_y) * fy_soil - (az_arm - depth_x) * fy_bull;
+    // The forward shear of both wheels slows the whole vehicle (4 wheels' stiffness on m).
+    // Rolling resistance of the two free-rolling wheels (T7 as a force at the
+    // patch, wheel speed u / r_0), so that the vehicle comes to rest as the full one.
+    let f_roll = two * rolling_resistance(t, sc.fz, st.u / t.r0) / t.r0;
+    let fx = two * fsx * implicit_scale(h * T::c(4.0) * ks / p.mass) + f_roll;
+    SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx }
 }
 
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
+    let (s, c) = (st.phi.sin(), st.phi.cos());
     let mut fy = T::zero();
-    let mut fz = -p.mass * p.gravity;
+    let mut fz = T::zero();
     let mut mx = T::zero();
     let mut rates = SimplifiedRates::default();
+    let mut along = [T::zero(); 2];
+    let mut susp = [T::zero(); 2];
+    let m_pair = T::c(2.0) * p.wheel_mass;
+    let mut fx = T::zero();
     for j in 0..2 {
-        let (a, b, m, sc, slide) = side_contact(p, soil, st, j, h);
-        fy += a;
-        fz += b;
-        mx += m;
-        rates.soil[j] = sc;
-        rates.slide = rates.slide.max(slide);
+        let sc = side_contact(p, soil, st, s, c, j, h);
+        let (a, b, m) = (sc.fy, sc.fz, sc.moment);
+        fx += sc.fx;
+        let side = if j == 0 { T::one() } else { -T::one() };
+        let (ry, rz, _, _) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
+        let fs = side_suspension_force(p, st, j);
+        // Along the travel (chassis z: (-sin, cos)) the contact force goes into
+        // the wheel pair's own equation; across it, straight into the chassis.
+        // The along part acts on the line through the centre, so its moment is
+        // that of the same force at the centre.
+        let f_along = -s * a + c * b;
+        along[j] = f_along;
+        susp[j] = fs;
+        let (ny, nz) = ((fs - f_along) * -s, (fs - f_along) * c);
+        fy += a + ny;
+        fz += b + nz;
+        // Gravity of the wheel pair across its travel, at the wheel centre.
+        let g_perp = -p.gravity * m_pair;
+        let (gy, gz) = (g_perp * s * c, g_perp * s * s);
+        mx += m + ry * nz - rz * ny + ry * gz - rz * gy;
+        rates.soil[j] = sc.soil;
+        rates.slide = rates.slide.max(sc.slide);
     }
-    // Chassis points projected onto the roll plane (each keeps its own stiffness).
+    // Chassis points projected onto the roll plane: the points sharing a
+    // (y, z) are one point of their weight (each keeps its own stiffness).
     for k in 0..p.n_points {
-        let pt = &p.points[k];
-        let (ry, rz, vy, vz) = point_kinematics(st, pt.y, pt.z);
-        let f = chassis_point_force(p, st.z + rz, &Vector3::new(T::zero(), vy, vz), h);
+        let (pt, w) = (&p.points[k], p.plane_weight[k]);
+        if w == T::zero() {
+            continue;
+        }
+        let (ry, rz, vy, vz) = point_kinematics(st, s, c, pt.y, pt.z);
+        // The point also moves forward with u; its friction slows the vehicle.
+        let f = chassis_point_force(p, st.z + rz, &Vector3::new(st.u, vy, vz), h) * w;
+        fx += f.x;
         fy += f.y;
         fz += f.z;
         mx += ry * f.z - rz * f.y;
     }
-    rates.ay = fy / p.mass;
-    rates.az = fz / p.mass;
+    // Translational mass m across the chassis z axis, m_c along it (the wheel
+    // pairs carry their own weight along their travel), as the full model.
+    let f_cy = c * fy + s * fz;
+    let f_cz = -s * fy + c * fz;
+    let (g_cy, g_cz) = (-p.gravity * s, -p.gravity * c);
+    let a_cy = f_cy / p.mass + g_cy;
+    let a_cz = f_cz / p.mass_chassis + g_cz;
+    rates.ay = c * a_cy - s * a_cz;
+    rates.az = s * a_cy + c * a_cz;
     rates.alpha = mx / p.inertia.xx;
+    rates.ax = fx / p.mass;
+    for j in 0..2 {
+        let side = if j == 0 { T::one() } else { -T::one() };
+        let (ry, rz, _, _) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
+        let w2 = st.wx * st.wx;
+        let (a_ty, a_tz) = (rates.ay - rates.alpha * rz - w2 * ry, rates.az + rates.alpha * ry - w2 * rz);
+        // (g - a_att) along the travel direction (-sin, cos).
+        let rel = -s * (-a_ty) + c * (-p.gravity - a_tz);
+        rates.wz_ddot[j] = (along[j] - susp[j]) / m_pair + rel;
+    }
     rates
 }
 
 /// The same integrator as the full model: semi-implicit Euler, linearly-implicit soil.
 pub fn simplified_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let r = simplified_rates(p, soil, st, h);
+    st.u += r.ax * h;
     st.vy += r.ay * h;
     st.vz += r.az * h;
     st.wx += r.alpha * h;
+    for j in 0..2 {
+        st.wz_dot[j] += r.wz_ddot[j] * h;
+    }
     st.y += st.vy * h;
     st.z += st.vz * h;
     st.phi += st.wx * h;
     for j in 0..2 {
+        st.wz[j] += st.wz_dot[j] * h;
         st.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], h);
         st.z_max[j] = track_max_sinkage(st.z_max[j], st.z_s[j]);
     }
@@ -169,8 +287,11 @@ pub fn simplified_observe<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>
     let az_g = r.az + p.gravity;
     let w2 = st.wx * st.wx;
     let acc = Vector3::new(T::zero(), r.ay * c + az_g * s - r.alpha * ps.z - w2 * ps.y, -r.ay * s + az_g * c + r.alpha * ps.y - w2 * ps.z);
-    let finite = [st.y, st.z, st.phi, st.vy, st.vz, st.wx, st.z_s[0], st.z_s[1]].iter().all(|x| x.finite());
-    let physical = st.vy.abs() < T::c(100.0) && st.wx.abs() < T::c(500.0) && st.z.abs() < T::c(10.0);
+    let finite = [st.y, st.z, st.phi, st.vy, st.vz, st.wx, st.z_s[0], st.z_s[1], st.wz[0], st.wz[1], st.wz_dot[0], st.wz_dot[1]]
+        .iter()
+        .all(|x| x.finite());
+    let travel_ok = (0..2).all(|j| (st.wz[j] - side_z0(p, j)).abs() < T::c(0.5));
+    let physical = st.vy.abs() < T::c(100.0) && st.wx.abs() < T::c(500.0) && st.z.abs() < T::c(10.0) && travel_ok;
     Observation {
         phi: st.phi,
         gyro: Vector3::new(st.wx, T::zero(), T::zero()),

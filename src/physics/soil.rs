@@ -143,7 +143,10 @@ pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: 
     let e = &soil.effects;
     // velocity_shear (off: factor 1): linear and logarithmic rate laws.
     let v = speed2.sqrt();
-    let rate = T::one() + e.k_v_spm * v + e.k_log * (T::one() + v / e.v0_mps).ln();
+    let mut rate = T::one() + e.k_v_spm * v;
+    if e.k_log != T::zero() {
+        rate += e.k_log * (T::one() + v / e.v0_mps).ln(); // the log only where it counts
+    }
     let mu_s = soil.mu_sn * soil.c_s * z_s / fz_nom * rate;
     let f_s = mu_s * fz;
     let k = f_s / (speed2 + soil.v_eps * soil.v_eps).sqrt();

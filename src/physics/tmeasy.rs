@@ -163,6 +163,16 @@ pub fn combined_force<T: Real>(sx: T, sy: T, cx: &Curve<T>, cy: &Curve<T>) -> Co
     }
 }
 
+/// T4 at s_x = 0 (a wheel rolling freely with side slip s_y only): the
+/// generalised curve is the lateral one scaled by sy_hat, which T3 undoes
+/// exactly, so this is T3 of the consistent lateral curve at |s_y|.
+/// Returns (F_y, F_y / s_y).
+#[inline]
+pub fn lateral_force<T: Real>(sy: T, cy: &Curve<T>) -> (T, T) {
+    let (f, f_over_s) = characteristic(sy.abs(), &consistent_curve(*cy));
+    (if sy < T::zero() { -f } else { f }, f_over_s)
+}
+
 /// T5 coefficients from the vertical stiffnesses at F_zN and 2 F_zN: (a1, a2).
 pub fn vertical_coefficients(c_n: f64, c_2n: f64, fz_nom: f64) -> (f64, f64) {
     let a1 = (2.0 * c_n * c_n - c_2n * c_2n).sqrt();
@@ -224,6 +234,28 @@ mod tests {
         CurvePair {
             at_nom: Curve { df0: 1000.0, fm: 38.0, sm: 0.10, fs: 35.0, ss: 0.50 },
             at_2nom: Curve { df0: 1600.0, fm: 66.0, sm: 0.11, fs: 62.0, ss: 0.60 },
+        }
+    }
+
+    #[test]
+    fn lateral_force_is_combined_slip_at_zero_longitudinal_slip() {
+        // Both the simplified model's shortcut and T4 at s_x = 0, at three
+        // loads, from pure adhesion to full sliding, both signs.
+        for q in [0.5, 1.0, 1.7] {
+            let (cx, cy) = (curve_at_load(&assumed_longitudinal(), q), curve_at_load(&table2_lateral(), q));
+            for sy in [-2.0, -0.4, -0.16, -0.01, 0.0, 1e-6, 0.05, 0.15, 0.3, 0.65, 1.5] {
+                // At s = 0 T4 takes the slope of its 45 deg curve (a convention:
+                // no direction); the shortcut takes the limit s_y -> 0, the lateral one.
+                let sy_t4 = if sy == 0.0 { 1e-8 } else { sy };
+                let c = combined_force(0.0, sy_t4, &cx, &cy);
+                let (fy, ky) = lateral_force(sy_t4, &cy);
+                assert!((fy - c.fy).abs() < 1e-9 * (1.0 + c.fy.abs()), "q {q} s_y {sy}: {fy} vs {}", c.fy);
+                if sy == 0.0 {
+                    let (f0, k0) = lateral_force(0.0, &cy);
+                    assert!(f0 == 0.0 && (k0 - ky).abs() < 1e-6 * ky, "zero slip: no force ({f0}), the limit slope ({k0} vs {ky})");
+                }
+                assert!((ky - c.ky).abs() < 1e-9 * (1.0 + c.ky.abs()), "q {q} s_y {sy}: {ky} vs {}", c.ky);
+            }
         }
     }
 
