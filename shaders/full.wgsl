@@ -90,6 +90,22 @@ fn full_driving_state(speed: f32) -> FullState {
     return st;
 }
 
+// The guide of corner i in the chassis frame per unit of z travel: (0, tan theta, 1).
+fn guide(i: u32) -> vec3<f32> {
+    return vec3<f32>(0.0, vehicle.corner_c[i].y, 1.0);
+}
+
+// Wheel centre of corner i in the chassis frame at centre height wz, on its guide.
+fn wheel_centre(i: u32, wz: f32) -> vec3<f32> {
+    let ca = vehicle.corner_a[i];
+    return vec3<f32>(ca.x, ca.y + vehicle.corner_c[i].y * (wz - ca.z), wz);
+}
+
+// Gravity and the lateral field (ground frame).
+fn gravity_vector() -> vec3<f32> {
+    return vec3<f32>(0.0, vehicle.wheel.w, -vehicle.mass.z);
+}
+
 // T1-T7 and S1-S4 at corner i.
 fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelContact {
     let ca = vehicle.corner_a[i];
@@ -100,12 +116,11 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let a1 = vehicle.tire_a.z;
     let a2 = vehicle.tire_a.w;
     let d_z = vehicle.tire_b.x;
-    let r = vec3<f32>(ca.x, ca.y, st.wz[i]);
-    let rg = quat_rotate(st.q, r);
+    let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
     let centre = st.pos + rg;
     let omega_g = quat_rotate(st.q, st.omega);
-    let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
-    let v_centre = st.vel + cross(omega_g, rg) + ez_g * st.wz_dot[i];
+    let guide_g = quat_rotate(st.q, guide(i));
+    let v_centre = st.vel + cross(omega_g, rg) + guide_g * st.wz_dot[i];
     let e_n = vec3<f32>(0.0, 0.0, 1.0);
     var delta = 0.0;
     if (i < 2u) {
@@ -146,7 +161,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let contact = centre - e_zr * r_s;
     let arm = contact - st.pos;
     let e_y = cross(e_n, e_x);
-    let v_c = st.vel + cross(omega_g, arm) + ez_g * st.wz_dot[i];
+    let v_c = st.vel + cross(omega_g, arm) + guide_g * st.wz_dot[i];
     let vx = dot(v_c, e_x);
     let vy = dot(v_c, e_y);
     let r_d = dynamic_radius(sc.dz); // T6
@@ -227,21 +242,27 @@ fn suspension_force(st: FullState, i: u32) -> f32 {
 fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates {
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
     let omega_g = quat_rotate(st.q, st.omega);
-    let g_vec = vec3<f32>(0.0, 0.0, -vehicle.mass.z);
+    let g_vec = gravity_vector();
     let wheel_mass = vehicle.wheel.x;
     var force = vec3<f32>(0.0);
     var moment = vec3<f32>(0.0);
     var wheels: array<WheelContact, 4>;
     var susp: vec4<f32>;
+    var e_guide: array<vec3<f32>, 4>;
+    var len: vec4<f32>;
     for (var i = 0u; i < 4u; i++) {
         let wc = wheel_contact(soil, st, drv, i, h);
-        let ca = vehicle.corner_a[i];
-        let rg = quat_rotate(st.q, vec3<f32>(ca.x, ca.y, st.wz[i]));
+        let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
+        let g_c = guide(i);
+        len[i] = length(g_c);
+        let e = quat_rotate(st.q, g_c) / len[i];
         let fs = suspension_force(st, i);
-        let f_along = dot(wc.force, ez_g);
-        let g_perp = (g_vec - ez_g * dot(g_vec, ez_g)) * wheel_mass;
-        force += wc.force - ez_g * f_along + ez_g * fs;
-        moment += wc.moment - cross(wc.arm, ez_g * f_along) + cross(rg, ez_g * fs) + cross(rg, g_perp);
+        let fs_e = fs / len[i];
+        let f_along = dot(wc.force, e);
+        let g_perp = (g_vec - e * dot(g_vec, e)) * wheel_mass;
+        force += wc.force - e * f_along + e * fs_e + ez_g * dot(g_perp, ez_g);
+        moment += wc.moment + cross(rg, e * (fs_e - f_along)) + cross(rg, g_perp);
+        e_guide[i] = e;
         moment -= wc.axis * wc.spin_torque;
         wheels[i] = wc;
         susp[i] = fs;
@@ -264,10 +285,11 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     rates.alpha = angular_acceleration(st.omega, tau);
     let alpha_g = quat_rotate(st.q, rates.alpha);
     for (var i = 0u; i < 4u; i++) {
-        let ca = vehicle.corner_a[i];
-        let rg = quat_rotate(st.q, vec3<f32>(ca.x, ca.y, st.wz[i]));
+        let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
         let a_att = rates.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
-        rates.wz_ddot[i] = (dot(wheels[i].force, ez_g) - susp[i]) / wheel_mass + dot(g_vec - a_att, ez_g);
+        let e = e_guide[i];
+        let f_e = dot(wheels[i].force, e) - susp[i] / len[i] + wheel_mass * dot(g_vec - a_att, e);
+        rates.wz_ddot[i] = f_e / (wheel_mass * len[i]);
         rates.spin_dot[i] = wheels[i].spin_torque / vehicle.wheel.y;
         rates.soil[i] = wheels[i].soil;
         rates.relax[i] = wheels[i].relax;
@@ -302,7 +324,7 @@ fn all_finite4(v: vec4<f32>) -> bool {
 }
 
 fn full_observe(st: FullState, r: FullRates) -> Observation {
-    let g_vec = vec3<f32>(0.0, 0.0, -vehicle.mass.z);
+    let g_vec = gravity_vector();
     let ps = vehicle.sensor.xyz;
     let acc = quat_rotate_inv(st.q, r.acc - g_vec) + cross(r.alpha, ps) + cross(st.omega, cross(st.omega, ps));
     let finite = all_finite4(vec4<f32>(st.pos, 0.0)) && all_finite4(vec4<f32>(st.vel, 0.0)) && all_finite4(st.q)

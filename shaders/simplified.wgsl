@@ -44,6 +44,18 @@ fn side_z0(j: u32) -> f32 {
     return (vehicle.corner_a[j].z + vehicle.corner_a[j + 2u].z) * 0.5;
 }
 
+fn side_guide_tan(j: u32) -> f32 {
+    return (vehicle.corner_c[j].y + vehicle.corner_c[j + 2u].y) * 0.5;
+}
+
+fn side_centre(st: SimplifiedState, j: u32) -> vec2<f32> {
+    var side = 1.0;
+    if (j == 1u) {
+        side = -1.0;
+    }
+    return vec2<f32>(side * vehicle.body.z * 0.5 + side_guide_tan(j) * (st.wz[j] - side_z0(j)), st.wz[j]);
+}
+
 fn simplified_initial_state(speed: f32, yaw: f32) -> SimplifiedState {
     return SimplifiedState(0.0, vehicle.body.y, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0));
 }
@@ -77,13 +89,11 @@ struct SideContact {
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
 fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideContact {
     let fz_nom = vehicle.tire_a.x;
-    var side = 1.0;
-    if (j == 1u) {
-        side = -1.0;
-    }
-    let k = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
-    let vy_w = k.z - s * st.wz_dot[j];
-    let vz_w = k.w + c * st.wz_dot[j];
+    let centre = side_centre(st, j);
+    let k = point_kinematics(st, s, c, centre.x, centre.y);
+    let gt = side_guide_tan(j);
+    let vy_w = k.z + (c * gt - s) * st.wz_dot[j];
+    let vz_w = k.w + (s * gt + c) * st.wz_dot[j];
     let centre_z = st.z + k.y;
     if (c < MIN_WHEEL_COS) {
         let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], -1.0, 0.0);
@@ -104,7 +114,7 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
     let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, vy); // S3
     let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
-    let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x);
+    let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel.x);
     let scale = implicit_scale(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
     let fy_tire = 2.0 * f.x * scale;
     let fy_soil = 2.0 * sh.y * scale;
@@ -121,6 +131,8 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
     let s = sin(st.phi);
     let c = cos(st.phi);
+    let g_y = vehicle.wheel.w;
+    let g_z = -vehicle.mass.z;
     var fy = 0.0;
     var fz = 0.0;
     var mx = 0.0;
@@ -128,28 +140,29 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     var rates: SimplifiedRates;
     var along = vec2<f32>(0.0);
     var susp = vec2<f32>(0.0);
+    var e_guide: array<vec2<f32>, 2>;
+    var len = vec2<f32>(1.0);
     let m_pair = 2.0 * vehicle.wheel.x;
-    let g = vehicle.mass.z;
     for (var j = 0u; j < 2u; j++) {
         let sc = side_contact(soil, st, s, c, j, h);
         fx += sc.fx;
-        var side = 1.0;
-        if (j == 1u) {
-            side = -1.0;
-        }
-        let kin = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
-        let fs = side_suspension_force(st, j);
-        let f_along = -s * sc.fy + c * sc.fz;
+        let centre = side_centre(st, j);
+        let kin = point_kinematics(st, s, c, centre.x, centre.y);
+        let gt = side_guide_tan(j);
+        len[j] = sqrt(1.0 + gt * gt);
+        let e = vec2<f32>(c * gt - s, s * gt + c) / len[j];
+        e_guide[j] = e;
+        let fs_e = side_suspension_force(st, j) / len[j];
+        let f_along = e.x * sc.fy + e.y * sc.fz;
         along[j] = f_along;
-        susp[j] = fs;
-        let ny = (fs - f_along) * -s;
-        let nz = (fs - f_along) * c;
-        fy += sc.fy + ny;
-        fz += sc.fz + nz;
-        let g_perp = -g * m_pair;
-        let gy = g_perp * s * c;
-        let gz = g_perp * s * s;
-        mx += sc.moment + kin.x * nz - kin.y * ny + kin.x * gz - kin.y * gy;
+        susp[j] = fs_e;
+        let g_along = g_y * e.x + g_z * e.y;
+        let gy = (g_y - e.x * g_along) * m_pair;
+        let gz = (g_z - e.y * g_along) * m_pair;
+        let g_cz = -s * gy + c * gz;
+        fy += sc.fy + e.x * (fs_e - f_along) - s * g_cz;
+        fz += sc.fz + e.y * (fs_e - f_along) + c * g_cz;
+        mx += sc.moment + (kin.x * e.y - kin.y * e.x) * (fs_e - f_along) + kin.x * gz - kin.y * gy;
         rates.soil[j] = sc.soil;
         rates.slide = max(rates.slide, sc.slide);
     }
@@ -168,23 +181,21 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     }
     let f_cy = c * fy + s * fz;
     let f_cz = -s * fy + c * fz;
-    let a_cy = f_cy / vehicle.mass.x - g * s;
-    let a_cz = f_cz / vehicle.mass.y - g * c;
+    let a_cy = f_cy / vehicle.mass.x + c * g_y + s * g_z;
+    let a_cz = f_cz / vehicle.mass.y - s * g_y + c * g_z;
     rates.ay = c * a_cy - s * a_cz;
     rates.az = s * a_cy + c * a_cz;
     rates.alpha = mx / vehicle.inertia.x;
     rates.ax = fx / vehicle.mass.x;
     for (var j = 0u; j < 2u; j++) {
-        var side = 1.0;
-        if (j == 1u) {
-            side = -1.0;
-        }
-        let kin = point_kinematics(st, s, c, side * vehicle.body.z * 0.5, st.wz[j]);
+        let centre = side_centre(st, j);
+        let kin = point_kinematics(st, s, c, centre.x, centre.y);
         let w2 = st.wx * st.wx;
         let a_ty = rates.ay - rates.alpha * kin.y - w2 * kin.x;
         let a_tz = rates.az + rates.alpha * kin.x - w2 * kin.y;
-        let rel = -s * (-a_ty) + c * (-g - a_tz);
-        rates.wz_ddot[j] = (along[j] - susp[j]) / m_pair + rel;
+        let e = e_guide[j];
+        let rel = e.x * (g_y - a_ty) + e.y * (g_z - a_tz);
+        rates.wz_ddot[j] = ((along[j] - susp[j]) / m_pair + rel) / len[j];
     }
     return rates;
 }
@@ -213,12 +224,13 @@ fn simplified_observe(st: SimplifiedState, r: SimplifiedRates) -> Observation {
     let s = sin(st.phi);
     let c = cos(st.phi);
     let ps = vehicle.sensor.xyz;
+    let ay_g = r.ay - vehicle.wheel.w;
     let az_g = r.az + vehicle.mass.z;
     let w2 = st.wx * st.wx;
     let acc = vec3<f32>(
         0.0,
-        r.ay * c + az_g * s - r.alpha * ps.z - w2 * ps.y,
-        -r.ay * s + az_g * c + r.alpha * ps.y - w2 * ps.z,
+        ay_g * c + az_g * s - r.alpha * ps.z - w2 * ps.y,
+        -ay_g * s + az_g * c + r.alpha * ps.y - w2 * ps.z,
     );
     let v = vec4<f32>(st.y, st.z, st.phi, st.vy);
     let w = vec4<f32>(st.vz, st.wx, st.z_s.x, st.z_s.y);

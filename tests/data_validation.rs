@@ -106,7 +106,7 @@ fn bad_detector_files_name_the_file_and_field() {
     assert!(e.contains(".bad-") && e.contains("sweep.parameter") && e.contains("`scale`"), "{e}");
     let e = detector_modified("energy.toml", "k = 1.0", "k = -1.0");
     assert!(e.contains("field `k`") && e.contains(">= 0"), "{e}");
-    let e = detector_modified("map-precrash.toml", "mu_sn = 0.0098", "mu_sn = 0.05");
+    let e = detector_modified("map-precrash.toml", "mu_sn = 0.0150", "mu_sn = 0.05");
     assert!(e.contains("field `map`") && e.contains("no rows of model full at soil class") && e.contains("0.05"), "{e}");
     let e = detector_modified("time-to-rollover.toml", "horizon_s = 0.2\n", "");
     assert!(e.contains("horizon_s") && e.contains("required"), "{e}");

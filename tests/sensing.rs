@@ -151,7 +151,7 @@ fn small_study(dir: &Path, detectors: &[(&str, &str)]) -> SensingStudy {
         names.push(format!("\"{name}.toml\""));
     }
     let text = format!(
-        "name = \"small\"\nvehicle = \"scaled-suv\"\ndetectors = [{}]\n\n[soil_trips]\nc_s_npm = [4000.0]\nd_s_nspm = [500.0]\nmu_sn = [0.0098, 0.0128]\nspeed_mps = [4.0, 5.0, 6.5, 7.5]\nyaw_deg = [0.0]\n\n[misuse.step_steer]\nspeed_mps = [3.0]\nsteer_deg = [-25.0, 25.0]\nt_end_s = 1.5\n\n[misuse.sine_with_dwell]\nspeed_mps = [4.0]\nsteer_deg = [30.0]\nt_end_s = 1.8\n",
+        "name = \"small\"\nvehicle = \"scaled-suv\"\ndetectors = [{}]\n\n[soil_trips]\nc_s_npm = [4000.0]\nd_s_nspm = [500.0]\nmu_sn = [0.0150, 0.0195]\nspeed_mps = [4.0, 5.0, 6.5, 7.5]\nyaw_deg = [0.0]\n\n[misuse.step_steer]\nspeed_mps = [3.0]\nsteer_deg = [-25.0, 25.0]\nt_end_s = 1.5\n\n[misuse.sine_with_dwell]\nspeed_mps = [4.0]\nsteer_deg = [30.0]\nt_end_s = 1.8\n",
         names.join(", ")
     );
     std::fs::write(dir.join("small.toml"), text).unwrap();

@@ -154,7 +154,7 @@ fn bad_study_files_name_file_line_and_field() {
     let tmp = tempfile::tempdir().unwrap();
     for (from, to, needle) in [
         ("resolution_mps = 0.1", "resolution_mps = -0.1", "search.resolution_mps"),
-        ("mu_sn = [0.0098, 0.05, 0.3]", "mu_sn = [0.0098, -0.05]", "axes.mu_sn"),
+        ("mu_sn = [0.0150, 0.05, 0.3]", "mu_sn = [0.0150, -0.05]", "axes.mu_sn"),
         ("speed_max_mps = 12.0", "speed_max_mps = 0.5", "search.speed_max_mps"),
         ("models = [\"simplified\", \"full\"]", "models = [\"simple\"]", "models"),
         ("vehicle = \"scaled-suv\"", "vehicle = \"no-such-car\"", "vehicle"),

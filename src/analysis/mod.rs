@@ -1,4 +1,5 @@
 //! Checks over the engine: GPU vs CPU cross-check, tire characteristic sweeps.
 
 pub mod crosscheck;
+pub mod roll_gradient;
 pub mod tire_curves;

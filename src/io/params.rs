@@ -38,6 +38,12 @@ impl<T: Real> VehicleParams<T> {
         let xc = -(mw * (2.0 * a - 2.0 * b)) / mc;
         let xs = [a - xc, a - xc, -b - xc, -b - xc];
         let ys = [s / 2.0, -s / 2.0, s / 2.0, -s / 2.0];
+        let rc = [v.suspension.roll_centre_height_front_m, v.suspension.roll_centre_height_rear_m];
+        // sin^2 of a guide's tilt, tan theta = h_rc / (s/2).
+        let sin2 = |h_rc: f64| {
+            let t = h_rc / (s / 2.0);
+            t * t / (1.0 + t * t)
+        };
         let arbs = [
             v.suspension.anti_roll_front_nmprad,
             v.suspension.anti_roll_front_nmprad,
@@ -62,7 +68,10 @@ impl<T: Real> VehicleParams<T> {
                 dz0: T::c(dz0[i]),
                 arb: T::c(arbs[i] / (s * s)),
                 inv_m_x: T::c(inv_m(r, [1.0, 0.0, 0.0])),
-                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0])),
+                // A tilted guide lets the wheel itself give way sideways:
+                // its mobility sin^2(theta) / m_w adds to the chassis'.
+                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0]) + sin2(rc[i / 2]) / mw),
+                guide_tan: T::c(ys[i].signum() * rc[i / 2] / (s / 2.0)),
             }
         });
         let cc = &v.chassis_contact;
@@ -122,6 +131,7 @@ impl<T: Real> VehicleParams<T> {
             plane_weight,
             sensor_position: Vector3::new(T::c(v.sensor.position_m[0]), T::c(v.sensor.position_m[1]), T::c(v.sensor.position_m[2])),
             gravity: T::c(g),
+            lateral_field: T::zero(),
             steering_ratio: T::c(v.steering.ratio),
             drive_max_torque: T::c(v.drive.max_torque_nm),
             drive_kp: T::c(v.drive.kp_nmspm),

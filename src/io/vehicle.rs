@@ -87,6 +87,12 @@ pub struct Suspension {
     /// Free travel from the static position before the rebound stop engages (extension).
     pub rebound_travel_m: f64,
     pub stop_stiffness_npm: f64,
+    /// Kinematic roll centre height of each axle above the ground at the
+    /// design position [m]: each wheel travels on a guide tilted so that the
+    /// normal to its path through the contact patch meets the vehicle's
+    /// centre plane at this height (tan theta = h_rc / (s/2)).
+    pub roll_centre_height_front_m: f64,
+    pub roll_centre_height_rear_m: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -196,6 +202,17 @@ impl VehicleFile {
         c.positive("suspension.bump_travel_m", s.bump_travel_m)?;
         c.positive("suspension.rebound_travel_m", s.rebound_travel_m)?;
         c.non_negative("suspension.stop_stiffness_npm", s.stop_stiffness_npm)?;
+        for (name, h) in [
+            ("suspension.roll_centre_height_front_m", s.roll_centre_height_front_m),
+            ("suspension.roll_centre_height_rear_m", s.roll_centre_height_rear_m),
+        ] {
+            c.finite(name, h)?;
+            c.rule(
+                name,
+                h.abs() < 0.5 * self.geometry.track_m,
+                "must lie within half the track of the ground (a guide tilted less than 45 deg)",
+            )?;
+        }
         let t = &self.tire;
         c.positive("tire.unloaded_radius_m", t.unloaded_radius_m)?;
         c.rule("tire.unloaded_radius_m", t.unloaded_radius_m < b.cog_height_m * 2.0, "wheel larger than the vehicle")?;

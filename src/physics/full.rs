@@ -17,7 +17,7 @@
 use super::chassis_contact::chassis_point_force;
 use super::driver::Driver;
 use super::implicit::implicit_scale;
-use super::params::VehicleParams;
+use super::params::{Corner, VehicleParams};
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
 use super::soil::{
     advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
@@ -168,6 +168,26 @@ pub fn full_driving_state<T: Real>(p: &VehicleParams<T>, speed: T) -> FullState<
     st
 }
 
+/// The guide of corner `c` in the chassis frame, per unit of chassis z
+/// travel: (0, tan theta, 1) (docs/model.md "Suspension kinematics").
+#[inline]
+pub fn guide<T: Real>(c: &Corner<T>) -> Vector3<T> {
+    Vector3::new(T::zero(), c.guide_tan, T::one())
+}
+
+/// Wheel centre of corner `c` in the chassis frame at centre height `wz`:
+/// on its guide through the design position.
+#[inline]
+pub fn wheel_centre<T: Real>(c: &Corner<T>, wz: T) -> Vector3<T> {
+    Vector3::new(c.x, c.y + c.guide_tan * (wz - c.z0), wz)
+}
+
+/// Gravity and the lateral field (ground frame) [m/s^2].
+#[inline]
+pub fn gravity_vector<T: Real>(p: &VehicleParams<T>) -> Vector3<T> {
+    Vector3::new(T::zero(), p.lateral_field, -p.gravity)
+}
+
 /// T1-T7 and S1-S4 at corner `i`: contact geometry on the (soil-lowered)
 /// road, wheel load, slips, combined tire force, soil shear at its depth.
 pub fn wheel_contact<T: Real>(
@@ -180,12 +200,11 @@ pub fn wheel_contact<T: Real>(
 ) -> WheelContact<T> {
     let c = &p.corners[i];
     let t = &p.tire;
-    let r = Vector3::new(c.x, c.y, st.wz[i]);
-    let rg = quat_rotate(&st.q, &r);
+    let rg = quat_rotate(&st.q, &wheel_centre(c, st.wz[i]));
     let centre = st.pos + rg;
     let omega_g = quat_rotate(&st.q, &st.omega);
-    let ez_g = quat_rotate(&st.q, &Vector3::z());
-    let v_centre = st.vel + omega_g.cross(&rg) + ez_g * st.wz_dot[i];
+    let guide_g = quat_rotate(&st.q, &guide(c));
+    let v_centre = st.vel + omega_g.cross(&rg) + guide_g * st.wz_dot[i];
     // Contact frame: e_n the road normal, e_x the wheel heading in the road plane.
     let e_n = Vector3::z();
     // Wheel axis: the front wheels turn by the steer angle about chassis z.
@@ -220,7 +239,7 @@ pub fn wheel_contact<T: Real>(
     let contact = centre - e_zr * r_s;
     let arm = contact - st.pos;
     let e_y = e_n.cross(&e_x);
-    let v_c = st.vel + omega_g.cross(&arm) + ez_g * st.wz_dot[i];
+    let v_c = st.vel + omega_g.cross(&arm) + guide_g * st.wz_dot[i];
     let (vx, vy) = (v_c.dot(&e_x), v_c.dot(&e_y));
     let r_d = dynamic_radius(t, sc.dz); // T6
     let q_load = sc.fz / t.fz_nom;
@@ -310,22 +329,37 @@ pub fn suspension_force<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, i: usi
 pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     let ez_g = quat_rotate(&st.q, &Vector3::z());
     let omega_g = quat_rotate(&st.q, &st.omega);
-    let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
+    let g_vec = gravity_vector(p);
     let mut force = Vector3::zeros();
     let mut moment = Vector3::zeros();
     let mut wheels = [WheelContact::default(); 4];
     let mut susp = [T::zero(); 4];
+    let mut e_guide = [Vector3::zeros(); 4];
+    let mut len = [T::one(); 4];
     for i in 0..4 {
         let wc = wheel_contact(p, soil, st, drv, i, h);
         let c = &p.corners[i];
-        let rg = quat_rotate(&st.q, &Vector3::new(c.x, c.y, st.wz[i]));
+        let rg = quat_rotate(&st.q, &wheel_centre(c, st.wz[i]));
+        // The suspension force is per unit of z travel; along the unit guide
+        // e it is fs / |g| (the same work over the guide's length |g| dz).
+        let g_c = guide(c);
+        len[i] = g_c.norm();
+        let e = quat_rotate(&st.q, &g_c) / len[i];
         let fs = suspension_force(p, st, i);
+        let fs_e = fs / len[i];
         // Along the guide the contact force goes into the wheel's own equation;
-        // across it, straight into the chassis.
-        let f_along = wc.force.dot(&ez_g);
-        let g_perp = (g_vec - ez_g * g_vec.dot(&ez_g)) * p.wheel_mass;
-        force += wc.force - ez_g * f_along + ez_g * fs;
-        moment += wc.moment - wc.arm.cross(&(ez_g * f_along)) + rg.cross(&(ez_g * fs)) + rg.cross(&g_perp);
+        // across it, straight into the chassis (a roll centre above the ground:
+        // the lateral force's share along a tilted guide is the jacking force).
+        // The guide is a prismatic joint: it passes on the contact force's
+        // moment about the wheel centre whole, so the along part leaves the
+        // chassis as a force at the centre.
+        let f_along = wc.force.dot(&e);
+        let g_perp = (g_vec - e * g_vec.dot(&e)) * p.wheel_mass;
+        // The wheel's weight across a tilted guide has a chassis-z part that the
+        // chassis' z mass m_c does not carry by itself (0 for a vertical guide).
+        force += wc.force - e * f_along + e * fs_e + ez_g * g_perp.dot(&ez_g);
+        moment += wc.moment + rg.cross(&(e * (fs_e - f_along))) + rg.cross(&g_perp);
+        e_guide[i] = e;
         // The wheel's spin takes its share of the angular momentum.
         moment -= wc.axis * wc.spin_torque;
         wheels[i] = wc;
@@ -350,9 +384,12 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let mut rates = FullRates { acc, alpha, ..Default::default() };
     for i in 0..4 {
         let c = &p.corners[i];
-        let rg = quat_rotate(&st.q, &Vector3::new(c.x, c.y, st.wz[i]));
+        let rg = quat_rotate(&st.q, &wheel_centre(c, st.wz[i]));
         let a_att = acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
-        rates.wz_ddot[i] = (wheels[i].force.dot(&ez_g) - susp[i]) / p.wheel_mass + (g_vec - a_att).dot(&ez_g);
+        // m_w |g| z'' along the unit guide e (the wheel moves |g| per unit z).
+        let e = e_guide[i];
+        let f_e = wheels[i].force.dot(&e) - susp[i] / len[i] + p.wheel_mass * (g_vec - a_att).dot(&e);
+        rates.wz_ddot[i] = f_e / (p.wheel_mass * len[i]);
         rates.spin_dot[i] = wheels[i].spin_torque / p.wheel_spin_inertia;
         rates.soil[i] = wheels[i].soil;
         rates.relax[i] = wheels[i].relax;
@@ -389,7 +426,7 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
 
 /// Outputs of the state: roll angle, sensors (docs/model.md "Sensors"), bounds check.
 pub fn full_observe<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, r: &FullRates<T>) -> Observation<T> {
-    let g_vec = Vector3::new(T::zero(), T::zero(), -p.gravity);
+    let g_vec = gravity_vector(p);
     let ps = &p.sensor_position;
     let acc = quat_rotate_inv(&st.q, &(r.acc - g_vec)) + r.alpha.cross(ps) + st.omega.cross(&st.omega.cross(ps));
     let mut finite = st.pos.iter().chain(st.vel.iter()).chain(st.q.iter()).chain(st.omega.iter()).all(|x| x.finite());

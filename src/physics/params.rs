@@ -30,6 +30,10 @@ pub struct Corner<T> {
     /// for the linearly-implicit tangential contact update.
     pub inv_m_x: T,
     pub inv_m_y: T,
+    /// Tilt of the wheel's suspension guide: chassis y travelled per unit of
+    /// chassis z (outward positive on compression), y sign of the corner
+    /// times h_rc / (s/2) of its axle (docs/model.md "Suspension kinematics").
+    pub guide_tan: T,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,6 +72,10 @@ pub struct VehicleParams<T> {
     pub plane_weight: [T; MAX_CHASSIS_POINTS],
     pub sensor_position: Vector3<T>,
     pub gravity: T,
+    /// Uniform lateral acceleration field on every mass along ground Y
+    /// [m/s^2]: 0 in every scenario; the static roll-gradient check applies it
+    /// (a steady lateral load without a turn, for both models alike).
+    pub lateral_field: T,
     /// Front-wheel steer angle per steering input [-].
     pub steering_ratio: T,
     pub drive_max_torque: T,

@@ -78,6 +78,21 @@ fn side_z0<T: Real>(p: &VehicleParams<T>, j: usize) -> T {
     (p.corners[j].z0 + p.corners[j + 2].z0) * T::c(0.5)
 }
 
+/// Tilt of side j's wheel-pair guide (chassis y per unit z, outward on
+/// compression): the mean of its two corners' (docs/model.md "Suspension kinematics").
+#[inline]
+fn side_guide_tan<T: Real>(p: &VehicleParams<T>, j: usize) -> T {
+    (p.corners[j].guide_tan + p.corners[j + 2].guide_tan) * T::c(0.5)
+}
+
+/// Wheel-pair centre of side j in the chassis frame (y, z): on its guide
+/// through the design position at track / 2.
+#[inline]
+fn side_centre<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, j: usize) -> (T, T) {
+    let side = if j == 0 { T::one() } else { -T::one() };
+    (side * p.track * T::c(0.5) + side_guide_tan(p, j) * (st.wz[j] - side_z0(p, j)), st.wz[j])
+}
+
 /// The chassis at its static height, wheels at their static travel, tires at
 /// their static deflection (docs/scenario.md), moving with the sled.
 pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> SimplifiedState<T> {
@@ -144,10 +159,11 @@ pub fn side_contact<T: Real>(
 ) -> SideContact<T> {
     let t = &p.tire;
     let two = T::c(2.0);
-    let side = if j == 0 { T::one() } else { -T::one() };
-    // Wheel centre: on its travel along chassis z (direction (-sin, cos) in the ground frame).
-    let (ry, rz, vy_w, vz_w) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
-    let (vy_w, vz_w) = (vy_w - s * st.wz_dot[j], vz_w + c * st.wz_dot[j]);
+    // Wheel centre: on its guide (chassis (tan theta, 1) per unit z travel).
+    let (yc, zc) = side_centre(p, st, j);
+    let (ry, rz, vy_w, vz_w) = point_kinematics(st, s, c, yc, zc);
+    let gt = side_guide_tan(p, j);
+    let (vy_w, vz_w) = (vy_w + (c * gt - s) * st.wz_dot[j], vz_w + (s * gt + c) * st.wz_dot[j]);
     let centre_z = st.z + rz;
     if c < T::c(super::full::MIN_WHEEL_COS) {
         let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], -T::one(), T::zero());
@@ -171,7 +187,9 @@ pub fn side_contact<T: Real>(
     let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
     let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
                                                            // Stiffness of the lateral contact of both wheels (see full.rs).
-    let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx);
+                                                           // (plus the wheel pair's own mobility along a tilted guide, as the full model's inv_m_y)
+    let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx)
+        + gt * gt / ((T::one() + gt * gt) * two * p.wheel_mass);
     let scale = implicit_scale(h * two * (k_y / v_t + ks + kb) * inv_m);
     let fy_tire = two * f_y * scale;
     let fy_soil = two * fsy * scale;
@@ -190,35 +208,44 @@ pub fn side_contact<T: Real>(
 
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let (s, c) = (st.phi.sin(), st.phi.cos());
+    let (g_y, g_z) = (p.lateral_field, -p.gravity); // gravity and the lateral field, ground frame
     let mut fy = T::zero();
     let mut fz = T::zero();
     let mut mx = T::zero();
     let mut rates = SimplifiedRates::default();
     let mut along = [T::zero(); 2];
     let mut susp = [T::zero(); 2];
+    let mut e_guide = [(T::zero(), T::zero()); 2];
+    let mut len = [T::one(); 2];
     let m_pair = T::c(2.0) * p.wheel_mass;
     let mut fx = T::zero();
     for j in 0..2 {
         let sc = side_contact(p, soil, st, s, c, j, h);
         let (a, b, m) = (sc.fy, sc.fz, sc.moment);
         fx += sc.fx;
-        let side = if j == 0 { T::one() } else { -T::one() };
-        let (ry, rz, _, _) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
-        let fs = side_suspension_force(p, st, j);
-        // Along the travel (chassis z: (-sin, cos)) the contact force goes into
-        // the wheel pair's own equation; across it, straight into the chassis.
-        // The along part acts on the line through the centre, so its moment is
-        // that of the same force at the centre.
-        let f_along = -s * a + c * b;
+        let (yc, zc) = side_centre(p, st, j);
+        let (ry, rz, _, _) = point_kinematics(st, s, c, yc, zc);
+        // Unit guide e in the ground frame; the suspension force is per unit
+        // of z travel, fs / |g| along e (the full model's full_rates).
+        let gt = side_guide_tan(p, j);
+        len[j] = (T::one() + gt * gt).sqrt();
+        let (ey, ez) = ((c * gt - s) / len[j], (s * gt + c) / len[j]);
+        e_guide[j] = (ey, ez);
+        let fs_e = side_suspension_force(p, st, j) / len[j];
+        // Along the guide the contact force goes into the wheel pair's own
+        // equation; across it, into the chassis; the guide passes on the
+        // force's moment about the centre whole (the full model's full_rates).
+        let f_along = ey * a + ez * b;
         along[j] = f_along;
-        susp[j] = fs;
-        let (ny, nz) = ((fs - f_along) * -s, (fs - f_along) * c);
-        fy += a + ny;
-        fz += b + nz;
-        // Gravity of the wheel pair across its travel, at the wheel centre.
-        let g_perp = -p.gravity * m_pair;
-        let (gy, gz) = (g_perp * s * c, g_perp * s * s);
-        mx += m + ry * nz - rz * ny + ry * gz - rz * gy;
+        susp[j] = fs_e;
+        // The wheel pair's weight across its guide, at its centre; its
+        // chassis-z part goes into the chassis' force (0 for a vertical guide).
+        let g_along = g_y * ey + g_z * ez;
+        let (gy, gz) = ((g_y - ey * g_along) * m_pair, (g_z - ez * g_along) * m_pair);
+        let g_cz = -s * gy + c * gz;
+        fy += a + ey * (fs_e - f_along) - s * g_cz;
+        fz += b + ez * (fs_e - f_along) + c * g_cz;
+        mx += m + (ry * ez - rz * ey) * (fs_e - f_along) + ry * gz - rz * gy;
         rates.soil[j] = sc.soil;
         rates.slide = rates.slide.max(sc.slide);
     }
@@ -241,7 +268,7 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     // pairs carry their own weight along their travel), as the full model.
     let f_cy = c * fy + s * fz;
     let f_cz = -s * fy + c * fz;
-    let (g_cy, g_cz) = (-p.gravity * s, -p.gravity * c);
+    let (g_cy, g_cz) = (c * g_y + s * g_z, -s * g_y + c * g_z);
     let a_cy = f_cy / p.mass + g_cy;
     let a_cz = f_cz / p.mass_chassis + g_cz;
     rates.ay = c * a_cy - s * a_cz;
@@ -249,13 +276,14 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     rates.alpha = mx / p.inertia.xx;
     rates.ax = fx / p.mass;
     for j in 0..2 {
-        let side = if j == 0 { T::one() } else { -T::one() };
-        let (ry, rz, _, _) = point_kinematics(st, s, c, side * p.track * T::c(0.5), st.wz[j]);
+        let (yc, zc) = side_centre(p, st, j);
+        let (ry, rz, _, _) = point_kinematics(st, s, c, yc, zc);
         let w2 = st.wx * st.wx;
         let (a_ty, a_tz) = (rates.ay - rates.alpha * rz - w2 * ry, rates.az + rates.alpha * ry - w2 * rz);
-        // (g - a_att) along the travel direction (-sin, cos).
-        let rel = -s * (-a_ty) + c * (-p.gravity - a_tz);
-        rates.wz_ddot[j] = (along[j] - susp[j]) / m_pair + rel;
+        // m_pair |g| z'' along the unit guide e.
+        let (ey, ez) = e_guide[j];
+        let rel = ey * (g_y - a_ty) + ez * (g_z - a_tz);
+        rates.wz_ddot[j] = ((along[j] - susp[j]) / m_pair + rel) / len[j];
     }
     rates
 }
@@ -284,9 +312,10 @@ pub fn simplified_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: 
 pub fn simplified_observe<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, r: &SimplifiedRates<T>) -> Observation<T> {
     let (s, c) = (st.phi.sin(), st.phi.cos());
     let ps = &p.sensor_position;
-    let az_g = r.az + p.gravity;
+    // Specific force a - g in the chassis frame, plus the sensor's lever arm.
+    let (ay_g, az_g) = (r.ay - p.lateral_field, r.az + p.gravity);
     let w2 = st.wx * st.wx;
-    let acc = Vector3::new(T::zero(), r.ay * c + az_g * s - r.alpha * ps.z - w2 * ps.y, -r.ay * s + az_g * c + r.alpha * ps.y - w2 * ps.z);
+    let acc = Vector3::new(T::zero(), ay_g * c + az_g * s - r.alpha * ps.z - w2 * ps.y, -ay_g * s + az_g * c + r.alpha * ps.y - w2 * ps.z);
     let finite = [st.y, st.z, st.phi, st.vy, st.vz, st.wx, st.z_s[0], st.z_s[1], st.wz[0], st.wz[1], st.wz_dot[0], st.wz_dot[1]]
         .iter()
         .all(|x| x.finite());
