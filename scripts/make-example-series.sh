@@ -11,6 +11,6 @@ $R synth-series --out $M/synthetic-baseline --name synthetic-baseline
 $R synth-series --out $M/synthetic-velocity-shear --name synthetic-velocity-shear --effect velocity_shear:k_v_spm=0.3 --seed 2
 $R synth-series --out $M/synthetic-log-shear --name synthetic-log-shear --effect velocity_shear_log:k_log=2,v0_mps=0.5 --seed 3
 $R synth-series --out $M/synthetic-bulldozing --name synthetic-bulldozing --effect bulldozing:k_b_npm2=150000 --yaw-deg 0,30 --seed 4
-$R synth-series --out $M/synthetic-nonlinear-soil --name synthetic-nonlinear-soil --effect nonlinear_soil:soil_n=4 --yaw-deg 0,30 --seed 5
+$R synth-series --out $M/synthetic-nonlinear-soil --name synthetic-nonlinear-soil --effect nonlinear_soil:soil_n=4.5 --yaw-deg 0,30 --seed 5
 $R synth-series --out $M/synthetic-plasticity --name synthetic-plasticity --effect soil_plasticity:elastic_share=0.15 --yaw-deg 0,30 --seed 6
 $R synth-series --out $M/synthetic-tire-relaxation --name synthetic-tire-relaxation --effect tire_relaxation:c_patch_npm=3000,d_patch_nspm=20 --seed 7

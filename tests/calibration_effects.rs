@@ -144,7 +144,7 @@ fn tire_relaxation_is_named_and_halves_the_error() {
 
 #[test]
 fn nonlinear_soil_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("nonlinear_soil:soil_n=4"), WITH_YAW, 3, &["nonlinear_soil"]), "nonlinear_soil");
+    assert_traced(&close_the_loop(Some("nonlinear_soil:soil_n=4.5"), WITH_YAW, 3, &["nonlinear_soil"]), "nonlinear_soil");
 }
 
 #[test]
@@ -162,7 +162,7 @@ fn every_family_against_the_whole_library() {
         ("velocity_shear:k_v_spm=0.3", "velocity_shear", PAPER),
         ("bulldozing:k_b_npm2=150000", "bulldozing", WITH_YAW),
         ("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20", "tire_relaxation", PAPER),
-        ("nonlinear_soil:soil_n=4", "nonlinear_soil", WITH_YAW),
+        ("nonlinear_soil:soil_n=4.5", "nonlinear_soil", WITH_YAW),
         ("soil_plasticity:elastic_share=0.15", "soil_plasticity", WITH_YAW),
     ] {
         assert_traced(&close_the_loop_heavy(Some(effect), runs, 3, &[]), family);
@@ -180,7 +180,7 @@ fn every_family_on_four_runs_with_other_seeds() {
         ("velocity_shear:k_v_spm=0.3", "velocity_shear"),
         ("velocity_shear_log:k_log=2,v0_mps=0.5", "velocity_shear"),
         ("bulldozing:k_b_npm2=150000", "bulldozing"),
-        ("nonlinear_soil:soil_n=4", "nonlinear_soil"),
+        ("nonlinear_soil:soil_n=4.5", "nonlinear_soil"),
         ("soil_plasticity:elastic_share=0.15", "soil_plasticity"),
         ("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20", "tire_relaxation"),
     ]

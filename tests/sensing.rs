@@ -216,7 +216,7 @@ fn a_tuned_detector_on_synth_series_at_other_soils_and_speeds() {
     let info = run_sensing_study(&study, &backend, Shard::whole(), &out, 4096, None, &mut |_| true).unwrap();
     write_outputs(&out, &study, &info.checkpoint).unwrap();
     // Recordings at a stiffer, rougher bed and at yaw 10 deg, speeds the ensemble did not have.
-    let soil = rollmap::io::SoilFile { c_s_npm: 5600.0, mu_sn: 0.011, ..common::sandbed() };
+    let soil = rollmap::io::SoilFile { c_s_npm: 5600.0, mu_sn: 0.017, ..common::sandbed() };
     let runs =
         vec![("r1".to_string(), 4.5, 0.0), ("r2".to_string(), 7.0, 0.0), ("r3".to_string(), 8.0, 10.0), ("r4".to_string(), 3.5, 10.0)];
     let series_dir = tmp.path().join("series");
