@@ -46,6 +46,8 @@ struct WheelContact {
     force: vec3<f32>,
     moment: vec3<f32>,
     arm: vec3<f32>,
+    centre: vec3<f32>, // wheel centre relative to the CoG, ground frame
+    guide: vec3<f32>,  // guide per unit of z travel, ground frame
     spin_torque: f32,
     axis: vec3<f32>,
     soil: SoilContact,
@@ -136,6 +138,8 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     out.force = vec3<f32>(0.0);
     out.moment = vec3<f32>(0.0);
     out.arm = vec3<f32>(0.0);
+    out.centre = rg;
+    out.guide = guide_g;
     out.axis = e_yr;
     let rc = soil.effects.c_patch_npm;
     let rd = soil.effects.d_patch_nspm;
@@ -252,10 +256,9 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     var len: vec4<f32>;
     for (var i = 0u; i < 4u; i++) {
         let wc = wheel_contact(soil, st, drv, i, h);
-        let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
-        let g_c = guide(i);
-        len[i] = length(g_c);
-        let e = quat_rotate(st.q, g_c) / len[i];
+        let rg = wc.centre;
+        len[i] = length(guide(i));
+        let e = wc.guide / len[i];
         let fs = suspension_force(st, i);
         let fs_e = fs / len[i];
         let f_along = dot(wc.force, e);
@@ -285,7 +288,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     rates.alpha = angular_acceleration(st.omega, tau);
     let alpha_g = quat_rotate(st.q, rates.alpha);
     for (var i = 0u; i < 4u; i++) {
-        let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
+        let rg = wheels[i].centre;
         let a_att = rates.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
         let e = e_guide[i];
         let f_e = dot(wheels[i].force, e) - susp[i] / len[i] + wheel_mass * dot(g_vec - a_att, e);

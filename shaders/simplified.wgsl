@@ -84,6 +84,7 @@ struct SideContact {
     soil: SoilContact,
     slide: f32, // |v_Y| of the loaded patch, 0 unloaded
     fx: f32,
+    centre: vec2<f32>, // wheel-pair centre relative to the CoG, ground frame
 }
 
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
@@ -97,12 +98,12 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let centre_z = st.z + k.y;
     if (c < MIN_WHEEL_COS) {
         let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], -1.0, 0.0);
-        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
     }
     let dz_geo = vehicle.tire_a.y - centre_z / c;
     let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
     if (sc.fz <= 0.0) {
-        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
     }
     let r_s = (centre_z + st.z_s[j]) / c;
     let ay_arm = k.x + s * r_s;
@@ -111,10 +112,10 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let q_load = sc.fz / fz_nom;
     let cy = curve_at_load(1u, q_load); // T2
     let v_t = abs(st.u) + vehicle.tire_b.y;
+    let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel.x);
     let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
     let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, vy); // S3
     let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
-    let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel.x);
     let scale = implicit_scale(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
     let fy_tire = 2.0 * f.x * scale;
     let fy_soil = 2.0 * sh.y * scale;
@@ -125,7 +126,7 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let r0 = vehicle.tire_a.y;
     let f_roll = 2.0 * rolling_resistance(sc.fz, st.u / r0) / r0;
     let fx = 2.0 * sh.x * implicit_scale(h * 4.0 * sh.z / vehicle.mass.x) + f_roll;
-    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx);
+    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx, k.xy);
 }
 
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
@@ -142,12 +143,13 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     var susp = vec2<f32>(0.0);
     var e_guide: array<vec2<f32>, 2>;
     var len = vec2<f32>(1.0);
+    var centre: array<vec2<f32>, 2>;
     let m_pair = 2.0 * vehicle.wheel.x;
     for (var j = 0u; j < 2u; j++) {
         let sc = side_contact(soil, st, s, c, j, h);
         fx += sc.fx;
-        let centre = side_centre(st, j);
-        let kin = point_kinematics(st, s, c, centre.x, centre.y);
+        let kin = sc.centre;
+        centre[j] = sc.centre;
         let gt = side_guide_tan(j);
         len[j] = sqrt(1.0 + gt * gt);
         let e = vec2<f32>(c * gt - s, s * gt + c) / len[j];
@@ -188,8 +190,7 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     rates.alpha = mx / vehicle.inertia.x;
     rates.ax = fx / vehicle.mass.x;
     for (var j = 0u; j < 2u; j++) {
-        let centre = side_centre(st, j);
-        let kin = point_kinematics(st, s, c, centre.x, centre.y);
+        let kin = centre[j];
         let w2 = st.wx * st.wx;
         let a_ty = rates.ay - rates.alpha * kin.y - w2 * kin.x;
         let a_tz = rates.az + rates.alpha * kin.x - w2 * kin.y;

@@ -112,32 +112,32 @@ pub fn formula_static_load(p: &VehicleParams<f64>, a_y: f64, tire_fy: Option<&[f
     let phi_t = (m * h * a_y + g * m_d * phi) / k_t;
     // Load transfer per wheel, the same on both axles (half the tires' moment each).
     let df = k_t * phi_t / (2.0 * s);
+    // Wheel loads: the left wheels (index 0, 2) are the outer, loaded ones.
+    let loads: [f64; 4] = std::array::from_fn(|i| c[i].load0 + if i % 2 == 0 { df } else { -df });
     let force = |sy: f64, fz: f64| lateral_force(sy, &curve_at_load(&t.y, fz / t.fz_nom)).0;
-    let total = |sy: f64| (0..4).map(|i| force(sy, c[i].load0 + if i % 2 == 0 { df } else { -df })).sum::<f64>();
     // Common creep slip carrying m a_y (the wheels do not spin: s_y = -v_y / v_N).
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
-        if total(mid) < m * a_y {
+        if loads.iter().map(|&fz| force(mid, fz)).sum::<f64>() < m * a_y {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     let sy = 0.5 * (lo + hi);
+    // The tires push towards -Y.
+    let tire_fy_n = tire_fy.copied().unwrap_or_else(|| loads.map(|fz| -force(sy, fz)));
     let mut lift = 0.0;
     for (i, ci) in c.iter().enumerate() {
-        // Outer (loaded) side: the left wheels, whose guides tilt towards +Y.
-        let (fz, tilt) = if i % 2 == 0 { (ci.load0 + df, 1.0) } else { (ci.load0 - df, -1.0) };
+        // The outer side's guides tilt towards +Y, the inner side's towards -Y.
+        let out = if i % 2 == 0 { 1.0 } else { -1.0 };
         let theta = ci.guide_tan.abs().atan();
-        let angle = theta + tilt * phi; // guide from the vertical, outward
-                                        // The tires push towards -Y: along an outward-tilted guide that is -tilt.
-        let f_y = tire_fy.map_or(-force(sy, fz), |f| f[i]);
-        let f_y_out = tilt * (f_y + m_w * a_y);
-        let along = f_y_out * angle.sin() + (fz - m_w * g) * angle.cos();
+        let angle = theta + out * phi; // guide from the vertical, outward
+        let f_y_out = out * (tire_fy_n[i] + m_w * a_y);
+        let along = f_y_out * angle.sin() + (loads[i] - m_w * g) * angle.cos();
         let along0 = (ci.load0 - m_w * g) * theta.cos();
         lift -= (along - along0) / (4.0 * p.spring * theta.cos());
     }
-    let tire_fy_n = std::array::from_fn(|i| tire_fy.map_or(-force(sy, c[i].load0 + if i % 2 == 0 { df } else { -df }), |f| f[i]));
     StaticLoad { a_y_mps2: a_y, roll_rad: phi, lift_m: lift, tire_fy_n }
 }

@@ -38,12 +38,8 @@ impl<T: Real> VehicleParams<T> {
         let xc = -(mw * (2.0 * a - 2.0 * b)) / mc;
         let xs = [a - xc, a - xc, -b - xc, -b - xc];
         let ys = [s / 2.0, -s / 2.0, s / 2.0, -s / 2.0];
-        let rc = [v.suspension.roll_centre_height_front_m, v.suspension.roll_centre_height_rear_m];
-        // sin^2 of a guide's tilt, tan theta = h_rc / (s/2).
-        let sin2 = |h_rc: f64| {
-            let t = h_rc / (s / 2.0);
-            t * t / (1.0 + t * t)
-        };
+        // Each axle's guide tilt, tan theta = h_rc / (s/2) (docs/model.md "Suspension kinematics").
+        let tilt = [v.suspension.roll_centre_height_front_m, v.suspension.roll_centre_height_rear_m].map(|h_rc| h_rc / (s / 2.0));
         let arbs = [
             v.suspension.anti_roll_front_nmprad,
             v.suspension.anti_roll_front_nmprad,
@@ -70,8 +66,8 @@ impl<T: Real> VehicleParams<T> {
                 inv_m_x: T::c(inv_m(r, [1.0, 0.0, 0.0])),
                 // A tilted guide lets the wheel itself give way sideways:
                 // its mobility sin^2(theta) / m_w adds to the chassis'.
-                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0]) + sin2(rc[i / 2]) / mw),
-                guide_tan: T::c(ys[i].signum() * rc[i / 2] / (s / 2.0)),
+                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0]) + tilt[i / 2].powi(2) / (1.0 + tilt[i / 2].powi(2)) / mw),
+                guide_tan: T::c(ys[i].signum() * tilt[i / 2]),
             }
         });
         let cc = &v.chassis_contact;

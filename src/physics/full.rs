@@ -93,6 +93,10 @@ pub struct WheelContact<T: Real> {
     pub moment: Vector3<T>,
     /// Contact point relative to the CoG, ground frame [m].
     pub arm: Vector3<T>,
+    /// Wheel centre relative to the CoG and the guide per unit of z travel,
+    /// ground frame (full_rates uses them again).
+    pub centre: Vector3<T>,
+    pub guide: Vector3<T>,
     /// Torque about the wheel axle: drive - r_D F_x + M_y [N m].
     pub spin_torque: T,
     /// Wheel axis (steered), ground frame.
@@ -123,6 +127,8 @@ impl<T: Real> Default for WheelContact<T> {
             force: Vector3::zeros(),
             moment: Vector3::zeros(),
             arm: Vector3::zeros(),
+            centre: Vector3::zeros(),
+            guide: Vector3::zeros(),
             spin_torque: T::zero(),
             axis: Vector3::zeros(),
             soil: SoilContact::default(),
@@ -215,7 +221,7 @@ pub fn wheel_contact<T: Real>(
     let e_x = ex_raw / ex_len.max(T::c(1e-9));
     let e_zr = e_x.cross(&e_yr);
     let cos_g = e_zr.z;
-    let mut out = WheelContact { axis: e_yr, ..WheelContact::default() };
+    let mut out = WheelContact { axis: e_yr, centre: rg, guide: guide_g, ..WheelContact::default() };
     // Without load the patch deflections relax to zero (tire_relaxation).
     let (rc, rd) = (soil.effects.c_patch_npm, soil.effects.d_patch_nspm);
     out.relax = TireRelax { x_ss: T::zero(), y_ss: T::zero(), lambda_x: rc / rd, lambda_y: rc / rd };
@@ -338,13 +344,11 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let mut len = [T::one(); 4];
     for i in 0..4 {
         let wc = wheel_contact(p, soil, st, drv, i, h);
-        let c = &p.corners[i];
-        let rg = quat_rotate(&st.q, &wheel_centre(c, st.wz[i]));
+        let rg = wc.centre;
         // The suspension force is per unit of z travel; along the unit guide
         // e it is fs / |g| (the same work over the guide's length |g| dz).
-        let g_c = guide(c);
-        len[i] = g_c.norm();
-        let e = quat_rotate(&st.q, &g_c) / len[i];
+        len[i] = guide(&p.corners[i]).norm();
+        let e = wc.guide / len[i];
         let fs = suspension_force(p, st, i);
         let fs_e = fs / len[i];
         // Along the guide the contact force goes into the wheel's own equation;
@@ -383,8 +387,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let alpha_g = quat_rotate(&st.q, &alpha);
     let mut rates = FullRates { acc, alpha, ..Default::default() };
     for i in 0..4 {
-        let c = &p.corners[i];
-        let rg = quat_rotate(&st.q, &wheel_centre(c, st.wz[i]));
+        let rg = wheels[i].centre;
         let a_att = acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
         // m_w |g| z'' along the unit guide e (the wheel moves |g| per unit z).
         let e = e_guide[i];

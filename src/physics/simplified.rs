@@ -143,6 +143,8 @@ pub struct SideContact<T> {
     pub soil: SoilContact<T>,
     pub slide: T,
     pub fx: T,
+    /// Wheel-pair centre relative to the CoG, ground frame (Y, Z) [m].
+    pub centre: (T, T),
 }
 
 /// Contact of side `j` (0 left, 1 right). T1-T5, S1-S4 as in the full model's
@@ -165,15 +167,16 @@ pub fn side_contact<T: Real>(
     let gt = side_guide_tan(p, j);
     let (vy_w, vz_w) = (vy_w + (c * gt - s) * st.wz_dot[j], vz_w + (s * gt + c) * st.wz_dot[j]);
     let centre_z = st.z + rz;
+    let centre = (ry, rz);
     if c < T::c(super::full::MIN_WHEEL_COS) {
         let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], -T::one(), T::zero());
-        return SideContact { soil: sc, ..Default::default() };
+        return SideContact { soil: sc, centre, ..Default::default() };
     }
     // Deflection against the undeformed surface Z = 0 along the wheel plane.
     let dz_geo = t.r0 - centre_z / c;
     let sc = soil_contact(soil, t.a1, t.a2, t.dz, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
     if sc.fz <= T::zero() {
-        return SideContact { soil: sc, ..Default::default() };
+        return SideContact { soil: sc, centre, ..Default::default() };
     }
     // Contact point on the deformed surface, straight below the centre in the wheel plane.
     let r_s = (centre_z + st.z_s[j]) / c;
@@ -183,13 +186,13 @@ pub fn side_contact<T: Real>(
     let cy = curve_at_load(&t.y, q_load); // T2
                                           // T1 with the wheel rolling freely forward: s_x = 0, v_T = |u| + v_N.
     let v_t = st.u.abs() + t.v_n;
+    // Stiffness of the lateral contact of both wheels (see full.rs), plus the
+    // wheel pair's own mobility along a tilted guide (the full model's inv_m_y).
+    let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx)
+        + gt * gt / ((T::one() + gt * gt) * two * p.wheel_mass);
     let (f_y, k_y) = lateral_force(-vy / v_t, &cy); // T3, T4 at s_x = 0
     let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
     let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
-                                                           // Stiffness of the lateral contact of both wheels (see full.rs).
-                                                           // (plus the wheel pair's own mobility along a tilted guide, as the full model's inv_m_y)
-    let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx)
-        + gt * gt / ((T::one() + gt * gt) * two * p.wheel_mass);
     let scale = implicit_scale(h * two * (k_y / v_t + ks + kb) * inv_m);
     let fy_tire = two * f_y * scale;
     let fy_soil = two * fsy * scale;
@@ -198,12 +201,12 @@ pub fn side_contact<T: Real>(
     // Tire force at the contact point, soil force 2 z_S/3 (bulldozing z_S/2) below it (S4).
     let (depth_x, depth_y) = shear_depths(st.z_s[j]);
     let moment = ay_arm * fz - az_arm * fy_tire - (az_arm - depth_y) * fy_soil - (az_arm - depth_x) * fy_bull;
-    // The forward shear of both wheels slows the whole vehicle (4 wheels' stiffness on m).
     // Rolling resistance of the two free-rolling wheels (T7 as a force at the
     // patch, wheel speed u / r_0), so that the vehicle comes to rest as the full one.
     let f_roll = two * rolling_resistance(t, sc.fz, st.u / t.r0) / t.r0;
+    // The forward shear of both wheels slows the whole vehicle (4 wheels' stiffness on m).
     let fx = two * fsx * implicit_scale(h * T::c(4.0) * ks / p.mass) + f_roll;
-    SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx }
+    SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx, centre }
 }
 
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
@@ -217,14 +220,15 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     let mut susp = [T::zero(); 2];
     let mut e_guide = [(T::zero(), T::zero()); 2];
     let mut len = [T::one(); 2];
+    let mut centre = [(T::zero(), T::zero()); 2];
     let m_pair = T::c(2.0) * p.wheel_mass;
     let mut fx = T::zero();
     for j in 0..2 {
         let sc = side_contact(p, soil, st, s, c, j, h);
         let (a, b, m) = (sc.fy, sc.fz, sc.moment);
         fx += sc.fx;
-        let (yc, zc) = side_centre(p, st, j);
-        let (ry, rz, _, _) = point_kinematics(st, s, c, yc, zc);
+        let (ry, rz) = sc.centre;
+        centre[j] = sc.centre;
         // Unit guide e in the ground frame; the suspension force is per unit
         // of z travel, fs / |g| along e (the full model's full_rates).
         let gt = side_guide_tan(p, j);
@@ -276,8 +280,7 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     rates.alpha = mx / p.inertia.xx;
     rates.ax = fx / p.mass;
     for j in 0..2 {
-        let (yc, zc) = side_centre(p, st, j);
-        let (ry, rz, _, _) = point_kinematics(st, s, c, yc, zc);
+        let (ry, rz) = centre[j];
         let w2 = st.wx * st.wx;
         let (a_ty, a_tz) = (rates.ay - rates.alpha * rz - w2 * ry, rates.az + rates.alpha * ry - w2 * rz);
         // m_pair |g| z'' along the unit guide e.
