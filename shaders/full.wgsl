@@ -243,33 +243,51 @@ fn suspension_force(st: FullState, i: u32) -> f32 {
     return f + vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[other].z));
 }
 
-fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates {
+// One wheel's force and moment on the chassis, and what its own travel
+// equation needs (the loop body of the CPU full_rates).
+struct WheelTerms {
+    force: vec3<f32>,
+    moment: vec3<f32>,
+    e: vec3<f32>,
+    len: f32,
+    susp: f32,
+    wc: WheelContact,
+}
+
+fn wheel_terms(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelTerms {
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
-    let omega_g = quat_rotate(st.q, st.omega);
     let g_vec = gravity_vector();
     let wheel_mass = vehicle.wheel.x;
-    var force = vec3<f32>(0.0);
-    var moment = vec3<f32>(0.0);
-    var wheels: array<WheelContact, 4>;
-    var susp: vec4<f32>;
-    var e_guide: array<vec3<f32>, 4>;
-    var len: vec4<f32>;
-    for (var i = 0u; i < 4u; i++) {
-        let wc = wheel_contact(soil, st, drv, i, h);
-        let rg = wc.centre;
-        len[i] = length(guide(i));
-        let e = wc.guide / len[i];
-        let fs = suspension_force(st, i);
-        let fs_e = fs / len[i];
-        let f_along = dot(wc.force, e);
-        let g_perp = (g_vec - e * dot(g_vec, e)) * wheel_mass;
-        force += wc.force - e * f_along + e * fs_e + ez_g * dot(g_perp, ez_g);
-        moment += wc.moment + cross(rg, e * (fs_e - f_along)) + cross(rg, g_perp);
-        e_guide[i] = e;
-        moment -= wc.axis * wc.spin_torque;
-        wheels[i] = wc;
-        susp[i] = fs;
-    }
+    let wc = wheel_contact(soil, st, drv, i, h);
+    let rg = wc.centre;
+    let len = length(guide(i));
+    let e = wc.guide / len;
+    let fs = suspension_force(st, i);
+    let fs_e = fs / len;
+    let f_along = dot(wc.force, e);
+    let g_perp = (g_vec - e * dot(g_vec, e)) * wheel_mass;
+    let force = wc.force - e * f_along + e * fs_e + ez_g * dot(g_perp, ez_g);
+    let moment = wc.moment + cross(rg, e * (fs_e - f_along)) + cross(rg, g_perp) - wc.axis * wc.spin_torque;
+    return WheelTerms(force, moment, e, len, fs, wc);
+}
+
+fn wheel_travel_acc(t: WheelTerms, acc: vec3<f32>, alpha_g: vec3<f32>, omega_g: vec3<f32>, g_vec: vec3<f32>) -> f32 {
+    let wheel_mass = vehicle.wheel.x;
+    let rg = t.wc.centre;
+    let a_att = acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
+    let f_e = dot(t.wc.force, t.e) - t.susp / t.len + wheel_mass * dot(g_vec - a_att, t.e);
+    return f_e / (wheel_mass * t.len);
+}
+
+fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates {
+    let omega_g = quat_rotate(st.q, st.omega);
+    let g_vec = gravity_vector();
+    let w0 = wheel_terms(soil, st, drv, 0u, h);
+    let w1 = wheel_terms(soil, st, drv, 1u, h);
+    let w2 = wheel_terms(soil, st, drv, 2u, h);
+    let w3 = wheel_terms(soil, st, drv, 3u, h);
+    var force = w0.force + w1.force + w2.force + w3.force;
+    var moment = w0.moment + w1.moment + w2.moment + w3.moment;
     let n_points = u32(vehicle.mass.w);
     for (var j = 0u; j < n_points; j++) {
         let rp = quat_rotate(st.q, vehicle.points[j].xyz);
@@ -287,17 +305,16 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     let tau = quat_rotate_inv(st.q, moment);
     rates.alpha = angular_acceleration(st.omega, tau);
     let alpha_g = quat_rotate(st.q, rates.alpha);
-    for (var i = 0u; i < 4u; i++) {
-        let rg = wheels[i].centre;
-        let a_att = rates.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
-        let e = e_guide[i];
-        let f_e = dot(wheels[i].force, e) - susp[i] / len[i] + wheel_mass * dot(g_vec - a_att, e);
-        rates.wz_ddot[i] = f_e / (wheel_mass * len[i]);
-        rates.spin_dot[i] = wheels[i].spin_torque / vehicle.wheel.y;
-        rates.soil[i] = wheels[i].soil;
-        rates.relax[i] = wheels[i].relax;
-        rates.slide = max(rates.slide, wheels[i].slide);
-    }
+    rates.wz_ddot = vec4<f32>(
+        wheel_travel_acc(w0, rates.acc, alpha_g, omega_g, g_vec),
+        wheel_travel_acc(w1, rates.acc, alpha_g, omega_g, g_vec),
+        wheel_travel_acc(w2, rates.acc, alpha_g, omega_g, g_vec),
+        wheel_travel_acc(w3, rates.acc, alpha_g, omega_g, g_vec),
+    );
+    rates.spin_dot = vec4<f32>(w0.wc.spin_torque, w1.wc.spin_torque, w2.wc.spin_torque, w3.wc.spin_torque) / vehicle.wheel.y;
+    rates.soil = array<SoilContact, 4>(w0.wc.soil, w1.wc.soil, w2.wc.soil, w3.wc.soil);
+    rates.relax = array<TireRelax, 4>(w0.wc.relax, w1.wc.relax, w2.wc.relax, w3.wc.relax);
+    rates.slide = max(max(w0.wc.slide, w1.wc.slide), max(w2.wc.slide, w3.wc.slide));
     return rates;
 }
 
@@ -310,14 +327,33 @@ fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32
     (*st).pos += (*st).vel * h;
     (*st).q = quat_integrate((*st).q, (*st).omega, h);
     (*st).wz += (*st).wz_dot * h;
-    for (var i = 0u; i < 4u; i++) {
-        (*st).z_s[i] = advance_deformation((*st).z_s[i], r.soil[i], h);
-        (*st).z_max[i] = track_max_sinkage((*st).z_max[i], (*st).z_s[i]);
-        if (soil.effects.c_patch_npm != 0.0) {
-            let rx = r.relax[i];
-            (*st).x_e[i] = advance_lag((*st).x_e[i], rx.x_ss, rx.lambda_x, h);
-            (*st).y_e[i] = advance_lag((*st).y_e[i], rx.y_ss, rx.lambda_y, h);
-        }
+    // Corner by corner as the CPU loop, written out: a loop index into the
+    // rates' arrays would put them in per-lane scratch memory on llvmpipe.
+    let zs = (*st).z_s;
+    (*st).z_s = vec4<f32>(
+        advance_deformation(zs.x, r.soil[0], h),
+        advance_deformation(zs.y, r.soil[1], h),
+        advance_deformation(zs.z, r.soil[2], h),
+        advance_deformation(zs.w, r.soil[3], h),
+    );
+    let zm = (*st).z_max;
+    let zn = (*st).z_s;
+    (*st).z_max = vec4<f32>(track_max_sinkage(zm.x, zn.x), track_max_sinkage(zm.y, zn.y), track_max_sinkage(zm.z, zn.z), track_max_sinkage(zm.w, zn.w));
+    if (soil.effects.c_patch_npm != 0.0) {
+        let xe = (*st).x_e;
+        let ye = (*st).y_e;
+        (*st).x_e = vec4<f32>(
+            advance_lag(xe.x, r.relax[0].x_ss, r.relax[0].lambda_x, h),
+            advance_lag(xe.y, r.relax[1].x_ss, r.relax[1].lambda_x, h),
+            advance_lag(xe.z, r.relax[2].x_ss, r.relax[2].lambda_x, h),
+            advance_lag(xe.w, r.relax[3].x_ss, r.relax[3].lambda_x, h),
+        );
+        (*st).y_e = vec4<f32>(
+            advance_lag(ye.x, r.relax[0].y_ss, r.relax[0].lambda_y, h),
+            advance_lag(ye.y, r.relax[1].y_ss, r.relax[1].lambda_y, h),
+            advance_lag(ye.z, r.relax[2].y_ss, r.relax[2].lambda_y, h),
+            advance_lag(ye.w, r.relax[3].y_ss, r.relax[3].lambda_y, h),
+        );
     }
     return r;
 }

@@ -129,53 +129,76 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx, k.xy);
 }
 
+// One side's share of the chassis' forces and moment, and what its wheel
+// pair's own equation needs (the loop body of the CPU simplified_rates).
+struct SideTerms {
+    fy: f32,
+    fz: f32,
+    mx: f32,
+    fx: f32,
+    along: f32,
+    susp: f32,
+    e: vec2<f32>,
+    len: f32,
+    centre: vec2<f32>,
+    soil: SoilContact,
+    slide: f32,
+}
+
+fn side_terms(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideTerms {
+    let g_y = vehicle.wheel.w;
+    let g_z = -vehicle.mass.z;
+    let m_pair = 2.0 * vehicle.wheel.x;
+    let sc = side_contact(soil, st, s, c, j, h);
+    let kin = sc.centre;
+    let gt = side_guide_tan(j);
+    let len = sqrt(1.0 + gt * gt);
+    let e = vec2<f32>(c * gt - s, s * gt + c) / len;
+    let fs_e = side_suspension_force(st, j) / len;
+    let f_along = e.x * sc.fy + e.y * sc.fz;
+    let g_along = g_y * e.x + g_z * e.y;
+    let gy = (g_y - e.x * g_along) * m_pair;
+    let gz = (g_z - e.y * g_along) * m_pair;
+    let g_cz = -s * gy + c * gz;
+    let fy = sc.fy + e.x * (fs_e - f_along) - s * g_cz;
+    let fz = sc.fz + e.y * (fs_e - f_along) + c * g_cz;
+    let mx = sc.moment + (kin.x * e.y - kin.y * e.x) * (fs_e - f_along) + kin.x * gz - kin.y * gy;
+    return SideTerms(fy, fz, mx, sc.fx, f_along, fs_e, e, len, kin, sc.soil, sc.slide);
+}
+
+fn side_travel_acc(st: SimplifiedState, r: SimplifiedRates, t: SideTerms) -> f32 {
+    let g_y = vehicle.wheel.w;
+    let g_z = -vehicle.mass.z;
+    let m_pair = 2.0 * vehicle.wheel.x;
+    let kin = t.centre;
+    let w2 = st.wx * st.wx;
+    let a_ty = r.ay - r.alpha * kin.y - w2 * kin.x;
+    let a_tz = r.az + r.alpha * kin.x - w2 * kin.y;
+    let rel = t.e.x * (g_y - a_ty) + t.e.y * (g_z - a_tz);
+    return ((t.along - t.susp) / m_pair + rel) / t.len;
+}
+
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
     let s = sin(st.phi);
     let c = cos(st.phi);
     let g_y = vehicle.wheel.w;
     let g_z = -vehicle.mass.z;
-    var fy = 0.0;
-    var fz = 0.0;
-    var mx = 0.0;
-    var fx = 0.0;
     var rates: SimplifiedRates;
-    var along = vec2<f32>(0.0);
-    var susp = vec2<f32>(0.0);
-    var e_guide: array<vec2<f32>, 2>;
-    var len = vec2<f32>(1.0);
-    var centre: array<vec2<f32>, 2>;
-    let m_pair = 2.0 * vehicle.wheel.x;
-    for (var j = 0u; j < 2u; j++) {
-        let sc = side_contact(soil, st, s, c, j, h);
-        fx += sc.fx;
-        let kin = sc.centre;
-        centre[j] = sc.centre;
-        let gt = side_guide_tan(j);
-        len[j] = sqrt(1.0 + gt * gt);
-        let e = vec2<f32>(c * gt - s, s * gt + c) / len[j];
-        e_guide[j] = e;
-        let fs_e = side_suspension_force(st, j) / len[j];
-        let f_along = e.x * sc.fy + e.y * sc.fz;
-        along[j] = f_along;
-        susp[j] = fs_e;
-        let g_along = g_y * e.x + g_z * e.y;
-        let gy = (g_y - e.x * g_along) * m_pair;
-        let gz = (g_z - e.y * g_along) * m_pair;
-        let g_cz = -s * gy + c * gz;
-        fy += sc.fy + e.x * (fs_e - f_along) - s * g_cz;
-        fz += sc.fz + e.y * (fs_e - f_along) + c * g_cz;
-        mx += sc.moment + (kin.x * e.y - kin.y * e.x) * (fs_e - f_along) + kin.x * gz - kin.y * gy;
-        rates.soil[j] = sc.soil;
-        rates.slide = max(rates.slide, sc.slide);
-    }
-    let n_points = u32(vehicle.mass.w);
-    for (var k = 0u; k < n_points; k++) {
-        let pt = vehicle.points[k];
-        if (pt.w == 0.0) {
-            continue;
-        }
-        let kin = point_kinematics(st, s, c, pt.y, pt.z);
-        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.w;
+    let left = side_terms(soil, st, s, c, 0u, h);
+    let right = side_terms(soil, st, s, c, 1u, h);
+    var fy = left.fy + right.fy;
+    var fz = left.fz + right.fz;
+    var mx = left.mx + right.mx;
+    var fx = left.fx + right.fx;
+    rates.soil[0] = left.soil;
+    rates.soil[1] = right.soil;
+    rates.slide = max(left.slide, right.slide);
+    // A constant trip count over the padded outline (weight 0 adds nothing):
+    // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to the count.
+    for (var k = 0u; k < MAX_PLANE_POINTS; k++) {
+        let pt = vehicle.plane[k];
+        let kin = point_kinematics(st, s, c, pt.x, pt.y);
+        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.z;
         fx += f.x;
         fy += f.y;
         fz += f.z;
@@ -189,15 +212,7 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     rates.az = s * a_cy + c * a_cz;
     rates.alpha = mx / vehicle.inertia.x;
     rates.ax = fx / vehicle.mass.x;
-    for (var j = 0u; j < 2u; j++) {
-        let kin = centre[j];
-        let w2 = st.wx * st.wx;
-        let a_ty = rates.ay - rates.alpha * kin.y - w2 * kin.x;
-        let a_tz = rates.az + rates.alpha * kin.x - w2 * kin.y;
-        let e = e_guide[j];
-        let rel = e.x * (g_y - a_ty) + e.y * (g_z - a_tz);
-        rates.wz_ddot[j] = ((along[j] - susp[j]) / m_pair + rel) / len[j];
-    }
+    rates.wz_ddot = vec2<f32>(side_travel_acc(st, rates, left), side_travel_acc(st, rates, right));
     return rates;
 }
 
@@ -207,17 +222,13 @@ fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32)
     (*st).vy += r.ay * h;
     (*st).vz += r.az * h;
     (*st).wx += r.alpha * h;
-    for (var j = 0u; j < 2u; j++) {
-        (*st).wz_dot[j] += r.wz_ddot[j] * h;
-    }
+    (*st).wz_dot += r.wz_ddot * h;
     (*st).y += (*st).vy * h;
     (*st).z += (*st).vz * h;
     (*st).phi += (*st).wx * h;
-    for (var j = 0u; j < 2u; j++) {
-        (*st).wz[j] += (*st).wz_dot[j] * h;
-        (*st).z_s[j] = advance_deformation((*st).z_s[j], r.soil[j], h);
-        (*st).z_max[j] = track_max_sinkage((*st).z_max[j], (*st).z_s[j]);
-    }
+    (*st).wz += (*st).wz_dot * h;
+    (*st).z_s = vec2<f32>(advance_deformation((*st).z_s.x, r.soil[0], h), advance_deformation((*st).z_s.y, r.soil[1], h));
+    (*st).z_max = vec2<f32>(track_max_sinkage((*st).z_max.x, (*st).z_s.x), track_max_sinkage((*st).z_max.y, (*st).z_s.y));
     return r;
 }
 

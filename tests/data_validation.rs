@@ -111,3 +111,23 @@ fn bad_detector_files_name_the_file_and_field() {
     let e = detector_modified("time-to-rollover.toml", "horizon_s = 0.2\n", "");
     assert!(e.contains("horizon_s") && e.contains("required"), "{e}");
 }
+
+#[test]
+fn a_chassis_outline_over_the_roll_plane_limit_is_refused() {
+    // The shipped body has 6 distinct (y, z); narrowing the rear roof edges
+    // makes 8 (the limit), a narrower rear belt line 9.
+    let roof = "[-0.35,  0.16,  0.224], [-0.35, -0.16,  0.224]";
+    let at_limit = load_modified(roof, "[-0.35,  0.15,  0.224], [-0.35, -0.15,  0.224]");
+    assert!(at_limit.is_ok(), "{:?}", at_limit.err());
+    let text = vehicle_text().replacen(roof, "[-0.35,  0.15,  0.224], [-0.35, -0.15,  0.224]", 1);
+    let belt = "[-0.40,  0.20,  0.09]";
+    assert!(text.contains(belt));
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("wide.toml");
+    std::fs::write(&file, text.replacen(belt, "[-0.40,  0.19,  0.09]", 1)).unwrap();
+    let e = VehicleFile::load(file.to_str().unwrap()).unwrap_err().to_string();
+    assert!(
+        e.contains("wide.toml") && e.contains("chassis_contact.points_m") && e.contains("9 distinct (y, z)") && e.contains("at most 8"),
+        "{e}"
+    );
+}

@@ -36,8 +36,8 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             "Vehicle",
             GpuVehicle,
             [
-                mass, inertia, body, wheel, susp, susp2, corner_a, corner_b, corner_c, tire_a, tire_b, curve_df0, curve_fm, curve_sm,
-                curve_fs, curve_ss, contact, sensor, scenario, scenario2, drive, points
+                plane, points, mass, inertia, body, wheel, susp, susp2, corner_a, corner_b, corner_c, tire_a, tire_b, curve_df0, curve_fm,
+                curve_sm, curve_fs, curve_ss, contact, sensor, scenario, scenario2, drive
             ]
         );
         check_struct!(&m, "GpuEffects", GpuEffects, [lanes]);

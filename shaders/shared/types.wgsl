@@ -6,6 +6,8 @@
 
 // Vehicle parameters (src/physics/params.rs VehicleParams), one per batch.
 struct Vehicle {
+    plane: array<vec4<f32>, MAX_PLANE_POINTS>,    // roll-plane outline: y, z, weight (0: unused), -
+    points: array<vec4<f32>, MAX_CHASSIS_POINTS>, // chassis x, y, z, -
     mass: vec4<f32>,         // mass, mass_chassis, gravity, n_points
     inertia: vec4<f32>,      // xx, yy, zz, xz
     body: vec4<f32>,         // cog_height, chassis_cog_height, track, wheel_base
@@ -27,7 +29,6 @@ struct Vehicle {
     scenario: vec4<f32>,     // h, phi_roll [rad], rest_speed, rest_omega
     scenario2: vec4<f32>,    // rest_time, settle_slide, settle_roll [rad], settle_roll_rate
     drive: vec4<f32>,        // steering_ratio, drive_max_torque, drive_kp, drive_ki
-    points: array<vec4<f32>, MAX_CHASSIS_POINTS>,
 }
 
 // Per-dispatch control.

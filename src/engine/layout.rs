@@ -8,7 +8,7 @@ pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
-use crate::physics::MAX_CHASSIS_POINTS;
+use crate::physics::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
 use crate::simulation::sensing_run::{MANEUVER_SINE_WITH_DWELL, MANEUVER_SOIL_TRIP, MANEUVER_STEP_STEER};
 use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
@@ -50,6 +50,7 @@ pub fn wgsl_constants() -> String {
     let spin = crate::simulation::step_steer::SPIN_SIDESLIP_DEG.to_radians() as f32;
     format!(
         "const MAX_CHASSIS_POINTS: u32 = {MAX_CHASSIS_POINTS}u;\n\
+         const MAX_PLANE_POINTS: u32 = {MAX_PLANE_POINTS}u;\n\
          const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
          const X_EXPLICIT: f32 = {X_EXPLICIT:?};\n\
          const MIN_WHEEL_COS: f32 = {MIN_WHEEL_COS:?};\n\
@@ -79,6 +80,8 @@ pub fn wgsl_constants() -> String {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuVehicle {
+    pub plane: [[f32; 4]; MAX_PLANE_POINTS],
+    pub points: [[f32; 4]; MAX_CHASSIS_POINTS],
     pub mass: [f32; 4],
     pub inertia: [f32; 4],
     pub body: [f32; 4],
@@ -100,7 +103,6 @@ pub struct GpuVehicle {
     pub scenario: [f32; 4],
     pub scenario2: [f32; 4],
     pub drive: [f32; 4],
-    pub points: [[f32; 4]; MAX_CHASSIS_POINTS],
 }
 
 /// Twin of WGSL `Control`.
@@ -328,11 +330,13 @@ impl GpuVehicle {
         let four = |f: &dyn Fn(usize) -> [f32; 4]| std::array::from_fn(f);
         let mut points = [[0.0; 4]; MAX_CHASSIS_POINTS];
         for (j, pt) in p.points.iter().enumerate().take(p.n_points) {
-            points[j] = [pt.x, pt.y, pt.z, p.plane_weight[j]];
+            points[j] = [pt.x, pt.y, pt.z, 0.0];
         }
         let curves =
             |f: &dyn Fn(&crate::physics::tmeasy::Curve<f32>) -> f32| [f(&t.x.at_nom), f(&t.x.at_2nom), f(&t.y.at_nom), f(&t.y.at_2nom)];
         GpuVehicle {
+            plane: p.plane_points.map(|q| [q.y, q.z, q.weight, 0.0]),
+            points,
             mass: [p.mass, p.mass_chassis, p.gravity, p.n_points as f32],
             inertia: [p.inertia.xx, p.inertia.yy, p.inertia.zz, p.inertia.xz],
             body: [p.cog_height, p.chassis_cog_height, p.track, p.wheel_base],
@@ -364,7 +368,6 @@ impl GpuVehicle {
                 integ.settle_roll_rate_radps as f32,
             ],
             drive: [p.steering_ratio, p.drive_max_torque, p.drive_kp, p.drive_ki],
-            points,
         }
     }
 }

@@ -9,7 +9,7 @@ use crate::physics::real::Real;
 use crate::physics::rigid_body::Inertia;
 use crate::physics::soil::SoilParams;
 use crate::physics::tmeasy::{static_deflection, vertical_coefficients, Curve, CurvePair, TireParams};
-use crate::physics::MAX_CHASSIS_POINTS;
+use crate::physics::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
 use nalgebra::Vector3;
 
 fn curves<T: Real>(c: &TireCurves) -> CurvePair<T> {
@@ -77,11 +77,15 @@ impl<T: Real> VehicleParams<T> {
             points[i] = Vector3::new(T::c(p[0]), T::c(p[1]), T::c(p[2]));
             worst = worst.max(inv_m(*p, [1.0, 0.0, 0.0])).max(inv_m(*p, [0.0, 1.0, 0.0]));
         }
-        let mut plane_weight = [T::zero(); MAX_CHASSIS_POINTS];
+        let mut plane_points = [PlanePoint { y: T::zero(), z: T::zero(), weight: T::zero() }; MAX_PLANE_POINTS];
+        let mut n_plane = 0;
         for (i, p) in cc.points_m.iter().enumerate() {
             let same = |q: &[f64; 3]| q[1] == p[1] && q[2] == p[2];
             if !cc.points_m[..i].iter().any(same) {
-                plane_weight[i] = T::c(cc.points_m.iter().filter(|q| same(q)).count() as f64);
+                // The vehicle file's check keeps the distinct (y, z) within MAX_PLANE_POINTS.
+                let weight = T::c(cc.points_m.iter().filter(|q| same(q)).count() as f64);
+                plane_points[n_plane] = PlanePoint { y: T::c(p[1]), z: T::c(p[2]), weight };
+                n_plane += 1;
             }
         }
         VehicleParams {
@@ -124,7 +128,7 @@ impl<T: Real> VehicleParams<T> {
             contact_inv_m: T::c(worst),
             n_points: cc.points_m.len(),
             points,
-            plane_weight,
+            plane_points,
             sensor_position: Vector3::new(T::c(v.sensor.position_m[0]), T::c(v.sensor.position_m[1]), T::c(v.sensor.position_m[2])),
             gravity: T::c(g),
             lateral_field: T::zero(),
@@ -146,5 +150,24 @@ impl<T: Real> SoilParams<T> {
             v_eps: T::c(s.v_eps_mps),
             effects: s.effects.cast(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_roll_plane_outline_merges_points_that_differ_only_in_x() {
+        let v = VehicleFile::load("scaled-suv").unwrap();
+        let p = VehicleParams::<f64>::from_file(&v);
+        let used: Vec<_> = p.plane_points.iter().filter(|q| q.weight > 0.0).collect();
+        // 12 points: sills, belt line and roof edges, front and rear, left and right.
+        assert_eq!(used.len(), 6);
+        assert!(used.iter().all(|q| q.weight == 2.0));
+        assert_eq!(p.plane_points.iter().map(|q| q.weight).sum::<f64>(), p.n_points as f64);
+        assert_eq!((used[0].y, used[0].z), (0.20, -0.07));
+        // Padding after the used ones only.
+        assert!(p.plane_points[6..].iter().all(|q| q.weight == 0.0));
     }
 }

@@ -257,6 +257,18 @@ impl VehicleFile {
                 c.finite(&format!("chassis_contact.points_m[{i}][{j}]"), *x)?;
             }
         }
+        let mut outline: Vec<[f64; 2]> = k.points_m.iter().map(|p| [p[1], p[2]]).collect();
+        outline.sort_by(|a, b| a.partial_cmp(b).expect("finite, checked above"));
+        outline.dedup();
+        c.rule(
+            "chassis_contact.points_m",
+            outline.len() <= crate::physics::MAX_PLANE_POINTS,
+            format!(
+                "the points have {} distinct (y, z); the simplified model's roll-plane outline takes at most {}",
+                outline.len(),
+                crate::physics::MAX_PLANE_POINTS
+            ),
+        )?;
         c.range("steering.ratio", self.steering.ratio, 0.0, 2.0)?;
         c.rule("steering.ratio", self.steering.ratio > 0.0, "must be > 0")?;
         c.positive("drive.max_torque_nm", self.drive.max_torque_nm)?;

@@ -332,43 +332,82 @@ pub fn suspension_force<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, i: usi
 }
 
 /// Accelerations of every degree of freedom and the soil rates.
-pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
+/// One wheel's force and moment on the chassis and what its own travel
+/// equation needs (full_rates calls it for each corner in turn).
+#[derive(Clone, Copy, Debug)]
+pub struct WheelTerms<T: Real> {
+    /// Force on the chassis, ground frame [N].
+    pub force: Vector3<T>,
+    /// Moment on the chassis about the CoG, ground frame [N m].
+    pub moment: Vector3<T>,
+    /// Unit guide, ground frame, and the guide's length per unit of z travel.
+    pub e: Vector3<T>,
+    pub len: T,
+    /// Suspension force per unit of z travel [N].
+    pub susp: T,
+    pub wc: WheelContact<T>,
+}
+
+pub fn wheel_terms<T: Real>(
+    p: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    st: &FullState<T>,
+    drv: &Driver<T>,
+    i: usize,
+    h: T,
+) -> WheelTerms<T> {
     let ez_g = quat_rotate(&st.q, &Vector3::z());
+    let g_vec = gravity_vector(p);
+    let wc = wheel_contact(p, soil, st, drv, i, h);
+    let rg = wc.centre;
+    // The suspension force is per unit of z travel; along the unit guide
+    // e it is fs / |g| (the same work over the guide's length |g| dz).
+    let len = guide(&p.corners[i]).norm();
+    let e = wc.guide / len;
+    let fs = suspension_force(p, st, i);
+    let fs_e = fs / len;
+    // Along the guide the contact force goes into the wheel's own equation;
+    // across it, straight into the chassis (a roll centre above the ground:
+    // the lateral force's share along a tilted guide is the jacking force).
+    // The guide is a prismatic joint: it passes on the contact force's
+    // moment about the wheel centre whole, so the along part leaves the
+    // chassis as a force at the centre.
+    let f_along = wc.force.dot(&e);
+    let g_perp = (g_vec - e * g_vec.dot(&e)) * p.wheel_mass;
+    // The wheel's weight across a tilted guide has a chassis-z part that the
+    // chassis' z mass m_c does not carry by itself (0 for a vertical guide).
+    let force = wc.force - e * f_along + e * fs_e + ez_g * g_perp.dot(&ez_g);
+    // The wheel's spin takes its share of the angular momentum.
+    let moment = wc.moment + rg.cross(&(e * (fs_e - f_along))) + rg.cross(&g_perp) - wc.axis * wc.spin_torque;
+    WheelTerms { force, moment, e, len, susp: fs, wc }
+}
+
+/// The wheel's travel acceleration z'' from its guide equation, once the
+/// chassis' accelerations are known: m_w |g| z'' along the unit guide e (the
+/// wheel moves |g| per unit z).
+pub fn wheel_travel_acc<T: Real>(
+    p: &VehicleParams<T>,
+    t: &WheelTerms<T>,
+    acc: &Vector3<T>,
+    alpha_g: &Vector3<T>,
+    omega_g: &Vector3<T>,
+    g_vec: &Vector3<T>,
+) -> T {
+    let rg = t.wc.centre;
+    let a_att = acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
+    let f_e = t.wc.force.dot(&t.e) - t.susp / t.len + p.wheel_mass * (g_vec - a_att).dot(&t.e);
+    f_e / (p.wheel_mass * t.len)
+}
+
+/// The rates of every coordinate. The four corners are four calls of
+/// wheel_terms, not a loop, in the WGSL twin: llvmpipe keeps a loop-indexed
+/// local array in per-lane scratch memory, which made the kernel 2.9x slower.
+pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     let omega_g = quat_rotate(&st.q, &st.omega);
     let g_vec = gravity_vector(p);
-    let mut force = Vector3::zeros();
-    let mut moment = Vector3::zeros();
-    let mut wheels = [WheelContact::default(); 4];
-    let mut susp = [T::zero(); 4];
-    let mut e_guide = [Vector3::zeros(); 4];
-    let mut len = [T::one(); 4];
-    for i in 0..4 {
-        let wc = wheel_contact(p, soil, st, drv, i, h);
-        let rg = wc.centre;
-        // The suspension force is per unit of z travel; along the unit guide
-        // e it is fs / |g| (the same work over the guide's length |g| dz).
-        len[i] = guide(&p.corners[i]).norm();
-        let e = wc.guide / len[i];
-        let fs = suspension_force(p, st, i);
-        let fs_e = fs / len[i];
-        // Along the guide the contact force goes into the wheel's own equation;
-        // across it, straight into the chassis (a roll centre above the ground:
-        // the lateral force's share along a tilted guide is the jacking force).
-        // The guide is a prismatic joint: it passes on the contact force's
-        // moment about the wheel centre whole, so the along part leaves the
-        // chassis as a force at the centre.
-        let f_along = wc.force.dot(&e);
-        let g_perp = (g_vec - e * g_vec.dot(&e)) * p.wheel_mass;
-        // The wheel's weight across a tilted guide has a chassis-z part that the
-        // chassis' z mass m_c does not carry by itself (0 for a vertical guide).
-        force += wc.force - e * f_along + e * fs_e + ez_g * g_perp.dot(&ez_g);
-        moment += wc.moment + rg.cross(&(e * (fs_e - f_along))) + rg.cross(&g_perp);
-        e_guide[i] = e;
-        // The wheel's spin takes its share of the angular momentum.
-        moment -= wc.axis * wc.spin_torque;
-        wheels[i] = wc;
-        susp[i] = fs;
-    }
+    let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, soil, st, drv, i, h));
+    let mut force = w[0].force + w[1].force + w[2].force + w[3].force;
+    let mut moment = w[0].moment + w[1].moment + w[2].moment + w[3].moment;
     for j in 0..p.n_points {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let z = st.pos.z + rp.z;
@@ -385,20 +424,15 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let tau = quat_rotate_inv(&st.q, &moment);
     let alpha = angular_acceleration(&p.inertia, &st.omega, &tau);
     let alpha_g = quat_rotate(&st.q, &alpha);
-    let mut rates = FullRates { acc, alpha, ..Default::default() };
-    for i in 0..4 {
-        let rg = wheels[i].centre;
-        let a_att = acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
-        // m_w |g| z'' along the unit guide e (the wheel moves |g| per unit z).
-        let e = e_guide[i];
-        let f_e = wheels[i].force.dot(&e) - susp[i] / len[i] + p.wheel_mass * (g_vec - a_att).dot(&e);
-        rates.wz_ddot[i] = f_e / (p.wheel_mass * len[i]);
-        rates.spin_dot[i] = wheels[i].spin_torque / p.wheel_spin_inertia;
-        rates.soil[i] = wheels[i].soil;
-        rates.relax[i] = wheels[i].relax;
-        rates.slide = rates.slide.max(wheels[i].slide);
+    FullRates {
+        acc,
+        alpha,
+        wz_ddot: std::array::from_fn(|i| wheel_travel_acc(p, &w[i], &acc, &alpha_g, &omega_g, &g_vec)),
+        spin_dot: std::array::from_fn(|i| w[i].wc.spin_torque / p.wheel_spin_inertia),
+        soil: std::array::from_fn(|i| w[i].wc.soil),
+        relax: std::array::from_fn(|i| w[i].wc.relax),
+        slide: w[0].wc.slide.max(w[1].wc.slide).max(w[2].wc.slide.max(w[3].wc.slide)),
     }
-    rates
 }
 
 /// One step of the integrator (docs/model.md "Integration"): semi-implicit Euler

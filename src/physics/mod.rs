@@ -21,6 +21,11 @@ use nalgebra::Vector3;
 /// buffers have a fixed layout).
 pub const MAX_CHASSIS_POINTS: usize = 16;
 
+/// Most distinct (y, z) among a vehicle's chassis points: the simplified
+/// model's outline of the body in the roll plane. Fixed, and small, so that
+/// the WGSL loop over it has a constant trip count the shader compiler unrolls.
+pub const MAX_PLANE_POINTS: usize = 8;
+
 /// What the scenario reads off a model after each step.
 #[derive(Clone, Copy, Debug)]
 pub struct Observation<T> {

@@ -4,11 +4,20 @@
 
 use super::rigid_body::Inertia;
 use super::tmeasy::TireParams;
-use super::MAX_CHASSIS_POINTS;
+use super::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
 use nalgebra::Vector3;
 
 /// Gravitational acceleration [m/s^2] (docs/scenario.md: along -Z).
 pub const GRAVITY_MPS2: f64 = 9.81;
+
+/// A point of the chassis outline in the roll plane (chassis y, z) standing
+/// for `weight` chassis points.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlanePoint<T> {
+    pub y: T,
+    pub z: T,
+    pub weight: T,
+}
 
 /// One corner of the vehicle (index order: front-left, front-right, rear-left, rear-right).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,10 +75,10 @@ pub struct VehicleParams<T> {
     pub contact_inv_m: T,
     pub n_points: usize,
     pub points: [Vector3<T>; MAX_CHASSIS_POINTS],
-    /// Roll-plane weight of each point for the simplified model: how many
-    /// points share its (y, z) on the first of them, 0 on the others (points
-    /// that differ only in x are one point in the roll plane).
-    pub plane_weight: [T; MAX_CHASSIS_POINTS],
+    /// The chassis outline in the roll plane for the simplified model: the
+    /// points that differ only in x are one point there, of their number as
+    /// weight; weight 0 past the last.
+    pub plane_points: [PlanePoint<T>; MAX_PLANE_POINTS],
     pub sensor_position: Vector3<T>,
     pub gravity: T,
     /// Uniform lateral acceleration field on every mass along ground Y

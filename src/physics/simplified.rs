@@ -209,60 +209,104 @@ pub fn side_contact<T: Real>(
     SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx, centre }
 }
 
+/// One side's share of the chassis' force and moment and what its wheel
+/// pair's own travel equation needs (simplified_rates calls it per side).
+#[derive(Clone, Copy, Debug)]
+pub struct SideTerms<T: Real> {
+    /// Force (ground Y, Z) and moment on the chassis.
+    pub fy: T,
+    pub fz: T,
+    pub mx: T,
+    /// Forward force of the side's soil shear and rolling resistance.
+    pub fx: T,
+    /// Contact force along the unit guide and the suspension force along it.
+    pub along: T,
+    pub susp: T,
+    /// Unit guide (ground Y, Z) and the guide's length per unit of z travel.
+    pub e: (T, T),
+    pub len: T,
+    pub centre: (T, T),
+    pub soil: SoilContact<T>,
+    pub slide: T,
+}
+
+pub fn side_terms<T: Real>(
+    p: &VehicleParams<T>,
+    soil: &SoilParams<T>,
+    st: &SimplifiedState<T>,
+    s: T,
+    c: T,
+    j: usize,
+    h: T,
+) -> SideTerms<T> {
+    let (g_y, g_z) = (p.lateral_field, -p.gravity); // gravity and the lateral field, ground frame
+    let m_pair = T::c(2.0) * p.wheel_mass;
+    let sc = side_contact(p, soil, st, s, c, j, h);
+    let (ry, rz) = sc.centre;
+    // Unit guide e in the ground frame; the suspension force is per unit
+    // of z travel, fs / |g| along e (the full model's wheel_terms).
+    let gt = side_guide_tan(p, j);
+    let len = (T::one() + gt * gt).sqrt();
+    let (ey, ez) = ((c * gt - s) / len, (s * gt + c) / len);
+    let fs_e = side_suspension_force(p, st, j) / len;
+    // Along the guide the contact force goes into the wheel pair's own
+    // equation; across it, into the chassis; the guide passes on the
+    // force's moment about the centre whole (the full model's wheel_terms).
+    let f_along = ey * sc.fy + ez * sc.fz;
+    // The wheel pair's weight across its guide, at its centre; its
+    // chassis-z part goes into the chassis' force (0 for a vertical guide).
+    let g_along = g_y * ey + g_z * ez;
+    let (gy, gz) = ((g_y - ey * g_along) * m_pair, (g_z - ez * g_along) * m_pair);
+    let g_cz = -s * gy + c * gz;
+    SideTerms {
+        fy: sc.fy + ey * (fs_e - f_along) - s * g_cz,
+        fz: sc.fz + ez * (fs_e - f_along) + c * g_cz,
+        mx: sc.moment + (ry * ez - rz * ey) * (fs_e - f_along) + ry * gz - rz * gy,
+        fx: sc.fx,
+        along: f_along,
+        susp: fs_e,
+        e: (ey, ez),
+        len,
+        centre: sc.centre,
+        soil: sc.soil,
+        slide: sc.slide,
+    }
+}
+
+/// The wheel pair's travel acceleration z'' from its guide equation, once the
+/// chassis' accelerations are known: m_pair |g| z'' along the unit guide e.
+pub fn side_travel_acc<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, r: &SimplifiedRates<T>, t: &SideTerms<T>) -> T {
+    let (g_y, g_z) = (p.lateral_field, -p.gravity);
+    let m_pair = T::c(2.0) * p.wheel_mass;
+    let (ry, rz) = t.centre;
+    let w2 = st.wx * st.wx;
+    let (a_ty, a_tz) = (r.ay - r.alpha * rz - w2 * ry, r.az + r.alpha * ry - w2 * rz);
+    let (ey, ez) = t.e;
+    let rel = ey * (g_y - a_ty) + ez * (g_z - a_tz);
+    ((t.along - t.susp) / m_pair + rel) / t.len
+}
+
+/// The rates of every coordinate. The two sides are two calls of side_terms,
+/// not a loop, in the WGSL twin: llvmpipe keeps a loop-indexed local array in
+/// per-lane scratch memory, which made the kernel 1.8x slower.
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let (s, c) = (st.phi.sin(), st.phi.cos());
     let (g_y, g_z) = (p.lateral_field, -p.gravity); // gravity and the lateral field, ground frame
-    let mut fy = T::zero();
-    let mut fz = T::zero();
-    let mut mx = T::zero();
-    let mut rates = SimplifiedRates::default();
-    let mut along = [T::zero(); 2];
-    let mut susp = [T::zero(); 2];
-    let mut e_guide = [(T::zero(), T::zero()); 2];
-    let mut len = [T::one(); 2];
-    let mut centre = [(T::zero(), T::zero()); 2];
-    let m_pair = T::c(2.0) * p.wheel_mass;
-    let mut fx = T::zero();
-    for j in 0..2 {
-        let sc = side_contact(p, soil, st, s, c, j, h);
-        let (a, b, m) = (sc.fy, sc.fz, sc.moment);
-        fx += sc.fx;
-        let (ry, rz) = sc.centre;
-        centre[j] = sc.centre;
-        // Unit guide e in the ground frame; the suspension force is per unit
-        // of z travel, fs / |g| along e (the full model's full_rates).
-        let gt = side_guide_tan(p, j);
-        len[j] = (T::one() + gt * gt).sqrt();
-        let (ey, ez) = ((c * gt - s) / len[j], (s * gt + c) / len[j]);
-        e_guide[j] = (ey, ez);
-        let fs_e = side_suspension_force(p, st, j) / len[j];
-        // Along the guide the contact force goes into the wheel pair's own
-        // equation; across it, into the chassis; the guide passes on the
-        // force's moment about the centre whole (the full model's full_rates).
-        let f_along = ey * a + ez * b;
-        along[j] = f_along;
-        susp[j] = fs_e;
-        // The wheel pair's weight across its guide, at its centre; its
-        // chassis-z part goes into the chassis' force (0 for a vertical guide).
-        let g_along = g_y * ey + g_z * ez;
-        let (gy, gz) = ((g_y - ey * g_along) * m_pair, (g_z - ez * g_along) * m_pair);
-        let g_cz = -s * gy + c * gz;
-        fy += a + ey * (fs_e - f_along) - s * g_cz;
-        fz += b + ez * (fs_e - f_along) + c * g_cz;
-        mx += m + (ry * ez - rz * ey) * (fs_e - f_along) + ry * gz - rz * gy;
-        rates.soil[j] = sc.soil;
-        rates.slide = rates.slide.max(sc.slide);
-    }
-    // Chassis points projected onto the roll plane: the points sharing a
-    // (y, z) are one point of their weight (each keeps its own stiffness).
-    for k in 0..p.n_points {
-        let (pt, w) = (&p.points[k], p.plane_weight[k]);
-        if w == T::zero() {
+    let left = side_terms(p, soil, st, s, c, 0, h);
+    let right = side_terms(p, soil, st, s, c, 1, h);
+    let mut fy = left.fy + right.fy;
+    let mut fz = left.fz + right.fz;
+    let mut mx = left.mx + right.mx;
+    let mut fx = left.fx + right.fx;
+    // The chassis outline in the roll plane: each point stands for the
+    // chassis points of its (y, z) (each keeps its own stiffness).
+    for pt in &p.plane_points {
+        if pt.weight == T::zero() {
             continue;
         }
         let (ry, rz, vy, vz) = point_kinematics(st, s, c, pt.y, pt.z);
         // The point also moves forward with u; its friction slows the vehicle.
-        let f = chassis_point_force(p, st.z + rz, &Vector3::new(st.u, vy, vz), h) * w;
+        let f = chassis_point_force(p, st.z + rz, &Vector3::new(st.u, vy, vz), h) * pt.weight;
         fx += f.x;
         fy += f.y;
         fz += f.z;
@@ -275,19 +319,16 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     let (g_cy, g_cz) = (c * g_y + s * g_z, -s * g_y + c * g_z);
     let a_cy = f_cy / p.mass + g_cy;
     let a_cz = f_cz / p.mass_chassis + g_cz;
-    rates.ay = c * a_cy - s * a_cz;
-    rates.az = s * a_cy + c * a_cz;
-    rates.alpha = mx / p.inertia.xx;
-    rates.ax = fx / p.mass;
-    for j in 0..2 {
-        let (ry, rz) = centre[j];
-        let w2 = st.wx * st.wx;
-        let (a_ty, a_tz) = (rates.ay - rates.alpha * rz - w2 * ry, rates.az + rates.alpha * ry - w2 * rz);
-        // m_pair |g| z'' along the unit guide e.
-        let (ey, ez) = e_guide[j];
-        let rel = ey * (g_y - a_ty) + ez * (g_z - a_tz);
-        rates.wz_ddot[j] = ((along[j] - susp[j]) / m_pair + rel) / len[j];
-    }
+    let mut rates = SimplifiedRates {
+        ay: c * a_cy - s * a_cz,
+        az: s * a_cy + c * a_cz,
+        alpha: mx / p.inertia.xx,
+        ax: fx / p.mass,
+        soil: [left.soil, right.soil],
+        slide: left.slide.max(right.slide),
+        ..Default::default()
+    };
+    rates.wz_ddot = [side_travel_acc(p, st, &rates, &left), side_travel_acc(p, st, &rates, &right)];
     rates
 }
 
