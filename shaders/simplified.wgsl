@@ -193,9 +193,10 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     rates.soil[0] = left.soil;
     rates.soil[1] = right.soil;
     rates.slide = max(left.slide, right.slide);
-    // A constant trip count over the padded outline (weight 0 adds nothing):
-    // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to the count.
-    for (var k = 0u; k < MAX_PLANE_POINTS; k++) {
+    // A constant trip count (the pipeline's PLANE_POINTS, the vehicle's
+    // outline; MAX_PLANE_POINTS with weight-0 padding in the generic kernel):
+    // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to a count in the uniform.
+    for (var k = 0u; k < PLANE_POINTS; k++) {
         let pt = vehicle.plane[k];
         let kin = point_kinematics(st, s, c, pt.x, pt.y);
         let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.z;

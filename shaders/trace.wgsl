@@ -3,8 +3,9 @@
 #define_import_path rollmap::trace
 #import rollmap::bindings
 
+// TRACED false (no instance of the batch traced) compiles the store out.
 fn record_trace(trace_slot: i32, step: u32, obs: Observation) {
-    if (trace_slot < 0 || step % control.trace_every != 0u) {
+    if (!TRACED || trace_slot < 0 || step % control.trace_every != 0u) {
         return;
     }
     let sample = step / control.trace_every - 1u;

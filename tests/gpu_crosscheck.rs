@@ -108,3 +108,38 @@ fn cpu_backend_gives_the_same_answers_as_the_scenario_runner() {
     assert_eq!(r.outcomes[1], o);
     assert_eq!(r.traces[0], rows);
 }
+
+/// A kernel specialized for its batch (src/engine/specialization.rs: no
+/// trace store, the effects no instance uses compiled out, the vehicle's
+/// outline length) computes bit for bit what the generic kernel computes.
+#[test]
+fn specialized_kernels_give_the_generic_kernels_results_bit_for_bit() {
+    use rollmap::engine::specialization::Specialization;
+    let Some(rollmap::engine::Backend::Gpu(gpu)) = common::gpu() else { return };
+    let vp = common::params::<f32>(&common::suv());
+    let plain = sample_instances(&Space::default(), 60, 21, 0.01);
+    // Bulldozing on in every third instance; in others only a shape parameter
+    // of an effect set, its strength neutral (that effect stays off).
+    let mut mixed = plain.clone();
+    for (i, inst) in mixed.iter_mut().enumerate() {
+        match i % 3 {
+            0 => assert!(inst.soil.effects.set("k_b_npm2", 3.0e4)),
+            1 => assert!(inst.soil.effects.set("v0_mps", 0.3) && inst.soil.effects.set("d_patch_nspm", 50.0)),
+            _ => {}
+        }
+    }
+    for model in [ModelKind::Simplified, ModelKind::Full] {
+        for (what, instances, trace) in [("effects off", &plain, vec![]), ("bulldozing", &mixed, vec![]), ("traced", &plain, vec![4, 17])] {
+            let batch = Batch { model, vehicle: common::suv(), integ: Integration::default(), instances: instances.clone(), trace };
+            let spec = Specialization::of_batch(&batch, &vp);
+            assert_ne!(spec, Specialization::generic(), "{what}: nothing to specialize");
+            let s = gpu.soil_trips(&batch, None).unwrap();
+            let g = gpu.soil_trips_as(&batch, Specialization::generic(), None).unwrap();
+            for i in 0..instances.len() {
+                assert_eq!(bits(&s.outcomes[i]), bits(&g.outcomes[i]), "{model:?} {what} ({spec:?}) instance {i}");
+            }
+            assert_eq!(s.traces, g.traces, "{model:?} {what}: traces");
+            assert!(s.outcomes.iter().any(|o| o.rolled_over) && s.outcomes.iter().any(|o| !o.rolled_over), "{model:?} {what}");
+        }
+    }
+}

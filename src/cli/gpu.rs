@@ -202,8 +202,9 @@ pub struct BenchArgs {
     /// Skip the CPU path at sizes above this (it is the slow one).
     #[arg(long, default_value_t = 100_000)]
     pub cpu_max: usize,
-    /// Time each measurement this many times and keep the fastest (the
-    /// least disturbed by whatever else the machine runs).
+    /// Time each measurement this many times, going round every model and
+    /// path in turn, and keep the fastest (the least disturbed by whatever
+    /// else the machine runs).
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
     /// Print one JSON object.
@@ -280,25 +281,37 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let mut results = vec![];
     let mut ratios = vec![];
     let mut per_model = vec![];
-    for &model in &a.model.0 {
-        for &n in &a.sizes {
-            let instances = sample_instances(&Space::default(), n, 7, v_eps);
-            let batch = Batch { model, vehicle: vehicle.clone(), integ, instances, trace: vec![] };
+    for &n in &a.sizes {
+        let instances = sample_instances(&Space::default(), n, 7, v_eps);
+        let runs: Vec<(ModelKind, &str, &Backend)> = a
+            .model
+            .0
+            .iter()
+            .flat_map(|&m| [(m, "gpu", &gpu), (m, "cpu", &cpu)])
+            .filter(|&(_, name, _)| name == "gpu" || n <= a.cpu_max)
+            .collect();
+        // The repeats go round every model and path in turn, so that a spell
+        // of a busy machine slows all of them, not the one being timed: the
+        // ratios of one run compare like with like.
+        let mut best: Vec<Option<rollmap::engine::BatchResult>> = vec![None; runs.len()];
+        for _ in 0..a.repeat.max(1) {
+            for (k, &(model, name, be)) in runs.iter().enumerate() {
+                let batch = Batch { model, vehicle: vehicle.clone(), integ, instances: instances.clone(), trace: vec![] };
+                let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
+                let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
+                bar.finish_and_clear();
+                if best[k].as_ref().is_none_or(|b| r.elapsed_s < b.elapsed_s) {
+                    best[k] = Some(r);
+                }
+            }
+        }
+        for &model in &a.model.0 {
             let mut rates = vec![];
-            for (name, be) in [("gpu", &gpu), ("cpu", &cpu)] {
-                if name == "cpu" && n > a.cpu_max {
+            for (k, &(m, name, be)) in runs.iter().enumerate() {
+                if m != model {
                     continue;
                 }
-                let mut best: Option<rollmap::engine::BatchResult> = None;
-                for _ in 0..a.repeat.max(1) {
-                    let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
-                    let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
-                    bar.finish_and_clear();
-                    if best.as_ref().is_none_or(|b| r.elapsed_s < b.elapsed_s) {
-                        best = Some(r);
-                    }
-                }
-                let r = best.expect("at least one repeat");
+                let r = best[k].as_ref().expect("at least one repeat");
                 per_model.push((model, n, name, r.instance_steps_per_s()));
                 rates.push(r.instance_steps_per_s());
                 results.push(serde_json::json!({

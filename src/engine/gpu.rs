@@ -6,11 +6,13 @@
 
 use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
+use super::specialization::Specialization;
 use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SensingBatch, SensingResult, SteerBatch, SteerResult};
 use crate::physics::params::VehicleParams;
 use crate::simulation::sensing_run::{Label, Maneuver, SensingOutcome};
 use crate::simulation::soil_trip::{EndReason, ModelKind, Outcome, TraceRow};
 use bytemuck::Zeroable;
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -67,8 +69,11 @@ pub struct GpuEngine {
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     layout: wgpu::BindGroupLayout,
-    full: wgpu::ComputePipeline,
-    simplified: wgpu::ComputePipeline,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// The soil-trip kernels' modules (full, simplified); their pipelines are
+    /// made per specialization on first use and kept.
+    trip_modules: [wgpu::ShaderModule; 2],
+    trip_pipelines: Mutex<HashMap<(ModelKind, Specialization), wgpu::ComputePipeline>>,
     step_steer: wgpu::ComputePipeline,
     residual: wgpu::ComputePipeline,
     sensing: wgpu::ComputePipeline,
@@ -89,6 +94,33 @@ fn layout_entry(binding: u32, kind: BindingKind) -> wgpu::BindGroupLayoutEntry {
         ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
         count: None,
     }
+}
+
+/// A compute pipeline of `kernel` (entry point `main`) with the override
+/// constants of `spec`; a driver error names the kernel.
+fn build_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    adapter: &str,
+    kernel: Kernel,
+    module: &wgpu::ShaderModule,
+    spec: &Specialization,
+) -> Result<wgpu::ComputePipeline, GpuError> {
+    let constants = spec.constants();
+    let constants: Vec<(&str, f64)> = constants.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(kernel.name()),
+        layout: Some(layout),
+        module,
+        entry_point: Some("main"),
+        compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
+        cache: None,
+    });
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(GpuError::Device { adapter: adapter.to_string(), message: format!("{} kernel: {e}", kernel.name()) });
+    }
+    Ok(p)
 }
 
 impl GpuEngine {
@@ -129,35 +161,59 @@ impl GpuEngine {
             immediate_size: 0,
         });
         let mut workgroup_size = WORKGROUP_SIZE;
-        let mut pipeline = |model: Kernel| -> Result<wgpu::ComputePipeline, GpuError> {
-            let (_, wg) = validate(model).map_err(GpuError::Shader)?;
+        let mut module = |kernel: Kernel| -> Result<wgpu::ShaderModule, GpuError> {
+            let (_, wg) = validate(kernel).map_err(GpuError::Shader)?;
             workgroup_size = wg[0];
-            let (src, _) = kernel_source(model);
+            let (src, _) = kernel_source(kernel);
             let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(model.name()),
+            let m = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(kernel.name()),
                 source: wgpu::ShaderSource::Wgsl(src.into()),
             });
-            let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(model.name()),
-                layout: Some(&pl),
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
             if let Some(e) = pollster::block_on(scope.pop()) {
-                return Err(GpuError::Device { adapter: name.clone(), message: format!("{} kernel: {e}", model.name()) });
+                return Err(GpuError::Device { adapter: name.clone(), message: format!("{} kernel: {e}", kernel.name()) });
             }
-            Ok(p)
+            Ok(m)
         };
-        let full = pipeline(Kernel::Full)?;
-        let simplified = pipeline(Kernel::Simplified)?;
+        let trip_modules = [module(Kernel::Full)?, module(Kernel::Simplified)?];
+        let generic = Specialization::generic();
+        let mut pipeline = |kernel: Kernel| -> Result<wgpu::ComputePipeline, GpuError> {
+            build_pipeline(&device, &pl, &name, kernel, &module(kernel)?, &generic)
+        };
         let step_steer = pipeline(Kernel::StepSteer)?;
         let residual = pipeline(Kernel::Residual)?;
         let sensing = pipeline(Kernel::Sensing)?;
         let max_binding = limits.max_storage_buffer_binding_size;
-        Ok(GpuEngine { device, queue, info, layout, full, simplified, step_steer, residual, sensing, workgroup_size, lost, max_binding })
+        Ok(GpuEngine {
+            device,
+            queue,
+            info,
+            layout,
+            pipeline_layout: pl,
+            trip_modules,
+            trip_pipelines: Mutex::new(HashMap::new()),
+            step_steer,
+            residual,
+            sensing,
+            workgroup_size,
+            lost,
+            max_binding,
+        })
+    }
+
+    /// The soil-trip pipeline of `model` specialized as `spec` (built on first use).
+    fn trip_pipeline(&self, model: ModelKind, spec: Specialization) -> Result<wgpu::ComputePipeline, GpuError> {
+        let mut cache = self.trip_pipelines.lock().unwrap();
+        if let Some(p) = cache.get(&(model, spec)) {
+            return Ok(p.clone());
+        }
+        let (kernel, module) = match model {
+            ModelKind::Full => (Kernel::Full, &self.trip_modules[0]),
+            ModelKind::Simplified => (Kernel::Simplified, &self.trip_modules[1]),
+        };
+        let p = build_pipeline(&self.device, &self.pipeline_layout, &self.adapter_label(), kernel, module, &spec)?;
+        cache.insert((model, spec), p.clone());
+        Ok(p)
     }
 
     pub fn adapter_label(&self) -> String {
@@ -205,8 +261,17 @@ impl GpuEngine {
         Ok(out)
     }
 
-    /// Runs a batch of soil trips to completion.
+    /// Runs a batch of soil trips to completion, on the kernel specialized for it.
     pub fn soil_trips(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
+        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
+        self.soil_trips_as(batch, Specialization::of_batch(batch, &vp), progress)
+    }
+
+    /// Runs a batch of soil trips on the kernel specialized as `spec`, which
+    /// must be right for the batch (`Specialization::generic()` always is).
+    /// The pipeline is built, if new, before the clock starts.
+    pub fn soil_trips_as(&self, batch: &Batch, spec: Specialization, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
+        let pipeline = &self.trip_pipeline(batch.model, spec)?;
         let start = Instant::now();
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
         let vehicle = GpuVehicle::new(&vp, &batch.integ);
@@ -216,10 +281,6 @@ impl GpuEngine {
             .enumerate()
             .map(|(i, inst)| GpuInstanceParams::of(inst, batch.trace.iter().position(|&t| t == i).map(|s| s as i32).unwrap_or(-1)))
             .collect();
-        let pipeline = match batch.model {
-            ModelKind::Full => &self.full,
-            ModelKind::Simplified => &self.simplified,
-        };
         let total_steps = batch.total_steps();
         let trace_every = batch.trace_every();
         let (outcomes, traces_raw): (Vec<GpuInstanceOutcome>, _) = self.run_kernel(

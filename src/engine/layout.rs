@@ -69,10 +69,11 @@ pub fn wgsl_constants() -> String {
          const KIND_TIME_TO_ROLLOVER: u32 = {KIND_TIME_TO_ROLLOVER}u;\n\
          const MANEUVER_SOIL_TRIP: u32 = {MANEUVER_SOIL_TRIP}u;\n\
          const MANEUVER_STEP_STEER: u32 = {MANEUVER_STEP_STEER}u;\n\
-         const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n{}",
+         const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n{}{}",
         spin,
         MAX_FIRES / 4,
-        crate::physics::effects::wgsl_effects()
+        crate::physics::effects::wgsl_effects(),
+        super::specialization::wgsl_overrides()
     )
 }
 

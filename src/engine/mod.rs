@@ -6,6 +6,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod layout;
 pub mod shaders;
+pub mod specialization;
 
 use crate::io::{SoilFile, VehicleFile};
 use crate::physics::detectors::{Setting, MAX_DETECTORS, MAX_FIRES};

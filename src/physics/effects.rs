@@ -389,9 +389,25 @@ pub fn wgsl_effects() -> String {
     s += "}\n";
     let neutral: Vec<String> = all_params().map(|(_, _, p)| format!("{:?}", p.neutral as f32)).collect();
     s += &format!("fn effects_off() -> Effects {{\n    return Effects({});\n}}\n", neutral.join(", "));
-    let unpack: Vec<String> = (0..N_EFFECT_PARAMS).map(lane).collect();
+    s += "// Whether an instance of the batch may have the effect on (src/engine/specialization.rs):\n\
+          // off for the whole batch, its strength is the neutral constant and the compiler drops its code.\n";
+    for e in EFFECTS {
+        s += &format!("override {}: bool = true;\n", effect_override(e));
+    }
+    let unpack: Vec<String> = all_params()
+        .map(|(i, e, p)| match p.name == e.strength().name {
+            true => format!("select({:?}, {}, {})", p.neutral as f32, lane(i), effect_override(e)),
+            false => lane(i),
+        })
+        .collect();
     s += &format!("fn unpack_effects(g: GpuEffects) -> Effects {{\n    return Effects({});\n}}\n", unpack.join(", "));
     s
+}
+
+/// The WGSL pipeline-overridable constant that says whether `effect` may be
+/// on in a batch, e.g. `EFFECT_ON_VELOCITY_SHEAR`.
+pub fn effect_override(effect: &EffectDef) -> String {
+    format!("EFFECT_ON_{}", effect.name.to_uppercase())
 }
 
 #[cfg(test)]
