@@ -264,17 +264,26 @@ impl GpuEngine {
     /// Runs a batch of soil trips to completion, on the kernel specialized for it.
     pub fn soil_trips(&self, batch: &Batch, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
         let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
-        self.soil_trips_as(batch, Specialization::of_batch(batch, &vp), progress)
+        self.run_soil_trips(batch, &vp, Specialization::of_batch(batch, &vp), progress)
     }
 
     /// Runs a batch of soil trips on the kernel specialized as `spec`, which
     /// must be right for the batch (`Specialization::generic()` always is).
-    /// The pipeline is built, if new, before the clock starts.
     pub fn soil_trips_as(&self, batch: &Batch, spec: Specialization, progress: Option<ProgressFn>) -> Result<BatchResult, GpuError> {
+        self.run_soil_trips(batch, &VehicleParams::from_file(&batch.vehicle), spec, progress)
+    }
+
+    /// The pipeline is built, if new, before the clock starts.
+    fn run_soil_trips(
+        &self,
+        batch: &Batch,
+        vp: &VehicleParams<f32>,
+        spec: Specialization,
+        progress: Option<ProgressFn>,
+    ) -> Result<BatchResult, GpuError> {
         let pipeline = &self.trip_pipeline(batch.model, spec)?;
         let start = Instant::now();
-        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
-        let vehicle = GpuVehicle::new(&vp, &batch.integ);
+        let vehicle = GpuVehicle::new(vp, &batch.integ);
         let params: Vec<GpuInstanceParams> = batch
             .instances
             .iter()

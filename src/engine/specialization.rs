@@ -7,15 +7,16 @@
 //!
 //! Why: a software adapter (llvmpipe) runs eight instances in the lanes of
 //! one vector and executes both sides of every branch, so code that no
-//! instance takes still costs its full price; a trace store inside the step
-//! loop also keeps the compiler from hoisting the vehicle's uniform loads out
-//! of it. On a real GPU a batch-wide branch is uniform and cheap, but the
-//! specialized kernel is never slower (docs/gpu-engine.md has the figures).
+//! instance takes still costs its full price, and a trace store inside the
+//! step loop cost more than its branch suggests (docs/gpu-engine.md has the
+//! figures). On a real GPU a batch-wide branch is uniform and cheap; what
+//! specializing gains there is not measured yet.
 
 use super::Batch;
 use crate::physics::effects::{effect_override, EFFECTS};
 use crate::physics::params::VehicleParams;
 use crate::physics::MAX_PLANE_POINTS;
+use crate::simulation::soil_trip::ModelKind;
 
 /// Override: whether a trace sample may be stored (any instance traced).
 pub const TRACED: &str = "TRACED";
@@ -29,6 +30,7 @@ pub fn wgsl_overrides() -> String {
     format!("override {TRACED}: bool = true;\noverride {PLANE_POINTS}: u32 = MAX_PLANE_POINTS;\n")
 }
 
+/// The override values of one soil-trip pipeline (also its cache key).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Specialization {
     pub traced: bool,
@@ -52,7 +54,11 @@ impl Specialization {
             }
         }
         // Past the last point with a weight the outline is padding (weight 0).
-        let plane_points = vp.plane_points.iter().rposition(|q| q.weight != 0.0).map_or(0, |k| k + 1) as u32;
+        // The full model has no outline loop: keep the default, one pipeline whatever the vehicle.
+        let plane_points = match batch.model {
+            ModelKind::Simplified => vp.plane_points.iter().rposition(|q| q.weight != 0.0).map_or(0, |k| k + 1) as u32,
+            ModelKind::Full => MAX_PLANE_POINTS as u32,
+        };
         Specialization { traced: !batch.trace.is_empty(), effects_on, plane_points }
     }
 
@@ -72,7 +78,7 @@ mod tests {
     use super::*;
     use crate::engine::Instance;
     use crate::io::{SoilFile, VehicleFile};
-    use crate::simulation::soil_trip::{Integration, ModelKind};
+    use crate::simulation::soil_trip::Integration;
 
     fn batch(effect: Option<(&str, f64)>, trace: Vec<usize>) -> (Batch, VehicleParams<f32>) {
         let vehicle = VehicleFile::load("scaled-suv").unwrap();
