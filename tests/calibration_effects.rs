@@ -15,7 +15,7 @@
 
 mod common;
 use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
-use rollmap::calibrate::search::Budget;
+use rollmap::calibrate::space::Budget;
 use rollmap::calibrate::{rms_roll_rate, Calibration};
 use rollmap::engine::Backend;
 use rollmap::io::VehicleFile;

@@ -10,7 +10,7 @@
 
 mod common;
 use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
-use rollmap::calibrate::search::{families, Budget};
+use rollmap::calibrate::space::{families, Budget};
 use rollmap::calibrate::{close_the_loop, rms_roll_rate};
 use rollmap::engine::Backend;
 use rollmap::measured::series::Series;

@@ -12,7 +12,7 @@
 
 mod common;
 use rollmap::calibrate::objective::{Problem, WINDOW_ROLL_DEG};
-use rollmap::calibrate::search::Budget;
+use rollmap::calibrate::space::Budget;
 use rollmap::calibrate::{close_the_loop, report, Calibration};
 use rollmap::engine::Backend;
 use rollmap::io::VehicleFile;
@@ -61,7 +61,7 @@ fn covers(o: &Calibration) -> [bool; 3] {
 /// Whether the posterior's 90 % interval of each of the final family's parameters covers `want` (in order).
 fn covers_values(o: &Calibration, want: &[f64]) -> Vec<bool> {
     let post = o.posterior.as_ref().expect("a posterior");
-    let fam = rollmap::calibrate::search::families().into_iter().find(|f| f.name == post.family).unwrap();
+    let fam = rollmap::calibrate::space::families().into_iter().find(|f| f.name == post.family).unwrap();
     let s = post.summaries(&fam);
     assert_eq!(s.len(), want.len(), "family {} has {} parameters", post.family, s.len());
     s.iter()
@@ -75,7 +75,7 @@ fn covers_values(o: &Calibration, want: &[f64]) -> Vec<bool> {
 
 fn relative_sd(o: &Calibration, i: usize) -> f64 {
     let post = o.posterior.as_ref().unwrap();
-    let fam = rollmap::calibrate::search::families().into_iter().find(|f| f.name == post.family).unwrap();
+    let fam = rollmap::calibrate::space::families().into_iter().find(|f| f.name == post.family).unwrap();
     let s = &post.summaries(&fam)[i];
     s.sd / s.mean.abs()
 }
@@ -171,7 +171,9 @@ fn predict_reproduces_the_runs_and_is_sure_only_far_from_the_threshold() {
     let grid = |lo: f64, step: f64, n: i32| (0..=n).map(|k| ((lo + step * k as f64) * 1e6).round() / 1e6).collect::<Vec<f64>>();
     let coarse = grid(20.0, 0.1, 40);
     let qc = rollmap::calibrate::predict::predict(&c, &coarse, &[0.0], &backend, None).unwrap();
-    let k = qc.cells.iter().position(|c| c.p_rollover.unwrap_or(0.0) > 0.0).expect("rolls somewhere between the runs");
+    // (P of 1e-3 or more: the model error's Student t has long tails, so P
+    // leaves 0 by a hair right above the 20 km/h run.)
+    let k = qc.cells.iter().position(|c| c.p_rollover.unwrap_or(0.0) > 1e-3).expect("rolls somewhere between the runs");
     assert!(k > 0, "P > 0 already at 20 km/h");
     let fine = grid(coarse[k - 1], 0.005, 20);
     let q = rollmap::calibrate::predict::predict(&c, &fine, &[0.0], &backend, None).unwrap();
@@ -231,4 +233,72 @@ fn a_study_over_the_calibrated_soil_gives_the_critical_speed_of_that_soil() {
         let v = r.v_crit_mps.unwrap();
         assert!((est - v).abs() <= 0.05 + 1e-9, "yaw {}: posterior study's estimate {est} vs soil study {v}", r.yaw_deg);
     }
+}
+
+/// A generator with another tire (vertical stiffness +10 %, damping +25 %,
+/// friction +3 %), calibrated with the nominal one at yaw 0: the posterior
+/// alone is sure of a critical speed at 30 deg that the generator does not
+/// have; the predictive interval, widened by the model error, covers the
+/// generator's critical speed at 0 and 30 deg. On the generator's own model
+/// the model error stays small. About a minute.
+#[test]
+fn predictions_carry_the_model_error_and_cover_the_generator() {
+    let mut v = common::suv();
+    v.tire.vertical_stiffness_at_nom_npm = 11000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 11500.0;
+    v.tire.vertical_damping_nspm = 25.0;
+    v.tire.lateral.fm_n = [36.0, 62.0];
+    v.tire.lateral.fs_n = [35.0, 61.0];
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let integ = rollmap::simulation::soil_trip::Integration::default();
+    let truth = |yaw: f64| match backend.critical_speed(
+        rollmap::simulation::soil_trip::ModelKind::Full,
+        &v,
+        &common::sandbed(),
+        yaw.to_radians(),
+        2.0,
+        10.0,
+        0.01,
+        &integ,
+    ) {
+        Ok(rollmap::simulation::soil_trip::Critical::Threshold { v_crit_mps }) => v_crit_mps * 3.6,
+        other => panic!("the generator has no threshold at yaw {yaw}: {other:?}"),
+    };
+    let (t0, t30) = (truth(0.0), truth(30.0));
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = vec![("v-hi".into(), (t0 + 2.0).round() / 3.6, 0.0), ("v-lo".into(), (t0 - 1.5).round() / 3.6, 0.0)];
+    let spec = SynthSpec { vehicle: v.clone(), ..common::synth_spec("other-tire", common::sandbed(), runs, 7) };
+    write_series(&spec, &tmp.path().join("s")).unwrap();
+    let out = tmp.path().join("out");
+    let o = calibrate(&tmp.path().join("s"), &out, 7);
+    let me = o.model_error.as_ref().expect("a model error");
+    println!("generator v_crit {t0:.2} / {t30:.2} km/h; model error {me:?}");
+    let c = rollmap::calibrate::predict::load(&out, 60).unwrap();
+    assert!(c.model_error.is_some(), "predict reads the model error from report.json");
+    let speeds: Vec<f64> = (8..=32).map(|v| v as f64).collect();
+    let p = rollmap::calibrate::predict::predict(&c, &speeds, &[0.0, 30.0], &backend, None).unwrap();
+    for (v, t) in p.v_crit.iter().zip([t0, t30]) {
+        println!(
+            "yaw {}: truth {t:.2}, predictive {:?}..{:?}, posterior alone {:?}..{:?}",
+            v.yaw_deg, v.p05_kmh, v.p95_kmh, v.posterior_p05_kmh, v.posterior_p95_kmh
+        );
+        let (lo, hi) = (v.p05_kmh.unwrap(), v.p95_kmh.unwrap());
+        assert!(
+            lo <= t && t <= hi,
+            "yaw {}: the predictive 90 % interval [{lo:.2}, {hi:.2}] misses the generator's {t:.2} km/h",
+            v.yaw_deg
+        );
+    }
+    let at30 = &p.v_crit[1];
+    assert!(
+        !(at30.posterior_p05_kmh.unwrap() <= t30 && t30 <= at30.posterior_p95_kmh.unwrap()),
+        "the posterior alone covers the truth at 30 deg: this case no longer shows model error"
+    );
+    // The generator's own model (the paper pair) carries a small model error.
+    let tmp = tempfile::tempdir().unwrap();
+    series(&tmp.path().join("s"), common::suv(), 27);
+    let o = calibrate(&tmp.path().join("s"), &tmp.path().join("out"), 27);
+    let own = o.model_error.as_ref().unwrap().vcrit_sd_mps * 3.6;
+    println!("own model: model error {own:.3} km/h");
+    assert!(own < 0.25, "the generator's own model is off by {own:.2} km/h");
 }

@@ -15,7 +15,7 @@
 //! in log space), the Jacobian central differences evaluated in parallel.
 
 use super::objective::Problem;
-use super::search::Family;
+use super::space::Family;
 use rayon::prelude::*;
 
 /// Half-width of the central differences in unit coordinates (a relative

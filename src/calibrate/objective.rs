@@ -356,6 +356,15 @@ impl<'a> Problem<'a> {
         self.with(self.runs.clone(), lens)
     }
 
+    /// The same problem with series run `k` simulated at another sled speed
+    /// (its measured signals unchanged): the speed-equivalent error of a
+    /// run (model_error.rs).
+    pub fn with_sled_speed(&self, k: usize, speed_mps: f64) -> Problem<'a> {
+        let mut p = self.clone();
+        p.series.to_mut().runs[k].entry.sled_speed_mps = speed_mps;
+        p
+    }
+
     /// The problem on a subset of the runs (cross-validation).
     pub fn subset(&self, runs: &[usize]) -> Problem<'a> {
         self.with(runs.to_vec(), self.lens.clone())

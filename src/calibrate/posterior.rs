@@ -23,7 +23,7 @@
 //! A ridge is then seen as what it is: a long, correlated cloud.
 
 use super::objective::Problem;
-use super::search::{Budget, Family};
+use super::space::{Budget, Family};
 use crate::engine::Backend;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -59,6 +59,81 @@ pub struct Posterior {
     pub steps: usize,
     pub burn_in: usize,
     pub acceptance: f64,
+    /// How well the chains mixed over the kept steps.
+    pub mixing: Mixing,
+    /// Where the walkers' chi2 were computed (GPU_MIN_SCALE).
+    pub backend: String,
+}
+
+/// Mixing diagnostics of an ensemble's kept steps, per parameter (search
+/// coordinates): the integrated autocorrelation time of the walkers' mean
+/// chain [steps] (as emcee estimates it for an ensemble), the effective
+/// sample size walkers x steps / tau, and Gelman-Rubin's R-hat with each
+/// walker as a chain (split in halves). The chains have mixed when the kept
+/// steps are at least MIXED_TAUS autocorrelation times and R-hat is below
+/// MAX_R_HAT; the report says so plainly when they have not.
+#[derive(Clone, Debug, Serialize)]
+pub struct Mixing {
+    pub tau_steps: Vec<f64>,
+    pub ess: Vec<f64>,
+    pub r_hat: Vec<f64>,
+    pub kept_steps: usize,
+    pub mixed: bool,
+}
+
+/// Kept steps per autocorrelation time for a chain to count as mixed.
+pub const MIXED_TAUS: f64 = 50.0;
+/// Largest R-hat of a mixed ensemble.
+pub const MAX_R_HAT: f64 = 1.1;
+
+impl Mixing {
+    /// From samples stored step by step (`walkers` per step) of `d` coordinates.
+    pub fn of(xs: &[Vec<f64>], walkers: usize, d: usize) -> Mixing {
+        let steps = xs.len().checked_div(walkers).unwrap_or(0);
+        let chain = |k: usize, i: usize| -> Vec<f64> { (0..steps).map(|s| xs[s * walkers + k][i]).collect() };
+        let mut tau_steps = vec![];
+        let mut ess = vec![];
+        let mut r_hat = vec![];
+        #[allow(clippy::needless_range_loop)] // i indexes a coordinate of every sample
+        for i in 0..d {
+            let mean_chain: Vec<f64> =
+                (0..steps).map(|s| (0..walkers).map(|k| xs[s * walkers + k][i]).sum::<f64>() / walkers as f64).collect();
+            let tau = autocorrelation_time(&mean_chain);
+            tau_steps.push(tau);
+            ess.push((walkers * steps) as f64 / tau.max(1.0));
+            // Split R-hat: every walker's kept chain cut in two halves.
+            let half = steps / 2;
+            let halves: Vec<Vec<f64>> = (0..walkers)
+                .flat_map(|k| {
+                    let c = chain(k, i);
+                    [c[..half].to_vec(), c[half..2 * half].to_vec()]
+                })
+                .collect();
+            r_hat.push(gelman_rubin(&halves));
+        }
+        let mixed = steps > 0 && tau_steps.iter().all(|&t| steps as f64 >= MIXED_TAUS * t) && r_hat.iter().all(|&r| r < MAX_R_HAT);
+        Mixing { tau_steps, ess, r_hat, kept_steps: steps, mixed }
+    }
+}
+
+/// Gelman-Rubin potential scale reduction of equal-length chains (NaN with
+/// fewer than two chains or two samples each).
+pub fn gelman_rubin(chains: &[Vec<f64>]) -> f64 {
+    let m = chains.len();
+    let n = chains.first().map_or(0, |c| c.len());
+    if m < 2 || n < 2 {
+        return f64::NAN;
+    }
+    let means: Vec<f64> = chains.iter().map(|c| c.iter().sum::<f64>() / n as f64).collect();
+    let grand = means.iter().sum::<f64>() / m as f64;
+    let b = n as f64 / (m as f64 - 1.0) * means.iter().map(|x| (x - grand).powi(2)).sum::<f64>();
+    let w =
+        chains.iter().zip(&means).map(|(c, mu)| c.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sum::<f64>() / m as f64;
+    if w <= 0.0 {
+        return if b <= 0.0 { 1.0 } else { f64::INFINITY };
+    }
+    let var = (n as f64 - 1.0) / n as f64 * w + b / n as f64;
+    (var / w).sqrt()
 }
 
 /// Integrated autocorrelation time of a series by Sokal's automatic window
@@ -106,21 +181,36 @@ pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
     Tempering { chi2_per_sample, tau_samples: tau, scale: chi2_per_sample.max(1.0) * tau }
 }
 
+/// Tempering scales from which the walkers' chi2 may come from the GPU
+/// residual kernel (f32): its chi2 is off by about 1e-3 of some thousands,
+/// a few units (tests/calibration_gpu.rs), which in the tempered
+/// log-likelihood -chi2 / (2 s) is below 0.1 at s >= 20, far inside the
+/// posterior's width. Below it the CPU reference in f64 computes them: at s
+/// near 1 the width is a few units of chi2, as much as the f32 error.
+pub const GPU_MIN_SCALE: f64 = 20.0;
+
 /// Samples the tempered posterior of `family` around its optimum `x`, the
 /// walkers started from a Gaussian of the Gauss-Newton `sigma` widened by the
-/// tempering. The chi2 of the walkers is computed by the CPU reference in
-/// f64: at s near 1 the posterior's width is a few units of chi2, and the f32
-/// residual kernel's chi2 is off by about 1e-3 of some thousands (measured in
-/// tests/calibration_gpu.rs), as much as the width itself.
-pub fn sample(problem: &Problem, family: &Family, x: &[f64], sigma: &[f64], budget: &Budget, seed: u64) -> anyhow::Result<Posterior> {
-    let backend = &Backend::Cpu { f64: true };
+/// tempering. The walkers' chi2 come from `ev` when it is a GPU and the
+/// tempering scale is at least GPU_MIN_SCALE, else from the CPU reference in f64.
+pub fn sample(
+    problem: &Problem,
+    family: &Family,
+    x: &[f64],
+    sigma: &[f64],
+    budget: &Budget,
+    seed: u64,
+    ev: &Backend,
+) -> anyhow::Result<Posterior> {
     let t = tempering(problem, family, x);
+    let cpu = Backend::Cpu { f64: true };
+    let backend = if ev.is_gpu() && t.scale >= GPU_MIN_SCALE { ev } else { &cpu };
     let d = family.params.len();
     let walkers = budget.walkers.max(2 * d + 2) & !1;
     let steps = budget.mcmc_steps.max(2);
     let burn_in = steps / 2;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_9051);
-    let u0 = super::search::unit_of(family, x);
+    let u0 = super::space::unit_of(family, x);
     let log_post = |us: &[Vec<f64>]| -> anyhow::Result<Vec<(f64, f64)>> {
         let inside: Vec<bool> = us.iter().map(|u| u.iter().all(|v| (0.0..=1.0).contains(v))).collect();
         let cands: Vec<_> = us.iter().map(|u| family.candidate(&family.at_unit(u))).collect();
@@ -156,7 +246,7 @@ pub fn sample(problem: &Problem, family: &Family, x: &[f64], sigma: &[f64], budg
                 .zip(&xs)
                 .zip(&u0)
                 .map(|((p, &xv), &v0)| {
-                    let v = if p.log && xv <= 0.0 { f64::NAN } else { super::search::unit_of_param(p, xv) };
+                    let v = if p.log && xv <= 0.0 { f64::NAN } else { super::space::unit_of_param(p, xv) };
                     if v.is_finite() && v > 0.0 && v < 1.0 && v != v0 {
                         v
                     } else {
@@ -201,9 +291,12 @@ pub fn sample(problem: &Problem, family: &Family, x: &[f64], sigma: &[f64], budg
         }
     }
     let n = xs.len();
+    let mixing = Mixing::of(&xs, walkers, d);
     Ok(Posterior {
         family: family.name.to_string(),
         names: family.params.iter().map(|p| p.name.to_string()).collect(),
+        mixing,
+        backend: backend.name(),
         x: xs,
         weight: vec![1.0 / n.max(1) as f64; n],
         chi2: chi2s,
@@ -315,5 +408,15 @@ mod tests {
         }
         let tau = autocorrelation_time(&x);
         assert!((tau / 19.0 - 1.0).abs() < 0.3, "AR(1) a = 0.9: tau {tau}, want 19");
+    }
+
+    #[test]
+    fn r_hat_is_one_for_chains_of_one_distribution_and_large_for_chains_apart() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let same: Vec<Vec<f64>> = (0..8).map(|_| (0..500).map(|_| rng.random::<f64>()).collect()).collect();
+        let r = gelman_rubin(&same);
+        assert!((r - 1.0).abs() < 0.02, "same distribution: R-hat {r}");
+        let apart: Vec<Vec<f64>> = (0..8).map(|k| (0..500).map(|_| rng.random::<f64>() + k as f64).collect()).collect();
+        assert!(gelman_rubin(&apart) > 2.0);
     }
 }

@@ -47,7 +47,7 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut map = String::from("model,yaw_deg,speed_mps,p_rollover,rolled_over_at_estimate,samples,diverged,undecided\n");
     let mut vc =
-        String::from("model,yaw_deg,v_crit_median_mps,v_crit_p05_mps,v_crit_p95_mps,v_crit_at_estimate_mps,below_grid,above_grid\n");
+        String::from("model,yaw_deg,v_crit_median_mps,v_crit_p05_mps,v_crit_p95_mps,v_crit_at_estimate_mps,below_grid,above_grid,posterior_p05_mps,posterior_p95_mps,model_error_sd_mps,no_threshold\n");
     let mut images = vec![];
     let mut steps = 0;
     let mut results: Vec<(&'static str, Prediction)> = vec![];
@@ -70,7 +70,7 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
         }
         for v in &p.v_crit {
             vc += &format!(
-                "{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 model.name(),
                 v.yaw_deg,
                 opt(v.median_kmh),
@@ -78,7 +78,11 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
                 opt(v.p95_kmh),
                 opt(v.at_estimate_kmh),
                 v.below_grid,
-                v.above_grid
+                v.above_grid,
+                opt(v.posterior_p05_kmh),
+                opt(v.posterior_p95_kmh),
+                opt(v.model_error_sd_kmh),
+                v.no_threshold
             );
         }
         let ns = speeds_kmh.len();
@@ -92,7 +96,7 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
             cells: (0..yaws.len())
                 .map(|iy| (0..ns).map(|iv| p.cells[iy * ns + iv].p_rollover.map(MapCell::Value).unwrap_or(MapCell::Missing)).collect())
                 .collect(),
-            bar_label: "P(rollover) over the posterior".into(),
+            bar_label: "predictive P(rollover)".into(),
             range: (0.0, 1.0),
             diverging: true,
             legend: vec![format!("{} posterior samples", c.samples.len())],
@@ -150,17 +154,27 @@ pub fn run(study: &Study, backend: &Backend, dir: &Path, max_samples: usize, pro
         }
         md += "\n";
     }
-    md += "| model | yaw [deg] | v_crit median [m/s] | 5 % | 95 % | at the estimate |\n| --- | --- | --- | --- | --- | --- |\n";
+    match &c.model_error {
+        Some(m) => {
+            md += &format!(
+                "Critical speeds carry the calibration's model error: +-{:.3} m/s at a measured yaw ({} degrees of freedom), growing away from the measured yaws (docs/calibration.md \"Predictive uncertainty\"). The intervals below are predictive (the posterior widened by it, bounded by the measured outcomes); vcrit.csv has the posterior's alone beside them.\n\n",
+                m.vcrit_sd_mps, m.dof
+            );
+        }
+        None => md += "The calibration carries no model error (made by an older rollmap): the intervals are the posterior's alone.\n\n",
+    }
+    md += "| model | yaw [deg] | v_crit median [m/s] | 5 % | 95 % | at the estimate | model error [m/s] |\n| --- | --- | --- | --- | --- | --- | --- |\n";
     let f = |v: Option<f64>| v.map(|x| format!("{:.3}", x / 3.6)).unwrap_or_else(|| "outside".into());
     for (m, p) in &results {
         for v in &p.v_crit {
             md += &format!(
-                "| {m} | {} | {} | {} | {} | {} |\n",
+                "| {m} | {} | {} | {} | {} | {} | {} |\n",
                 v.yaw_deg,
                 f(v.median_kmh),
                 f(v.p05_kmh),
                 f(v.p95_kmh),
-                f(v.at_estimate_kmh)
+                f(v.at_estimate_kmh),
+                f(v.model_error_sd_kmh)
             );
         }
     }

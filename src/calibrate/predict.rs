@@ -4,9 +4,12 @@
 //! median and 5 % / 95 % quantiles. One batch: (estimate + posterior samples)
 //! x conditions, on any backend.
 
+use super::model_error::ModelError;
+use super::predictive::Predictive;
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
 use crate::io::{SoilFile, VehicleFile};
 use crate::simulation::soil_trip::{Integration, ModelKind};
+use crate::study::search::{bisect_step, classify_ladder, finish_if_resolved, CellState, Status};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -24,7 +27,15 @@ pub struct CalibrationFolder {
     pub runs: Vec<(String, f64, f64, Option<bool>)>,
     pub adequate: bool,
     pub adequacy_reasons: Vec<String>,
+    /// The final model's demonstrated error (report.json `model_error`), None from an older calibration.
+    pub model_error: Option<ModelError>,
 }
+
+/// Rungs of the ladder each sample's critical speed is searched on.
+pub const SEARCH_RUNGS: usize = 17;
+
+/// A measured run bounds the critical speed at a yaw within this of its own [deg].
+pub const YAW_MATCH_DEG: f64 = 0.5;
 
 /// Reads OUT/report.json, OUT/soil.toml and OUT/posterior.csv; keeps at
 /// most `max_samples` posterior samples (evenly thinned).
@@ -62,6 +73,12 @@ pub fn load(dir: &Path, max_samples: usize) -> Result<CalibrationFolder> {
             .as_array()
             .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
             .unwrap_or_default(),
+        model_error: match j.get("model_error") {
+            Some(v) if !v.is_null() => Some(
+                serde_json::from_value(v.clone()).with_context(|| format!("{}: `model_error` is not readable", report_path.display()))?,
+            ),
+            _ => None,
+        },
     })
 }
 
@@ -100,52 +117,61 @@ pub struct Cell {
     pub speed_kmh: f64,
     pub yaw_deg: f64,
     pub rolled_over_at_estimate: Option<bool>,
-    /// Over the posterior samples that decided their outcome (the estimate alone without a posterior).
+    /// Predictive P(rollover): the posterior samples' critical speeds widened
+    /// by the model error and bounded by the measured outcomes (predictive.rs).
     pub p_rollover: Option<f64>,
+    /// The share of posterior samples that roll over here, the model taken as
+    /// right (the estimate alone without a posterior).
+    pub p_rollover_posterior: Option<f64>,
     pub samples: usize,
     pub diverged: usize,
     /// Samples cut at the cap still moving (neither outcome; left out of P).
     pub undecided: usize,
 }
 
-/// The critical speed at one yaw over the posterior: for each sample the
-/// lowest grid speed at which it rolls over, refined by bisection towards the
-/// grid speed below; None where a quantile lies above the grid.
+/// The critical speed at one yaw: predictive quantiles (posterior widened by
+/// the model error, bounded by the measured outcomes) and those of the
+/// posterior alone; None where a quantile lies outside the grid.
 #[derive(Clone, Debug, Serialize)]
 pub struct VCrit {
     pub yaw_deg: f64,
     pub median_kmh: Option<f64>,
     pub p05_kmh: Option<f64>,
     pub p95_kmh: Option<f64>,
+    /// The posterior alone (the model taken as right).
+    pub posterior_p05_kmh: Option<f64>,
+    pub posterior_median_kmh: Option<f64>,
+    pub posterior_p95_kmh: Option<f64>,
     pub at_estimate_kmh: Option<f64>,
+    /// The model error carried at this yaw [km/h] (grows with the distance to the nearest measured yaw).
+    pub model_error_sd_kmh: Option<f64>,
+    /// The measured outcomes at this yaw: the critical speed lies above the
+    /// fastest run that did not roll over and at or below the slowest that did.
+    pub measured_bounds_kmh: [Option<f64>; 2],
+    /// False when the model's predictive leaves no mass within those bounds
+    /// (then they are not applied: the model contradicts the measurements).
+    pub outcomes_consistent: bool,
     /// Shares of the samples that roll over already at the lowest grid speed
     /// and that do not roll over within the grid (a quantile there is null).
     pub below_grid: f64,
     pub above_grid: f64,
+    /// Samples whose search gave no threshold (an undecided or diverged run,
+    /// or a ladder that is not monotone): left out of the distribution.
+    pub no_threshold: usize,
 }
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Prediction {
     pub cells: Vec<Cell>,
     pub v_crit: Vec<VCrit>,
+    /// The model error carried (the calibration's model_error, km/h), and its degrees of freedom.
+    pub model_error_sd_kmh: Option<f64>,
+    pub model_error_dof: Option<usize>,
     pub adequate: bool,
     pub adequacy_reasons: Vec<String>,
     pub backend: String,
     pub instance_steps: u64,
     pub elapsed_s: f64,
-}
-
-fn weighted_quantile(mut v: Vec<(f64, f64)>, q: f64) -> Option<f64> {
-    v.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
-    let total: f64 = v.iter().map(|p| p.1).sum();
-    let mut acc = 0.0;
-    for (x, w) in v {
-        acc += w / total.max(1e-300);
-        if acc >= q - 1e-12 {
-            return x.is_finite().then_some(x);
-        }
-    }
-    None
 }
 
 /// Predicts every (speed, yaw) of the grid with the full model.
@@ -186,9 +212,107 @@ pub fn predict_with(
     let r = backend.soil_trips(&batch, progress)?;
     let (ns, ny) = (speeds_kmh.len(), yaws_deg.len());
     let at = |s: usize, iy: usize, iv: usize| &r.outcomes[(s * ny + iy) * ns + iv];
+    // The critical speed of each soil at each yaw by the study's search
+    // (src/study/search.rs): a ladder of SEARCH_RUNGS speeds from half the
+    // slowest to 1.5 times the fastest of the grid and the measured runs (so
+    // that the distribution does not depend on the grid asked for), then
+    // bisection to the grid step / 2^rounds. A ladder with an undecided or
+    // diverged run, or that is not monotone, gives no threshold: that sample
+    // is counted apart, never as "no rollover".
+    let grid_mps: Vec<f64> = speeds_kmh.iter().map(|v| v / 3.6).collect();
+    let run_speeds = c.runs.iter().map(|r| r.1);
+    let lo = grid_mps.iter().copied().chain(run_speeds.clone()).fold(f64::INFINITY, f64::min).max(0.05) * 0.5;
+    let hi = grid_mps.iter().copied().chain(run_speeds).fold(0.0, f64::max) * 1.5;
+    let ladder: Vec<f64> = (0..SEARCH_RUNGS).map(|k| lo + (hi - lo) * k as f64 / (SEARCH_RUNGS - 1) as f64).collect();
+    let step_mps = grid_mps.windows(2).map(|w| w[1] - w[0]).fold(ladder[1] - ladder[0], f64::min);
+    let resolution = step_mps / 2f64.powi(rounds as i32);
+    let mut instances = vec![];
+    for (_, soil) in &soils {
+        for &yaw in yaws_deg {
+            instances.extend(ladder.iter().map(|&v| Instance::new(soil, v, yaw.to_radians())));
+        }
+    }
+    let lb = Batch { model, vehicle: c.vehicle.clone(), integ: *integ, instances, trace: vec![] };
+    let lr = backend.soil_trips(&lb, None)?;
+    let nl = ladder.len();
+    let mut states: Vec<Vec<CellState>> = (0..soils.len())
+        .map(|s| {
+            (0..ny)
+                .map(|iy| {
+                    let outs = &lr.outcomes[(s * ny + iy) * nl..(s * ny + iy + 1) * nl];
+                    finish_if_resolved(classify_ladder(&ladder, outs), resolution)
+                })
+                .collect()
+        })
+        .collect();
+    let mut steps = r.instance_steps + lr.instance_steps;
+    loop {
+        let pending: Vec<(usize, usize, f64)> = states
+            .iter()
+            .enumerate()
+            .flat_map(|(s, row)| {
+                row.iter().enumerate().filter_map(move |(iy, st)| match st {
+                    CellState::Bisect { lo, hi, .. } => Some((s, iy, 0.5 * (lo + hi))),
+                    _ => None,
+                })
+            })
+            .collect();
+        if pending.is_empty() {
+            break;
+        }
+        let instances: Vec<Instance> =
+            pending.iter().map(|&(s, iy, mid)| Instance::new(soils[s].1, mid, yaws_deg[iy].to_radians())).collect();
+        let b = Batch { model, vehicle: c.vehicle.clone(), integ: *integ, instances, trace: vec![] };
+        let rr = backend.soil_trips(&b, None)?;
+        steps += rr.instance_steps;
+        for (&(s, iy, _), o) in pending.iter().zip(&rr.outcomes) {
+            states[s][iy] = bisect_step(&states[s][iy], o, resolution);
+        }
+    }
+    // In km/h: -inf rolls over at the lowest grid speed, +inf not within the
+    // grid, NaN no threshold (undecided, diverged or not monotone).
+    let vc: Vec<Vec<f64>> = states
+        .iter()
+        .map(|row| {
+            row.iter()
+                .map(|st| match st {
+                    CellState::Done(r) => match r.status {
+                        Status::Threshold => r.v_crit_mps.map_or(f64::NAN, |v| v * 3.6),
+                        Status::RollsAtMin => f64::NEG_INFINITY,
+                        Status::NoneInRange => f64::INFINITY,
+                        _ => f64::NAN,
+                    },
+                    _ => f64::NAN,
+                })
+                .collect()
+        })
+        .collect();
+    let me = c.model_error.as_ref();
     let mut cells = vec![];
     let mut v_crit = vec![];
     for (iy, &yaw) in yaws_deg.iter().enumerate() {
+        // The measured outcomes at this yaw bound the critical speed.
+        let at_yaw = c.runs.iter().filter(|r| (r.2 - yaw).abs() < YAW_MATCH_DEG);
+        let lower = at_yaw.clone().filter(|r| r.3 == Some(false)).map(|r| r.1 * 3.6).fold(f64::NEG_INFINITY, f64::max);
+        let upper = at_yaw.filter(|r| r.3 == Some(true)).map(|r| r.1 * 3.6).fold(f64::INFINITY, f64::min);
+        let atoms: Vec<(f64, f64)> = if soils.len() > 1 {
+            (1..soils.len()).filter(|&s| !vc[s][iy].is_nan()).map(|s| (vc[s][iy], soils[s].0)).collect()
+        } else {
+            [(vc[0][iy], 1.0)].into_iter().filter(|a| !a.0.is_nan()).collect()
+        };
+        let no_threshold = if soils.len() > 1 { (1..soils.len()).filter(|&s| vc[s][iy].is_nan()).count() } else { 0 };
+        let posterior = Predictive { atoms: atoms.clone(), scale: 0.0, dof: 1.0, lower: f64::NEG_INFINITY, upper: f64::INFINITY };
+        // The model error grows with the distance to the nearest measured yaw.
+        let yaw_distance = c.runs.iter().map(|r| (r.2 - yaw).abs()).fold(f64::INFINITY, f64::min);
+        let yaw_distance = if yaw_distance.is_finite() { yaw_distance } else { 0.0 };
+        let predictive = Predictive {
+            atoms: atoms.clone(),
+            scale: me.map_or(0.0, |m| m.sd_at_mps(yaw_distance) * 3.6),
+            dof: me.map_or(1.0, |m| m.dof.max(1) as f64),
+            lower,
+            upper,
+        };
+        let consistent = predictive.mass_within_outcomes() > 1e-9;
         for (iv, &v) in speeds_kmh.iter().enumerate() {
             let e = at(0, iy, iv);
             let (mut wr, mut wt, mut n, mut div, mut und) = (0.0, 0.0, 0, 0, 0);
@@ -208,77 +332,48 @@ pub fn predict_with(
                     wr += w;
                 }
             }
-            let p =
+            let p_post =
                 if soils.len() > 1 { (wt > 0.0).then(|| wr / wt) } else { e.decided().then_some(if e.rolled_over { 1.0 } else { 0.0 }) };
+            let p = (!atoms.is_empty()).then(|| predictive.cdf(v)).filter(|p| p.is_finite());
             cells.push(Cell {
                 speed_kmh: v,
                 yaw_deg: yaw,
                 rolled_over_at_estimate: e.decided().then_some(e.rolled_over),
                 p_rollover: p,
+                p_rollover_posterior: p_post,
                 samples: n,
                 diverged: div,
                 undecided: und,
             });
         }
-    }
-    // The critical speed of each soil at each yaw: the lowest grid speed that
-    // rolls over, refined by bisection between it and the grid speed below
-    // (all soils and yaws in one batch per round), to 1/64 of the grid step.
-    let first = |s: usize, iy: usize| (0..ns).find(|&iv| at(s, iy, iv).rolled_over && !at(s, iy, iv).diverged);
-    let mut brackets: Vec<(usize, usize, f64, f64)> = vec![]; // (soil, yaw, lo (no roll), hi (roll))
-    let mut vc = vec![vec![f64::INFINITY; ny]; soils.len()];
-    for (s, row) in vc.iter_mut().enumerate() {
-        for (iy, v) in row.iter_mut().enumerate() {
-            match first(s, iy) {
-                Some(0) => *v = f64::NEG_INFINITY, // rolls over already at the lowest speed
-
-                Some(k) => brackets.push((s, iy, speeds_kmh[k - 1], speeds_kmh[k])),
-                None => {}
-            }
-        }
-    }
-    let mut steps = r.instance_steps;
-    for _ in 0..if ns > 1 { rounds } else { 0 } {
-        let instances: Vec<Instance> =
-            brackets.iter().map(|&(s, iy, lo, hi)| Instance::new(soils[s].1, 0.5 * (lo + hi) / 3.6, yaws_deg[iy].to_radians())).collect();
-        if instances.is_empty() {
-            break;
-        }
-        let b = Batch { model, vehicle: c.vehicle.clone(), integ: *integ, instances, trace: vec![] };
-        let rr = backend.soil_trips(&b, None)?;
-        steps += rr.instance_steps;
-        for (br, o) in brackets.iter_mut().zip(&rr.outcomes) {
-            let mid = 0.5 * (br.2 + br.3);
-            if o.rolled_over && !o.diverged {
-                br.3 = mid;
-            } else {
-                br.2 = mid;
-            }
-        }
-    }
-    for &(s, iy, _, hi) in &brackets {
-        vc[s][iy] = hi;
-    }
-    for (iy, &yaw) in yaws_deg.iter().enumerate() {
-        let per_sample: Vec<(f64, f64)> =
-            if soils.len() > 1 { (1..soils.len()).map(|s| (vc[s][iy], soils[s].0)).collect() } else { vec![(vc[0][iy], 1.0)] };
-        let est = vc[0][iy];
-        let wsum: f64 = per_sample.iter().map(|p| p.1).sum::<f64>().max(1e-300);
-        let share = |f: fn(f64) -> bool| per_sample.iter().filter(|p| f(p.0)).map(|p| p.1).sum::<f64>() / wsum;
+        let wsum: f64 = atoms.iter().map(|p| p.1).sum::<f64>().max(1e-300);
+        let share = |f: fn(f64) -> bool| atoms.iter().filter(|p| f(p.0)).map(|p| p.1).sum::<f64>() / wsum;
         let (below_grid, above_grid) = (share(|v| v == f64::NEG_INFINITY), share(|v| v == f64::INFINITY));
+        let fin = |x: f64| x.is_finite().then_some(x);
+        let q = |d: &Predictive, p: f64| if atoms.is_empty() { None } else { fin(d.quantile(p)) };
+        let est = vc[0][iy];
         v_crit.push(VCrit {
             yaw_deg: yaw,
-            median_kmh: weighted_quantile(per_sample.clone(), 0.5),
-            p05_kmh: weighted_quantile(per_sample.clone(), 0.05),
-            p95_kmh: weighted_quantile(per_sample, 0.95),
-            at_estimate_kmh: est.is_finite().then_some(est),
+            median_kmh: q(&predictive, 0.5),
+            p05_kmh: q(&predictive, 0.05),
+            p95_kmh: q(&predictive, 0.95),
+            posterior_p05_kmh: q(&posterior, 0.05),
+            posterior_median_kmh: q(&posterior, 0.5),
+            posterior_p95_kmh: q(&posterior, 0.95),
+            at_estimate_kmh: fin(est),
+            model_error_sd_kmh: me.map(|m| m.sd_at_mps(yaw_distance) * 3.6),
+            measured_bounds_kmh: [fin(lower), fin(upper)],
+            outcomes_consistent: consistent,
             below_grid,
             above_grid,
+            no_threshold,
         });
     }
     Ok(Prediction {
         cells,
         v_crit,
+        model_error_sd_kmh: me.map(|m| m.vcrit_sd_mps * 3.6),
+        model_error_dof: me.map(|m| m.dof),
         adequate: c.adequate,
         adequacy_reasons: c.adequacy_reasons.clone(),
         backend: r.backend,
@@ -292,15 +387,16 @@ pub fn write(dir: &Path, c: &CalibrationFolder, p: &Prediction, speeds_kmh: &[f6
     use crate::io::output::{with_atomic_path, write_atomic};
     use crate::study::heatmap::{Heatmap, MapCell};
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut csv = String::from("speed_kmh,yaw_deg,rolled_over_at_estimate,p_rollover,samples,diverged,undecided\n");
+    let mut csv = String::from("speed_kmh,yaw_deg,rolled_over_at_estimate,p_rollover,p_rollover_posterior,samples,diverged,undecided\n");
     for cell in &p.cells {
         let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
         csv += &format!(
-            "{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             cell.speed_kmh,
             cell.yaw_deg,
             cell.rolled_over_at_estimate.map(|b| b.to_string()).unwrap_or_else(|| "undecided".into()),
             opt(cell.p_rollover),
+            opt(cell.p_rollover_posterior),
             cell.samples,
             cell.diverged,
             cell.undecided
@@ -331,7 +427,7 @@ pub fn write(dir: &Path, c: &CalibrationFolder, p: &Prediction, speeds_kmh: &[f6
         x_values: speeds_kmh.iter().map(|v| format!("{v}")).collect(),
         y_values: yaws_deg.iter().map(|v| format!("{v}")).collect(),
         cells,
-        bar_label: "P(rollover) over the posterior".into(),
+        bar_label: "predictive P(rollover)".into(),
         range: (0.0, 1.0),
         diverging: true,
         legend: vec![
@@ -339,6 +435,10 @@ pub fn write(dir: &Path, c: &CalibrationFolder, p: &Prediction, speeds_kmh: &[f6
             "  filled: rolled over".into(),
             "  open: did not".into(),
             format!("{} posterior samples", c.samples.len()),
+            match &c.model_error {
+                Some(m) => format!("model error +-{:.2} km/h", m.vcrit_sd_mps * 3.6),
+                None => "no model error known".into(),
+            },
         ],
         points,
     };

@@ -3,7 +3,8 @@
 //! before (baseline) and after (with the chosen effect).
 
 use super::objective::{Fit, Problem, RunFit};
-use super::search::{families, Calibrated};
+use super::search::Calibrated;
+use super::space::families;
 use super::{rms_roll_rate, Calibration, MIN_ROLL_RATE_IMPROVEMENT};
 use crate::io::output::{with_atomic_path, write_atomic};
 use crate::io::plot::{stacked_panels, Panel, Series};
@@ -102,6 +103,18 @@ pub fn soil_toml(problem: &Problem, o: &Calibration) -> String {
             let _ = writeln!(t, "{} = {:?}  # [{}] {}", p.name, c.effects.get(p.name).unwrap_or(p.neutral), p.unit, p.words);
         }
     }
+    if let Some(m) = &o.model_error {
+        let _ = writeln!(t, "\n# The model calibrated to this soil predicts runs it has not seen off by this in sled speed");
+        let _ = writeln!(
+            t,
+            "# (+-{:.2} km/h; report.md \"Fit for prediction\"): critical speeds from it carry that error.",
+            m.vcrit_sd_mps * 3.6
+        );
+        let _ = writeln!(t, "[model_error]");
+        let _ = writeln!(t, "vcrit_sd_mps = {:?}", m.vcrit_sd_mps);
+        let _ = writeln!(t, "dof = {}", m.dof);
+        let _ = writeln!(t, "kind = {:?}", m.kind);
+    }
     t
 }
 
@@ -129,6 +142,7 @@ fn posterior_json(o: &Calibration) -> Value {
         "steps": post.steps,
         "burn_in": post.burn_in,
         "acceptance": post.acceptance,
+        "mixing": post.mixing,
         "samples": post.x.len(),
         "params": post.summaries(&fam),
         "correlations": {"names": post.names, "matrix": post.correlations()},
@@ -157,19 +171,22 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             "params": params_json(&c.calibrated),
             "rms_roll_rate_radps": c.rms_roll_rate_radps,
             "score": c.delta_bic,
-            "score_kind": "BIC(baseline) - BIC(candidate); BIC = chi2 + p ln N",
+            "score_kind": "tempered gain: (chi2(baseline) - chi2(candidate)) / s - p ln(N / tau), s and tau the baseline's tempering (selection.rs); > 0 pays for its parameter",
             "roll_rate_improvement": c.roll_rate_improvement,
             "systematic_explained": c.systematic_explained,
             "cv_chi2": c.cv_chi2,
             "cv_chi2_baseline": c.cv_chi2_baseline,
             "accepted": c.accepted,
+            "stopped_early": c.calibrated.stopped_early,
         })).collect::<Vec<_>>(),
         "chosen_effect": chosen_effect,
         "chosen_family": o.chosen.map(|i| o.candidates[i].family.clone()),
         "final": summary(fin),
         "held_out_outcomes": {"baseline": o.held_out_baseline, "final": o.held_out_final},
+        "model_error": o.model_error,
         "adequate": o.adequacy.adequate,
         "adequacy_reasons": o.adequacy.reasons,
+        "adequacy": o.adequacy,
         "posterior": posterior_json(o),
         "soil_file": "soil.toml",
         "vehicle_ref": problem.vehicle_ref,
@@ -199,6 +216,8 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             "acceptance": format!("BIC better than the baseline's, at least {:.0}% less RMS roll-rate error and half of its part above the noise removed, or fewer outcome mismatches, no more outcome mismatches, and (2+ runs) a better leave-one-run-out prediction than the baseline", MIN_ROLL_RATE_IMPROVEMENT * 100.0),
         },
         "budget": o.budget,
+        "stage_times": o.stage_times,
+        "dropped_at_re_decision": o.dropped_at_re_decision,
         "wall_s": wall_s,
         "backend": o.backend,
     });
@@ -270,6 +289,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         problem.series.runs.len(),
         problem.vehicle.name
     )?;
+    fit_for_prediction(&mut md, o)?;
     match o.chosen {
         Some(i) => {
             let c = &o.candidates[i];
@@ -301,12 +321,22 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         let d = o.mount_rad.map(f64::to_degrees);
         writeln!(md, "**IMU mount estimated**: the sensor sits {:+.2} deg in roll, {:+.2} deg in pitch and {:+.2} deg in yaw off the body axes; its readings were turned back by that before the fit.\n", d[0], d[1], d[2])?;
     }
-    if !o.adequacy.adequate {
-        writeln!(md, "**Warning: the calibrated model is not adequate for this series.** Its numbers, and maps made from them, are not to be trusted as they stand:\n")?;
-        for r in &o.adequacy.reasons {
-            writeln!(md, "- {r}")?;
-        }
-        writeln!(md)?;
+    let mut not_kept = vec![];
+    if o.time_offsets_s.iter().all(|d| *d == 0.0) {
+        not_kept.push("trigger offsets (one per run, within +-25 ms)");
+    }
+    if o.mount_rad.iter().all(|a| *a == 0.0) {
+        not_kept.push("IMU mount angles (roll, pitch, yaw)");
+    }
+    if !not_kept.is_empty() {
+        writeln!(
+            md,
+            "Looked for and not kept (they did not pay for themselves: chi2 saved in units of the tempering, against p ln(N / tau)): {}.\n",
+            not_kept.join("; ")
+        )?;
+    }
+    if let Some(e) = &o.dropped_at_re_decision {
+        writeln!(md, "`{e}` was chosen first, then dropped: with the nuisance parameters decided again with it, it no longer passed the acceptance rule.\n")?;
     }
     writeln!(md, "## Error before and after\n")?;
     writeln!(md, "| run | RMS roll rate before [rad/s] | after | peak roll error before [deg] | after | outcome match before | after |")?;
@@ -391,10 +421,27 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             post.walkers,
             post.acceptance
         )?;
-        writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % |")?;
-        writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
-        for p in post.summaries(&fam) {
-            writeln!(md, "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} |", p.name, p.mean, p.sd, p.p05, p.median, p.p95)?;
+        let m = &post.mixing;
+        if m.mixed {
+            writeln!(
+                md,
+                "The chains have mixed: {} kept steps, at least {} autocorrelation times, R-hat below {}.\n",
+                m.kept_steps,
+                super::posterior::MIXED_TAUS,
+                super::posterior::MAX_R_HAT
+            )?;
+        } else {
+            let tau = m.tau_steps.iter().cloned().fold(0.0, f64::max);
+            writeln!(md, "**The chains have not mixed**: {} kept steps are {:.1} autocorrelation times (tau up to {tau:.1} steps; {} are needed) or an R-hat is {} or more: the intervals are indicative, not converged (more `--mcmc-steps`).\n", m.kept_steps, m.kept_steps as f64 / tau.max(1e-9), super::posterior::MIXED_TAUS, super::posterior::MAX_R_HAT)?;
+        }
+        writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % | tau [steps] | ESS | R-hat |")?;
+        writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |")?;
+        for (i, p) in post.summaries(&fam).iter().enumerate() {
+            writeln!(
+                md,
+                "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} | {:.1} | {:.0} | {:.3} |",
+                p.name, p.mean, p.sd, p.p05, p.median, p.p95, m.tau_steps[i], m.ess[i], m.r_hat[i]
+            )?;
         }
         let ridges = post.ridges_in_words();
         if ridges.is_empty() {
@@ -421,6 +468,92 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
     for i in &images {
         writeln!(md, "![{i}]({i})\n")?;
     }
+    writeln!(md, "\n## Time per stage\n")?;
+    writeln!(md, "| stage | wall [s] |")?;
+    writeln!(md, "| --- | --- |")?;
+    for t in &o.stage_times {
+        writeln!(md, "| {} | {:.1} |", t.stage, t.wall_s)?;
+    }
+    writeln!(md, "| whole calibration (up to the report) | {wall_s:.1} |")?;
     write_atomic(&dir.join("report.md"), md.as_bytes())?;
     Ok(j)
+}
+
+/// report.md's first section: what a user acts on. Whether the model is fit
+/// for predicting rollover and why not, its error on the critical speed in
+/// km/h (each run's speed-equivalent error), the held-out outcomes, then the
+/// residual's diagnosis (per-channel chi2/N and correlation time).
+fn fit_for_prediction(md: &mut String, o: &Calibration) -> std::fmt::Result {
+    use std::fmt::Write;
+    let a = &o.adequacy;
+    writeln!(md, "## Fit for prediction\n")?;
+    if a.adequate {
+        writeln!(md, "**Adequate for predicting rollover**: every measured and held-out outcome reproduced, no parameter at a search bound, model error within {} km/h.\n", super::adequacy::MODEL_ERROR_TOLERANCE_KMH)?;
+    } else {
+        writeln!(
+            md,
+            "**Not adequate for predicting rollover as it stands** (predictions carry the model error below; read them as such):\n"
+        )?;
+        for r in &a.reasons {
+            writeln!(md, "- {r}")?;
+        }
+        writeln!(md)?;
+    }
+    if let Some(m) = &o.model_error {
+        writeln!(
+            md,
+            "**Model error on the critical speed: +-{:.2} km/h** (90 %: +-{:.2} km/h, Student t with {} degrees of freedom; {}). `rollmap predict` and posterior studies widen their intervals by it.\n",
+            m.vcrit_sd_mps * 3.6,
+            m.half_width_90_mps() * 3.6,
+            m.dof,
+            if m.kind == "held_out" { "each run predicted by the model calibrated on the other runs" } else { "one or two runs: each run's shift under the all-runs model, an optimistic figure" }
+        )?;
+        writeln!(
+            md,
+            "| run | sled speed [km/h] | yaw [deg] | speed at which the model reproduces it best [km/h] | speed-equivalent error [km/h] |"
+        )?;
+        writeln!(md, "| --- | --- | --- | --- | --- |")?;
+        for r in &m.runs {
+            writeln!(
+                md,
+                "| {} | {:.2} | {} | {:.2} | {:+.2}{} |",
+                r.id,
+                r.sled_speed_mps * 3.6,
+                r.yaw_deg,
+                (r.sled_speed_mps + r.shift_mps) * 3.6,
+                r.shift_mps * 3.6,
+                if r.at_limit { " (at the search limit)" } else { "" }
+            )?;
+        }
+        writeln!(md)?;
+    }
+    if !o.held_out_final.is_empty() {
+        let hit = o
+            .held_out_final
+            .iter()
+            .filter(|h| matches!((h.measured_rolled_over, h.predicted_rolled_over), (Some(m), Some(p)) if m == p))
+            .count();
+        writeln!(
+            md,
+            "Held-out outcomes: {hit} of {} runs predicted right by the model calibrated on the other runs{}.\n",
+            o.held_out_final.len(),
+            if a.held_out_misses.is_empty() { String::new() } else { format!(" (missed: {})", a.held_out_misses.join(", ")) }
+        )?;
+    }
+    if !a.channels.is_empty() {
+        writeln!(md, "Residual diagnosis (final model, compared window): chi2/N 1 and correlation time 1 sample mean the residual is the sensor's white noise.\n")?;
+        writeln!(md, "| channel | chi2/N | correlation time [samples] |")?;
+        writeln!(md, "| --- | --- | --- |")?;
+        for c in &a.channels {
+            writeln!(md, "| {} | {:.2} | {:.1} |", c.channel, c.chi2_per_sample, c.tau_samples)?;
+        }
+        writeln!(md)?;
+    }
+    for d in &a.diagnosis {
+        writeln!(md, "- {d}")?;
+    }
+    if !a.diagnosis.is_empty() {
+        writeln!(md)?;
+    }
+    Ok(())
 }

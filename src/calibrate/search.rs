@@ -6,128 +6,11 @@
 
 use super::least_squares::{levenberg_marquardt, Minimum};
 use super::objective::{Candidate, Fit, Problem};
+use super::space::{Budget, Family};
 use crate::engine::Backend;
-use crate::io::soil::EffectsSpec;
-use crate::physics::effects::{Search, EFFECTS};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::Serialize;
-
-/// One unknown: bounds, and whether it is searched in log space. For an
-/// effect's strength the searched coordinate may be the reciprocal of the
-/// parameter (src/physics/effects.rs `Search`); `x` vectors hold coordinates.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Param {
-    pub name: &'static str,
-    pub lo: f64,
-    pub hi: f64,
-    pub log: bool,
-    /// The parameter value is 1 / coordinate (0: 0).
-    pub reciprocal: bool,
-}
-
-impl Param {
-    fn at_unit(&self, u: f64) -> f64 {
-        let u = u.clamp(0.0, 1.0);
-        if self.log {
-            (self.lo.ln() + u * (self.hi.ln() - self.lo.ln())).exp()
-        } else {
-            self.lo + u * (self.hi - self.lo)
-        }
-    }
-    fn unit_of_value(self, x: f64) -> f64 {
-        if self.log {
-            (x.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
-        } else {
-            (x - self.lo) / (self.hi - self.lo)
-        }
-    }
-    fn search(&self) -> Search {
-        Search { lo: self.lo, hi: self.hi, log: self.log, reciprocal: self.reciprocal }
-    }
-    /// The parameter value at a searched coordinate.
-    pub fn value(&self, x: f64) -> f64 {
-        self.search().value(x)
-    }
-    /// Its standard deviation from that of the coordinate (first order).
-    pub fn value_sigma(&self, x: f64, sigma: f64) -> f64 {
-        sigma * self.search().slope(x)
-    }
-}
-
-/// A model family: the baseline or the baseline with one effect of the library.
-#[derive(Clone, Debug, Serialize)]
-pub struct Family {
-    /// `baseline` or an effect's name (src/physics/effects.rs).
-    pub name: &'static str,
-    /// The effect's family (`baseline` for the baseline).
-    pub family: &'static str,
-    /// In words, for the report.
-    pub words: &'static str,
-    pub params: Vec<Param>,
-}
-
-pub fn soil_params() -> Vec<Param> {
-    let p = |name, lo, hi| Param { name, lo, hi, log: true, reciprocal: false };
-    vec![p("c_s_npm", 300.0, 3.0e5), p("d_s_nspm", 10.0, 1.0e4), p("mu_sn", 1.0e-4, 1.0)]
-}
-
-/// The baseline and the effects library as calibration candidates, one free
-/// parameter each (the effect's strength, searched as the table says).
-pub fn families() -> Vec<Family> {
-    let mut out =
-        vec![Family { name: "baseline", family: "baseline", words: "the paper's soil model (no extra effect)", params: soil_params() }];
-    for e in EFFECTS {
-        let mut params = soil_params();
-        let s = e.search;
-        params.push(Param { name: e.strength().name, lo: s.lo, hi: s.hi, log: s.log, reciprocal: s.reciprocal });
-        out.push(Family { name: e.name, family: e.family, words: e.words, params });
-    }
-    out
-}
-
-impl Family {
-    /// Parameter values at unit coordinates.
-    pub fn at_unit(&self, u: &[f64]) -> Vec<f64> {
-        self.params.iter().zip(u).map(|(p, &v)| p.at_unit(v)).collect()
-    }
-
-    pub fn candidate(&self, x: &[f64]) -> Candidate {
-        let mut e = EffectsSpec::default();
-        if let Some(p) = self.params.get(3) {
-            e.set(p.name, p.value(x[3]));
-        }
-        Candidate { c_s_npm: x[0], d_s_nspm: x[1], mu_sn: x[2], effects: e }
-    }
-    /// The neutral (off) value of the effect parameter, as a searched coordinate.
-    pub fn neutral(&self) -> Option<f64> {
-        self.params.get(3).map(|p| {
-            let neutral = crate::physics::effects::effect(self.name).expect("a family is an effect of the table").strength().neutral;
-            p.search().coordinate(neutral)
-        })
-    }
-}
-
-/// How much searching: candidates in the global stage, per local round, rounds.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Budget {
-    pub global: usize,
-    pub local: usize,
-    pub rounds: usize,
-    /// Nelder-Mead polish on the whole window: starts and evaluations per start.
-    pub polish_starts: usize,
-    pub polish_evals: usize,
-    /// Posterior sampling of the final family (posterior.rs): walkers and
-    /// steps of the ensemble sampler (0 steps: none, Gauss-Newton sigmas only).
-    pub walkers: usize,
-    pub mcmc_steps: usize,
-}
-
-impl Default for Budget {
-    fn default() -> Self {
-        Budget { global: 600, local: 48, rounds: 12, polish_starts: 6, polish_evals: 160, walkers: 32, mcmc_steps: 60 }
-    }
-}
 
 /// Nelder-Mead in the unit cube (clamped), from `u0` with initial step `step`.
 /// Returns (best point, its value, evaluations).
@@ -196,6 +79,9 @@ pub struct Calibrated {
     /// One standard deviation per parameter (Gauss-Newton), same order as the family's params.
     pub sigma: Vec<f64>,
     pub evaluations: usize,
+    /// The search stopped before its polish: after the global and local
+    /// stages the family was not below the chi2 it had to beat ([`calibrate_or_stop`]).
+    pub stopped_early: bool,
 }
 
 /// Calibrates one family. `start` (unit coordinates) seeds the populations,
@@ -216,6 +102,25 @@ pub fn calibrate(
     seed: u64,
     start: Option<Vec<f64>>,
     ev: &Backend,
+) -> anyhow::Result<Calibrated> {
+    calibrate_or_stop(problem, family, budget, seed, start, ev, None)
+}
+
+/// [`calibrate`], stopped before the Nelder-Mead polish (the costly CPU
+/// part) when after the global and local stages and a Levenberg-Marquardt
+/// descent from their best two points the best candidate is not below
+/// `stop_unless_below`: a family that by then has not found a lower chi2
+/// than that will not pass the acceptance rule (which asks for much more).
+/// (The descent first: soil_plasticity's effect, its neutral value at a
+/// bound, is not found by the populations, only by the polish.)
+pub fn calibrate_or_stop(
+    problem: &Problem,
+    family: &Family,
+    budget: &Budget,
+    seed: u64,
+    start: Option<Vec<f64>>,
+    ev: &Backend,
+    stop_unless_below: Option<f64>,
 ) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -288,26 +193,40 @@ pub fn calibrate(
         scores = eval_in(full, &pop)?;
         evaluations += pop.len();
     }
-    // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
-    let mut idx: Vec<usize> = (0..pop.len()).collect();
-    idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
-    let starts: Vec<Vec<f64>> = idx.iter().take(budget.polish_starts).map(|&i| pop[i].clone()).collect();
     let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
-    let polished: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
-    for (u, sc, n) in polished {
-        evaluations += n;
-        pop.push(u);
-        scores.push(sc);
+    // Down the valley by Levenberg-Marquardt from the best two points.
+    let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize| {
+        let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
+        idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+        let lm: Vec<Minimum> =
+            idx.iter().take(2).collect::<Vec<_>>().par_iter().map(|&&i| levenberg_marquardt(&stages[full], family, &pop[i])).collect();
+        for m in lm {
+            *evaluations += m.evaluations;
+            pop.push(m.u);
+            scores.push(m.chi2);
+        }
+    };
+    // With a chi2 to beat, Levenberg-Marquardt first (a few dozen
+    // evaluations): a family still not below it is not polished further.
+    let mut stopped_early = false;
+    if let Some(limit) = stop_unless_below {
+        lm_from_best(&mut pop, &mut scores, &mut evaluations);
+        let best = scores.iter().cloned().fold(f64::INFINITY, f64::min);
+        // (A NaN best counts as not below.)
+        stopped_early = best.partial_cmp(&limit) != Some(std::cmp::Ordering::Less);
     }
-    // Then down the valley by Levenberg-Marquardt from the best two points.
-    let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
-    idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
-    let lm: Vec<Minimum> =
-        idx.iter().take(2).collect::<Vec<_>>().par_iter().map(|&&i| levenberg_marquardt(&stages[full], family, &pop[i])).collect();
-    for m in lm {
-        evaluations += m.evaluations;
-        pop.push(m.u);
-        scores.push(m.chi2);
+    if !stopped_early {
+        // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
+        let mut idx: Vec<usize> = (0..pop.len()).collect();
+        idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+        let starts: Vec<Vec<f64>> = idx.iter().take(budget.polish_starts).map(|&i| pop[i].clone()).collect();
+        let polished: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+        for (u, sc, n) in polished {
+            evaluations += n;
+            pop.push(u);
+            scores.push(sc);
+        }
+        lm_from_best(&mut pop, &mut scores, &mut evaluations);
     }
     // The seed (for an effect: the baseline optimum with the effect off) stays
     // a candidate, so that a family that contains the baseline never ends worse.
@@ -331,13 +250,18 @@ pub fn calibrate(
     let x = to_x(&pop[bi]);
     let candidate = family.candidate(&x);
     let sigma = covariance(problem, family, &x, &fit);
-    Ok(Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1 })
+    Ok(Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1, stopped_early })
 }
 
 /// Gauss-Newton standard deviations at the optimum: cov = s^2 (J^T J)^-1 of
 /// the weighted residual vector, by forward differences (s^2 = chi2 / (N - p)).
 fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f64> {
     let d = x.len();
+    // The IMU residuals at the optimum's biases. (The objective's own
+    // residual_vector, biases eliminated at every point and the video roll
+    // included, was tried: these sigmas only seed the posterior's walkers,
+    // and with chains that do not mix in the default 60 steps the other
+    // starting ball moved the 10-seed coverage of c_S from 8 to 7 of 10.)
     let resid = |x: &[f64]| -> Vec<f64> {
         let sims = problem.simulate_window(&family.candidate(x));
         let mut out = vec![];
@@ -370,16 +294,6 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
     }
 }
 
-/// The unit coordinate of one parameter value (not clamped: outside [0, 1] when out of bounds).
-pub fn unit_of_param(p: &Param, x: f64) -> f64 {
-    p.unit_of_value(x)
-}
-
-/// Unit coordinates of a family's parameters (for seeding).
-pub fn unit_of(family: &Family, x: &[f64]) -> Vec<f64> {
-    family.params.iter().zip(x).map(|(p, &v)| p.unit_of_value(v).clamp(0.0, 1.0)).collect()
-}
-
 /// Refines a family's calibration by Nelder-Mead on the whole window from
 /// other starting points (in unit coordinates); returns the better of the two.
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
@@ -399,7 +313,8 @@ pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, star
         let fit = problem.assess(&candidate);
         if (Problem::outcome_mismatches(&fit), score) < (Problem::outcome_mismatches(&best.fit), best.fit.objective) {
             let sigma = covariance(problem, family, &x, &fit);
-            best = Calibrated { family: best.family.clone(), x, candidate, fit, sigma, evaluations: best.evaluations };
+            best =
+                Calibrated { family: best.family.clone(), x, candidate, fit, sigma, evaluations: best.evaluations, stopped_early: false };
         }
     }
     best

@@ -61,6 +61,9 @@ pub struct SynthArgs {
     /// Integration step of the generator [s] (default: the engine's).
     #[arg(long)]
     pub dt_s: Option<f64>,
+    /// The generator's model fidelity (the calibration assumes `full`).
+    #[arg(long, default_value = "full", value_parser = crate::cli::gpu::parse_model)]
+    pub generator_model: rollmap::simulation::soil_trip::ModelKind,
     #[arg(long, long_help = format!("Switch on an effect the baseline lacks, NAME:param=value,... (repeatable): {}", rollmap::physics::effects::effect_forms()))]
     pub effect: Vec<String>,
 }
@@ -128,6 +131,7 @@ pub fn synth(a: SynthArgs) -> Result<()> {
                 bias_drift_gyro_radps2: drift[0],
                 bias_drift_acc_mps3: drift[1],
                 dt_s: a.dt_s,
+                generator_model: (a.generator_model != rollmap::simulation::soil_trip::ModelKind::Full).then_some(a.generator_model),
             }
         },
     };
@@ -195,13 +199,13 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 2000)]
     pub global: usize,
     /// Rounds of the local refinement.
-    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().rounds)]
+    #[arg(long, default_value_t = rollmap::calibrate::space::Budget::default().rounds)]
     pub rounds: usize,
     /// Walkers of the posterior's ensemble sampler.
-    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().walkers)]
+    #[arg(long, default_value_t = rollmap::calibrate::space::Budget::default().walkers)]
     pub walkers: usize,
     /// Steps of the ensemble sampler (half of them burn-in; 0: no posterior, Gauss-Newton sigmas only).
-    #[arg(long, default_value_t = rollmap::calibrate::search::Budget::default().mcmc_steps)]
+    #[arg(long, default_value_t = rollmap::calibrate::space::Budget::default().mcmc_steps)]
     pub mcmc_steps: usize,
     /// Where the search's populations are evaluated: the GPU residual kernel or the CPU reference.
     #[arg(long, value_enum, default_value_t = super::gpu::BackendKind::Gpu)]
@@ -218,19 +222,11 @@ pub struct CalibrateArgs {
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    use rollmap::calibrate::{close_the_loop, objective::Problem, report, search::Budget};
+    use rollmap::calibrate::{close_the_loop, objective::Problem, report, space::Budget};
     let t0 = std::time::Instant::now();
     let s = Series::load(&a.dir)?;
     for d in &s.defects {
         eprintln!("series defect: {d}");
-    }
-    let known: Vec<&str> = rollmap::calibrate::search::families().iter().skip(1).map(|f| f.name).collect();
-    for e in &a.effects {
-        anyhow::ensure!(
-            known.contains(&e.as_str()) || (e == "none" && a.effects.len() == 1),
-            "--effects: unknown effect `{e}` (known: {}; or `none` alone: the baseline only)",
-            known.join(", ")
-        );
     }
     let vehicle_ref = {
         let p = a.dir.join(&s.spec.vehicle);
@@ -251,7 +247,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         indicatif::ProgressStyle::with_template("calibrating [{bar:20}] {pos}/{len} {msg} ({elapsed})").unwrap().progress_chars("=> "),
     );
     let t_bar = std::time::Instant::now();
+    // When stderr is a log file (no bar drawn), each stage still says itself.
+    let log = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let last = std::cell::RefCell::new(String::new());
     let o = close_the_loop(&problem, &budget, a.seed, &a.effects, &ev, &|s| {
+        if log && *last.borrow() != s.family {
+            eprintln!("calibrate: {} ({} model evaluations, {:.0} s)", s.family, s.evaluations, t_bar.elapsed().as_secs_f64());
+            *last.borrow_mut() = s.family.to_string();
+        }
         bar.set_length(s.total as u64);
         bar.set_position(s.done as u64);
         let rate = s.evaluations as f64 / t_bar.elapsed().as_secs_f64().max(1e-9);
@@ -354,20 +357,41 @@ pub fn predict(a: PredictArgs) -> Result<()> {
         p.elapsed_s,
         p.instance_steps as f64 / p.elapsed_s.max(1e-9)
     );
+    match (p.model_error_sd_kmh, p.model_error_dof) {
+        (Some(sd), Some(dof)) => println!(
+            "  model error carried: +-{sd:.2} km/h on the critical speed at a measured yaw ({dof} degrees of freedom), growing away from the measured yaws (report.md \"Fit for prediction\")"
+        ),
+        _ => println!("  no model error in this calibration (made by an older rollmap?): the intervals are the posterior's alone"),
+    }
     for v in &p.v_crit {
         // A null quantile lies outside the grid: below it where most samples roll at the lowest speed.
         let below = v.below_grid > 0.5;
         let kmh = |x: Option<f64>| {
             x.map(|x| format!("{x:.1}")).unwrap_or_else(|| if below { format!("< {lo:.1}") } else { format!("> {hi:.1}") })
         };
+        let bounds = match v.measured_bounds_kmh {
+            [None, None] => String::new(),
+            [l, u] => format!(
+                "; measured runs bound it to ({}, {}]{}",
+                l.map_or("-inf".into(), |x| format!("{x:.1}")),
+                u.map_or("inf".into(), |x| format!("{x:.1}")),
+                if v.outcomes_consistent { "" } else { " (CONTRADICTED by the model: not applied)" }
+            ),
+        };
         println!(
-            "  yaw {:5.1} deg: critical sled speed median {} km/h, 90 % interval [{}, {}] km/h (point estimate {})",
+            "  yaw {:5.1} deg: critical sled speed median {} km/h, 90 % interval [{}, {}] km/h (model error +-{:.2}; posterior alone [{}, {}], point estimate {}){bounds}",
             v.yaw_deg,
             kmh(v.median_kmh),
             kmh(v.p05_kmh),
             kmh(v.p95_kmh),
+            v.model_error_sd_kmh.unwrap_or(0.0),
+            kmh(v.posterior_p05_kmh),
+            kmh(v.posterior_p95_kmh),
             kmh(v.at_estimate_kmh)
         );
+        if v.no_threshold > 0 {
+            println!("    {} posterior samples gave no threshold (undecided, diverged or not monotone) and are left out", v.no_threshold);
+        }
     }
     if let Some(dir) = &a.out {
         println!("  wrote {}/predict.csv and predict.png", dir.display());

@@ -26,6 +26,24 @@ pub struct SoilFile {
     /// Effects the baseline lacks (docs/model.md), all off by default.
     #[serde(default)]
     pub effects: EffectsSpec,
+    /// A calibrated soil's demonstrated model error (written by `rollmap
+    /// calibrate`; information for the reader and for studies, not physics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error: Option<SoilModelError>,
+}
+
+/// How far off in sled speed the model calibrated to this soil predicts runs
+/// it has not seen (docs/calibration.md "Predictive uncertainty").
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SoilModelError {
+    /// Scale of the error on the critical speed [m/s].
+    pub vcrit_sd_mps: f64,
+    /// Its degrees of freedom (runs behind it).
+    pub dof: usize,
+    /// `held_out` or `in_sample`.
+    #[serde(default)]
+    pub kind: String,
 }
 
 /// The effects of a soil file's `[effects]` table (src/physics/effects.rs
@@ -48,7 +66,17 @@ pub fn default_soil() -> Result<SoilFile, DataError> {
 impl SoilFile {
     /// A soft soil bed from its parameters (no name), as studies and calibration build them.
     pub fn bed(c_s_npm: f64, d_s_nspm: f64, mu_sn: f64, v_eps_mps: f64, effects: EffectsSpec) -> Self {
-        SoilFile { name: String::new(), description: String::new(), rigid: false, c_s_npm, d_s_nspm, mu_sn, v_eps_mps, effects }
+        SoilFile {
+            name: String::new(),
+            description: String::new(),
+            rigid: false,
+            c_s_npm,
+            d_s_nspm,
+            mu_sn,
+            v_eps_mps,
+            effects,
+            model_error: None,
+        }
     }
 
     pub fn rigid() -> Self {
@@ -61,6 +89,7 @@ impl SoilFile {
             mu_sn: 0.0,
             v_eps_mps: default_v_eps(),
             effects: EffectsSpec::default(),
+            model_error: None,
         }
     }
 
@@ -79,6 +108,9 @@ impl SoilFile {
         c.positive("c_s_npm", self.c_s_npm)?;
         c.positive("d_s_nspm", self.d_s_nspm)?;
         c.non_negative("mu_sn", self.mu_sn)?;
+        if let Some(m) = &self.model_error {
+            c.non_negative("model_error.vcrit_sd_mps", m.vcrit_sd_mps)?;
+        }
         if let Err((name, problem)) = self.effects.validate() {
             c.rule(&format!("effects.{name}"), false, &problem)?;
         }

@@ -56,6 +56,8 @@ pub struct Realism {
     pub bias_drift_acc_mps3: f64,
     /// Integration step of the generator [s] (the calibration uses its own default).
     pub dt_s: Option<f64>,
+    /// The generator's model fidelity (None: the full model, which the calibration assumes).
+    pub generator_model: Option<ModelKind>,
 }
 
 fn gaussian(rng: &mut impl Rng) -> f64 {
@@ -99,7 +101,7 @@ pub fn write_series(spec: &SynthSpec, dir: &Path) -> Result<[f64; 6]> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut entries = vec![];
     for (id, speed, yaw) in &spec.runs {
-        let (o, rows) = run_soil_trip(ModelKind::Full, &vp, &soil, *speed, yaw.to_radians(), &integ, true);
+        let (o, rows) = run_soil_trip(re.generator_model.unwrap_or(ModelKind::Full), &vp, &soil, *speed, yaw.to_radians(), &integ, true);
         ensure!(!o.diverged, "run {id}: the simulation diverged");
         let mut w = csv::Writer::from_writer(vec![]);
         let mut header = vec!["t_s"];

@@ -1,0 +1,328 @@
+//! The model's own demonstrated error, in the user's units: how far off in
+//! sled speed the calibrated model is about what decides a run's outcome.
+//!
+//! Why: under model error (another tire, an effect the library lacks, a
+//! vehicle parameter that is not quite right) the soil parameters are still
+//! pinned down well by the data, so the posterior over them is narrow, and a
+//! critical speed computed from it inherits that narrowness (measured: a 90 %
+//! interval of 0.03 km/h, 1 km/h away from the truth). What the data do show
+//! is how well the model reproduces what decides rollover: for each run, the
+//! sled speed at which the model reproduces its peak roll angle (a run that
+//! did not roll over) or its time to 45 deg (one that did). A correct model
+//! does so at the speed the run was driven; a wrong one needs the sled
+//! faster or slower. That shift, the run's *speed-equivalent error*, is how
+//! far off the critical speed is, in the same units. With three runs or more
+//! each run is predicted by the model calibrated on the others (held out);
+//! with one or two by the all-runs model (one training run does not identify
+//! the soil). With two yaws or more, each yaw is held out as a whole, and the
+//! shifts there, over the distance to the nearest training yaw, give how the
+//! error grows away from the measured yaws (else an assumed slope).
+//!
+//! Assumptions (docs/calibration.md "Predictive uncertainty"): the critical
+//! speed's error at a new condition is distributed like the runs'
+//! speed-equivalent errors, centred on zero, with a scale estimated from them
+//! as their RMS, so with n runs the discrepancy is a Student t with n degrees
+//! of freedom; it grows in quadrature with the yaw distance to the nearest
+//! measured run.
+
+use super::objective::{Candidate, Problem};
+use serde::{Deserialize, Serialize};
+
+/// The largest shift searched, as a share of the run's sled speed.
+pub const MAX_SHIFT_SHARE: f64 = 0.3;
+
+/// One run's speed-equivalent error.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunSpeedError {
+    pub id: String,
+    pub sled_speed_mps: f64,
+    pub yaw_deg: f64,
+    /// The sled-speed shift [m/s] at which the model calibrated on the other
+    /// runs reproduces this run best (positive: the model needs it faster).
+    pub shift_mps: f64,
+    /// The shift ended at the search's limit (+-MAX_SHIFT_SHARE of the speed):
+    /// the model is off by at least this much.
+    pub at_limit: bool,
+}
+
+/// A run's speed-equivalent error when its whole yaw is held out.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct YawHeldOut {
+    pub run: RunSpeedError,
+    /// How far its yaw is from the nearest yaw of the training runs [deg].
+    pub yaw_distance_deg: f64,
+}
+
+/// The discrepancy a prediction carries on top of the posterior.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ModelError {
+    pub runs: Vec<RunSpeedError>,
+    /// Scale of the discrepancy on the critical speed at a measured yaw
+    /// [m/s]: the RMS of the runs' shifts.
+    pub vcrit_sd_mps: f64,
+    /// Its degrees of freedom (the number of runs that gave a shift).
+    pub dof: usize,
+    /// `held_out` (each run predicted by the model calibrated on the others)
+    /// or `in_sample` (one or two runs: the all-runs model, an optimistic figure).
+    pub kind: String,
+    /// Growth of the scale with the distance to the nearest measured yaw
+    /// [m/s per deg]: sd(yaw) = sqrt(vcrit_sd^2 + (slope d)^2).
+    pub yaw_slope_mps_per_deg: f64,
+    /// `held_out` (from the yaws held out as a whole) or `assumed`
+    /// (ASSUMED_YAW_SLOPE_MPS_PER_DEG: the series has one yaw).
+    pub yaw_slope_kind: String,
+    pub yaw_held_out: Vec<YawHeldOut>,
+}
+
+/// The yaw slope assumed when a series has runs at a single yaw, so the data
+/// cannot say how the model carries to another [m/s per deg]: 0.05 km/h per
+/// degree. ASSUMED, from the one case measured (docs/calibration.md): a
+/// series made with another tire, calibrated at yaw 0, is off by 1.35 km/h
+/// at 30 deg (0.045 km/h per degree).
+pub const ASSUMED_YAW_SLOPE_MPS_PER_DEG: f64 = 0.05 / 3.6;
+
+impl ModelError {
+    /// From the runs' shifts.
+    pub fn from_runs(runs: Vec<RunSpeedError>, kind: &str) -> Self {
+        let n = runs.len();
+        let sd = (runs.iter().map(|r| r.shift_mps * r.shift_mps).sum::<f64>() / n.max(1) as f64).sqrt();
+        ModelError {
+            runs,
+            vcrit_sd_mps: sd,
+            dof: n,
+            kind: kind.to_string(),
+            yaw_slope_mps_per_deg: ASSUMED_YAW_SLOPE_MPS_PER_DEG,
+            yaw_slope_kind: "assumed".into(),
+            yaw_held_out: vec![],
+        }
+    }
+
+    /// With the shifts of runs whose yaw was held out as a whole: the slope
+    /// is the RMS of shift / yaw distance over them (the part a measured yaw
+    /// already has taken out), and they add to the degrees of freedom.
+    pub fn with_yaw_held_out(mut self, held: Vec<YawHeldOut>) -> Self {
+        let used: Vec<f64> = held
+            .iter()
+            .filter(|h| h.yaw_distance_deg > 0.0)
+            .map(|h| {
+                let excess = (h.run.shift_mps.powi(2) - self.vcrit_sd_mps.powi(2)).max(0.0);
+                excess / h.yaw_distance_deg.powi(2)
+            })
+            .collect();
+        if !used.is_empty() {
+            self.yaw_slope_mps_per_deg = (used.iter().sum::<f64>() / used.len() as f64).sqrt();
+            self.yaw_slope_kind = "held_out".into();
+        }
+        self.yaw_held_out = held;
+        self
+    }
+
+    /// The scale at a yaw `d` degrees from the nearest measured one [m/s].
+    pub fn sd_at_mps(&self, yaw_distance_deg: f64) -> f64 {
+        (self.vcrit_sd_mps.powi(2) + (self.yaw_slope_mps_per_deg * yaw_distance_deg).powi(2)).sqrt()
+    }
+    /// The half-width of the central 90 % interval of the discrepancy [m/s].
+    pub fn half_width_90_mps(&self) -> f64 {
+        self.vcrit_sd_mps * student_t_quantile(0.95, self.dof.max(1) as f64)
+    }
+}
+
+/// The roll angle whose crossing time marks a rollover run's timing [deg]:
+/// past the compared window (25 deg), well short of the roof.
+pub const TIMING_ROLL_DEG: f64 = 45.0;
+
+/// How far the simulated run at sled speed `v` is from the measured run `k`
+/// in what decides rollover, as a number that grows with the speed and is 0
+/// where they agree: for a run that did not roll over, the simulated peak
+/// roll angle minus the measured one [deg]; for one that did, the measured
+/// time to TIMING_ROLL_DEG minus the simulated one [s] (-1 s when the
+/// simulation never gets there within the record).
+fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::SoilParams<f64>, v: f64, measured: &[Option<f64>]) -> f64 {
+    let mut run = problem.series.runs[k].clone();
+    run.entry.sled_speed_mps = v;
+    let n = run.t_s.len();
+    let sim = super::objective::simulate(&problem.vp, soil, &run, n, false, &problem.integ);
+    if sim.diverged {
+        return f64::NAN;
+    }
+    let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
+    if rolled {
+        let cross = |r: &mut dyn Iterator<Item = Option<f64>>| {
+            r.enumerate().find(|(_, x)| x.is_some_and(|x| x.abs() >= TIMING_ROLL_DEG)).map(|(i, _)| i)
+        };
+        let Some(km) = cross(&mut measured.iter().copied()) else { return f64::NAN };
+        match cross(&mut sim.roll_deg.iter().map(|&x| Some(x))) {
+            Some(ks) => run.t_s[km] - run.t_s[ks.min(n - 1)],
+            None => -1.0,
+        }
+    } else {
+        let peak = |r: &mut dyn Iterator<Item = f64>| r.fold(0.0f64, |a, b| a.max(b.abs()));
+        peak(&mut sim.roll_deg.iter().copied().take(n)) - peak(&mut measured.iter().flatten().copied())
+    }
+}
+
+/// The speed shift [m/s] at which candidate `cand` reproduces what decides
+/// series run `k`'s outcome (its peak roll angle, or its time to
+/// TIMING_ROLL_DEG when it rolled over), and whether it ended at the
+/// search's limit. The compared window of the fit cannot say this: while
+/// the wheels slide the soil's shear is Coulomb-like, so the first 25 deg
+/// of roll hardly depend on the sled speed above the threshold; what does
+/// is how far the roll goes, or how soon. Bisection on the margin, which
+/// grows with the speed, within +-MAX_SHIFT_SHARE of the speed.
+pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, bool) {
+    let v0 = problem.series.runs[k].entry.sled_speed_mps;
+    let limit = MAX_SHIFT_SHARE * v0;
+    let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
+    let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
+    let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured);
+    let g0 = g(0.0);
+    if !g0.is_finite() {
+        return (0.0, false);
+    }
+    // The margin grows with the speed: a positive one needs a slower sled.
+    let far = if g0 > 0.0 { -limit } else { limit };
+    let gf = g(far);
+    if gf.is_finite() && gf.signum() == g0.signum() {
+        return (far, true);
+    }
+    let (mut a, mut b) = (0.0f64, far);
+    while (b - a).abs() > 2e-3 * v0 {
+        let m = 0.5 * (a + b);
+        let gm = g(m);
+        if gm.is_finite() && gm.signum() == g0.signum() {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    let dv = 0.5 * (a + b);
+    (dv, false)
+}
+
+/// Quantile of Student's t distribution with `nu` degrees of freedom (by
+/// bisection on its CDF, which is the regularised incomplete beta function).
+pub fn student_t_quantile(p: f64, nu: f64) -> f64 {
+    let (mut lo, mut hi) = (-1e3, 1e3);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if student_t_cdf(mid, nu) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// CDF of Student's t distribution with `nu` degrees of freedom.
+pub fn student_t_cdf(t: f64, nu: f64) -> f64 {
+    let x = nu / (nu + t * t);
+    let tail = 0.5 * regularized_incomplete_beta(0.5 * nu, 0.5, x);
+    if t >= 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// I_x(a, b) by its continued fraction (Numerical Recipes' betacf, Lentz).
+fn regularized_incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    let cf = |a: f64, b: f64, x: f64| {
+        let tiny = 1e-300;
+        let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+        let mut c = 1.0;
+        let mut d = 1.0 - qab * x / qap;
+        if d.abs() < tiny {
+            d = tiny;
+        }
+        d = 1.0 / d;
+        let mut h = d;
+        for m in 1..300 {
+            let m = m as f64;
+            let m2 = 2.0 * m;
+            let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+            d = 1.0 + aa * d;
+            d = if d.abs() < tiny { tiny } else { d };
+            c = 1.0 + aa / c;
+            c = if c.abs() < tiny { tiny } else { c };
+            d = 1.0 / d;
+            h *= d * c;
+            let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+            d = 1.0 + aa * d;
+            d = if d.abs() < tiny { tiny } else { d };
+            c = 1.0 + aa / c;
+            c = if c.abs() < tiny { tiny } else { c };
+            d = 1.0 / d;
+            let del = d * c;
+            h *= del;
+            if (del - 1.0).abs() < 1e-14 {
+                break;
+            }
+        }
+        h
+    };
+    if x < (a + 1.0) / (a + b + 2.0) {
+        ln_front.exp() * cf(a, b, x) / a
+    } else {
+        1.0 - ln_front.exp() * cf(b, a, 1.0 - x) / b
+    }
+}
+
+/// ln Gamma(x) for x > 0 (Lanczos, g = 7, n = 9).
+fn ln_gamma(x: f64) -> f64 {
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let t = x + 7.5;
+    let s: f64 = C[0] + (1..9).map(|i| C[i] / (x + i as f64)).sum::<f64>();
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + s.ln()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn student_t_quantiles_match_the_tables() {
+        // Two-sided 90 % (one-sided 0.95) critical values.
+        for (nu, want) in [(1.0, 6.314), (2.0, 2.920), (4.0, 2.132), (6.0, 1.943), (30.0, 1.697), (1e6, 1.645)] {
+            let q = student_t_quantile(0.95, nu);
+            assert!((q - want).abs() < 2e-3, "nu {nu}: {q} against {want}");
+        }
+        assert!((student_t_cdf(0.0, 3.0) - 0.5).abs() < 1e-12);
+        assert!((student_t_cdf(-2.920, 2.0) - 0.05).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_discrepancy_scale_is_the_rms_of_the_shifts() {
+        let r = |s: f64| RunSpeedError { id: "a".into(), sled_speed_mps: 6.0, yaw_deg: 0.0, shift_mps: s, at_limit: false };
+        let m = ModelError::from_runs(vec![r(0.3), r(-0.4)], "held_out");
+        assert!((m.vcrit_sd_mps - (0.125f64).sqrt()).abs() < 1e-12);
+        assert_eq!(m.dof, 2);
+        assert!((m.half_width_90_mps() - 2.920 * m.vcrit_sd_mps).abs() < 2e-3);
+        assert_eq!(m.sd_at_mps(0.0), m.vcrit_sd_mps);
+        // A yaw held out as a whole, 30 deg from the training yaws, off by 1 m/s.
+        let m = m.with_yaw_held_out(vec![YawHeldOut { run: r(1.0), yaw_distance_deg: 30.0 }]);
+        assert_eq!(m.yaw_slope_kind, "held_out");
+        assert!((m.sd_at_mps(30.0) - 1.0).abs() < 1e-12, "{}", m.sd_at_mps(30.0));
+    }
+}
