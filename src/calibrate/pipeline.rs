@@ -14,7 +14,7 @@
 use super::held_out::{cross_validate, held_out_outcomes, model_error_of};
 use super::nuisance::{keep_nuisance, lm_only, mount_rounds, nuisances_again, trigger_rounds};
 use super::objective::Problem;
-use super::search::{calibrate, calibrate_or_stop, polish_from, Calibrated};
+use super::search::{calibrate, calibrate_or_stop, polish_from, Calibrated, StopRule};
 use super::space::{families, unit_of, Budget, Family};
 use super::{adequacy, posterior, rms_roll_rate, selection, Calibration, CandidateScore, Stage};
 use super::{MIN_ROLL_RATE_IMPROVEMENT, MIN_SYSTEMATIC_EXPLAINED};
@@ -22,10 +22,13 @@ use crate::engine::Backend;
 use serde::{Deserialize, Serialize};
 
 /// An effect family whose global and local stages and a Levenberg-Marquardt
-/// descent did not cut the baseline's chi2 by this share is not polished (when the baseline matches
-/// every outcome): acceptance asks for 20 % less RMS roll-rate error, which
-/// is a 36 % smaller roll-rate chi2.
+/// descent did not cut the baseline's chi2 by this share, or its RMS
+/// roll-rate error by EARLY_STOP_IMPROVEMENT, is not polished (when the
+/// baseline matches every outcome): acceptance asks for 20 % less RMS
+/// roll-rate error (MIN_ROLL_RATE_IMPROVEMENT).
 pub const EARLY_STOP_SHARE: f64 = 0.05;
+/// Half of what acceptance asks.
+pub const EARLY_STOP_IMPROVEMENT: f64 = 0.5 * MIN_ROLL_RATE_IMPROVEMENT;
 
 /// How long a stage took.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -137,10 +140,14 @@ fn nuisance(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()> {
 /// Every effect family of the library calibrated in turn, seeded with the
 /// baseline optimum (effect off), so that a nested family never does worse.
 fn effect_search(st: &mut State, progress: &dyn Fn(Stage), total: usize) -> anyhow::Result<()> {
-    // With every outcome matched, an effect must cut the chi2; one that has
-    // not cut it by EARLY_STOP_SHARE after the global and local stages and a
-    // descent is not polished (it could not pass the acceptance rule).
-    let stop = (Problem::outcome_mismatches(&st.cal.baseline.fit) == 0).then_some(st.cal.baseline.fit.objective * (1.0 - EARLY_STOP_SHARE));
+    // With every outcome matched, an effect must cut the error; one that has
+    // not cut the chi2 by EARLY_STOP_SHARE and the RMS roll-rate error by
+    // EARLY_STOP_IMPROVEMENT after the global and local stages and a descent
+    // is not polished (it could not pass the acceptance rule).
+    let stop = (Problem::outcome_mismatches(&st.cal.baseline.fit) == 0).then_some(StopRule {
+        chi2_below: st.cal.baseline.fit.objective * (1.0 - EARLY_STOP_SHARE),
+        rms_roll_rate_below: rms_roll_rate(&st.cal.baseline) * (1.0 - EARLY_STOP_IMPROVEMENT),
+    });
     for (n, &k) in st.library.iter().enumerate() {
         let fam = &st.families[k];
         progress(Stage { done: n + 1, total, family: fam.name, evaluations: st.evaluations });

@@ -106,13 +106,21 @@ pub fn calibrate(
     calibrate_or_stop(problem, family, budget, seed, start, ev, None)
 }
 
+/// When a family is not worth polishing: after the global and local stages
+/// and a Levenberg-Marquardt descent from their best two points, its best
+/// point's chi2 is not below `chi2_below`, or its RMS roll-rate error (over
+/// the compared window, all runs) not below `rms_roll_rate_below` [rad/s].
+#[derive(Clone, Copy, Debug)]
+pub struct StopRule {
+    pub chi2_below: f64,
+    pub rms_roll_rate_below: f64,
+}
+
 /// [`calibrate`], stopped before the Nelder-Mead polish (the costly CPU
-/// part) when after the global and local stages and a Levenberg-Marquardt
-/// descent from their best two points the best candidate is not below
-/// `stop_unless_below`: a family that by then has not found a lower chi2
-/// than that will not pass the acceptance rule (which asks for much more).
-/// (The descent first: soil_plasticity's effect, its neutral value at a
-/// bound, is not found by the populations, only by the polish.)
+/// part) when `stop` says the family is not worth it: one that by then has
+/// not come near what the acceptance rule asks will not pass it. (The
+/// descent first: soil_plasticity's effect, its neutral value at a bound, is
+/// not found by the populations, only by the polish.)
 pub fn calibrate_or_stop(
     problem: &Problem,
     family: &Family,
@@ -120,7 +128,7 @@ pub fn calibrate_or_stop(
     seed: u64,
     start: Option<Vec<f64>>,
     ev: &Backend,
-    stop_unless_below: Option<f64>,
+    stop: Option<StopRule>,
 ) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -209,11 +217,20 @@ pub fn calibrate_or_stop(
     // With a chi2 to beat, Levenberg-Marquardt first (a few dozen
     // evaluations): a family still not below it is not polished further.
     let mut stopped_early = false;
-    if let Some(limit) = stop_unless_below {
+    if let Some(rule) = stop {
         lm_from_best(&mut pop, &mut scores, &mut evaluations);
-        let best = scores.iter().cloned().fold(f64::INFINITY, f64::min);
-        // (A NaN best counts as not below.)
-        stopped_early = best.partial_cmp(&limit) != Some(std::cmp::Ordering::Less);
+        let bi = (0..pop.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+        stopped_early = match bi {
+            None => true,
+            Some(i) if scores[i] >= rule.chi2_below => true,
+            Some(i) => {
+                let fit = stages[full].fit(&family.candidate(&to_x(&pop[i])));
+                evaluations += 1;
+                let n = fit.runs.len().max(1) as f64;
+                let rms = (fit.runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / n).sqrt();
+                rms.is_nan() || rms >= rule.rms_roll_rate_below
+            }
+        };
     }
     if !stopped_early {
         // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
