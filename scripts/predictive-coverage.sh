@@ -80,8 +80,18 @@ for v, t in zip(p["v_crit"], truths):
     yaw = v["yaw_deg"]
     truth = float(t) if t else float("inf")
     lo, hi = v["p05_kmh"], v["p95_kmh"]
-    lo_ = lo if lo is not None else (-1e9 if v["below_grid"] > 0.5 else 1e9)
-    hi_ = hi if hi is not None else (-1e9 if v["below_grid"] > 0.5 else 1e9)
+    # A null quantile lies outside the grid: below it where most samples
+    # roll at the lowest speed, above it where most do not roll within it;
+    # with neither (no sample with a threshold) it covers nothing.
+    def side(x):
+        if x is not None:
+            return x
+        if v["below_grid"] > 0.5:
+            return float("-inf")
+        if v["above_grid"] > 0.5:
+            return float("inf")
+        return float("nan")
+    lo_, hi_ = side(lo), side(hi)
     plo, phi = v["posterior_p05_kmh"], v["posterior_p95_kmh"]
     covered = lo_ <= truth <= hi_
     pc = plo is not None and phi is not None and plo <= truth <= phi

@@ -188,7 +188,7 @@ pub fn assess(problem: &Problem, o: &Calibration) -> Adequacy {
     let model_error_kmh = o.model_error.as_ref().map(|m| m.vcrit_sd_mps * 3.6);
     if let Some(m) = &o.model_error {
         let worst = m.runs.iter().max_by(|a, b| a.shift_mps.abs().total_cmp(&b.shift_mps.abs()));
-        if m.vcrit_sd_mps * 3.6 > MODEL_ERROR_TOLERANCE_KMH || m.runs.iter().any(|r| r.at_limit) {
+        if m.vcrit_sd_mps * 3.6 > MODEL_ERROR_TOLERANCE_KMH || m.runs.iter().any(|r| r.at_limit && r.excess_sq() > 0.0) {
             reasons.push(format!(
                 "the model is off by +-{:.2} km/h in sled speed when it predicts a run it has not seen (tolerance {MODEL_ERROR_TOLERANCE_KMH} km/h){}: critical speeds from it carry that error (the predictive intervals include it)",
                 m.vcrit_sd_mps * 3.6,

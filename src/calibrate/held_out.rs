@@ -77,6 +77,8 @@ pub struct HeldOutOutcome {
     pub speed_shift_mps: f64,
     /// That shift ended at the search's limit.
     pub shift_at_limit: bool,
+    /// The shift's own noise [m/s] (model_error.rs).
+    pub shift_noise_mps: f64,
 }
 
 /// Leave-one-run-out outcome prediction of a family (`posterior`: of that
@@ -102,8 +104,11 @@ pub fn held_out_outcomes(
             let cand = fam.candidate(&fam.at_unit(&u));
             let fit = held.assess(&cand);
             let run = &problem.series.runs[k];
-            let (shift, at_limit) =
-                if post.is_some() && problem.runs.len() >= 3 { model_error::best_speed_shift(problem, k, &cand) } else { (0.0, false) };
+            let (shift, at_limit, shift_noise) = if post.is_some() && problem.runs.len() >= 3 {
+                model_error::best_speed_shift(problem, k, &cand)
+            } else {
+                (0.0, false, 0.0)
+            };
             let (mut p, mut ess) = (None, None);
             if let Some(post) = post {
                 // The fold's own posterior (the training runs' tempered
@@ -132,6 +137,7 @@ pub fn held_out_outcomes(
                 p_samples: ess,
                 speed_shift_mps: shift,
                 shift_at_limit: at_limit,
+                shift_noise_mps: shift_noise,
             }
         })
         .collect()
@@ -146,14 +152,26 @@ pub fn held_out_outcomes(
 /// other yaws predicts its runs), which measures the error of carrying the
 /// model to a yaw it was not calibrated at.
 pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: &Budget) -> model_error::ModelError {
-    let speed_error = |k: usize, shift_mps: f64, at_limit: bool| {
+    let speed_error = |k: usize, shift_mps: f64, at_limit: bool, noise_mps: f64| {
         let e = &problem.series.runs[k].entry;
-        model_error::RunSpeedError { id: e.id.clone(), sled_speed_mps: e.sled_speed_mps, yaw_deg: e.yaw_deg, shift_mps, at_limit }
+        model_error::RunSpeedError {
+            id: e.id.clone(),
+            sled_speed_mps: e.sled_speed_mps,
+            yaw_deg: e.yaw_deg,
+            shift_mps,
+            at_limit,
+            noise_mps,
+        }
     };
     let fin = o.final_calibrated();
     let (runs, kind) = if problem.runs.len() >= 3 && o.held_out_final.len() == problem.runs.len() {
         (
-            problem.runs.iter().zip(&o.held_out_final).map(|(&k, h)| speed_error(k, h.speed_shift_mps, h.shift_at_limit)).collect(),
+            problem
+                .runs
+                .iter()
+                .zip(&o.held_out_final)
+                .map(|(&k, h)| speed_error(k, h.speed_shift_mps, h.shift_at_limit, h.shift_noise_mps))
+                .collect(),
             "held_out",
         )
     } else {
@@ -161,8 +179,8 @@ pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: 
             .runs
             .par_iter()
             .map(|&k| {
-                let (s, l) = model_error::best_speed_shift(problem, k, &fin.candidate);
-                speed_error(k, s, l)
+                let (s, l, e) = model_error::best_speed_shift(problem, k, &fin.candidate);
+                speed_error(k, s, l, e)
             })
             .collect();
         (runs, "in_sample")
@@ -183,8 +201,8 @@ pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: 
                 let nearest = pt.runs.iter().map(|&i| (yaw_of(i) - yaw).abs()).fold(f64::INFINITY, f64::min);
                 held.iter()
                     .map(|&k| {
-                        let (s, l) = model_error::best_speed_shift(problem, k, &cand);
-                        model_error::YawHeldOut { run: speed_error(k, s, l), yaw_distance_deg: nearest }
+                        let (s, l, e) = model_error::best_speed_shift(problem, k, &cand);
+                        model_error::YawHeldOut { run: speed_error(k, s, l, e), yaw_distance_deg: nearest }
                     })
                     .collect()
             })

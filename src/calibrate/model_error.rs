@@ -43,6 +43,19 @@ pub struct RunSpeedError {
     /// The shift ended at the search's limit (+-MAX_SHIFT_SHARE of the speed):
     /// the model is off by at least this much.
     pub at_limit: bool,
+    /// The shift's own noise [m/s]: the margin's measurement noise over its
+    /// slope in speed (large for a run far from its threshold, whose peak
+    /// roll hardly depends on the speed).
+    #[serde(default)]
+    pub noise_mps: f64,
+}
+
+impl RunSpeedError {
+    /// shift^2 less noise^2, floored at 0.
+    pub fn excess_sq(&self) -> f64 {
+        let noise = if self.noise_mps.is_finite() { self.noise_mps } else { f64::INFINITY };
+        (self.shift_mps.powi(2) - noise.powi(2)).max(0.0)
+    }
 }
 
 /// A run's speed-equivalent error when its whole yaw is held out.
@@ -85,7 +98,8 @@ impl ModelError {
     /// From the runs' shifts.
     pub fn from_runs(runs: Vec<RunSpeedError>, kind: &str) -> Self {
         let n = runs.len();
-        let sd = (runs.iter().map(|r| r.shift_mps * r.shift_mps).sum::<f64>() / n.max(1) as f64).sqrt();
+        // Each shift's square less its own noise's (the part noise explains).
+        let sd = (runs.iter().map(|r| r.excess_sq()).sum::<f64>() / n.max(1) as f64).sqrt();
         ModelError {
             runs,
             vcrit_sd_mps: sd,
@@ -105,7 +119,7 @@ impl ModelError {
             .iter()
             .filter(|h| h.yaw_distance_deg > 0.0)
             .map(|h| {
-                let excess = (h.run.shift_mps.powi(2) - self.vcrit_sd_mps.powi(2)).max(0.0);
+                let excess = (h.run.excess_sq() - self.vcrit_sd_mps.powi(2)).max(0.0);
                 excess / h.yaw_distance_deg.powi(2)
             })
             .collect();
@@ -156,9 +170,59 @@ fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::Soil
             None => -1.0,
         }
     } else {
-        let peak = |r: &mut dyn Iterator<Item = f64>| r.fold(0.0f64, |a, b| a.max(b.abs()));
-        peak(&mut sim.roll_deg.iter().copied().take(n)) - peak(&mut measured.iter().flatten().copied())
+        let sim: Vec<Option<f64>> = sim.roll_deg.iter().take(n).map(|&x| Some(x)).collect();
+        smoothed_peak(&run.t_s, &sim) - smoothed_peak(&run.t_s, measured)
     }
+}
+
+/// Half-width of the moving average a peak roll angle is taken over [s]: the
+/// peak of a noisy signal is biased up by about three noise sds (measured:
+/// every run's shift came out positive on the generator's own series);
+/// averaged over +-10 ms at 1 kHz the bias is a seventh of that, and the
+/// simulated peak is taken the same way.
+pub const PEAK_SMOOTH_S: f64 = 0.01;
+
+/// The largest |moving average over +-PEAK_SMOOTH_S| of a signal (missing samples skipped).
+fn smoothed_peak(t: &[f64], x: &[Option<f64>]) -> f64 {
+    let mut best = 0.0f64;
+    let (mut lo, mut hi) = (0usize, 0usize);
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for k in 0..x.len().min(t.len()) {
+        while hi < x.len().min(t.len()) && t[hi] <= t[k] + PEAK_SMOOTH_S {
+            if let Some(v) = x[hi] {
+                sum += v;
+                cnt += 1;
+            }
+            hi += 1;
+        }
+        while t[lo] < t[k] - PEAK_SMOOTH_S {
+            if let Some(v) = x[lo] {
+                sum -= v;
+                cnt -= 1;
+            }
+            lo += 1;
+        }
+        if cnt > 0 {
+            best = best.max((sum / cnt as f64).abs());
+        }
+    }
+    best
+}
+
+/// How well a margin is known from the measurement: the noise of a smoothed
+/// peak [deg] (the roll angle's noise over the samples averaged), or of a
+/// crossing time [s] (one sample interval).
+fn margin_noise(problem: &Problem, k: usize, rolled: bool) -> f64 {
+    let run = &problem.series.runs[k];
+    let dt = if run.t_s.len() > 1 { (run.t_s[run.t_s.len() - 1] - run.t_s[0]) / (run.t_s.len() - 1) as f64 } else { 1e-3 };
+    if rolled {
+        return dt;
+    }
+    let window = (2.0 * PEAK_SMOOTH_S / dt).max(1.0);
+    // Without a video channel the roll angle is the integrated gyro: its
+    // noise grows as sigma_gyro dt sqrt(samples); take it at half a second.
+    let sd = problem.sigma_roll.unwrap_or_else(|| (problem.sigma[0] * dt * (0.5 / dt).sqrt()).to_degrees());
+    sd / window.sqrt()
 }
 
 /// The speed shift [m/s] at which candidate `cand` reproduces what decides
@@ -169,21 +233,35 @@ fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::Soil
 /// of roll hardly depend on the sled speed above the threshold; what does
 /// is how far the roll goes, or how soon. Bisection on the margin, which
 /// grows with the speed, within +-MAX_SHIFT_SHARE of the speed.
-pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, bool) {
+pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, bool, f64) {
     let v0 = problem.series.runs[k].entry.sled_speed_mps;
     let limit = MAX_SHIFT_SHARE * v0;
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
     let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
+    let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
     let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured);
     let g0 = g(0.0);
     if !g0.is_finite() {
-        return (0.0, false);
+        return (0.0, false, f64::INFINITY);
     }
+    // The shift's own noise: the margin's measurement noise over the
+    // margin's slope in speed there (a run whose outcome hardly depends on
+    // the speed, far from its threshold, says little about it).
+    let noise = margin_noise(problem, k, rolled);
+    let shift_noise = |dv: f64| {
+        let h = 0.01 * v0;
+        let slope = (g(dv + h) - g(dv - h)) / (2.0 * h);
+        if slope.is_finite() && slope.abs() > 0.0 {
+            noise / slope.abs()
+        } else {
+            f64::INFINITY
+        }
+    };
     // The margin grows with the speed: a positive one needs a slower sled.
     let far = if g0 > 0.0 { -limit } else { limit };
     let gf = g(far);
     if gf.is_finite() && gf.signum() == g0.signum() {
-        return (far, true);
+        return (far, true, shift_noise(far));
     }
     let (mut a, mut b) = (0.0f64, far);
     while (b - a).abs() > 2e-3 * v0 {
@@ -196,7 +274,7 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
         }
     }
     let dv = 0.5 * (a + b);
-    (dv, false)
+    (dv, false, shift_noise(dv))
 }
 
 /// Quantile of Student's t distribution with `nu` degrees of freedom (by
@@ -314,7 +392,7 @@ mod tests {
 
     #[test]
     fn the_discrepancy_scale_is_the_rms_of_the_shifts() {
-        let r = |s: f64| RunSpeedError { id: "a".into(), sled_speed_mps: 6.0, yaw_deg: 0.0, shift_mps: s, at_limit: false };
+        let r = |s: f64| RunSpeedError { id: "a".into(), sled_speed_mps: 6.0, yaw_deg: 0.0, shift_mps: s, at_limit: false, noise_mps: 0.0 };
         let m = ModelError::from_runs(vec![r(0.3), r(-0.4)], "held_out");
         assert!((m.vcrit_sd_mps - (0.125f64).sqrt()).abs() < 1e-12);
         assert_eq!(m.dof, 2);
@@ -324,5 +402,9 @@ mod tests {
         let m = m.with_yaw_held_out(vec![YawHeldOut { run: r(1.0), yaw_distance_deg: 30.0 }]);
         assert_eq!(m.yaw_slope_kind, "held_out");
         assert!((m.sd_at_mps(30.0) - 1.0).abs() < 1e-12, "{}", m.sd_at_mps(30.0));
+        // A shift no larger than its own noise adds nothing.
+        let noisy = RunSpeedError { noise_mps: 0.5, ..r(0.4) };
+        assert_eq!(noisy.excess_sq(), 0.0);
+        assert!((RunSpeedError { noise_mps: 0.3, ..r(0.5) }.excess_sq() - 0.16).abs() < 1e-12);
     }
 }

@@ -510,22 +510,23 @@ fn fit_for_prediction(md: &mut String, o: &Calibration) -> std::fmt::Result {
         )?;
         writeln!(
             md,
-            "| run | sled speed [km/h] | yaw [deg] | speed at which the model reproduces it best [km/h] | speed-equivalent error [km/h] |"
+            "| run | sled speed [km/h] | yaw [deg] | speed at which the model reproduces it best [km/h] | speed-equivalent error [km/h] | its own noise [km/h] |"
         )?;
-        writeln!(md, "| --- | --- | --- | --- | --- |")?;
+        writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
         for r in &m.runs {
             writeln!(
                 md,
-                "| {} | {:.2} | {} | {:.2} | {:+.2}{} |",
+                "| {} | {:.2} | {} | {:.2} | {:+.2}{} | {:.2} |",
                 r.id,
                 r.sled_speed_mps * 3.6,
                 r.yaw_deg,
                 (r.sled_speed_mps + r.shift_mps) * 3.6,
                 r.shift_mps * 3.6,
-                if r.at_limit { " (at the search limit)" } else { "" }
+                if r.at_limit { " (at the search limit)" } else { "" },
+                r.noise_mps * 3.6
             )?;
         }
-        writeln!(md)?;
+        writeln!(md, "\n(A run's error counts less its own noise: the roll angle's measurement noise over how fast its peak roll, or its time to 45 deg, changes with the speed; a run far below its threshold, whose peak roll hardly depends on the speed, says little.)\n")?;
     }
     if !o.held_out_final.is_empty() {
         let hit = o
