@@ -151,7 +151,14 @@ pub const TIMING_ROLL_DEG: f64 = 45.0;
 /// roll angle minus the measured one [deg]; for one that did, the measured
 /// time to TIMING_ROLL_DEG minus the simulated one [s] (-1 s when the
 /// simulation never gets there within the record).
-fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::SoilParams<f64>, v: f64, measured: &[Option<f64>]) -> f64 {
+fn outcome_margin(
+    problem: &Problem,
+    k: usize,
+    soil: &crate::physics::soil::SoilParams<f64>,
+    v: f64,
+    measured: &[Option<f64>],
+    rolled: bool,
+) -> f64 {
     let mut run = problem.series.runs[k].clone();
     run.entry.sled_speed_mps = v;
     let n = run.t_s.len();
@@ -159,7 +166,6 @@ fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::Soil
     if sim.diverged {
         return f64::NAN;
     }
-    let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
     if rolled {
         let cross = |r: &mut dyn Iterator<Item = Option<f64>>| {
             r.enumerate().find(|(_, x)| x.is_some_and(|x| x.abs() >= TIMING_ROLL_DEG)).map(|(i, _)| i)
@@ -176,8 +182,8 @@ fn outcome_margin(problem: &Problem, k: usize, soil: &crate::physics::soil::Soil
 }
 
 /// Half-width of the moving average a peak roll angle is taken over [s]: the
-/// peak of a noisy signal is biased up by about three noise sds (measured:
-/// every run's shift came out positive on the generator's own series);
+/// peak of a noisy signal is biased up by about three noise sds (which
+/// reads as the model needing a faster sled);
 /// averaged over +-10 ms at 1 kHz the bias is a seventh of that, and the
 /// simulated peak is taken the same way.
 pub const PEAK_SMOOTH_S: f64 = 0.01;
@@ -239,7 +245,7 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
     let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
     let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
-    let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured);
+    let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured, rolled);
     let g0 = g(0.0);
     if !g0.is_finite() {
         return (0.0, false, f64::INFINITY);
