@@ -6,9 +6,9 @@ fn chassis_point_force(z: f32, v: vec3<f32>, h: f32) -> vec3<f32> {
     if (z >= 0.0) {
         return vec3<f32>(0.0);
     }
-    let c = vehicle.contact;
-    let f_n = max(-c.x * z - c.y * v.z, 0.0);
-    let k = c.z * f_n / sqrt(v.x * v.x + v.y * v.y + c.w * c.w);
-    let scale = implicit_scale(h * k * vehicle.wheel.z);
+    let f_n = max(-vehicle.contact_stiffness * z - vehicle.contact_damping * v.z, 0.0);
+    let v_eps = vehicle.contact_v_eps;
+    let k = vehicle.contact_friction * f_n / sqrt(v.x * v.x + v.y * v.y + v_eps * v_eps);
+    let scale = implicit_scale(h * k * vehicle.contact_inv_m);
     return vec3<f32>(-k * v.x * scale, -k * v.y * scale, f_n);
 }

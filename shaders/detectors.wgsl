@@ -34,10 +34,10 @@ struct Tip {
 }
 
 fn tip_geometry() -> Tip {
-    let b = 0.5 * vehicle.body.z;
-    let h = vehicle.body.x;
-    let m = vehicle.mass.x;
-    return Tip(b, h, atan2(b, h), vehicle.inertia.x + m * (b * b + h * h), m * vehicle.mass.z);
+    let b = 0.5 * vehicle.track;
+    let h = vehicle.cog_height;
+    let m = vehicle.mass;
+    return Tip(b, h, atan2(b, h), vehicle.inertia_xx + m * (b * b + h * h), m * vehicle.gravity);
 }
 
 fn barrier_height(tip: Tip, phi: f32) -> f32 {

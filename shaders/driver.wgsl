@@ -23,7 +23,7 @@ fn smoothed_step(t: f32, t0: f32, t1: f32) -> f32 {
 }
 
 fn steer_angle(input: f32, t: f32, t0: f32, t1: f32) -> f32 {
-    return input * vehicle.drive.x * smoothed_step(t, t0, t1);
+    return input * vehicle.steering_ratio * smoothed_step(t, t0, t1);
 }
 
 fn sine_with_dwell(t: f32, t0: f32, freq: f32, dwell: f32) -> f32 {
@@ -45,10 +45,10 @@ fn sine_with_dwell(t: f32, t0: f32, freq: f32, dwell: f32) -> f32 {
 // (drive torque, new error integral), anti-windup.
 fn speed_controller(v_set: f32, v_forward: f32, integral: f32, h: f32) -> vec2<f32> {
     let e = v_set - v_forward;
-    let raw = vehicle.drive.z * e + vehicle.drive.w * integral;
-    let torque = min(max(raw, -vehicle.drive.y), vehicle.drive.y);
+    let raw = vehicle.drive_kp * e + vehicle.drive_ki * integral;
+    let torque = min(max(raw, -vehicle.drive_max_torque), vehicle.drive_max_torque);
     var next = integral;
-    if (abs(raw) < vehicle.drive.y) {
+    if (abs(raw) < vehicle.drive_max_torque) {
         next = integral + e * h;
     }
     return vec2<f32>(torque, next);

@@ -68,11 +68,11 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     let q = quat_identity();
     let dir_chassis = vec3<f32>(sin(yaw), -cos(yaw), 0.0);
     var st: FullState;
-    st.pos = vec3<f32>(0.0, 0.0, vehicle.body.y);
+    st.pos = vec3<f32>(0.0, 0.0, vehicle.chassis_cog_height);
     st.vel = quat_rotate(q, dir_chassis) * speed;
     st.q = q;
     st.omega = vec3<f32>(0.0);
-    st.wz = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
+    st.wz = vec4<f32>(vehicle.corners[0].z0, vehicle.corners[1].z0, vehicle.corners[2].z0, vehicle.corners[3].z0);
     st.wz_dot = vec4<f32>(0.0);
     st.spin = vec4<f32>(0.0);
     st.z_s = vec4<f32>(0.0);
@@ -87,37 +87,35 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
 fn full_driving_state(speed: f32) -> FullState {
     var st = full_initial_state(speed, 1.5707963267948966);
     for (var i = 0u; i < 4u; i++) {
-        st.spin[i] = speed / dynamic_radius(vehicle.corner_b[i].y);
+        st.spin[i] = speed / dynamic_radius(vehicle.corners[i].dz0);
     }
     return st;
 }
 
 // The guide of corner i in the chassis frame per unit of z travel: (0, tan theta, 1).
 fn guide(i: u32) -> vec3<f32> {
-    return vec3<f32>(0.0, vehicle.corner_c[i].y, 1.0);
+    return vec3<f32>(0.0, vehicle.corners[i].guide_tan, 1.0);
 }
 
 // Wheel centre of corner i in the chassis frame at centre height wz, on its guide.
 fn wheel_centre(i: u32, wz: f32) -> vec3<f32> {
-    let ca = vehicle.corner_a[i];
-    return vec3<f32>(ca.x, ca.y + vehicle.corner_c[i].y * (wz - ca.z), wz);
+    let c = vehicle.corners[i];
+    return vec3<f32>(c.x, c.y + c.guide_tan * (wz - c.z0), wz);
 }
 
 // Gravity and the lateral field (ground frame).
 fn gravity_vector() -> vec3<f32> {
-    return vec3<f32>(0.0, vehicle.wheel.w, -vehicle.mass.z);
+    return vec3<f32>(0.0, vehicle.lateral_field, -vehicle.gravity);
 }
 
 // T1-T7 and S1-S4 at corner i.
 fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelContact {
-    let ca = vehicle.corner_a[i];
-    let cb = vehicle.corner_b[i];
-    let cc = vehicle.corner_c[i];
-    let fz_nom = vehicle.tire_a.x;
-    let r0 = vehicle.tire_a.y;
-    let a1 = vehicle.tire_a.z;
-    let a2 = vehicle.tire_a.w;
-    let d_z = vehicle.tire_b.x;
+    let corner = vehicle.corners[i];
+    let fz_nom = vehicle.fz_nom;
+    let r0 = vehicle.r0;
+    let a1 = vehicle.a1;
+    let a2 = vehicle.a2;
+    let d_z = vehicle.tire_damping;
     let rg = quat_rotate(st.q, wheel_centre(i, st.wz[i]));
     let centre = st.pos + rg;
     let omega_g = quat_rotate(st.q, st.omega);
@@ -172,7 +170,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let q_load = sc.fz / fz_nom;
     let cx = curve_at_load(0u, q_load); // T2
     let cy = curve_at_load(1u, q_load);
-    let sl = slips(vx, vy, st.spin[i], r_d, vehicle.tire_b.y); // T1
+    let sl = slips(vx, vy, st.spin[i], r_d, vehicle.v_n); // T1
     let v_t = sl.z;
     let f = combined_force(sl.x, sl.y, cx, cy); // T3, T4
     let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
@@ -182,9 +180,9 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
         out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
     }
     let tr = tire_relaxation(soil, out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
-    let inv_spin = r_d * r_d / vehicle.wheel.y;
-    let scale_x = implicit_scale(h * (tr.z * (cb.w + inv_spin) + ks * cb.w));
-    let scale_y = implicit_scale(h * (tr.w + ks + bd.y) * cc.x);
+    let inv_spin = r_d * r_d / vehicle.wheel_spin_inertia;
+    let scale_x = implicit_scale(h * (tr.z * (corner.inv_m_x + inv_spin) + ks * corner.inv_m_x));
+    let scale_y = implicit_scale(h * (tr.w + ks + bd.y) * corner.inv_m_y);
     let fx = tr.x * scale_x;
     let fy = tr.y * scale_y;
     let fsx = sh.x * scale_x;
@@ -231,16 +229,16 @@ fn advance_lag(x: f32, x_ss: f32, lambda: f32, h: f32) -> f32 {
 }
 
 fn suspension_force(st: FullState, i: u32) -> f32 {
-    let ca = vehicle.corner_a[i];
-    let travel = st.wz[i] - ca.z;
-    var f = ca.w + vehicle.susp.x * travel + vehicle.susp.y * st.wz_dot[i];
-    if (travel > vehicle.susp.z) {
-        f += vehicle.susp2.x * (travel - vehicle.susp.z);
-    } else if (travel < -vehicle.susp.w) {
-        f += vehicle.susp2.x * (travel + vehicle.susp.w);
+    let corner = vehicle.corners[i];
+    let travel = st.wz[i] - corner.z0;
+    var f = corner.preload + vehicle.spring * travel + vehicle.damper * st.wz_dot[i];
+    if (travel > vehicle.bump_travel) {
+        f += vehicle.stop_stiffness * (travel - vehicle.bump_travel);
+    } else if (travel < -vehicle.rebound_travel) {
+        f += vehicle.stop_stiffness * (travel + vehicle.rebound_travel);
     }
     let other = i ^ 1u;
-    return f + vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[other].z));
+    return f + vehicle.corners[i].arb * (travel - (st.wz[other] - vehicle.corners[other].z0));
 }
 
 // One wheel's force and moment on the chassis, and what its own travel
@@ -257,7 +255,7 @@ struct WheelTerms {
 fn wheel_terms(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelTerms {
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
     let g_vec = gravity_vector();
-    let wheel_mass = vehicle.wheel.x;
+    let wheel_mass = vehicle.wheel_mass;
     let wc = wheel_contact(soil, st, drv, i, h);
     let rg = wc.centre;
     let len = length(guide(i));
@@ -272,7 +270,7 @@ fn wheel_terms(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> 
 }
 
 fn wheel_travel_acc(t: WheelTerms, acc: vec3<f32>, alpha_g: vec3<f32>, omega_g: vec3<f32>, g_vec: vec3<f32>) -> f32 {
-    let wheel_mass = vehicle.wheel.x;
+    let wheel_mass = vehicle.wheel_mass;
     let rg = t.wc.centre;
     let a_att = acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
     let f_e = dot(t.wc.force, t.e) - t.susp / t.len + wheel_mass * dot(g_vec - a_att, t.e);
@@ -288,9 +286,9 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     let w3 = wheel_terms(soil, st, drv, 3u, h);
     var force = w0.force + w1.force + w2.force + w3.force;
     var moment = w0.moment + w1.moment + w2.moment + w3.moment;
-    let n_points = u32(vehicle.mass.w);
+    let n_points = vehicle.n_points;
     for (var j = 0u; j < n_points; j++) {
-        let rp = quat_rotate(st.q, vehicle.points[j].xyz);
+        let rp = quat_rotate(st.q, vehicle.points[j].pos);
         let z = st.pos.z + rp.z;
         let v = st.vel + cross(omega_g, rp);
         let f = chassis_point_force(z, v, h);
@@ -299,7 +297,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     }
     let f_c = quat_rotate_inv(st.q, force);
     let g_c = quat_rotate_inv(st.q, g_vec);
-    let acc_c = vec3<f32>(f_c.x / vehicle.mass.x + g_c.x, f_c.y / vehicle.mass.x + g_c.y, f_c.z / vehicle.mass.y + g_c.z);
+    let acc_c = vec3<f32>(f_c.x / vehicle.mass + g_c.x, f_c.y / vehicle.mass + g_c.y, f_c.z / vehicle.mass_chassis + g_c.z);
     var rates: FullRates;
     rates.acc = quat_rotate(st.q, acc_c);
     let tau = quat_rotate_inv(st.q, moment);
@@ -311,7 +309,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
         wheel_travel_acc(w2, rates.acc, alpha_g, omega_g, g_vec),
         wheel_travel_acc(w3, rates.acc, alpha_g, omega_g, g_vec),
     );
-    rates.spin_dot = vec4<f32>(w0.wc.spin_torque, w1.wc.spin_torque, w2.wc.spin_torque, w3.wc.spin_torque) / vehicle.wheel.y;
+    rates.spin_dot = vec4<f32>(w0.wc.spin_torque, w1.wc.spin_torque, w2.wc.spin_torque, w3.wc.spin_torque) / vehicle.wheel_spin_inertia;
     rates.soil = array<SoilContact, 4>(w0.wc.soil, w1.wc.soil, w2.wc.soil, w3.wc.soil);
     rates.relax = array<TireRelax, 4>(w0.wc.relax, w1.wc.relax, w2.wc.relax, w3.wc.relax);
     rates.slide = max(max(w0.wc.slide, w1.wc.slide), max(w2.wc.slide, w3.wc.slide));
@@ -364,12 +362,12 @@ fn all_finite4(v: vec4<f32>) -> bool {
 
 fn full_observe(st: FullState, r: FullRates) -> Observation {
     let g_vec = gravity_vector();
-    let ps = vehicle.sensor.xyz;
+    let ps = vec3<f32>(vehicle.sensor_x, vehicle.sensor_y, vehicle.sensor_z);
     let acc = quat_rotate_inv(st.q, r.acc - g_vec) + cross(r.alpha, ps) + cross(st.omega, cross(st.omega, ps));
     let finite = all_finite4(vec4<f32>(st.pos, 0.0)) && all_finite4(vec4<f32>(st.vel, 0.0)) && all_finite4(st.q)
         && all_finite4(vec4<f32>(st.omega, 0.0)) && all_finite4(st.wz) && all_finite4(st.wz_dot) && all_finite4(st.spin)
         && all_finite4(st.z_s) && all_finite4(st.x_e) && all_finite4(st.y_e);
-    let z0 = vec4<f32>(vehicle.corner_a[0].z, vehicle.corner_a[1].z, vehicle.corner_a[2].z, vehicle.corner_a[3].z);
+    let z0 = vec4<f32>(vehicle.corners[0].z0, vehicle.corners[1].z0, vehicle.corners[2].z0, vehicle.corners[3].z0);
     let travel_ok = all(abs(st.wz - z0) < vec4<f32>(0.5));
     let physical = length(st.vel) < 100.0 && length(st.omega) < 500.0 && abs(st.pos.z) < 10.0 && travel_ok;
     return Observation(roll_angle(st.q), st.omega, acc, length(st.vel), st.pos.y, r.slide, !(finite && physical));

@@ -19,7 +19,7 @@ fn present(mask: u32, first_bit: u32) -> vec3<f32> {
 
 // Adds the residuals of every sample whose time stamp time t has reached.
 fn accumulate_residual(o: ptr<function, ResidualOutcome>, obs: Observation, t: f32) {
-    let h = vehicle.scenario.x;
+    let h = vehicle.dt;
     loop {
         if ((*o).next >= (*o).count) {
             break;
@@ -58,7 +58,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let p = params[i];
     let soil = instance_soil(p);
-    let h = vehicle.scenario.x;
+    let h = vehicle.dt;
     var st: FullState;
     if (o.status == STATUS_NEW) {
         st = full_initial_state(p.speed, p.yaw);

@@ -45,14 +45,20 @@ fn roll_angle(q: vec4<f32>) -> f32 {
 }
 
 fn inertia_apply(w: vec3<f32>) -> vec3<f32> {
-    let i = vehicle.inertia;
-    return vec3<f32>(i.x * w.x - i.w * w.z, i.y * w.y, i.z * w.z - i.w * w.x);
+    let xx = vehicle.inertia_xx;
+    let yy = vehicle.inertia_yy;
+    let zz = vehicle.inertia_zz;
+    let xz = vehicle.inertia_xz;
+    return vec3<f32>(xx * w.x - xz * w.z, yy * w.y, zz * w.z - xz * w.x);
 }
 
 fn inertia_solve(b: vec3<f32>) -> vec3<f32> {
-    let i = vehicle.inertia;
-    let det = i.x * i.z - i.w * i.w;
-    return vec3<f32>((i.z * b.x + i.w * b.z) / det, b.y / i.y, (i.x * b.z + i.w * b.x) / det);
+    let xx = vehicle.inertia_xx;
+    let yy = vehicle.inertia_yy;
+    let zz = vehicle.inertia_zz;
+    let xz = vehicle.inertia_xz;
+    let det = xx * zz - xz * xz;
+    return vec3<f32>((zz * b.x + xz * b.z) / det, b.y / yy, (xx * b.z + xz * b.x) / det);
 }
 
 // Euler's equations: I omega' = tau - omega x (I omega).

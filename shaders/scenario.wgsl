@@ -27,7 +27,7 @@ fn held_since(since: f32, now: bool, t: f32) -> f32 {
 // Records one step's observation; returns true when the run has ended.
 fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
     (*o).step += 1u;
-    let t = f32((*o).step) * vehicle.scenario.x;
+    let t = f32((*o).step) * vehicle.dt;
     if (obs.diverged) {
         (*o).status = STATUS_DIVERGED;
         return true;
@@ -39,22 +39,22 @@ fn record_step(o: ptr<function, InstanceOutcome>, obs: Observation) -> bool {
         (*o).t_phi_max = t;
     }
     (*o).peak_roll_rate = max((*o).peak_roll_rate, abs(obs.gyro.x));
-    if (abs(obs.phi) >= vehicle.scenario.y) {
+    if (abs(obs.phi) >= vehicle.phi_roll) {
         (*o).status = STATUS_ROLLED_OVER;
         (*o).t_rollover = t;
         return true;
     }
-    let resting = obs.speed < vehicle.scenario.z && length(obs.gyro) < vehicle.scenario.w;
+    let resting = obs.speed < vehicle.rest_speed && length(obs.gyro) < vehicle.rest_omega;
     (*o).rest_since = held_since((*o).rest_since, resting, t);
-    if ((*o).rest_since >= 0.0 && t - (*o).rest_since >= vehicle.scenario2.x) {
+    if ((*o).rest_since >= 0.0 && t - (*o).rest_since >= vehicle.rest_time) {
         (*o).status = STATUS_AT_REST;
         return true;
     }
     // Settled: no patch sliding sideways, roll angle and rate small (rolling
     // forward on its wheels counts), for the rest time.
-    let settled = obs.slide < vehicle.scenario2.y && abs(obs.phi) < vehicle.scenario2.z && abs(obs.gyro.x) < vehicle.scenario2.w;
+    let settled = obs.slide < vehicle.settle_slide && abs(obs.phi) < vehicle.settle_roll && abs(obs.gyro.x) < vehicle.settle_roll_rate;
     (*o).settled_since = held_since((*o).settled_since, settled, t);
-    if ((*o).settled_since >= 0.0 && t - (*o).settled_since >= vehicle.scenario2.x) {
+    if ((*o).settled_since >= 0.0 && t - (*o).settled_since >= vehicle.rest_time) {
         (*o).status = STATUS_SETTLED;
         return true;
     }

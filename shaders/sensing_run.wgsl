@@ -14,10 +14,10 @@ alias KernelSample = DetectorSetting;
 
 fn road_steer(p: SensingParams, t: f32) -> f32 {
     if (p.maneuver == MANEUVER_STEP_STEER) {
-        return p.steer_input * smoothed_step(t, p.steer_start, p.steer_start + p.steer_b);
+        return p.steer_input * smoothed_step(t, p.steer_start, p.steer_start + p.steer_ramp);
     }
     if (p.maneuver == MANEUVER_SINE_WITH_DWELL) {
-        return p.steer_input * sine_with_dwell(t, p.steer_start, p.steer_b, p.steer_c);
+        return p.steer_input * sine_with_dwell(t, p.steer_start, p.sine_frequency, p.sine_dwell);
     }
     return 0.0;
 }
@@ -25,7 +25,7 @@ fn road_steer(p: SensingParams, t: f32) -> f32 {
 // A road maneuver's end: rollover, or its end step upright (a misuse run).
 fn record_road_step(o: ptr<function, InstanceOutcome>, obs: Observation, end_step: u32) -> bool {
     (*o).step += 1u;
-    let t = f32((*o).step) * vehicle.scenario.x;
+    let t = f32((*o).step) * vehicle.dt;
     if (obs.diverged) {
         (*o).status = STATUS_DIVERGED;
         return true;
@@ -34,7 +34,7 @@ fn record_road_step(o: ptr<function, InstanceOutcome>, obs: Observation, end_ste
         (*o).phi_max = obs.phi;
         (*o).t_phi_max = t;
     }
-    if (abs(obs.phi) >= vehicle.scenario.y) {
+    if (abs(obs.phi) >= vehicle.phi_roll) {
         (*o).status = STATUS_ROLLED_OVER;
         (*o).t_rollover = t;
         return true;
@@ -58,15 +58,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let p = params[i];
     let road = p.maneuver != MANEUVER_SOIL_TRIP;
-    var soil = SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, unpack_effects(p.effects));
+    var soil = instance_soil(p.instance);
     var st: FullState;
     if (o.run.status == STATUS_NEW) {
         if (road) {
-            st = full_driving_state(p.speed);
+            st = full_driving_state(p.instance.speed);
         } else {
-            st = full_initial_state(p.speed, p.yaw);
+            st = full_initial_state(p.instance.speed, p.instance.yaw);
         }
-        o.run = new_outcome(p.speed);
+        o.run = new_outcome(p.instance.speed);
         o.t_deadline = -1.0;
         o.phi_hat = 0.0;
         o.rate_f = 0.0;
@@ -82,16 +82,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var run = o.run;
     var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f);
     let tip = tip_geometry();
-    let h = vehicle.scenario.x;
+    let h = vehicle.dt;
     let dt = f32(p.sample_every) * h;
     for (var k = 0u; k < control.steps_this_dispatch; k++) {
         let t_prev = f32(run.step) * h;
         var drv = driver_none();
         if (road) {
             let v_c = quat_rotate_inv(st.q, st.vel);
-            let ctl = speed_controller(p.speed, v_c.x, st.drive_int, h);
+            let ctl = speed_controller(p.instance.speed, v_c.x, st.drive_int, h);
             st.drive_int = ctl.y;
-            drv = Driver(road_steer(p, t_prev) * vehicle.drive.x, ctl.x);
+            drv = Driver(road_steer(p, t_prev) * vehicle.steering_ratio, ctl.x);
         }
         let r = full_step(soil, &st, drv, h);
         let obs = full_observe(st, r);

@@ -41,11 +41,11 @@ fn point_kinematics(st: SimplifiedState, s: f32, c: f32, yc: f32, zc: f32) -> ve
 }
 
 fn side_z0(j: u32) -> f32 {
-    return (vehicle.corner_a[j].z + vehicle.corner_a[j + 2u].z) * 0.5;
+    return (vehicle.corners[j].z0 + vehicle.corners[j + 2u].z0) * 0.5;
 }
 
 fn side_guide_tan(j: u32) -> f32 {
-    return (vehicle.corner_c[j].y + vehicle.corner_c[j + 2u].y) * 0.5;
+    return (vehicle.corners[j].guide_tan + vehicle.corners[j + 2u].guide_tan) * 0.5;
 }
 
 fn side_centre(st: SimplifiedState, j: u32) -> vec2<f32> {
@@ -53,11 +53,11 @@ fn side_centre(st: SimplifiedState, j: u32) -> vec2<f32> {
     if (j == 1u) {
         side = -1.0;
     }
-    return vec2<f32>(side * vehicle.body.z * 0.5 + side_guide_tan(j) * (st.wz[j] - side_z0(j)), st.wz[j]);
+    return vec2<f32>(side * vehicle.track * 0.5 + side_guide_tan(j) * (st.wz[j] - side_z0(j)), st.wz[j]);
 }
 
 fn simplified_initial_state(speed: f32, yaw: f32) -> SimplifiedState {
-    return SimplifiedState(0.0, vehicle.body.y, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0));
+    return SimplifiedState(0.0, vehicle.chassis_cog_height, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0));
 }
 
 fn side_suspension_force(st: SimplifiedState, j: u32) -> f32 {
@@ -65,14 +65,14 @@ fn side_suspension_force(st: SimplifiedState, j: u32) -> f32 {
     var f = 0.0;
     for (var n = 0u; n < 2u; n++) {
         let i = j + 2u * n;
-        let travel = st.wz[j] - vehicle.corner_a[i].z;
-        f += vehicle.corner_a[i].w + vehicle.susp.x * travel + vehicle.susp.y * st.wz_dot[j];
-        if (travel > vehicle.susp.z) {
-            f += vehicle.susp2.x * (travel - vehicle.susp.z);
-        } else if (travel < -vehicle.susp.w) {
-            f += vehicle.susp2.x * (travel + vehicle.susp.w);
+        let travel = st.wz[j] - vehicle.corners[i].z0;
+        f += vehicle.corners[i].preload + vehicle.spring * travel + vehicle.damper * st.wz_dot[j];
+        if (travel > vehicle.bump_travel) {
+            f += vehicle.stop_stiffness * (travel - vehicle.bump_travel);
+        } else if (travel < -vehicle.rebound_travel) {
+            f += vehicle.stop_stiffness * (travel + vehicle.rebound_travel);
         }
-        f += vehicle.corner_b[i].z * (travel - (st.wz[other] - vehicle.corner_a[i ^ 1u].z));
+        f += vehicle.corners[i].arb * (travel - (st.wz[other] - vehicle.corners[i ^ 1u].z0));
     }
     return f;
 }
@@ -89,7 +89,7 @@ struct SideContact {
 
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
 fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideContact {
-    let fz_nom = vehicle.tire_a.x;
+    let fz_nom = vehicle.fz_nom;
     let centre = side_centre(st, j);
     let k = point_kinematics(st, s, c, centre.x, centre.y);
     let gt = side_guide_tan(j);
@@ -97,11 +97,11 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let vz_w = k.w + (s * gt + c) * st.wz_dot[j];
     let centre_z = st.z + k.y;
     if (c < MIN_WHEEL_COS) {
-        let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], -1.0, 0.0);
+        let sc = soil_contact(soil, vehicle.a1, vehicle.a2, vehicle.tire_damping, st.z_s[j], st.z_max[j], -1.0, 0.0);
         return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
     }
-    let dz_geo = vehicle.tire_a.y - centre_z / c;
-    let sc = soil_contact(soil, vehicle.tire_a.z, vehicle.tire_a.w, vehicle.tire_b.x, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
+    let dz_geo = vehicle.r0 - centre_z / c;
+    let sc = soil_contact(soil, vehicle.a1, vehicle.a2, vehicle.tire_damping, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
     if (sc.fz <= 0.0) {
         return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
     }
@@ -111,8 +111,8 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let vy = vy_w - st.wx * (az_arm - k.y);
     let q_load = sc.fz / fz_nom;
     let cy = curve_at_load(1u, q_load); // T2
-    let v_t = abs(st.u) + vehicle.tire_b.y;
-    let inv_m = 4.0 * (1.0 / vehicle.mass.x + vehicle.body.x * vehicle.body.x / vehicle.inertia.x) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel.x);
+    let v_t = abs(st.u) + vehicle.v_n;
+    let inv_m = 4.0 * (1.0 / vehicle.mass + vehicle.cog_height * vehicle.cog_height / vehicle.inertia_xx) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel_mass);
     let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
     let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, vy); // S3
     let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
@@ -123,9 +123,9 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let fz = 2.0 * sc.fz;
     let depth = shear_depths(st.z_s[j]);
     let moment = ay_arm * fz - az_arm * fy_tire - (az_arm - depth.y) * fy_soil - (az_arm - depth.x) * fy_bull;
-    let r0 = vehicle.tire_a.y;
+    let r0 = vehicle.r0;
     let f_roll = 2.0 * rolling_resistance(sc.fz, st.u / r0) / r0;
-    let fx = 2.0 * sh.x * implicit_scale(h * 4.0 * sh.z / vehicle.mass.x) + f_roll;
+    let fx = 2.0 * sh.x * implicit_scale(h * 4.0 * sh.z / vehicle.mass) + f_roll;
     return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx, k.xy);
 }
 
@@ -146,9 +146,9 @@ struct SideTerms {
 }
 
 fn side_terms(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideTerms {
-    let g_y = vehicle.wheel.w;
-    let g_z = -vehicle.mass.z;
-    let m_pair = 2.0 * vehicle.wheel.x;
+    let g_y = vehicle.lateral_field;
+    let g_z = -vehicle.gravity;
+    let m_pair = 2.0 * vehicle.wheel_mass;
     let sc = side_contact(soil, st, s, c, j, h);
     let kin = sc.centre;
     let gt = side_guide_tan(j);
@@ -167,9 +167,9 @@ fn side_terms(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: 
 }
 
 fn side_travel_acc(st: SimplifiedState, r: SimplifiedRates, t: SideTerms) -> f32 {
-    let g_y = vehicle.wheel.w;
-    let g_z = -vehicle.mass.z;
-    let m_pair = 2.0 * vehicle.wheel.x;
+    let g_y = vehicle.lateral_field;
+    let g_z = -vehicle.gravity;
+    let m_pair = 2.0 * vehicle.wheel_mass;
     let kin = t.centre;
     let w2 = st.wx * st.wx;
     let a_ty = r.ay - r.alpha * kin.y - w2 * kin.x;
@@ -181,8 +181,8 @@ fn side_travel_acc(st: SimplifiedState, r: SimplifiedRates, t: SideTerms) -> f32
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
     let s = sin(st.phi);
     let c = cos(st.phi);
-    let g_y = vehicle.wheel.w;
-    let g_z = -vehicle.mass.z;
+    let g_y = vehicle.lateral_field;
+    let g_z = -vehicle.gravity;
     var rates: SimplifiedRates;
     let left = side_terms(soil, st, s, c, 0u, h);
     let right = side_terms(soil, st, s, c, 1u, h);
@@ -198,8 +198,8 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to a count in the uniform.
     for (var k = 0u; k < PLANE_POINTS; k++) {
         let pt = vehicle.plane[k];
-        let kin = point_kinematics(st, s, c, pt.x, pt.y);
-        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.z;
+        let kin = point_kinematics(st, s, c, pt.y, pt.z);
+        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.weight;
         fx += f.x;
         fy += f.y;
         fz += f.z;
@@ -207,12 +207,12 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     }
     let f_cy = c * fy + s * fz;
     let f_cz = -s * fy + c * fz;
-    let a_cy = f_cy / vehicle.mass.x + c * g_y + s * g_z;
-    let a_cz = f_cz / vehicle.mass.y - s * g_y + c * g_z;
+    let a_cy = f_cy / vehicle.mass + c * g_y + s * g_z;
+    let a_cz = f_cz / vehicle.mass_chassis - s * g_y + c * g_z;
     rates.ay = c * a_cy - s * a_cz;
     rates.az = s * a_cy + c * a_cz;
-    rates.alpha = mx / vehicle.inertia.x;
-    rates.ax = fx / vehicle.mass.x;
+    rates.alpha = mx / vehicle.inertia_xx;
+    rates.ax = fx / vehicle.mass;
     rates.wz_ddot = vec2<f32>(side_travel_acc(st, rates, left), side_travel_acc(st, rates, right));
     return rates;
 }
@@ -236,9 +236,9 @@ fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32)
 fn simplified_observe(st: SimplifiedState, r: SimplifiedRates) -> Observation {
     let s = sin(st.phi);
     let c = cos(st.phi);
-    let ps = vehicle.sensor.xyz;
-    let ay_g = r.ay - vehicle.wheel.w;
-    let az_g = r.az + vehicle.mass.z;
+    let ps = vec3<f32>(vehicle.sensor_x, vehicle.sensor_y, vehicle.sensor_z);
+    let ay_g = r.ay - vehicle.lateral_field;
+    let az_g = r.az + vehicle.gravity;
     let w2 = st.wx * st.wx;
     let acc = vec3<f32>(
         0.0,

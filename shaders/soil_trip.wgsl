@@ -1,6 +1,6 @@
 // The soil-trip kernel of both models: advance every instance by up to
 // control.steps_this_dispatch steps, state in registers. Mirror of
-// src/scenario.rs `run`. The model comes from the kernel root
+// src/simulation/soil_trip.rs `run_soil_trip`. The model comes from the kernel root
 // (full_trip.wgsl, simplified_trip.wgsl): its TripState and trip_* functions.
 #define_import_path rollmap::soil_trip
 #import rollmap::bindings
@@ -26,7 +26,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     } else {
         st = trip_load(states[i]);
     }
-    let h = vehicle.scenario.x;
+    let h = vehicle.dt;
     for (var k = 0u; k < control.steps_this_dispatch; k++) {
         let obs = trip_step(soil, &st, h);
         let done = record_step(&o, obs);

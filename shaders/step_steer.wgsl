@@ -1,4 +1,4 @@
-// Kernel: the step steer on dry pavement (src/maneuver.rs run_step_steer):
+// Kernel: the step steer on dry pavement (src/simulation/step_steer.rs run_step_steer):
 // speed controller, smoothed steering step, full model, steady-state means.
 
 #import rollmap::full
@@ -28,7 +28,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     } else {
         st = load_full(states[i]);
     }
-    let h = vehicle.scenario.x;
+    let h = vehicle.dt;
     for (var k = 0u; k < control.steps_this_dispatch; k++) {
         let t_prev = f32(o.step) * h;
         let v_c = quat_rotate_inv(st.q, st.vel);
@@ -52,7 +52,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (abs(obs.phi) > abs(o.phi_max)) {
             o.phi_max = obs.phi;
         }
-        if (abs(obs.phi) >= vehicle.scenario.y) {
+        if (abs(obs.phi) >= vehicle.phi_roll) {
             o.status = STATUS_ROLLED_OVER;
             break;
         }

@@ -37,14 +37,13 @@ fn load_slip(y1: f32, y2: f32, q: f32) -> f32 {
 // T2: the characteristic of direction `dir` (0: x, 1: y) at load ratio q.
 fn curve_at_load(dir: u32, q_in: f32) -> Curve {
     let q = min(max(q_in, 0.0), 3.0);
-    let a = 2u * dir;
-    let b = a + 1u;
+    let c = vehicle.curves[dir];
     return Curve(
-        load_force(vehicle.curve_df0[a], vehicle.curve_df0[b], q),
-        load_force(vehicle.curve_fm[a], vehicle.curve_fm[b], q),
-        load_slip(vehicle.curve_sm[a], vehicle.curve_sm[b], q),
-        load_force(vehicle.curve_fs[a], vehicle.curve_fs[b], q),
-        load_slip(vehicle.curve_ss[a], vehicle.curve_ss[b], q),
+        load_force(c.df0_nom, c.df0_2nom, q),
+        load_force(c.fm_nom, c.fm_2nom, q),
+        load_slip(c.sm_nom, c.sm_2nom, q),
+        load_force(c.fs_nom, c.fs_2nom, q),
+        load_slip(c.ss_nom, c.ss_2nom, q),
     );
 }
 
@@ -121,18 +120,18 @@ fn lateral_force(sy: f32, cy: Curve) -> vec2<f32> {
 
 // T6: dynamic rolling radius.
 fn dynamic_radius(dz: f32) -> f32 {
-    let r0 = vehicle.tire_a.y;
+    let r0 = vehicle.r0;
     let r_s = r0 - dz;
     return (2.0 * r0 + r_s) / 3.0;
 }
 
 // T7: aligning torque.
 fn aligning_torque(sy: f32, fy: f32, syss: f32) -> f32 {
-    let n = vehicle.tire_b.z * (1.0 - min(abs(sy) / syss, 1.0));
+    let n = vehicle.trail0 * (1.0 - min(abs(sy) / syss, 1.0));
     return -n * fy;
 }
 
 // T7: rolling resistance torque.
 fn rolling_resistance(fz: f32, omega: f32) -> f32 {
-    return -vehicle.tire_b.w * fz * vehicle.tire_a.y * tanh(omega);
+    return -vehicle.f_r * fz * vehicle.r0 * tanh(omega);
 }

@@ -13,6 +13,6 @@ fn record_trace(trace_slot: i32, step: u32, obs: Observation) {
     if (sample >= per_slot) {
         return;
     }
-    let t = f32(step) * vehicle.scenario.x;
+    let t = f32(step) * vehicle.dt;
     samples[u32(trace_slot) * per_slot + sample] = TraceSample(t, obs.phi, obs.gyro.x, obs.gyro.y, obs.gyro.z, obs.acc.x, obs.acc.y, obs.acc.z, obs.speed, obs.lateral);
 }

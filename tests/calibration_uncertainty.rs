@@ -80,8 +80,10 @@ fn relative_sd(o: &Calibration, i: usize) -> f64 {
     s.sd / s.mean.abs()
 }
 
-/// Ten seeds, reported per parameter (about two minutes).
+/// Ten seeds, reported per parameter (about two minutes; ignored, the
+/// default suite runs [`posterior_z_scores_are_calibrated_on_three_seeds`]).
 #[test]
+#[ignore]
 fn intervals_cover_the_truth_in_at_least_8_of_10_seeds() {
     let mut per_param = [0; 3];
     for seed in 31..41 {
@@ -97,8 +99,10 @@ fn intervals_cover_the_truth_in_at_least_8_of_10_seeds() {
 }
 
 /// Ten seeds of a series with an effect (velocity shear, k_v 0.3 s/m),
-/// calibrated with that effect: the four parameters' coverage (about two minutes).
+/// calibrated with that effect: the four parameters' coverage (about two
+/// minutes; ignored, see the fast check below).
 #[test]
+#[ignore]
 fn intervals_cover_the_truth_with_an_effect_in_at_least_8_of_10_seeds() {
     let mut soil = common::sandbed();
     soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
@@ -118,6 +122,52 @@ fn intervals_cover_the_truth_with_an_effect_in_at_least_8_of_10_seeds() {
         per_param[0], per_param[1], per_param[2], per_param[3]
     );
     assert!(per_param.iter().all(|&n| n >= 8), "coverage {per_param:?} of 10");
+}
+
+/// The fast check of the two tests above: three seeds of the baseline
+/// series and two of the velocity-shear series, 17 (seed, parameter) pairs.
+/// Binary coverage says little on so few; the standardised errors
+/// z = (truth - posterior mean) / posterior sd say more. For a calibrated
+/// posterior z^2 is chi2_1: its median over 17 pairs lies near 0.45 (99 %
+/// between about 0.1 and 1.5); a posterior three times too sure gives about
+/// 4, one three times too wide about 0.05. The median, not the mean, because
+/// a seed can land in another mode of the likelihood: seed 33 of the
+/// baseline finds c_S near 1300 N/m (truth 4000) with an interval that holds
+/// only that mode, a known weakness counted here (at most one seed of five
+/// with some |z| > 4) rather than hidden.
+#[test]
+fn posterior_z_scores_are_calibrated_on_three_seeds() {
+    let z = |o: &Calibration, want: &[f64]| -> Vec<f64> {
+        let post = o.posterior.as_ref().expect("a posterior");
+        let fam = rollmap::calibrate::space::families().into_iter().find(|f| f.name == post.family).unwrap();
+        post.summaries(&fam).iter().zip(want).map(|(s, &w)| (w - s.mean) / s.sd).collect()
+    };
+    let mut per_seed: Vec<Vec<f64>> = vec![];
+    let t = common::sandbed();
+    for seed in 31..34 {
+        let tmp = tempfile::tempdir().unwrap();
+        series(&tmp.path().join("s"), common::suv(), seed);
+        let o = calibrate(&tmp.path().join("s"), &tmp.path().join("out"), seed);
+        per_seed.push(z(&o, &[t.c_s_npm, t.d_s_nspm, t.mu_sn]));
+    }
+    let mut soil = common::sandbed();
+    soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
+    for seed in 51..53 {
+        let tmp = tempfile::tempdir().unwrap();
+        series_on(&tmp.path().join("s"), common::suv(), soil.clone(), seed);
+        let o = calibrate_with(&tmp.path().join("s"), &tmp.path().join("out"), seed, &["velocity_shear"]);
+        assert_eq!(o.chosen.map(|k| o.candidates[k].effect.as_str()), Some("velocity_shear"), "seed {seed}");
+        per_seed.push(z(&o, &[soil.c_s_npm, soil.d_s_nspm, soil.mu_sn, 0.3]));
+    }
+    let mut z2: Vec<f64> = per_seed.iter().flatten().map(|z| z * z).collect();
+    assert_eq!(z2.len(), 17);
+    z2.sort_by(f64::total_cmp);
+    let median = z2[z2.len() / 2];
+    let off_mode = per_seed.iter().filter(|zs| zs.iter().any(|z| z.abs() > 4.0)).count();
+    println!("z per seed = {per_seed:.2?}; median z^2 = {median:.3}; seeds off the truth's mode: {off_mode}");
+    assert!(median < 2.0, "the posterior is too sure: median z^2 {median:.2}");
+    assert!(median > 0.08, "the posterior is too wide: median z^2 {median:.2}");
+    assert!(off_mode <= 1, "{off_mode} of 5 seeds far from the truth");
 }
 
 /// A different tire than the calibration assumes: the intervals must widen

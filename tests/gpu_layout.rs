@@ -31,13 +31,76 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
     for kernel in Kernel::ALL {
         let (m, wg) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(wg, [WORKGROUP_SIZE, 1, 1]);
+        check_struct!(&m, "PlanePoint", GpuPlanePoint, [y, z, weight, pad]);
+        check_struct!(&m, "ChassisPoint", GpuChassisPoint, [pos, pad]);
+        check_struct!(&m, "Corner", GpuCorner, [x, y, z0, preload, load0, dz0, arb, inv_m_x, inv_m_y, guide_tan, pad0, pad1]);
+        check_struct!(
+            &m,
+            "TireCurve",
+            GpuTireCurve,
+            [df0_nom, df0_2nom, fm_nom, fm_2nom, sm_nom, sm_2nom, fs_nom, fs_2nom, ss_nom, ss_2nom, pad0, pad1]
+        );
         check_struct!(
             &m,
             "Vehicle",
             GpuVehicle,
             [
-                plane, points, mass, inertia, body, wheel, susp, susp2, corner_a, corner_b, corner_c, tire_a, tire_b, curve_df0, curve_fm,
-                curve_sm, curve_fs, curve_ss, contact, sensor, scenario, scenario2, drive
+                plane,
+                points,
+                corners,
+                curves,
+                mass,
+                mass_chassis,
+                gravity,
+                n_points,
+                inertia_xx,
+                inertia_yy,
+                inertia_zz,
+                inertia_xz,
+                cog_height,
+                chassis_cog_height,
+                track,
+                wheel_base,
+                wheel_mass,
+                wheel_spin_inertia,
+                contact_inv_m,
+                lateral_field,
+                spring,
+                damper,
+                bump_travel,
+                rebound_travel,
+                stop_stiffness,
+                fz_nom,
+                r0,
+                a1,
+                a2,
+                tire_damping,
+                v_n,
+                trail0,
+                f_r,
+                contact_stiffness,
+                contact_damping,
+                contact_friction,
+                contact_v_eps,
+                sensor_x,
+                sensor_y,
+                sensor_z,
+                dt,
+                phi_roll,
+                rest_speed,
+                rest_omega,
+                rest_time,
+                settle_slide,
+                settle_roll,
+                settle_roll_rate,
+                steering_ratio,
+                drive_max_torque,
+                drive_kp,
+                drive_ki,
+                pad0,
+                pad1,
+                pad2,
+                pad3
             ]
         );
         check_struct!(&m, "GpuEffects", GpuEffects, [lanes]);
@@ -75,18 +138,13 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
             "SensingParams",
             GpuSensingParams,
             [
-                c_s,
-                d_s,
-                mu_sn,
-                v_eps,
-                speed,
-                yaw,
-                rigid,
+                instance,
                 maneuver,
                 steer_input,
                 steer_start,
-                steer_b,
-                steer_c,
+                steer_ramp,
+                sine_frequency,
+                sine_dwell,
                 end_step,
                 seed,
                 sample_every,
@@ -99,8 +157,9 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
                 deadline,
                 v_y_hat,
                 pad0,
-                v_crit_lat,
-                effects
+                pad1,
+                pad2,
+                v_crit_lat
             ]
         );
         check_struct!(&m, "DetectorSetting", GpuDetectorSetting, [kind, slot, a, b]);

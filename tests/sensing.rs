@@ -235,10 +235,15 @@ fn a_tuned_detector_on_synth_series_at_other_soils_and_speeds() {
                 r.id, r.rolled_over, r.fired, r.t_fire_s, r.t_deadline_s, r.in_time
             );
             let rolled = r.rolled_over.expect("synth-series records the outcome");
-            assert_eq!(r.fired, r.t_fire_s.is_some());
-            assert_eq!(r.in_time, Some(rolled && r.fired && r.t_deadline_s.is_none_or(|d| r.t_fire_s.unwrap() <= d)));
+            // Detection, not bookkeeping: the tuned setting fires before the
+            // deadline on every rollover and not at all where the vehicle
+            // stayed on its wheels, at soils and speeds it was not tuned on.
             if rolled {
                 assert!(r.t_deadline_s.is_some(), "{}: a recorded rollover passes the deadline angle on video", r.id);
+                assert_eq!(r.in_time, Some(true), "{name} on {}: the rollover is not detected by its deadline", r.id);
+                assert!(r.t_fire_s.unwrap() <= r.t_deadline_s.unwrap(), "{name} on {}", r.id);
+            } else {
+                assert!(!r.fired, "{name} fired at {:?} on {}, which did not roll over", r.t_fire_s, r.id);
             }
         }
         assert!(

@@ -22,6 +22,10 @@ fn shards_cover_every_cell_exactly_once() {
             }
         }
         assert!(count.iter().all(|&k| k == 1), "N = {n}: {count:?}");
+        // Balanced: an array task's share of the work differs from another's by one cell at most.
+        let sizes: Vec<usize> = (0..n).map(|i| cells.iter().filter(|c| Shard { i, n }.contains(c)).count()).collect();
+        let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+        assert!(hi - lo <= 1 && *lo > 0, "N = {n}: shard sizes {sizes:?}");
     }
 }
 

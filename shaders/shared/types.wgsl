@@ -1,34 +1,113 @@
 // Shared buffer types of the batch kernels. Their Rust twins are the
 // #[repr(C)] Pod structs of src/engine/layout.rs; tests/gpu_layout.rs
-// compares naga's reflected offsets with Rust's offset_of!. Uniform data uses
-// vec4 fields only, so no implicit padding can differ between the two.
+// compares naga's reflected member names and offsets with Rust's field names
+// and offset_of!. Uniform structs carry their padding as named members, so no
+// implicit padding can differ between the two.
 #define_import_path rollmap::types
 
-// Vehicle parameters (src/physics/params.rs VehicleParams), one per batch.
+// Vehicle parameters (src/physics/params.rs VehicleParams, same names), one
+// per batch. Arrays of 16-byte-multiple structs first (the uniform layout
+// aligns each to 16), then scalars, padded to 16. Units: SI, angles in rad.
+struct PlanePoint {      // roll-plane outline point (simplified model)
+    y: f32,
+    z: f32,
+    weight: f32,        // 0: unused slot
+    pad: f32,
+}
+
+struct ChassisPoint {    // chassis contact point, chassis frame
+    pos: vec3<f32>,
+    pad: f32,
+}
+
+struct Corner {          // one wheel corner (0 FL, 1 FR, 2 RL, 3 RR)
+    x: f32,
+    y: f32,
+    z0: f32,            // design wheel-centre height
+    preload: f32,       // spring force at z0
+    load0: f32,         // static wheel load
+    dz0: f32,           // static tire deflection
+    arb: f32,           // anti-roll bar rate
+    inv_m_x: f32,       // contact mobility along x
+    inv_m_y: f32,       // contact mobility along y
+    guide_tan: f32,     // tangent of the wheel guide's tilt
+    pad0: f32,
+    pad1: f32,
+}
+
+struct TireCurve {       // TMeasy characteristic of one direction at F_zN and 2 F_zN (T2)
+    df0_nom: f32,
+    df0_2nom: f32,
+    fm_nom: f32,
+    fm_2nom: f32,
+    sm_nom: f32,
+    sm_2nom: f32,
+    fs_nom: f32,
+    fs_2nom: f32,
+    ss_nom: f32,
+    ss_2nom: f32,
+    pad0: f32,
+    pad1: f32,
+}
+
 struct Vehicle {
-    plane: array<vec4<f32>, MAX_PLANE_POINTS>,    // roll-plane outline: y, z, weight (0: unused), -
-    points: array<vec4<f32>, MAX_CHASSIS_POINTS>, // chassis x, y, z, -
-    mass: vec4<f32>,         // mass, mass_chassis, gravity, n_points
-    inertia: vec4<f32>,      // xx, yy, zz, xz
-    body: vec4<f32>,         // cog_height, chassis_cog_height, track, wheel_base
-    wheel: vec4<f32>,        // wheel_mass, wheel_spin_inertia, contact_inv_m, -
-    susp: vec4<f32>,         // spring, damper, bump_travel, rebound_travel
-    susp2: vec4<f32>,        // stop_stiffness, -, -, -
-    corner_a: array<vec4<f32>, 4>, // x, y, z0, preload
-    corner_b: array<vec4<f32>, 4>, // load0, dz0, arb, inv_m_x
-    corner_c: array<vec4<f32>, 4>, // inv_m_y, -, -, -
-    tire_a: vec4<f32>,       // fz_nom, r0, a1, a2
-    tire_b: vec4<f32>,       // dz (damping), v_n, trail0, f_r
-    curve_df0: vec4<f32>,    // x at F_zN, x at 2 F_zN, y at F_zN, y at 2 F_zN
-    curve_fm: vec4<f32>,
-    curve_sm: vec4<f32>,
-    curve_fs: vec4<f32>,
-    curve_ss: vec4<f32>,
-    contact: vec4<f32>,      // stiffness, damping, friction, v_eps
-    sensor: vec4<f32>,       // IMU position xyz, -
-    scenario: vec4<f32>,     // h, phi_roll [rad], rest_speed, rest_omega
-    scenario2: vec4<f32>,    // rest_time, settle_slide, settle_roll [rad], settle_roll_rate
-    drive: vec4<f32>,        // steering_ratio, drive_max_torque, drive_kp, drive_ki
+    plane: array<PlanePoint, MAX_PLANE_POINTS>,
+    points: array<ChassisPoint, MAX_CHASSIS_POINTS>,
+    corners: array<Corner, 4>,
+    curves: array<TireCurve, 2>, // 0: x, 1: y
+    mass: f32,
+    mass_chassis: f32,
+    gravity: f32,
+    n_points: u32,
+    inertia_xx: f32,
+    inertia_yy: f32,
+    inertia_zz: f32,
+    inertia_xz: f32,
+    cog_height: f32,
+    chassis_cog_height: f32,
+    track: f32,
+    wheel_base: f32,
+    wheel_mass: f32,
+    wheel_spin_inertia: f32,
+    contact_inv_m: f32,
+    lateral_field: f32,
+    spring: f32,
+    damper: f32,
+    bump_travel: f32,
+    rebound_travel: f32,
+    stop_stiffness: f32,
+    fz_nom: f32,
+    r0: f32,
+    a1: f32,
+    a2: f32,
+    tire_damping: f32,
+    v_n: f32,
+    trail0: f32,
+    f_r: f32,
+    contact_stiffness: f32,
+    contact_damping: f32,
+    contact_friction: f32,
+    contact_v_eps: f32,
+    sensor_x: f32,
+    sensor_y: f32,
+    sensor_z: f32,
+    // Integration settings (src/simulation/soil_trip.rs Integration)
+    dt: f32,
+    phi_roll: f32,
+    rest_speed: f32,
+    rest_omega: f32,
+    rest_time: f32,
+    settle_slide: f32,
+    settle_roll: f32,
+    settle_roll_rate: f32,
+    steering_ratio: f32,
+    drive_max_torque: f32,
+    drive_kp: f32,
+    drive_ki: f32,
+    pad0: f32,
+    pad1: f32,
+    pad2: f32,
+    pad3: f32,
 }
 
 // Per-dispatch control.
@@ -68,7 +147,7 @@ struct InstanceState {
     y_e: vec4<f32>,
 }
 
-// Per-instance outcome (src/scenario.rs Outcome), accumulated while running.
+// Per-instance outcome (src/simulation/soil_trip.rs Outcome), accumulated while running.
 struct InstanceOutcome {
     status: u32,        // STATUS_* constants
     step: u32,          // steps done
@@ -84,7 +163,7 @@ struct InstanceOutcome {
     pad2: f32,
 }
 
-// One trace sample (src/scenario.rs TraceRow).
+// One trace sample (src/io/trace.rs TraceRow).
 struct TraceSample {
     t: f32,
     roll: f32,
@@ -98,7 +177,7 @@ struct TraceSample {
     lateral: f32,
 }
 
-// Per-instance inputs of a step steer (src/maneuver.rs StepSteer).
+// Per-instance inputs of a step steer (src/simulation/step_steer.rs StepSteer).
 struct SteerParams {
     speed: f32,
     steer_input: f32,   // [rad]
@@ -172,18 +251,13 @@ struct ResidualOutcome {
 // SensingInstance and UnitSpec): the maneuver, the unit's errors and its
 // pre-crash information.
 struct SensingParams {
-    c_s: f32,
-    d_s: f32,
-    mu_sn: f32,
-    v_eps: f32,
-    speed: f32,
-    yaw: f32,
-    rigid: u32,
+    instance: InstanceParams, // soil (rigid road for a road maneuver), speed, yaw; trace_slot -1
     maneuver: u32,      // MANEUVER_* constants
     steer_input: f32,   // [rad], before the steering ratio
     steer_start: f32,
-    steer_b: f32,       // step: ramp [s]; sine with dwell: frequency [Hz]
-    steer_c: f32,       // sine with dwell: dwell [s]
+    steer_ramp: f32,    // step steer: ramp time [s]
+    sine_frequency: f32, // sine with dwell [Hz]
+    sine_dwell: f32,    // sine with dwell [s]
     end_step: u32,
     seed: u32,
     sample_every: u32,
@@ -196,8 +270,9 @@ struct SensingParams {
     deadline: f32,      // [rad]
     v_y_hat: f32,
     pad0: f32,
+    pad1: f32,
+    pad2: f32,
     v_crit_lat: vec4<f32>, // per detector slot [m/s]
-    effects: GpuEffects,
 }
 
 // One threshold setting of one detector (src/physics/detectors.rs Setting).

@@ -1,5 +1,6 @@
 //! Checks over the engine: GPU vs CPU cross-check, tire characteristic sweeps.
 
+pub mod bench;
 pub mod crosscheck;
 pub mod roll_gradient;
 pub mod tire_curves;

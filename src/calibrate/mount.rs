@@ -14,7 +14,7 @@
 //! candidate both are solved by weighted linear least squares over every
 //! compared sample of the gyro and the accelerometer; the measured vectors
 //! are turned back by the estimate, the baseline is recalibrated, and the
-//! estimate repeated until it stays (src/calibrate/mod.rs `align_mount`).
+//! estimate repeated until it stays (src/calibrate/nuisance.rs `mount_rounds`).
 
 use super::objective::{Candidate, Problem};
 

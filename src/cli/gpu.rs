@@ -5,10 +5,9 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use rollmap::analysis::crosscheck::{crosscheck_model, sample_instances, ModelReport, Space};
 use rollmap::engine::gpu::{describe, list_adapters, GpuEngine};
-use rollmap::engine::layout::BYTES_PER_INSTANCE;
-use rollmap::engine::{Backend, Batch, Progress};
+use rollmap::engine::{Backend, Progress};
 use rollmap::io::{soil::default_soil, VehicleFile};
-use rollmap::simulation::soil_trip::{Integration, ModelKind};
+use rollmap::simulation::soil_trip::ModelKind;
 
 /// Where batches run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -211,167 +210,82 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Benchmark the calibration's residual kernel on this measured series
-    /// instead: populations of --sizes candidate soils, GPU vs CPU reference (f64).
+    /// instead (on the series' own vehicle): populations of --sizes
+    /// candidate soils, GPU vs CPU reference (f64).
     #[arg(long)]
     pub series: Option<std::path::PathBuf>,
+    /// Vehicle of the soil-trip benchmark: a name known to rollmap or a vehicle file.
+    #[arg(long, default_value = "scaled-suv")]
+    pub vehicle: String,
 }
 
-/// The residual kernel against the CPU reference objective on one series:
-/// candidate evaluations (each all runs of the series) per second.
+/// `bench --series`: the residual kernel on the series' own vehicle.
 fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
-    use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
-    use rollmap::measured::series::Series;
-    let s = Series::load(dir)?;
-    let vehicle = VehicleFile::load("scaled-suv")?;
-    let p = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, WINDOW_ROLL_DEG)?;
+    let s = rollmap::measured::series::Series::load(dir)?;
     let g = open_gpu()?;
-    let h = p.integ.dt_s;
-    let steps_per_candidate: f64 = p.runs.iter().map(|&i| s.runs[i].t_s[p.lens[i] - 1] / h).sum();
-    let mut results = vec![];
-    for &n in &a.sizes {
-        let cands: Vec<Candidate> = rollmap::analysis::crosscheck::sample_instances(&Space::default(), n, 3, 0.01)
-            .iter()
-            .map(|i| Candidate { c_s_npm: i.soil.c_s, d_s_nspm: i.soil.d_s, mu_sn: i.soil.mu_sn, effects: Default::default() })
-            .collect();
-        let mut rates = vec![];
-        for (name, ev) in [("gpu", &g), ("cpu", &Backend::Cpu { f64: true })] {
-            if name == "cpu" && n > a.cpu_max {
-                continue;
-            }
-            let t0 = std::time::Instant::now();
-            let v = p.objectives(&cands, ev)?;
-            let dt = t0.elapsed().as_secs_f64();
-            let finite = v.iter().filter(|x| x.is_finite()).count();
-            let rate = n as f64 / dt;
-            rates.push(rate);
-            results.push(serde_json::json!({"backend": ev.name(), "n": n, "elapsed_s": dt, "candidates_per_s": rate,
-                "instance_steps_per_s": rate * steps_per_candidate, "finite": finite}));
-            if !a.json {
-                println!(
-                    "residual {name} n={n:6}: {rate:.1} candidates/s = {:.3e} instance-steps/s ({dt:.2} s; {finite} finite; {})",
-                    rate * steps_per_candidate,
-                    ev.name()
-                );
-            }
-        }
-        if rates.len() == 2 && !a.json {
-            println!("residual n={n:6}: GPU/CPU ratio {:.2}", rates[0] / rates[1]);
-        }
-    }
+    let r = rollmap::analysis::bench::residual_bench(&g, &s, &a.sizes, a.cpu_max)?;
     if a.json {
-        let j = serde_json::json!({"series": s.spec.name, "runs": s.runs.len(), "steps_per_candidate": steps_per_candidate, "results": results});
-        println!("{}", serde_json::to_string_pretty(&j)?);
-    } else {
-        println!("series `{}` ({} runs, {:.0} steps per candidate); adapter {}", s.spec.name, s.runs.len(), steps_per_candidate, g.name());
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
     }
+    for x in &r.results {
+        println!(
+            "residual {:30} n={:6}: {:.1} candidates/s = {:.3e} instance-steps/s ({:.2} s; {} finite)",
+            x.backend, x.n, x.candidates_per_s, x.instance_steps_per_s, x.elapsed_s, x.finite
+        );
+    }
+    for (n, ratio) in &r.ratios {
+        println!("residual n={n:6}: GPU/CPU ratio {ratio:.2}");
+    }
+    println!(
+        "series `{}` ({} runs, vehicle {}, {:.0} steps per candidate); adapter {}",
+        r.series, r.runs, r.vehicle, r.steps_per_candidate, r.adapter
+    );
     Ok(())
 }
 
 pub fn bench(a: BenchArgs) -> Result<()> {
-    anyhow::ensure!(!a.sizes.is_empty() && a.sizes.iter().all(|&n| n > 0 && n <= 10_000_000), "--sizes: each in [1, 1e7]");
     if let Some(dir) = &a.series {
         return bench_residual(&a, dir);
     }
-    anyhow::ensure!(a.t_end_s > 0.0 && a.t_end_s <= 10.0, "--t-end-s: must lie in (0, 10]");
-    let vehicle = VehicleFile::load("scaled-suv")?;
+    let vehicle = VehicleFile::load(&a.vehicle)?;
     let gpu = open_gpu()?;
-    let cpu = Backend::Cpu { f64: false };
-    let integ = Integration { t_end_s: a.t_end_s, ..Default::default() };
-    let v_eps = default_soil()?.v_eps_mps;
-    let mut results = vec![];
-    let mut ratios = vec![];
-    let mut per_model = vec![];
-    for &n in &a.sizes {
-        let instances = sample_instances(&Space::default(), n, 7, v_eps);
-        let runs: Vec<(ModelKind, &str, &Backend)> = a
-            .model
-            .0
-            .iter()
-            .flat_map(|&m| [(m, "gpu", &gpu), (m, "cpu", &cpu)])
-            .filter(|&(_, name, _)| name == "gpu" || n <= a.cpu_max)
-            .collect();
-        // The repeats go round every model and path in turn, so that a spell
-        // of a busy machine slows all of them, not the one being timed: the
-        // ratios of one run compare like with like.
-        let mut best: Vec<Option<rollmap::engine::BatchResult>> = vec![None; runs.len()];
-        for _ in 0..a.repeat.max(1) {
-            for (k, &(model, name, be)) in runs.iter().enumerate() {
-                let batch = Batch { model, vehicle: vehicle.clone(), integ, instances: instances.clone(), trace: vec![] };
-                let bar = progress_bar(n, &format!("{} {name} n={n}", model.name()));
-                let r = be.soil_trips(&batch, Some(&|p| feed(&bar, p)))?;
-                bar.finish_and_clear();
-                if best[k].as_ref().is_none_or(|b| r.elapsed_s < b.elapsed_s) {
-                    best[k] = Some(r);
-                }
-            }
+    let spec = rollmap::analysis::bench::BenchSpec {
+        sizes: a.sizes.clone(),
+        models: a.model.0.clone(),
+        t_end_s: a.t_end_s,
+        cpu_max: a.cpu_max,
+        repeat: a.repeat,
+    };
+    let bar = std::sync::Mutex::new((String::new(), ProgressBar::hidden()));
+    let r = rollmap::analysis::bench::soil_trip_bench(&gpu, &vehicle, &spec, &|label, p| {
+        let mut b = bar.lock().unwrap();
+        if b.0 != label {
+            b.1.finish_and_clear();
+            *b = (label.to_string(), progress_bar(p.total, label));
         }
-        for &model in &a.model.0 {
-            let mut rates = vec![];
-            for (k, &(m, name, be)) in runs.iter().enumerate() {
-                if m != model {
-                    continue;
-                }
-                let r = best[k].as_ref().expect("at least one repeat");
-                per_model.push((model, n, name, r.instance_steps_per_s()));
-                rates.push(r.instance_steps_per_s());
-                results.push(serde_json::json!({
-                    "model": model.name(), "backend": name, "backend_detail": be.name(), "n": n,
-                    "instance_steps": r.instance_steps, "elapsed_s": r.elapsed_s, "instance_steps_per_s": r.instance_steps_per_s(),
-                }));
-                if !a.json {
-                    println!(
-                        "{:10} {:4} n={:7}: {:.3e} instance-steps/s ({:.2} s, {})",
-                        model.name(),
-                        name,
-                        n,
-                        r.instance_steps_per_s(),
-                        r.elapsed_s,
-                        be.name()
-                    );
-                }
-            }
-            if rates.len() == 2 {
-                ratios.push(serde_json::json!({"model": model.name(), "n": n, "gpu_over_cpu": rates[0] / rates[1]}));
-                if !a.json {
-                    println!("{:10} n={:7}: GPU/CPU ratio {:.2}", model.name(), n, rates[0] / rates[1]);
-                }
-            }
-        }
-    }
-    // The cost of one full-model instance-step in simplified ones, per path and size.
-    let mut cost = vec![];
-    for &(m, n, name, full_rate) in per_model.iter().filter(|r| r.0 == ModelKind::Full) {
-        if let Some(&(_, _, _, simp_rate)) = per_model.iter().find(|r| r.0 == ModelKind::Simplified && r.1 == n && r.2 == name) {
-            cost.push(serde_json::json!({"n": n, "backend": name, "full_over_simplified_cost": simp_rate / full_rate}));
-            if !a.json {
-                println!(
-                    "cost per instance-step, full/simplified {name} n={n:7}: {:.2} ({} {:.3e} vs {} {:.3e})",
-                    simp_rate / full_rate,
-                    m.name(),
-                    full_rate,
-                    ModelKind::Simplified.name(),
-                    simp_rate
-                );
-            }
-        }
-    }
+        feed(&b.1, p);
+    })?;
+    bar.lock().unwrap().1.finish_and_clear();
     if a.json {
-        let j = serde_json::json!({
-            "cost_ratios": cost,
-            "adapter": gpu.name(),
-            "cpu": cpu.name(),
-            "bytes_per_instance": BYTES_PER_INSTANCE,
-            "steps_per_instance": batch_steps(&integ),
-            "results": results,
-            "ratios": ratios,
-        });
-        println!("{}", serde_json::to_string_pretty(&j)?);
-    } else {
-        println!("adapter {}; device memory per instance {BYTES_PER_INSTANCE} bytes (parameters, state, outcome)", gpu.name());
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
     }
+    for x in &r.results {
+        println!(
+            "{:10} {:4} n={:7}: {:.3e} instance-steps/s ({:.2} s, {})",
+            x.model, x.backend, x.n, x.instance_steps_per_s, x.elapsed_s, x.backend_detail
+        );
+    }
+    for x in &r.ratios {
+        println!("{:10} n={:7}: GPU/CPU ratio {:.2}", x.model, x.n, x.gpu_over_cpu);
+    }
+    for x in &r.cost_ratios {
+        println!("cost per instance-step, full/simplified {} n={:7}: {:.2}", x.backend, x.n, x.full_over_simplified_cost);
+    }
+    println!(
+        "adapter {}; vehicle {}; device memory per instance {} bytes (parameters, state, outcome)",
+        r.adapter, r.vehicle, r.bytes_per_instance
+    );
     Ok(())
-}
-
-fn batch_steps(i: &Integration) -> u64 {
-    (i.t_end_s / i.dt_s).round() as u64
 }

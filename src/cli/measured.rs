@@ -45,7 +45,6 @@ pub struct SynthArgs {
     /// Random seed of noise and biases.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Switch on an effect the baseline lacks, NAME:param=value,... (repeatable).
     /// Coloured sensor noise: low-pass the white noise at this cut-off [Hz] (sd kept).
     #[arg(long)]
     pub noise_lowpass_hz: Option<f64>,
@@ -228,15 +227,8 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     for d in &s.defects {
         eprintln!("series defect: {d}");
     }
-    let vehicle_ref = {
-        let p = a.dir.join(&s.spec.vehicle);
-        if p.is_file() {
-            p.canonicalize().unwrap_or(p).display().to_string()
-        } else {
-            s.spec.vehicle.clone()
-        }
-    };
-    let vehicle = VehicleFile::load(&vehicle_ref)?;
+    let vehicle_ref = s.vehicle_ref();
+    let vehicle = s.vehicle()?;
     anyhow::ensure!(a.window_roll_deg > 0.0 && a.window_roll_deg <= 90.0, "--window-roll-deg must lie in (0, 90]");
     let problem = Problem::new(&s, &vehicle, default_soil()?.v_eps_mps, a.window_roll_deg)?.with_vehicle_ref(&vehicle_ref);
     let budget =

@@ -27,9 +27,10 @@ pub struct CellArgs {
     /// Integration step [s].
     #[arg(long, default_value_t = Integration::default().dt_s)]
     pub dt_s: f64,
-    /// End time of a run [s].
-    #[arg(long, default_value_t = Integration::default().t_end_s)]
-    pub t_end_s: f64,
+    /// End time of a run [s] (default: the soil trip's cap of the engine's
+    /// integration settings; a step steer's own length).
+    #[arg(long)]
+    pub t_end_s: Option<f64>,
     /// Roll angle that counts as rollover [deg].
     #[arg(long, default_value_t = Integration::default().phi_roll_deg)]
     pub phi_roll_deg: f64,
@@ -126,7 +127,8 @@ impl CellArgs {
             None => base,
             Some(spec) => SoilFile::parse_spec(spec, &base)?,
         };
-        let integ = Integration { dt_s: self.dt_s, t_end_s: self.t_end_s, phi_roll_deg: self.phi_roll_deg, ..Default::default() };
+        let d = Integration::default();
+        let integ = Integration { dt_s: self.dt_s, t_end_s: self.t_end_s.unwrap_or(d.t_end_s), phi_roll_deg: self.phi_roll_deg, ..d };
         check("--dt-s", integ.dt_s > 0.0 && integ.dt_s <= 0.01, "must lie in (0, 0.01] s")?;
         check("--t-end-s", integ.t_end_s > 0.0 && integ.t_end_s <= 600.0, "must lie in (0, 600] s")?;
         check("--phi-roll-deg", integ.phi_roll_deg > 0.0 && integ.phi_roll_deg <= 180.0, "must lie in (0, 180] deg")?;
@@ -295,7 +297,7 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
         steer_ramp_s: a.steer_ramp_s,
         ..StepSteer::new(v, a.steer_deg)
     };
-    let m = StepSteer { t_end_s: if a.cell.t_end_s == Integration::default().t_end_s { m.t_end_s } else { a.cell.t_end_s }, ..m };
+    let m = StepSteer { t_end_s: a.cell.t_end_s.unwrap_or(m.t_end_s), ..m };
     m.validate().map_err(|e| anyhow::anyhow!("step steer: {e}"))?;
     integ.t_end_s = m.t_end_s;
     let trace = a.out.is_some();

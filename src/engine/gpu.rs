@@ -9,6 +9,7 @@ use super::shaders::{kernel_source, validate, Kernel};
 use super::specialization::Specialization;
 use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SensingBatch, SensingResult, SteerBatch, SteerResult};
 use crate::physics::params::VehicleParams;
+use crate::physics::soil::SoilParams;
 use crate::simulation::sensing_run::{Label, Maneuver, SensingOutcome};
 use crate::simulation::soil_trip::{EndReason, ModelKind, Outcome, TraceRow};
 use bytemuck::Zeroable;
@@ -447,37 +448,24 @@ impl GpuEngine {
             .instances
             .iter()
             .map(|inst| {
+                // steer: input, start, step ramp, sine frequency, sine dwell.
                 let (soil, speed, yaw, steer) = match inst.maneuver {
-                    Maneuver::SoilTrip { soil, speed_mps, yaw_rad } => (Some(soil), speed_mps, yaw_rad, [0.0; 4]),
+                    Maneuver::SoilTrip { soil, speed_mps, yaw_rad } => (soil, speed_mps, yaw_rad, [0.0; 5]),
                     Maneuver::StepSteer { speed_mps, steer_rad, start_s, ramp_s, .. } => {
-                        (None, speed_mps, 0.0, [steer_rad, start_s, ramp_s, 0.0])
+                        (SoilParams::rigid_road(), speed_mps, 0.0, [steer_rad, start_s, ramp_s, 0.0, 0.0])
                     }
                     Maneuver::SineWithDwell { speed_mps, steer_rad, start_s, freq_hz, dwell_s, .. } => {
-                        (None, speed_mps, 0.0, [steer_rad, start_s, freq_hz, dwell_s])
+                        (SoilParams::rigid_road(), speed_mps, 0.0, [steer_rad, start_s, 0.0, freq_hz, dwell_s])
                     }
                 };
-                let road = crate::physics::soil::SoilParams::<f64> {
-                    rigid: true,
-                    c_s: 0.0,
-                    d_s: 0.0,
-                    mu_sn: 0.0,
-                    v_eps: 0.01,
-                    effects: Default::default(),
-                };
-                let s = soil.unwrap_or(road);
                 GpuSensingParams {
-                    c_s: s.c_s as f32,
-                    d_s: s.d_s as f32,
-                    mu_sn: s.mu_sn as f32,
-                    v_eps: s.v_eps as f32,
-                    speed: speed as f32,
-                    yaw: yaw as f32,
-                    rigid: s.rigid as u32,
+                    instance: GpuInstanceParams::of(&crate::engine::Instance { soil, speed_mps: speed, yaw_rad: yaw }, -1),
                     maneuver: inst.maneuver.code(),
                     steer_input: steer[0] as f32,
                     steer_start: steer[1] as f32,
-                    steer_b: steer[2] as f32,
-                    steer_c: steer[3] as f32,
+                    steer_ramp: steer[2] as f32,
+                    sine_frequency: steer[3] as f32,
+                    sine_dwell: steer[4] as f32,
                     end_step: inst.maneuver.end_step(&batch.integ),
                     seed: inst.seed,
                     sample_every: u.sample_every,
@@ -490,8 +478,9 @@ impl GpuEngine {
                     deadline: u.deadline_roll_deg.to_radians() as f32,
                     v_y_hat: inst.v_y_hat_mps as f32,
                     pad0: 0.0,
+                    pad1: 0.0,
+                    pad2: 0.0,
                     v_crit_lat: inst.v_crit_lat_mps.map(|v| v as f32),
-                    effects: GpuEffects::of(&s.effects),
                 }
             })
             .collect();
@@ -567,13 +556,26 @@ impl GpuEngine {
             return Ok((vec![], vec![]));
         }
         let state_bytes = (n * std::mem::size_of::<GpuInstanceState>()) as u64;
-        if state_bytes > self.max_binding {
-            return Err(self.err(format!(
-                "{n} instances need {state_bytes} bytes of state, above the adapter's binding limit of {} bytes: split the batch",
-                self.max_binding
-            )));
-        }
         let per_slot = (total_steps / trace_every) as usize;
+        let trace_len = (n_traced * per_slot).max(1);
+        let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
+        // Every storage buffer against the binding limit before anything is
+        // created (wgpu would fail later with a message that names no batch).
+        let binding5 = match first.binding5 {
+            Some(b) => ("samples (binding 5: measured samples or detector settings)", b.len() as u64, 0),
+            None => ("samples (binding 5: traces)", trace_bytes, (trace_bytes / n as u64).max(1)),
+        };
+        check_buffer_sizes(
+            self.max_binding,
+            n,
+            &[
+                ("params", std::mem::size_of_val(params) as u64, std::mem::size_of::<P>() as u64),
+                ("states", state_bytes, std::mem::size_of::<GpuInstanceState>() as u64),
+                ("outcomes", (n * std::mem::size_of::<O>()) as u64, std::mem::size_of::<O>() as u64),
+                binding5,
+            ],
+        )
+        .map_err(|m| self.err(m))?;
         let d = &self.device;
         let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
         let init =
@@ -601,8 +603,6 @@ impl GpuEngine {
             Some(o) => init("outcomes", bytemuck::cast_slice(o), rw),
             None => zero_buf("outcomes", outcome_bytes),
         };
-        let trace_len = (n_traced * per_slot).max(1);
-        let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
         let trace_buf = match first.binding5 {
             Some(b) => init("measured", b, rw),
             None => zero_buf("trace", trace_bytes),
@@ -662,6 +662,30 @@ impl GpuEngine {
         let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
         Ok((outcomes, traces_raw))
     }
+}
+
+/// Checks each storage buffer of a batch of `n` instances, as (label, bytes,
+/// bytes per instance; 0: shared by all), against the adapter's binding
+/// limit; the error names the buffer, the batch size and the largest batch
+/// that fits.
+pub fn check_buffer_sizes(limit: u64, n: usize, buffers: &[(&str, u64, u64)]) -> Result<(), String> {
+    for &(label, bytes, per_instance) in buffers {
+        if bytes <= limit {
+            continue;
+        }
+        if per_instance == 0 {
+            return Err(format!(
+                "{label} buffer: {bytes} bytes (whatever the batch size) exceed the adapter's binding limit of {limit} bytes"
+            ));
+        }
+        let fixed = bytes.saturating_sub(per_instance * n as u64);
+        let fits = limit.saturating_sub(fixed) / per_instance;
+        return Err(format!(
+            "{label} buffer: a batch of {n} instances needs {bytes} bytes, above the adapter's binding limit of {limit} bytes; \
+             the largest batch that fits is {fits} instances: split the batch"
+        ));
+    }
+    Ok(())
 }
 
 /// Initial contents of a kernel's outcome buffer and of binding 5 (zeros and
@@ -725,5 +749,22 @@ pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
         t_end_s: o.step as f64 * h,
         end,
         diverged: end == EndReason::Diverged,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check_buffer_sizes;
+
+    #[test]
+    fn a_buffer_above_the_binding_limit_names_itself_and_the_largest_batch() {
+        // 320 B of outcome per instance (a sensing outcome) under a 1 MiB limit.
+        let limit = 1 << 20;
+        assert!(check_buffer_sizes(limit, 3000, &[("states", 3000 * 176, 176), ("outcomes", 3000 * 320, 320)]).is_ok());
+        let e = check_buffer_sizes(limit, 4000, &[("states", 4000 * 176, 176), ("outcomes", 4000 * 320, 320)]).unwrap_err();
+        assert!(e.starts_with("outcomes buffer: a batch of 4000 instances"), "{e}");
+        assert!(e.contains("the largest batch that fits is 3276 instances"), "{e}");
+        let e = check_buffer_sizes(limit, 10, &[("samples", limit + 1, 0)]).unwrap_err();
+        assert!(e.contains("samples buffer") && e.contains("whatever the batch size"), "{e}");
     }
 }

@@ -77,33 +77,121 @@ pub fn wgsl_constants() -> String {
     )
 }
 
-/// Twin of WGSL `Vehicle` (uniform; vec4 fields only).
+/// Twin of WGSL `PlanePoint`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuPlanePoint {
+    pub y: f32,
+    pub z: f32,
+    pub weight: f32,
+    pub pad: f32,
+}
+
+/// Twin of WGSL `ChassisPoint`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuChassisPoint {
+    pub pos: [f32; 3],
+    pub pad: f32,
+}
+
+/// Twin of WGSL `Corner` (physics::params::Corner).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuCorner {
+    pub x: f32,
+    pub y: f32,
+    pub z0: f32,
+    pub preload: f32,
+    pub load0: f32,
+    pub dz0: f32,
+    pub arb: f32,
+    pub inv_m_x: f32,
+    pub inv_m_y: f32,
+    pub guide_tan: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+}
+
+/// Twin of WGSL `TireCurve`: one direction's TMeasy curve at F_zN and 2 F_zN.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuTireCurve {
+    pub df0_nom: f32,
+    pub df0_2nom: f32,
+    pub fm_nom: f32,
+    pub fm_2nom: f32,
+    pub sm_nom: f32,
+    pub sm_2nom: f32,
+    pub fs_nom: f32,
+    pub fs_2nom: f32,
+    pub ss_nom: f32,
+    pub ss_2nom: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+}
+
+/// Twin of WGSL `Vehicle` (uniform): VehicleParams' fields by their names,
+/// plus the integration settings the kernels read.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuVehicle {
-    pub plane: [[f32; 4]; MAX_PLANE_POINTS],
-    pub points: [[f32; 4]; MAX_CHASSIS_POINTS],
-    pub mass: [f32; 4],
-    pub inertia: [f32; 4],
-    pub body: [f32; 4],
-    pub wheel: [f32; 4],
-    pub susp: [f32; 4],
-    pub susp2: [f32; 4],
-    pub corner_a: [[f32; 4]; 4],
-    pub corner_b: [[f32; 4]; 4],
-    pub corner_c: [[f32; 4]; 4],
-    pub tire_a: [f32; 4],
-    pub tire_b: [f32; 4],
-    pub curve_df0: [f32; 4],
-    pub curve_fm: [f32; 4],
-    pub curve_sm: [f32; 4],
-    pub curve_fs: [f32; 4],
-    pub curve_ss: [f32; 4],
-    pub contact: [f32; 4],
-    pub sensor: [f32; 4],
-    pub scenario: [f32; 4],
-    pub scenario2: [f32; 4],
-    pub drive: [f32; 4],
+    pub plane: [GpuPlanePoint; MAX_PLANE_POINTS],
+    pub points: [GpuChassisPoint; MAX_CHASSIS_POINTS],
+    pub corners: [GpuCorner; 4],
+    pub curves: [GpuTireCurve; 2],
+    pub mass: f32,
+    pub mass_chassis: f32,
+    pub gravity: f32,
+    pub n_points: u32,
+    pub inertia_xx: f32,
+    pub inertia_yy: f32,
+    pub inertia_zz: f32,
+    pub inertia_xz: f32,
+    pub cog_height: f32,
+    pub chassis_cog_height: f32,
+    pub track: f32,
+    pub wheel_base: f32,
+    pub wheel_mass: f32,
+    pub wheel_spin_inertia: f32,
+    pub contact_inv_m: f32,
+    pub lateral_field: f32,
+    pub spring: f32,
+    pub damper: f32,
+    pub bump_travel: f32,
+    pub rebound_travel: f32,
+    pub stop_stiffness: f32,
+    pub fz_nom: f32,
+    pub r0: f32,
+    pub a1: f32,
+    pub a2: f32,
+    pub tire_damping: f32,
+    pub v_n: f32,
+    pub trail0: f32,
+    pub f_r: f32,
+    pub contact_stiffness: f32,
+    pub contact_damping: f32,
+    pub contact_friction: f32,
+    pub contact_v_eps: f32,
+    pub sensor_x: f32,
+    pub sensor_y: f32,
+    pub sensor_z: f32,
+    pub dt: f32,
+    pub phi_roll: f32,
+    pub rest_speed: f32,
+    pub rest_omega: f32,
+    pub rest_time: f32,
+    pub settle_slide: f32,
+    pub settle_roll: f32,
+    pub settle_roll_rate: f32,
+    pub steering_ratio: f32,
+    pub drive_max_torque: f32,
+    pub drive_kp: f32,
+    pub drive_ki: f32,
+    pub pad0: f32,
+    pub pad1: f32,
+    pub pad2: f32,
+    pub pad3: f32,
 }
 
 /// Twin of WGSL `Control`.
@@ -270,18 +358,14 @@ pub struct GpuResidualOutcome {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
 pub struct GpuSensingParams {
-    pub c_s: f32,
-    pub d_s: f32,
-    pub mu_sn: f32,
-    pub v_eps: f32,
-    pub speed: f32,
-    pub yaw: f32,
-    pub rigid: u32,
+    /// Soil (the rigid road for a road maneuver), speed and yaw.
+    pub instance: GpuInstanceParams,
     pub maneuver: u32,
     pub steer_input: f32,
     pub steer_start: f32,
-    pub steer_b: f32,
-    pub steer_c: f32,
+    pub steer_ramp: f32,
+    pub sine_frequency: f32,
+    pub sine_dwell: f32,
     pub end_step: u32,
     pub seed: u32,
     pub sample_every: u32,
@@ -294,8 +378,9 @@ pub struct GpuSensingParams {
     pub deadline: f32,
     pub v_y_hat: f32,
     pub pad0: f32,
+    pub pad1: f32,
+    pub pad2: f32,
     pub v_crit_lat: [f32; 4],
-    pub effects: GpuEffects,
 }
 
 /// Twin of WGSL `DetectorSetting`.
@@ -326,49 +411,95 @@ pub const BYTES_PER_INSTANCE: usize =
 
 impl GpuVehicle {
     pub fn new(p: &VehicleParams<f32>, integ: &Integration) -> Self {
-        let c = &p.corners;
         let t = &p.tire;
-        let four = |f: &dyn Fn(usize) -> [f32; 4]| std::array::from_fn(f);
-        let mut points = [[0.0; 4]; MAX_CHASSIS_POINTS];
+        let mut points = [GpuChassisPoint::zeroed(); MAX_CHASSIS_POINTS];
         for (j, pt) in p.points.iter().enumerate().take(p.n_points) {
-            points[j] = [pt.x, pt.y, pt.z, 0.0];
+            points[j] = GpuChassisPoint { pos: [pt.x, pt.y, pt.z], pad: 0.0 };
         }
-        let curves =
-            |f: &dyn Fn(&crate::physics::tmeasy::Curve<f32>) -> f32| [f(&t.x.at_nom), f(&t.x.at_2nom), f(&t.y.at_nom), f(&t.y.at_2nom)];
+        let curve = |d: &crate::physics::tmeasy::CurvePair<f32>| GpuTireCurve {
+            df0_nom: d.at_nom.df0,
+            df0_2nom: d.at_2nom.df0,
+            fm_nom: d.at_nom.fm,
+            fm_2nom: d.at_2nom.fm,
+            sm_nom: d.at_nom.sm,
+            sm_2nom: d.at_2nom.sm,
+            fs_nom: d.at_nom.fs,
+            fs_2nom: d.at_2nom.fs,
+            ss_nom: d.at_nom.ss,
+            ss_2nom: d.at_2nom.ss,
+            pad0: 0.0,
+            pad1: 0.0,
+        };
         GpuVehicle {
-            plane: p.plane_points.map(|q| [q.y, q.z, q.weight, 0.0]),
+            plane: p.plane_points.map(|q| GpuPlanePoint { y: q.y, z: q.z, weight: q.weight, pad: 0.0 }),
             points,
-            mass: [p.mass, p.mass_chassis, p.gravity, p.n_points as f32],
-            inertia: [p.inertia.xx, p.inertia.yy, p.inertia.zz, p.inertia.xz],
-            body: [p.cog_height, p.chassis_cog_height, p.track, p.wheel_base],
-            wheel: [p.wheel_mass, p.wheel_spin_inertia, p.contact_inv_m, p.lateral_field],
-            susp: [p.spring, p.damper, p.bump_travel, p.rebound_travel],
-            susp2: [p.stop_stiffness, 0.0, 0.0, 0.0],
-            corner_a: four(&|i| [c[i].x, c[i].y, c[i].z0, c[i].preload]),
-            corner_b: four(&|i| [c[i].load0, c[i].dz0, c[i].arb, c[i].inv_m_x]),
-            corner_c: four(&|i| [c[i].inv_m_y, c[i].guide_tan, 0.0, 0.0]),
-            tire_a: [t.fz_nom, t.r0, t.a1, t.a2],
-            tire_b: [t.dz, t.v_n, t.trail0, t.f_r],
-            curve_df0: curves(&|c| c.df0),
-            curve_fm: curves(&|c| c.fm),
-            curve_sm: curves(&|c| c.sm),
-            curve_fs: curves(&|c| c.fs),
-            curve_ss: curves(&|c| c.ss),
-            contact: [p.contact_stiffness, p.contact_damping, p.contact_friction, p.contact_v_eps],
-            sensor: [p.sensor_position.x, p.sensor_position.y, p.sensor_position.z, 0.0],
-            scenario: [
-                integ.dt_s as f32,
-                integ.phi_roll_deg.to_radians() as f32,
-                integ.rest_speed_mps as f32,
-                integ.rest_omega_radps as f32,
-            ],
-            scenario2: [
-                integ.rest_time_s as f32,
-                integ.settle_slide_mps as f32,
-                integ.settle_roll_deg.to_radians() as f32,
-                integ.settle_roll_rate_radps as f32,
-            ],
-            drive: [p.steering_ratio, p.drive_max_torque, p.drive_kp, p.drive_ki],
+            corners: p.corners.map(|c| GpuCorner {
+                x: c.x,
+                y: c.y,
+                z0: c.z0,
+                preload: c.preload,
+                load0: c.load0,
+                dz0: c.dz0,
+                arb: c.arb,
+                inv_m_x: c.inv_m_x,
+                inv_m_y: c.inv_m_y,
+                guide_tan: c.guide_tan,
+                pad0: 0.0,
+                pad1: 0.0,
+            }),
+            curves: [curve(&t.x), curve(&t.y)],
+            mass: p.mass,
+            mass_chassis: p.mass_chassis,
+            gravity: p.gravity,
+            n_points: p.n_points as u32,
+            inertia_xx: p.inertia.xx,
+            inertia_yy: p.inertia.yy,
+            inertia_zz: p.inertia.zz,
+            inertia_xz: p.inertia.xz,
+            cog_height: p.cog_height,
+            chassis_cog_height: p.chassis_cog_height,
+            track: p.track,
+            wheel_base: p.wheel_base,
+            wheel_mass: p.wheel_mass,
+            wheel_spin_inertia: p.wheel_spin_inertia,
+            contact_inv_m: p.contact_inv_m,
+            lateral_field: p.lateral_field,
+            spring: p.spring,
+            damper: p.damper,
+            bump_travel: p.bump_travel,
+            rebound_travel: p.rebound_travel,
+            stop_stiffness: p.stop_stiffness,
+            fz_nom: t.fz_nom,
+            r0: t.r0,
+            a1: t.a1,
+            a2: t.a2,
+            tire_damping: t.dz,
+            v_n: t.v_n,
+            trail0: t.trail0,
+            f_r: t.f_r,
+            contact_stiffness: p.contact_stiffness,
+            contact_damping: p.contact_damping,
+            contact_friction: p.contact_friction,
+            contact_v_eps: p.contact_v_eps,
+            sensor_x: p.sensor_position.x,
+            sensor_y: p.sensor_position.y,
+            sensor_z: p.sensor_position.z,
+            dt: integ.dt_s as f32,
+            phi_roll: integ.phi_roll_deg.to_radians() as f32,
+            rest_speed: integ.rest_speed_mps as f32,
+            rest_omega: integ.rest_omega_radps as f32,
+            rest_time: integ.rest_time_s as f32,
+            settle_slide: integ.settle_slide_mps as f32,
+            settle_roll: integ.settle_roll_deg.to_radians() as f32,
+            settle_roll_rate: integ.settle_roll_rate_radps as f32,
+            steering_ratio: p.steering_ratio,
+            drive_max_torque: p.drive_max_torque,
+            drive_kp: p.drive_kp,
+            drive_ki: p.drive_ki,
+            pad0: 0.0,
+            pad1: 0.0,
+            pad2: 0.0,
+            pad3: 0.0,
         }
     }
 }

@@ -51,7 +51,7 @@ pub struct SoilModelError {
 pub type EffectsSpec = crate::physics::effects::Effects<f64>;
 
 fn default_v_eps() -> f64 {
-    0.01
+    crate::physics::soil::DEFAULT_V_EPS_MPS
 }
 
 pub fn soils_dir() -> PathBuf {

@@ -114,6 +114,26 @@ pub struct Series {
 }
 
 impl Series {
+    /// The series' vehicle as a reference the loaders take: a file relative
+    /// to the series folder where there is one (canonical, so that it still
+    /// names that file from elsewhere), else the name of a vehicle the
+    /// project knows.
+    pub fn vehicle_ref(&self) -> String {
+        let p = self.dir.join(&self.spec.vehicle);
+        if p.is_file() {
+            p.canonicalize().unwrap_or(p).display().to_string()
+        } else {
+            self.spec.vehicle.clone()
+        }
+    }
+
+    /// Loads the series' vehicle ([`Series::vehicle_ref`]).
+    pub fn vehicle(&self) -> anyhow::Result<crate::io::VehicleFile> {
+        use anyhow::Context;
+        let r = self.vehicle_ref();
+        crate::io::VehicleFile::load(&r).with_context(|| format!("{}: the series' vehicle `{}`", self.dir.join("series.toml").display(), r))
+    }
+
     /// Reads and checks a series folder.
     pub fn load(dir: &Path) -> Result<Self, SeriesError> {
         let file = dir.join("series.toml");

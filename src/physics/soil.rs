@@ -7,6 +7,9 @@
 pub use super::effects::Effects;
 use crate::physics::real::Real;
 
+/// Regularisation speed of S3's direction [m/s] where no soil file gives one.
+pub const DEFAULT_V_EPS_MPS: f64 = 0.01;
+
 /// Soil parameters of one bed (the study and calibration variables).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SoilParams<T> {
@@ -25,6 +28,19 @@ pub struct SoilParams<T> {
 }
 
 impl<T: Real> SoilParams<T> {
+    /// Rigid pavement (road maneuvers and the rigid trip): no soil
+    /// deformation and no soil shear, the one definition every path uses.
+    pub fn rigid_road() -> Self {
+        SoilParams {
+            rigid: true,
+            c_s: T::zero(),
+            d_s: T::zero(),
+            mu_sn: T::zero(),
+            v_eps: T::c(DEFAULT_V_EPS_MPS),
+            effects: Effects::default(),
+        }
+    }
+
     /// The same soil in another precision.
     pub fn cast<U: Real>(&self) -> SoilParams<U> {
         SoilParams {

@@ -3,11 +3,10 @@
 //! sample by sample, from the run's first sample (event start).
 
 use super::detector::Detector;
-use crate::io::VehicleFile;
 use crate::measured::series::Series;
 use crate::physics::detectors::{setting_fires, tip_geometry, unit_update, UnitState};
 use crate::physics::params::VehicleParams;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::Serialize;
 
 /// How the unit reads a series.
@@ -36,7 +35,7 @@ pub struct SeriesRun {
 
 /// Runs the detector's setting (its file's values; a sweep is not used) on every run of the series.
 pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> Result<Vec<SeriesRun>> {
-    let vf = VehicleFile::load(&series.spec.vehicle).with_context(|| format!("the series' vehicle `{}`", series.spec.vehicle))?;
+    let vf = series.vehicle()?;
     let vp = VehicleParams::<f64>::from_file(&vf);
     let tip = tip_geometry(&vp);
     let setting = det.setting(0, det.base_value());

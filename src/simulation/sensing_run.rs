@@ -144,10 +144,7 @@ pub fn run_sensing<T: Real>(
     let m = inst.maneuver;
     let (soil, mut st): (SoilParams<T>, _) = match m {
         Maneuver::SoilTrip { soil, speed_mps, yaw_rad } => (soil.cast(), full_initial_state(vp, T::c(speed_mps), T::c(yaw_rad))),
-        _ => (
-            SoilParams { rigid: true, c_s: T::zero(), d_s: T::zero(), mu_sn: T::zero(), v_eps: T::c(0.01), effects: Default::default() },
-            full_driving_state(vp, T::c(m.speed_mps())),
-        ),
+        _ => (SoilParams::rigid_road(), full_driving_state(vp, T::c(m.speed_mps()))),
     };
     let road = m.code() != MANEUVER_SOIL_TRIP;
     let h = T::c(integ.dt_s);

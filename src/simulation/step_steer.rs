@@ -93,7 +93,7 @@ pub struct SteerOutcome {
 
 /// Runs a step steer on rigid ground.
 pub fn run_step_steer<T: Real>(vp: &VehicleParams<T>, m: &StepSteer, integ: &Integration, trace: bool) -> (SteerOutcome, Vec<TraceRow>) {
-    let soil = SoilParams { rigid: true, c_s: T::zero(), d_s: T::zero(), mu_sn: T::zero(), v_eps: T::c(0.01), effects: Default::default() };
+    let soil = SoilParams::rigid_road();
     let h = T::c(integ.dt_s);
     let mut st = full_driving_state(vp, T::c(m.speed_mps));
     let n = (m.t_end_s / integ.dt_s).round() as usize;

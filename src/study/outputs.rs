@@ -180,7 +180,7 @@ pub fn write_heatmaps(dir: &Path, study: &Study, rows: &[MapRow]) -> Result<Vec<
         v
     };
     let tag =
-        |(u, w): (f64, f64)| format!("{}={}, {}={}", others[0].key(), fmt_value(others[0], u), others[1].key(), fmt_value(others[1], w));
+        |(u, w): (f64, f64)| format!("{}, {}", others[0].describe(&fmt_value(others[0], u)), others[1].describe(&fmt_value(others[1], w)));
     let file_tag =
         |(u, w): (f64, f64)| format!("{}-{}_{}-{}", others[0].key(), fmt_value(others[0], u), others[1].key(), fmt_value(others[1], w));
     for &model in &study.spec.models {

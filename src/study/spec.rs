@@ -191,6 +191,23 @@ impl AxisName {
             AxisName::YawDeg => "yaw psi [deg]",
         }
     }
+    /// The quantity's symbol and unit, for titles: `d_S = 500 N s/m`.
+    pub fn symbol_unit(self) -> (&'static str, &'static str) {
+        match self {
+            AxisName::CSNpm => ("c_S", "N/m"),
+            AxisName::DSNspm => ("d_S", "N s/m"),
+            AxisName::MuSn => ("mu_SN", ""),
+            AxisName::YawDeg => ("yaw", "deg"),
+        }
+    }
+    /// `value` of this axis as a reader writes it: `d_S = 500 N s/m`, `yaw 15 deg`.
+    pub fn describe(self, value: &str) -> String {
+        match self.symbol_unit() {
+            ("yaw", u) => format!("yaw {value} {u}"),
+            (s, "") => format!("{s} = {value}"),
+            (s, u) => format!("{s} = {value} {u}"),
+        }
+    }
     pub fn index(self) -> usize {
         self as usize
     }

@@ -21,22 +21,26 @@ pub fn soil<T: rollmap::physics::real::Real>(s: &SoilFile) -> SoilParams<T> {
     SoilParams::from_file(s)
 }
 
-/// The GPU backend for the tests that compare it with the CPU reference. Where
-/// no adapter exists the test is skipped with a printed reason, except in CI
-/// (`CI` set, as .ci/run does), where a missing adapter fails the test: a GPU
-/// check must never pass by running the CPU against itself.
+/// The GPU backend for the tests that compare it with the CPU reference.
+/// Without an adapter the test fails, unless `ROLLMAP_NO_GPU=1` is set: then
+/// it is skipped and says so (a GPU check must never pass by running the CPU
+/// against itself, nor pass silently where the adapter is merely missing).
 pub fn gpu() -> Option<rollmap::engine::Backend> {
     use rollmap::engine::gpu::GpuEngine;
+    let skip = std::env::var("ROLLMAP_NO_GPU").is_ok_and(|v| v == "1");
+    if skip {
+        println!("SKIPPED: ROLLMAP_NO_GPU=1 set, the GPU part of this test does not run");
+        return None;
+    }
     match GpuEngine::new() {
         Ok(g) => {
             println!("adapter: {}", g.adapter_label());
             Some(rollmap::engine::Backend::Gpu(Box::new(g)))
         }
-        Err(e) if std::env::var_os("CI").is_none() => {
-            println!("SKIPPED: no GPU adapter ({e}); bash scripts/setup-system.sh installs the software one (lavapipe)");
-            None
-        }
-        Err(e) => panic!("CI is set but the GPU backend is unavailable: {e}"),
+        Err(e) => panic!(
+            "no GPU adapter ({e}): bash scripts/setup-system.sh installs the software one (lavapipe), \
+             or set ROLLMAP_NO_GPU=1 to skip the GPU parts of the tests"
+        ),
     }
 }
 
