@@ -29,7 +29,9 @@ done
 bash scripts/setup-system.sh
 cargo build --release -q
 mkdir -p "$OUT"
-R=target/release/rollmap
+# A copy of the binary: a rebuild while this runs does not change what it measures.
+cp target/release/rollmap "$OUT/rollmap"
+R="$OUT/rollmap"
 T="$OUT/times.txt"
 : > "$T"
 # stage NAME COMMAND...: runs it with stdout into DIR/NAME.out, its wall time into times.txt.

@@ -35,3 +35,28 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
     let wrong = p.fit(&Candidate { mu_sn: soil.mu_sn * 1.3, ..truth });
     assert!(wrong.objective > 10.0 * f.objective, "a 30% wrong shear number must fit much worse");
 }
+
+/// The model error's speed shift (calibrate::model_error) at the truth of a
+/// series with velocity shear, where both runs roll over (and the records
+/// end soon after): each run needs no shift beyond its own noise. A run
+/// reproduced to the sample has a timing margin of exactly 0, which the
+/// shift search once took for "never crosses" and answered with its +30 %
+/// limit (+7.2 km/h on the 24 km/h run: a model error of +-5 km/h on the
+/// generator's own model).
+#[test]
+fn rollover_runs_the_model_reproduces_need_no_speed_shift() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut soil = common::sandbed();
+    soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    write_series(&common::synth_spec("both-roll", soil.clone(), runs, 3), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
+    for k in 0..2 {
+        assert_eq!(s.runs[k].entry.rolled_over, Some(true), "run {k} should roll over with this soil");
+        let (shift, at_limit, noise) = rollmap::calibrate::model_error::best_speed_shift(&p, k, &truth);
+        println!("run {k}: shift {shift:.3} m/s (noise {noise:.3}), at the limit {at_limit}");
+        assert!(!at_limit && shift.abs() <= (3.0 * noise).max(0.05), "run {k}: the truth needs a shift of {shift:.3} m/s");
+    }
+}

@@ -3,9 +3,11 @@
 //! axes, a bias drifting within a run, and a series generated at half the
 //! step. Each is made by `synth-series` (measured::synth::Realism) on the
 //! velocity-shear series (k_v 0.3 s/m, the paper's pair) and calibrated
-//! against the whole library; each case prints the chosen effect, the RMS
-//! roll-rate error before and after and whether the 90 % intervals cover
-//! the truth (about 20 s per case;
+//! against the whole library; each case must name the effect, halve the RMS
+//! roll-rate error, keep every true parameter within 4 posterior sd of the
+//! posterior mean, find the nuisance that is there (the 20 ms offset to
+//! within 2 ms, the 2 deg mount to within 0.5 deg) and invent none that is
+//! not (about 20 s per case;
 //! `cargo test --release --test calibration_robustness -- --nocapture` prints them).
 
 mod common;
@@ -18,9 +20,22 @@ use rollmap::measured::synth::{write_series, Realism, SynthSpec};
 
 const BUDGET: Budget = Budget { global: 300, local: 32, rounds: 8, polish_starts: 4, polish_evals: 120, walkers: 32, mcmc_steps: 60 };
 
-/// Calibrates a velocity-shear series recorded with `realism`; returns the
-/// chosen family, RMS before and after, and coverage of (c_S, d_S, mu_SN, k_v).
-fn case(name: &str, realism: Realism) -> (Option<String>, f64, f64, Vec<bool>) {
+/// What one case gives: the chosen family, RMS roll-rate error before and
+/// after, coverage of (c_S, d_S, mu_SN, k_v) by the 90 % intervals, and the
+/// nuisances estimated (per-run trigger offsets [s], IMU mount [deg]).
+struct Case {
+    chosen: Option<String>,
+    before: f64,
+    after: f64,
+    cover: Vec<bool>,
+    offsets_s: Vec<f64>,
+    mount_deg: [f64; 3],
+    /// Standardised errors (truth - posterior mean) / posterior sd.
+    z: Vec<f64>,
+}
+
+/// Calibrates a velocity-shear series recorded with `realism`.
+fn case(name: &str, realism: Realism) -> Case {
     let tmp = tempfile::tempdir().unwrap();
     let mut soil = common::sandbed();
     soil.effects.apply("velocity_shear:k_v_spm=0.3").unwrap();
@@ -37,16 +52,40 @@ fn case(name: &str, realism: Realism) -> (Option<String>, f64, f64, Vec<bool>) {
     let fam = families().into_iter().find(|f| f.name == post.family).unwrap();
     let truth = [soil.c_s_npm, soil.d_s_nspm, soil.mu_sn, 0.3];
     let cover: Vec<bool> = post.summaries(&fam).iter().zip(truth).map(|(q, t)| q.p05 <= t && t <= q.p95).collect();
+    let z: Vec<f64> = post.summaries(&fam).iter().zip(truth).map(|(q, t)| (t - q.mean) / q.sd).collect();
+    for (q, t) in post.summaries(&fam).iter().zip(truth) {
+        println!("  {}: truth {t:.5}, 90 % [{:.5}, {:.5}], mean {:.5}, sd {:.5}", q.name, q.p05, q.p95, q.mean, q.sd);
+    }
     println!(
         "{name}: chosen {chosen:?}, RMS roll rate {before:.4} -> {after:.4} rad/s, 90 % intervals cover the truth {cover:?}, tempering {:?}, adequate {} {:?}, trigger offsets {:?} s, IMU mount {:?} deg",
         post.tempering, o.adequacy.adequate, o.adequacy.reasons, o.time_offsets_s, o.mount_rad.map(f64::to_degrees)
     );
-    (chosen, before, after, cover)
+    let r_hat = post.mixing.r_hat.iter().cloned().fold(0.0, f64::max);
+    println!("{name}: chains mixed {}, largest R-hat {r_hat:.3}, tau {:?} steps", post.mixing.mixed, post.mixing.tau_steps);
+    Case { chosen, before, after, cover, offsets_s: o.time_offsets_s.clone(), mount_deg: o.mount_rad.map(f64::to_degrees), z }
 }
 
-fn assert_named(r: &(Option<String>, f64, f64, Vec<bool>)) {
-    assert_eq!(r.0.as_deref(), Some("velocity_shear"), "the velocity-shear effect is no longer named");
-    assert!(r.2 <= 0.5 * r.1, "RMS {:.4} -> {:.4}: not halved", r.1, r.2);
+/// The effect named, the error halved, and the truth within 4 posterior
+/// standard deviations of the posterior mean in every parameter. (Not the
+/// 90 % coverage: every case shares the noise of seed 3, whose estimate
+/// lies about 2 sd off the truth along the c_S-mu_SN-k_v ridge, so each
+/// case's intervals miss together; coverage is a frequency over seeds, which
+/// tests/calibration_uncertainty.rs and calibration_coverage.rs count. A 4 sd
+/// miss is a posterior too sure by far, which this does catch.)
+fn assert_named(r: &Case) {
+    assert_eq!(r.chosen.as_deref(), Some("velocity_shear"), "the velocity-shear effect is no longer named");
+    assert!(r.after <= 0.5 * r.before, "RMS {:.4} -> {:.4}: not halved", r.before, r.after);
+    assert!(r.z.iter().all(|z| z.abs() <= 4.0), "the truth lies {:.1?} posterior sd from its mean (90 % coverage {:?})", r.z, r.cover);
+}
+
+/// No nuisance invented where the recording has none.
+fn assert_no_nuisance(r: &Case, offsets: bool, mount: bool) {
+    if offsets {
+        assert!(r.offsets_s.iter().all(|&o| o == 0.0), "trigger offsets invented: {:?} s", r.offsets_s);
+    }
+    if mount {
+        assert!(r.mount_deg.iter().all(|&a| a == 0.0), "an IMU mount invented: {:?} deg", r.mount_deg);
+    }
 }
 
 #[test]
@@ -56,12 +95,22 @@ fn coloured_noise() {
 
 #[test]
 fn trigger_offset_of_20_ms() {
-    assert_named(&case("trigger-offset", Realism { trigger_offset_s: 0.02, ..Default::default() }));
+    let r = case("trigger-offset", Realism { trigger_offset_s: 0.02, ..Default::default() });
+    assert_named(&r);
+    for &o in &r.offsets_s {
+        assert!((o - 0.02).abs() <= 0.002, "trigger offset estimated as {:.1} ms, recorded with 20 ms", o * 1e3);
+    }
+    assert_no_nuisance(&r, false, true);
 }
 
 #[test]
 fn imu_mounted_2_deg_off() {
-    assert_named(&case("imu-misaligned", Realism { imu_misalignment_deg: [2.0, 2.0, 0.0], ..Default::default() }));
+    let r = case("imu-misaligned", Realism { imu_misalignment_deg: [2.0, 2.0, 0.0], ..Default::default() });
+    assert_named(&r);
+    for (k, want) in [(0, 2.0), (1, 2.0)] {
+        assert!((r.mount_deg[k] - want).abs() <= 0.5, "mount angle {k} estimated as {:.2} deg, recorded with {want}", r.mount_deg[k]);
+    }
+    assert_no_nuisance(&r, true, false);
 }
 
 #[test]
@@ -77,5 +126,7 @@ fn generated_at_half_the_step() {
 /// The same series recorded without any of these: the reference the cases compare with.
 #[test]
 fn control_without_imperfections() {
-    assert_named(&case("control", Realism::default()));
+    let r = case("control", Realism::default());
+    assert_named(&r);
+    assert_no_nuisance(&r, true, true);
 }

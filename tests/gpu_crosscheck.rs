@@ -90,6 +90,34 @@ fn gpu_outcomes_are_bit_identical_whatever_the_batch_size_and_order() {
     }
 }
 
+/// A batch above the binding limit runs in parts with the same outcomes;
+/// with traces it is refused, the error naming the buffer and the largest batch.
+#[test]
+fn a_batch_above_the_binding_limit_is_split_or_refused_by_name() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let mut g = rollmap::engine::gpu::GpuEngine::new().unwrap();
+    let instances = sample_instances(&Space::default(), 90, 8, 0.01);
+    let batch = Batch { model: ModelKind::Full, vehicle: common::suv(), integ: Integration::default(), instances, trace: vec![] };
+    let whole = g.soil_trips(&batch, None).unwrap();
+    let state = std::mem::size_of::<rollmap::engine::layout::GpuInstanceState>() as u64;
+    g.limit_binding_size(32 * state);
+    let parts = g.soil_trips(&batch, None).unwrap();
+    assert_eq!(parts.outcomes.len(), 90);
+    for (i, (a, b)) in whole.outcomes.iter().zip(&parts.outcomes).enumerate() {
+        assert_eq!(bits(a), bits(b), "instance {i}: split into parts of 32");
+    }
+    assert_eq!(parts.instance_steps, whole.instance_steps);
+    // Traces are not split: under a limit below one trace's samples the batch is refused by name.
+    let e = g.soil_trips(&Batch { trace: vec![0], ..batch.clone() }, None).unwrap_err().to_string();
+    assert!(e.contains("samples (binding 5: trace samples (written)) buffer") && e.contains("whatever the batch size"), "{e}");
+    // The error of a batch too large for its buffers (here: a sensing outcome's 320 bytes).
+    let e = rollmap::engine::gpu::check_buffer_sizes(32 * state, 90, &[("states", 90 * state, state), ("outcomes", 90 * 320, 320)])
+        .unwrap_err();
+    assert!(e.contains("outcomes buffer: a batch of 90 instances") && e.contains("the largest batch that fits is 17 instances"), "{e}");
+}
+
 #[test]
 fn cpu_backend_gives_the_same_answers_as_the_scenario_runner() {
     let soil = common::sandbed();

@@ -167,6 +167,29 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
     }
 }
 
+/// Each kernel's per-instance bindings hold the WGSL structs its row of the
+/// kernel table names (the Rust side sizes and labels its buffers from it).
+#[test]
+fn every_kernel_binds_the_structs_of_its_table_row() {
+    use rollmap::engine::shaders::KERNELS;
+    for (row, kernel) in KERNELS.iter().zip(Kernel::ALL) {
+        assert_eq!(row.kernel, kernel, "KERNELS is in the order of Kernel");
+        let (m, _) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
+        for (binding, want) in [(2u32, row.params), (4, row.outcome), (5, row.sample)] {
+            let (_, var) = m
+                .global_variables
+                .iter()
+                .find(|(_, v)| v.binding.as_ref().is_some_and(|b| b.group == 0 && b.binding == binding))
+                .unwrap_or_else(|| panic!("{}: binding {binding} missing", row.name));
+            let naga::TypeInner::Array { base, .. } = m.types[var.ty].inner else {
+                panic!("{}: binding {binding} is not an array", row.name)
+            };
+            let got = m.types[base].name.clone().unwrap_or_default();
+            assert_eq!(got, want, "{}: binding {binding} holds {got}, the kernel table says {want}", row.name);
+        }
+    }
+}
+
 /// The bind group of every kernel is the Rust table BINDINGS.
 #[test]
 fn every_kernel_binds_what_the_rust_table_says() {

@@ -27,21 +27,13 @@ fn key(r: &MapRow) -> (ModelKind, u64, u64, u64) {
 fn quick_study_maps_follow_the_physics_and_agree_between_backends() {
     let study = quick();
     let tmp = tempfile::tempdir().unwrap();
-    let Some(gpu) = common::gpu() else { return };
-    let g = run(&study, &gpu, Shard::whole(), &tmp.path().join("gpu"));
+    // The physics on the CPU reference, whatever adapter there is.
     let c = run(&study, &Backend::Cpu { f64: true }, Shard::whole(), &tmp.path().join("cpu"));
-    assert_eq!(g.len(), study.cells_per_model() * 2);
+    assert_eq!(c.len(), study.cells_per_model() * 2);
     let res = study.spec.search.resolution_mps;
-    for (a, b) in g.iter().zip(&c) {
-        assert_eq!(a.cell, b.cell);
-        assert_eq!(a.status, b.status, "cell {}: GPU {:?} vs CPU {:?}", a.cell, a, b);
-        if let (Some(x), Some(y)) = (a.v_crit_mps, b.v_crit_mps) {
-            assert!((x - y).abs() <= res, "cell {}: v_crit GPU {x} vs CPU {y}", a.cell);
-        }
-    }
     // The paper's cell: default soil, yaw 0, full model.
     let soil = common::sandbed();
-    let paper = g
+    let paper = c
         .iter()
         .find(|r| {
             r.model == ModelKind::Full
@@ -53,24 +45,43 @@ fn quick_study_maps_follow_the_physics_and_agree_between_backends() {
         .expect("quick study holds the paper's cell");
     let v = paper.v_crit_mps.expect("paper cell has a threshold") * 3.6;
     assert!(v > 20.0 && v <= 24.0, "paper cell v_crit {v} km/h");
-    // v_crit does not increase with the shear number (no rollover counts as infinite).
+    // v_crit does not increase with the shear number (no rollover counts as
+    // infinite); pairs where neither rolls say nothing, so some pair must
+    // have thresholds on both sides.
     let vc = |r: &MapRow| if r.status == Status::Threshold { r.v_crit_mps.unwrap() } else { f64::INFINITY };
-    for r in &g {
-        for s in g.iter().filter(|s| key(s) == key(r) && s.mu_sn > r.mu_sn) {
+    let mut compared = 0;
+    for r in &c {
+        for s in c.iter().filter(|s| key(s) == key(r) && s.mu_sn > r.mu_sn) {
             assert!(vc(s) <= vc(r) + res, "v_crit rises with mu_SN: {r:?} -> {s:?}");
+            compared += (vc(s).is_finite() && vc(r).is_finite()) as usize;
         }
     }
+    assert!(compared > 0, "no pair of cells with a threshold on both sides of mu_SN: the check says nothing");
     // Turning away from pure sideways sliding raises v_crit.
-    for r in g.iter().filter(|r| r.yaw_deg == 0.0 && r.status == Status::Threshold) {
-        let turned = g.iter().find(|s| s.model == r.model && s.c_s_npm == r.c_s_npm && s.mu_sn == r.mu_sn && s.yaw_deg == 45.0).unwrap();
+    let mut turned_cells = 0;
+    for r in c.iter().filter(|r| r.yaw_deg == 0.0 && r.status == Status::Threshold) {
+        let turned = c.iter().find(|s| s.model == r.model && s.c_s_npm == r.c_s_npm && s.mu_sn == r.mu_sn && s.yaw_deg == 45.0).unwrap();
         assert!(vc(turned) > vc(r), "yaw 45 deg does not raise v_crit: {r:?} vs {turned:?}");
+        turned_cells += 1;
     }
+    assert!(turned_cells > 0, "no cell at yaw 0 with a threshold");
     // Outputs: images and summary.
-    let dir = tmp.path().join("gpu");
+    let dir = tmp.path().join("cpu");
     let pngs = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
     assert_eq!(pngs, 2 * 2 + 2, "one map per model and yaw, plus the difference maps");
     let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap();
     assert!(summary.contains("instance-steps/s") && summary.contains("disagree most"));
+    // The GPU kernels give the same map (statuses equal, thresholds within the resolution).
+    let Some(gpu) = common::gpu() else { return };
+    let g = run(&study, &gpu, Shard::whole(), &tmp.path().join("gpu"));
+    assert_eq!(g.len(), c.len());
+    for (a, b) in g.iter().zip(&c) {
+        assert_eq!(a.cell, b.cell);
+        assert_eq!(a.status, b.status, "cell {}: GPU {:?} vs CPU {:?}", a.cell, a, b);
+        if let (Some(x), Some(y)) = (a.v_crit_mps, b.v_crit_mps) {
+            assert!((x - y).abs() <= res, "cell {}: v_crit GPU {x} vs CPU {y}", a.cell);
+        }
+    }
 }
 
 #[test]

@@ -8,6 +8,7 @@
 //! outcomes and the reports always use the CPU reference in f64.
 
 pub mod adequacy;
+pub mod bench;
 pub mod held_out;
 pub mod least_squares;
 pub mod model_error;

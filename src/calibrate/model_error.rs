@@ -263,6 +263,13 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
             f64::INFINITY
         }
     };
+    // A crossing time is a whole number of samples, so a rollover run the
+    // model reproduces to the sample has a margin of exactly 0: no shift
+    // (signum would read 0 as positive and search to the limit for a sign
+    // change that is already there).
+    if g0 == 0.0 {
+        return (0.0, false, shift_noise(0.0));
+    }
     // The margin grows with the speed: a positive one needs a slower sled.
     let far = if g0 > 0.0 { -limit } else { limit };
     let gf = g(far);

@@ -223,7 +223,7 @@ pub struct BenchArgs {
 fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
     let s = rollmap::measured::series::Series::load(dir)?;
     let g = open_gpu()?;
-    let r = rollmap::analysis::bench::residual_bench(&g, &s, &a.sizes, a.cpu_max)?;
+    let r = rollmap::calibrate::bench::residual_bench(&g, &s, &a.sizes, a.cpu_max)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());

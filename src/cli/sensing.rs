@@ -72,7 +72,7 @@ pub fn sensing(a: SensingArgs) -> Result<()> {
         None => Shard::whole(),
     };
     let backend = open_backend(a.backend, false)?;
-    let total = rollmap::sensing::ensemble::ensemble(&study).iter().filter(|m| m.condition.index % shard.n == shard.i).count();
+    let total = rollmap::sensing::run::shard_members(&study, shard).len();
     let bar = super::gpu::progress_bar(total, &format!("sensing {}", study.spec.name));
     let base = AtomicUsize::new(0);
     let inner = |p: rollmap::engine::Progress| {

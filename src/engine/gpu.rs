@@ -11,9 +11,10 @@ use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSum
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::SoilParams;
 use crate::simulation::sensing_run::{Label, Maneuver, SensingOutcome};
-use crate::simulation::soil_trip::{EndReason, ModelKind, Outcome, TraceRow};
+use crate::simulation::soil_trip::{EndReason, Outcome, TraceRow};
 use bytemuck::Zeroable;
 use std::collections::HashMap;
+use std::mem::size_of;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -71,13 +72,12 @@ pub struct GpuEngine {
     info: wgpu::AdapterInfo,
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
-    /// The soil-trip kernels' modules (full, simplified); their pipelines are
-    /// made per specialization on first use and kept.
-    trip_modules: [wgpu::ShaderModule; 2],
-    trip_pipelines: Mutex<HashMap<(ModelKind, Specialization), wgpu::ComputePipeline>>,
-    step_steer: wgpu::ComputePipeline,
-    residual: wgpu::ComputePipeline,
-    sensing: wgpu::ComputePipeline,
+    /// Every kernel's module, in the order of shaders::KERNELS.
+    modules: Vec<wgpu::ShaderModule>,
+    /// Pipelines by kernel and specialization: the generic one of every
+    /// kernel built at start (so that a driver error shows at once), the
+    /// specialized ones of a per-batch kernel on first use; all kept.
+    pipelines: Mutex<HashMap<(Kernel, Specialization), wgpu::ComputePipeline>>,
     workgroup_size: u32,
     lost: Arc<Mutex<Option<String>>>,
     max_binding: u64,
@@ -176,14 +176,15 @@ impl GpuEngine {
             }
             Ok(m)
         };
-        let trip_modules = [module(Kernel::Full)?, module(Kernel::Simplified)?];
+        let modules = Kernel::ALL.iter().map(|&k| module(k)).collect::<Result<Vec<_>, _>>()?;
         let generic = Specialization::generic();
-        let mut pipeline = |kernel: Kernel| -> Result<wgpu::ComputePipeline, GpuError> {
-            build_pipeline(&device, &pl, &name, kernel, &module(kernel)?, &generic)
-        };
-        let step_steer = pipeline(Kernel::StepSteer)?;
-        let residual = pipeline(Kernel::Residual)?;
-        let sensing = pipeline(Kernel::Sensing)?;
+        let mut pipelines = HashMap::new();
+        for (&k, m) in Kernel::ALL.iter().zip(&modules) {
+            // The soil-trip kernels run specialized; their generic pipeline only where asked for.
+            if !k.spec().specialized {
+                pipelines.insert((k, generic), build_pipeline(&device, &pl, &name, k, m, &generic)?);
+            }
+        }
         let max_binding = limits.max_storage_buffer_binding_size;
         Ok(GpuEngine {
             device,
@@ -191,30 +192,33 @@ impl GpuEngine {
             info,
             layout,
             pipeline_layout: pl,
-            trip_modules,
-            trip_pipelines: Mutex::new(HashMap::new()),
-            step_steer,
-            residual,
-            sensing,
+            modules,
+            pipelines: Mutex::new(pipelines),
             workgroup_size,
             lost,
             max_binding,
         })
     }
 
-    /// The soil-trip pipeline of `model` specialized as `spec` (built on first use).
-    fn trip_pipeline(&self, model: ModelKind, spec: Specialization) -> Result<wgpu::ComputePipeline, GpuError> {
-        let mut cache = self.trip_pipelines.lock().unwrap();
-        if let Some(p) = cache.get(&(model, spec)) {
+    /// The pipeline of `kernel` specialized as `spec` (generic for a kernel
+    /// that is not specialized per batch); built on first use and kept.
+    fn pipeline(&self, kernel: Kernel, spec: Specialization) -> Result<wgpu::ComputePipeline, GpuError> {
+        let spec = if kernel.spec().specialized { spec } else { Specialization::generic() };
+        let mut cache = self.pipelines.lock().unwrap();
+        if let Some(p) = cache.get(&(kernel, spec)) {
             return Ok(p.clone());
         }
-        let (kernel, module) = match model {
-            ModelKind::Full => (Kernel::Full, &self.trip_modules[0]),
-            ModelKind::Simplified => (Kernel::Simplified, &self.trip_modules[1]),
-        };
+        let module = &self.modules[kernel as usize];
         let p = build_pipeline(&self.device, &self.pipeline_layout, &self.adapter_label(), kernel, module, &spec)?;
-        cache.insert((model, spec), p.clone());
+        cache.insert((kernel, spec), p.clone());
         Ok(p)
+    }
+
+    /// Pretends the adapter's storage-binding limit is `bytes` (at most the
+    /// real one): how the tests reach the batch splitting and the size
+    /// errors without a batch of a hundred megabytes.
+    pub fn limit_binding_size(&mut self, bytes: u64) {
+        self.max_binding = self.max_binding.min(bytes);
     }
 
     pub fn adapter_label(&self) -> String {
@@ -282,7 +286,40 @@ impl GpuEngine {
         spec: Specialization,
         progress: Option<ProgressFn>,
     ) -> Result<BatchResult, GpuError> {
-        let pipeline = &self.trip_pipeline(batch.model, spec)?;
+        // A batch larger than the binding limit allows runs as consecutive
+        // parts (instances are independent, so each outcome is the one the
+        // whole batch would give); with traces it is refused by run_kernel's
+        // check, which names the buffer and the largest batch that fits.
+        let per_instance =
+            [size_of::<GpuInstanceParams>(), size_of::<GpuInstanceState>(), size_of::<GpuInstanceOutcome>()].into_iter().max().unwrap();
+        let fits = ((self.max_binding / per_instance as u64) as usize).max(1);
+        if batch.trace.is_empty() && batch.instances.len() > fits {
+            let start = Instant::now();
+            let total = batch.instances.len();
+            let mut whole = BatchResult { outcomes: vec![], traces: vec![], instance_steps: 0, elapsed_s: 0.0, backend: String::new() };
+            for part in batch.instances.chunks(fits) {
+                let sub = Batch { instances: part.to_vec(), ..batch.clone() };
+                let (done, steps) = (whole.outcomes.len(), whole.instance_steps);
+                let feed = |q: Progress| {
+                    if let Some(p) = progress {
+                        p(Progress {
+                            finished: done + q.finished,
+                            total,
+                            instance_steps: steps + q.instance_steps,
+                            elapsed_s: start.elapsed().as_secs_f64(),
+                        })
+                    }
+                };
+                let r = self.run_soil_trips(&sub, vp, spec, Some(&feed))?;
+                whole.outcomes.extend(r.outcomes);
+                whole.instance_steps += r.instance_steps;
+                whole.backend = r.backend;
+            }
+            whole.elapsed_s = start.elapsed().as_secs_f64();
+            return Ok(whole);
+        }
+        // The pipeline is built, if new, before the clock starts.
+        self.pipeline(batch.model.into(), spec)?;
         let start = Instant::now();
         let vehicle = GpuVehicle::new(vp, &batch.integ);
         let params: Vec<GpuInstanceParams> = batch
@@ -294,7 +331,8 @@ impl GpuEngine {
         let total_steps = batch.total_steps();
         let trace_every = batch.trace_every();
         let (outcomes, traces_raw): (Vec<GpuInstanceOutcome>, _) = self.run_kernel(
-            pipeline,
+            batch.model.into(),
+            spec,
             &vehicle,
             &params,
             total_steps,
@@ -347,7 +385,8 @@ impl GpuEngine {
         }
         let n_traced = if trace { maneuvers.len() } else { 0 };
         let (outs, raw): (Vec<GpuSteerOutcome>, _) = self.run_kernel(
-            &self.step_steer,
+            Kernel::StepSteer,
+            Specialization::generic(),
             &vehicle,
             &params,
             total_steps,
@@ -409,7 +448,8 @@ impl GpuEngine {
         let vehicle = GpuVehicle::new(&vp, &integ);
         let total_steps = (integ.t_end_s / h).ceil() as u32 + 1;
         let (outs, _): (Vec<GpuResidualOutcome>, _) = self.run_kernel(
-            &self.residual,
+            Kernel::Residual,
+            Specialization::generic(),
             &vehicle,
             &params,
             total_steps,
@@ -490,7 +530,8 @@ impl GpuEngine {
             settings.push(GpuDetectorSetting::zeroed());
         }
         let (outs, _): (Vec<GpuSensingOutcome>, _) = self.run_kernel(
-            &self.sensing,
+            Kernel::Sensing,
+            Specialization::generic(),
             &vehicle,
             &params,
             total_steps,
@@ -540,7 +581,8 @@ impl GpuEngine {
     #[allow(clippy::too_many_arguments)]
     fn run_kernel<P: bytemuck::Pod, O: bytemuck::Pod>(
         &self,
-        pipeline: &wgpu::ComputePipeline,
+        kernel: Kernel,
+        spec: Specialization,
         vehicle: &GpuVehicle,
         params: &[P],
         total_steps: u32,
@@ -551,6 +593,7 @@ impl GpuEngine {
         first: KernelInit<'_, O>,
     ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
         let n = params.len();
+        let pipeline = &self.pipeline(kernel, spec)?;
         let start = Instant::now();
         if n == 0 {
             return Ok((vec![], vec![]));
@@ -561,10 +604,9 @@ impl GpuEngine {
         let trace_bytes = (trace_len * std::mem::size_of::<GpuTraceSample>()) as u64;
         // Every storage buffer against the binding limit before anything is
         // created (wgpu would fail later with a message that names no batch).
-        let binding5 = match first.binding5 {
-            Some(b) => ("samples (binding 5: measured samples or detector settings)", b.len() as u64, 0),
-            None => ("samples (binding 5: traces)", trace_bytes, (trace_bytes / n as u64).max(1)),
-        };
+        // Binding 5, shared by the batch: its input, or the traces (sized by the traced instances, not by the batch).
+        let samples_label = format!("samples (binding 5: {})", kernel.spec().samples_label);
+        let binding5 = (samples_label.as_str(), first.binding5.map_or(trace_bytes, |b| b.len() as u64), 0);
         check_buffer_sizes(
             self.max_binding,
             n,
@@ -604,8 +646,8 @@ impl GpuEngine {
             None => zero_buf("outcomes", outcome_bytes),
         };
         let trace_buf = match first.binding5 {
-            Some(b) => init("measured", b, rw),
-            None => zero_buf("trace", trace_bytes),
+            Some(b) => init(kernel.spec().samples_label, b, rw),
+            None => zero_buf(kernel.spec().samples_label, trace_bytes),
         };
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("batch"),
@@ -669,6 +711,8 @@ impl GpuEngine {
 /// limit; the error names the buffer, the batch size and the largest batch
 /// that fits.
 pub fn check_buffer_sizes(limit: u64, n: usize, buffers: &[(&str, u64, u64)]) -> Result<(), String> {
+    // The buffer that allows the smallest batch is the one to name.
+    let mut worst: Option<(&str, u64, u64)> = None;
     for &(label, bytes, per_instance) in buffers {
         if bytes <= limit {
             continue;
@@ -680,12 +724,17 @@ pub fn check_buffer_sizes(limit: u64, n: usize, buffers: &[(&str, u64, u64)]) ->
         }
         let fixed = bytes.saturating_sub(per_instance * n as u64);
         let fits = limit.saturating_sub(fixed) / per_instance;
-        return Err(format!(
+        if worst.is_none_or(|w| fits < w.2) {
+            worst = Some((label, bytes, fits));
+        }
+    }
+    match worst {
+        None => Ok(()),
+        Some((label, bytes, fits)) => Err(format!(
             "{label} buffer: a batch of {n} instances needs {bytes} bytes, above the adapter's binding limit of {limit} bytes; \
              the largest batch that fits is {fits} instances: split the batch"
-        ));
+        )),
     }
-    Ok(())
 }
 
 /// Initial contents of a kernel's outcome buffer and of binding 5 (zeros and

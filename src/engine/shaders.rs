@@ -35,9 +35,10 @@ pub const FILES: [(&str, &str); 20] = [
     ("sensing_run.wgsl", include_str!("../../shaders/sensing_run.wgsl")),
 ];
 
-/// The kernels: the soil trip of each model, the full model's step steer and
-/// the calibration residual.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The kernels: the soil trip of each model, the full model's step steer,
+/// the calibration residual and the sensing runs. What each is lives in
+/// [`KERNELS`], in this order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
     Full,
     Simplified,
@@ -48,26 +49,91 @@ pub enum Kernel {
     Sensing,
 }
 
+/// One kernel: the root file whose `main` is its entry point, the WGSL
+/// struct each per-instance binding holds (bindings 2, 4 and 5 of
+/// shaders/bindings.wgsl, which the root names with the aliases
+/// KernelParams, KernelOutcome, KernelSample; tests/gpu_layout.rs checks
+/// each against the module), what binding 5 carries, and whether its
+/// pipelines are specialized per batch (engine/specialization.rs).
+#[derive(Clone, Copy, Debug)]
+pub struct KernelSpec {
+    pub kernel: Kernel,
+    pub name: &'static str,
+    pub root: &'static str,
+    pub params: &'static str,
+    pub outcome: &'static str,
+    pub sample: &'static str,
+    /// The label of binding 5's buffer: what it carries for this kernel.
+    pub samples_label: &'static str,
+    pub specialized: bool,
+}
+
+/// The kernel table, in the order of [`Kernel`].
+pub const KERNELS: [KernelSpec; 5] = [
+    KernelSpec {
+        kernel: Kernel::Full,
+        name: "full",
+        root: "full_trip.wgsl",
+        params: "InstanceParams",
+        outcome: "InstanceOutcome",
+        sample: "TraceSample",
+        samples_label: "trace samples (written)",
+        specialized: true,
+    },
+    KernelSpec {
+        kernel: Kernel::Simplified,
+        name: "simplified",
+        root: "simplified_trip.wgsl",
+        params: "InstanceParams",
+        outcome: "InstanceOutcome",
+        sample: "TraceSample",
+        samples_label: "trace samples (written)",
+        specialized: true,
+    },
+    KernelSpec {
+        kernel: Kernel::StepSteer,
+        name: "step_steer",
+        root: "step_steer.wgsl",
+        params: "SteerParams",
+        outcome: "SteerOutcome",
+        sample: "TraceSample",
+        samples_label: "trace samples (written)",
+        specialized: false,
+    },
+    KernelSpec {
+        kernel: Kernel::Residual,
+        name: "residual",
+        root: "residual.wgsl",
+        params: "InstanceParams",
+        outcome: "ResidualOutcome",
+        sample: "MeasuredSample",
+        samples_label: "measured samples (read)",
+        specialized: false,
+    },
+    KernelSpec {
+        kernel: Kernel::Sensing,
+        name: "sensing",
+        root: "sensing_run.wgsl",
+        params: "SensingParams",
+        outcome: "SensingOutcome",
+        sample: "DetectorSetting",
+        samples_label: "detector settings (read)",
+        specialized: false,
+    },
+];
+
 impl Kernel {
     pub const ALL: [Kernel; 5] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer, Kernel::Residual, Kernel::Sensing];
+    /// Its row of [`KERNELS`].
+    pub fn spec(self) -> &'static KernelSpec {
+        &KERNELS[self as usize]
+    }
     pub fn name(self) -> &'static str {
-        match self {
-            Kernel::Full => "full",
-            Kernel::Simplified => "simplified",
-            Kernel::StepSteer => "step_steer",
-            Kernel::Residual => "residual",
-            Kernel::Sensing => "sensing",
-        }
+        self.spec().name
     }
     /// Its root file.
     pub fn root(self) -> &'static str {
-        match self {
-            Kernel::Full => "full_trip.wgsl",
-            Kernel::Simplified => "simplified_trip.wgsl",
-            Kernel::StepSteer => "step_steer.wgsl",
-            Kernel::Residual => "residual.wgsl",
-            Kernel::Sensing => "sensing_run.wgsl",
-        }
+        self.spec().root
     }
 }
 

@@ -6,6 +6,7 @@ pub mod output;
 pub mod params;
 pub mod plot;
 pub mod soil;
+pub mod toml_source;
 pub mod trace;
 pub mod vehicle;
 

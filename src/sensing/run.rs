@@ -1,19 +1,22 @@
 //! Running a sensing study: the ensemble in batches on a backend, a
 //! checkpoint after each batch (an interrupted study resumes), shards
-//! (`--shard i/N`, instances with index % N == i) and their merge.
+//! (`--shard i/N`, instances with index % N == i) and their merge, on the
+//! map study's machinery (study::shard).
 
 use super::ensemble::{ensemble, Member};
 use super::evaluate::Event;
 use super::spec::SensingStudy;
 use crate::engine::{Backend, ProgressFn, SensingBatch};
-use crate::io::output::write_atomic;
-use crate::study::search::Shard;
-use anyhow::{bail, Context, Result};
+use crate::study::shard::{check_resume, check_shard_set, load_checkpoint, save_checkpoint, Shard, ShardPart};
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Instances per batch (and checkpoint) of `rollmap sensing`.
 pub const BATCH: usize = 2048;
+
+/// The checkpoint's file in a sensing study's folder.
+pub const CHECKPOINT: &str = "checkpoint.json";
 
 /// The checkpoint of a (shard of a) sensing study.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -35,15 +38,10 @@ impl SensingCheckpoint {
         self.events.len() == self.total
     }
     pub fn load(dir: &Path) -> Result<Option<Self>> {
-        let p = dir.join("checkpoint.json");
-        if !p.is_file() {
-            return Ok(None);
-        }
-        let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-        Ok(Some(serde_json::from_str(&text).with_context(|| format!("{}: not a sensing checkpoint", p.display()))?))
+        load_checkpoint(dir, CHECKPOINT)
     }
     fn save(&self, dir: &Path) -> Result<()> {
-        write_atomic(&dir.join("checkpoint.json"), serde_json::to_string(self)?.as_bytes())
+        save_checkpoint(dir, CHECKPOINT, self)
     }
 }
 
@@ -67,6 +65,11 @@ pub fn batch_of(study: &SensingStudy, members: &[&Member]) -> SensingBatch {
     }
 }
 
+/// The ensemble members of one shard, in index order.
+pub fn shard_members(study: &SensingStudy, shard: Shard) -> Vec<Member> {
+    ensemble(study).into_iter().filter(|m| shard.contains_index(m.condition.index)).collect()
+}
+
 /// Runs (or resumes) the study's shard into `dir` in batches of `batch`
 /// instances; `after_batch(done)` may return false to stop (the checkpoint stays).
 pub fn run_sensing_study(
@@ -79,17 +82,13 @@ pub fn run_sensing_study(
     after_batch: &mut dyn FnMut(usize) -> bool,
 ) -> Result<RunInfo> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let members: Vec<Member> = ensemble(study).into_iter().filter(|m| m.condition.index % shard.n == shard.i).collect();
+    let members = shard_members(study, shard);
     let fingerprint = study.fingerprint();
     let mut cp = match SensingCheckpoint::load(dir)? {
-        Some(cp) if cp.fingerprint == fingerprint && cp.shard == shard => cp,
-        Some(cp) => bail!(
-            "{}/checkpoint.json belongs to another study or shard (study `{}`, shard {}/{}): use another --out folder or delete it",
-            dir.display(),
-            cp.study,
-            cp.shard.i,
-            cp.shard.n
-        ),
+        Some(cp) => {
+            check_resume(dir, &cp.fingerprint, cp.shard, &fingerprint, shard)?;
+            cp
+        }
         None => SensingCheckpoint {
             study: study.spec.name.clone(),
             fingerprint,
@@ -136,26 +135,23 @@ pub fn merge_shards(study: &SensingStudy, dirs: &[PathBuf]) -> Result<SensingChe
     for d in dirs {
         let cp =
             SensingCheckpoint::load(d)?.with_context(|| format!("{}: no checkpoint.json (not a sensing shard folder?)", d.display()))?;
-        if cp.fingerprint != fingerprint {
-            bail!("{}: its events belong to another study (or another version of this one)", d.display());
-        }
-        if !cp.is_complete() {
-            bail!(
-                "{}: shard {}/{} is not complete ({} of {} instances): rerun it to resume",
-                d.display(),
-                cp.shard.i,
-                cp.shard.n,
-                cp.events.len(),
-                cp.total
-            );
-        }
         parts.push(cp);
     }
-    let n = parts.first().map(|p| p.shard.n).context("no shard folders given")?;
-    let mut have: Vec<usize> = parts.iter().map(|p| p.shard.i).collect();
-    have.sort();
-    if parts.iter().any(|p| p.shard.n != n) || have != (0..n).collect::<Vec<_>>() {
-        bail!("the folders hold shards {:?} of {} : need each of 0..{} once", have, n, n);
+    let described: Vec<ShardPart> = dirs
+        .iter()
+        .zip(&parts)
+        .map(|(d, cp)| ShardPart {
+            dir: d.clone(),
+            study: cp.study.clone(),
+            fingerprint: cp.fingerprint.clone(),
+            shard: cp.shard,
+            complete: cp.is_complete(),
+            progress: format!(" ({} of {} instances)", cp.events.len(), cp.total),
+        })
+        .collect();
+    check_shard_set(&described)?;
+    if parts[0].fingerprint != fingerprint {
+        anyhow::bail!("{}: its events belong to another study (or another version of this one)", dirs[0].display());
     }
     let mut all = SensingCheckpoint {
         study: study.spec.name.clone(),

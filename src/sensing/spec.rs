@@ -198,34 +198,12 @@ pub struct SensingStudy {
     pub v_eps_mps: f64,
 }
 
-fn line_of(text: &str, key: &str) -> Option<usize> {
-    let leaf = key.rsplit('.').next().unwrap_or(key);
-    text.lines()
-        .position(|l| {
-            let t = l.trim_start();
-            t.starts_with(leaf) && t[leaf.len()..].trim_start().starts_with('=')
-        })
-        .map(|i| i + 1)
-}
-
 impl SensingStudy {
     pub fn load(file: &Path) -> Result<Self, DataError> {
-        let text = std::fs::read_to_string(file).map_err(|source| DataError::Io { file: file.to_path_buf(), source })?;
-        let spec: SensingFile = toml::from_str(&text).map_err(|e| DataError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
-        let fail = |field: &str, problem: String| {
-            let at = line_of(&text, field).map(|l| format!("line {l}, ")).unwrap_or_default();
-            DataError::Field { file: file.to_path_buf(), field: format!("{at}{field}"), problem }
-        };
-        let here = file.parent().unwrap_or(Path::new("."));
-        let vehicle_ref = {
-            let p = here.join(&spec.vehicle);
-            if p.is_file() {
-                p.to_string_lossy().into_owned()
-            } else {
-                spec.vehicle.clone()
-            }
-        };
-        let vehicle = VehicleFile::load(&vehicle_ref).map_err(|e| fail("vehicle", e.to_string()))?;
+        let (src, spec) = crate::io::toml_source::TomlSource::read::<SensingFile>(file)?;
+        let fail = |field: &str, problem: String| src.fail(field, problem);
+        let here = src.folder();
+        let vehicle = src.vehicle(&spec.vehicle)?;
         if spec.detectors.is_empty() || spec.detectors.len() > crate::physics::detectors::MAX_DETECTORS {
             return Err(fail("detectors", format!("needs 1 to {} detector files", crate::physics::detectors::MAX_DETECTORS)));
         }

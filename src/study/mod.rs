@@ -7,6 +7,7 @@
 pub mod heatmap;
 pub mod outputs;
 pub mod search;
+pub mod shard;
 pub mod slurm;
 pub mod spec;
 pub mod steady_state;

@@ -4,6 +4,7 @@
 
 use super::heatmap::{Heatmap, MapCell};
 use super::search::{Cell, CellResult, CellState, Checkpoint, Shard, Status};
+use super::shard::{check_shard_set, ShardPart};
 use super::spec::{AxisName, Study};
 use crate::io::output::{with_atomic_path, write_atomic};
 use crate::simulation::soil_trip::ModelKind;
@@ -430,54 +431,29 @@ pub fn write_summary(
 /// is there exactly once and complete. Returns their infos and all rows.
 pub fn collect_shards(dirs: &[PathBuf]) -> Result<(Vec<ShardInfo>, Vec<MapRow>)> {
     let mut infos = vec![];
-    let mut rows = vec![];
     for d in dirs {
-        let info = read_shard_info(d)?;
-        if !info.complete {
-            bail!(
-                "{}: shard {}/{} is not complete: rerun it (`rollmap study ... --shard {}/{}`)",
-                d.display(),
-                info.shard.i,
-                info.shard.n,
-                info.shard.i,
-                info.shard.n
-            );
-        }
+        infos.push(read_shard_info(d)?);
+    }
+    let parts: Vec<ShardPart> = dirs
+        .iter()
+        .zip(&infos)
+        .map(|(d, i)| ShardPart {
+            dir: d.clone(),
+            study: i.study.clone(),
+            fingerprint: i.fingerprint.clone(),
+            shard: i.shard,
+            complete: i.complete,
+            progress: String::new(),
+        })
+        .collect();
+    check_shard_set(&parts)?;
+    let mut rows = vec![];
+    for (d, info) in dirs.iter().zip(&infos) {
         let r = read_map_csv(&d.join("map.csv"))?;
         if r.len() != info.cells {
             bail!("{}: map.csv has {} rows, shard.json says {} cells", d.display(), r.len(), info.cells);
         }
         rows.extend(r);
-        infos.push(info);
-    }
-    let first = infos.first().context("merge: no shard folders given")?;
-    for (d, i) in dirs.iter().zip(&infos) {
-        if i.fingerprint != first.fingerprint {
-            bail!(
-                "{}: shard of a different study ({} `{}`) than {} ({} `{}`)",
-                d.display(),
-                i.study,
-                i.fingerprint,
-                dirs[0].display(),
-                first.study,
-                first.fingerprint
-            );
-        }
-        if i.shard.n != first.shard.n {
-            bail!("{}: shard {}/{} does not match {}/{}", d.display(), i.shard.i, i.shard.n, first.shard.i, first.shard.n);
-        }
-    }
-    let n = first.shard.n;
-    let mut seen = vec![0; n];
-    for i in &infos {
-        seen[i.shard.i] += 1;
-    }
-    if let Some(k) = (0..n).find(|&k| seen[k] > 1) {
-        bail!("merge: shard {k}/{n} given more than once");
-    }
-    let missing: Vec<String> = (0..n).filter(|&k| seen[k] == 0).map(|k| format!("{k}/{n}")).collect();
-    if !missing.is_empty() {
-        bail!("merge: missing shard(s) {}", missing.join(", "));
     }
     Ok((infos, rows))
 }

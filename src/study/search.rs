@@ -9,11 +9,12 @@
 //! study resumes where it stopped and gives the same map (every instance is
 //! independent of the others and of its place in a batch).
 
+use super::shard::{check_resume, load_checkpoint, save_checkpoint};
 use super::spec::Study;
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
 use crate::simulation::soil_trip::ModelKind;
 use crate::simulation::soil_trip::Outcome;
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -172,30 +173,7 @@ pub fn all_cells(study: &Study) -> Vec<Cell> {
     out
 }
 
-/// A part of the grid: cells with index % n == i.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
-pub struct Shard {
-    pub i: usize,
-    pub n: usize,
-}
-
-impl Shard {
-    pub fn parse(s: &str) -> Result<Self> {
-        let (i, n) = s.split_once('/').with_context(|| format!("--shard `{s}`: expected i/N, e.g. 0/4"))?;
-        let (i, n): (usize, usize) =
-            (i.trim().parse().context("--shard: i is not a number")?, n.trim().parse().context("--shard: N is not a number")?);
-        if n == 0 || i >= n {
-            bail!("--shard {s}: need N >= 1 and 0 <= i < N (shards are numbered from 0, like Slurm array task ids 0..N-1)");
-        }
-        Ok(Shard { i, n })
-    }
-    pub fn whole() -> Self {
-        Shard { i: 0, n: 1 }
-    }
-    pub fn contains(&self, cell: &Cell) -> bool {
-        cell.index % self.n == self.i
-    }
-}
+pub use super::shard::Shard;
 
 /// The checkpoint of a (shard of a) study: every cell's search state.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -273,28 +251,15 @@ impl Checkpoint {
 
     /// Loads the checkpoint in `dir` if it is of this study and shard.
     pub fn load(dir: &Path, study: &Study, shard: Shard) -> Result<Option<Self>> {
-        let f = dir.join(CHECKPOINT);
-        if !f.is_file() {
-            return Ok(None);
+        let c: Option<Checkpoint> = load_checkpoint(dir, CHECKPOINT)?;
+        if let Some(c) = &c {
+            check_resume(dir, &c.fingerprint, c.shard, &study.fingerprint(), shard)?;
         }
-        let c: Checkpoint = serde_json::from_slice(&std::fs::read(&f)?)
-            .with_context(|| format!("{}: unreadable checkpoint (delete it to start over)", f.display()))?;
-        if c.fingerprint != study.fingerprint() {
-            bail!(
-                "{}: holds a different study (fingerprint {} vs {}): the study file, vehicle or rollmap changed; use another --out or delete the folder",
-                dir.display(),
-                c.fingerprint,
-                study.fingerprint()
-            );
-        }
-        if c.shard != shard {
-            bail!("{}: holds shard {}/{}, not {}/{}", dir.display(), c.shard.i, c.shard.n, shard.i, shard.n);
-        }
-        Ok(Some(c))
+        Ok(c)
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
-        crate::io::output::write_atomic(&dir.join(CHECKPOINT), &serde_json::to_vec(self)?)
+        save_checkpoint(dir, CHECKPOINT, self)
     }
 }
 

@@ -260,34 +260,11 @@ pub struct Study {
     pub axes: [Vec<f64>; 4],
 }
 
-/// Line (1-based) of the first `key =` in a TOML text, for error messages.
-fn line_of(text: &str, key: &str) -> Option<usize> {
-    let leaf = key.rsplit('.').next().unwrap_or(key);
-    text.lines()
-        .position(|l| {
-            let t = l.trim_start();
-            t.starts_with(leaf) && t[leaf.len()..].trim_start().starts_with('=')
-        })
-        .map(|i| i + 1)
-}
-
 impl Study {
     pub fn load(file: &Path) -> Result<Self, DataError> {
-        let text = std::fs::read_to_string(file).map_err(|source| DataError::Io { file: file.to_path_buf(), source })?;
-        let spec: StudyFile = toml::from_str(&text).map_err(|e| DataError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
-        let fail = |field: &str, problem: String| {
-            let at = line_of(&text, field).map(|l| format!("line {l}, ")).unwrap_or_default();
-            DataError::Field { file: file.to_path_buf(), field: format!("{at}{field}"), problem }
-        };
-        let vehicle_ref = {
-            let p = file.parent().unwrap_or(Path::new(".")).join(&spec.vehicle);
-            if p.is_file() {
-                p.to_string_lossy().into_owned()
-            } else {
-                spec.vehicle.clone()
-            }
-        };
-        let vehicle = VehicleFile::load(&vehicle_ref).map_err(|e| fail("vehicle", e.to_string()))?;
+        let (src, spec) = crate::io::toml_source::TomlSource::read::<StudyFile>(file)?;
+        let fail = |field: &str, problem: String| src.fail(field, problem);
+        let vehicle = src.vehicle(&spec.vehicle)?;
         if spec.models.is_empty() {
             return Err(fail("models", "needs at least one of \"simplified\", \"full\"".into()));
         }
