@@ -11,10 +11,12 @@
 # The benchmark measures steps, not whole runs: the simulated time per
 # instance shrinks with the batch (0.25 s at 1e4, 0.05 s at 1e5, 0.01 s at
 # 1e6; 1000, 200 and 40 steps of 0.25 ms) so that the CPU path at 1e6 stays
-# within minutes. --quick (for a try of the script itself) runs the
-# cross-check on 200 instances, the benchmark at 1e3/1e4 and the quick
-# study in place of the large one. About 12 minutes on 2 cores with the
-# software adapter; needs python3 for the summary.
+# within minutes. The large study runs whole on a real GPU and as one shard
+# of 50 on the software adapter (the whole of it is hours there). --quick
+# (for a try of the script itself) runs the cross-check on 200 instances,
+# the benchmark at 1e3/1e4 and the quick study in place of the paper and
+# large ones. About 4 minutes on 2 cores with the software adapter; needs
+# python3 for the summary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="" QUICK=0
@@ -57,7 +59,15 @@ else
   stage bench-1e5 $R bench --sizes 100000 --t-end-s 0.05 --repeat 1 --cpu-max 1000000 --json
   stage bench-1e6 $R bench --sizes 1000000 --t-end-s 0.01 --repeat 1 --cpu-max 1000000 --json
   stage study-paper $R study studies/paper-sandbed.toml --out "$OUT/study-paper"
-  stage study-large $R study studies/large-gpu.toml --out "$OUT/study-large"
+  # The large study (100 000 cells) whole on a real GPU; on the software
+  # adapter one shard of it (1/50: 2000 cells), which the summary says.
+  if grep -q "^chosen: .*Cpu)" "$OUT/adapters.out"; then
+    echo "shard 0/50" > "$OUT/study-large.part"
+    stage study-large $R study studies/large-gpu.toml --out "$OUT/study-large" --shard 0/50
+  else
+    echo "whole" > "$OUT/study-large.part"
+    stage study-large $R study studies/large-gpu.toml --out "$OUT/study-large"
+  fi
 fi
 stage sensing $R sensing studies/sensing-paper.toml --out "$OUT/sensing"
 python3 - "$OUT" <<'EOF'
@@ -71,6 +81,8 @@ bench = [json.load(open(os.path.join(out, f"{k}.out"))) for k in sorted(times) i
 res = {"adapter": chosen, "wall_s": {k: float(v) for k, v in times.items()}, "crosscheck": cc, "bench": bench}
 for k in ("study-paper", "study-large", "sensing"):
     res[k] = open(os.path.join(out, f"{k}.out")).read()
+part_file = os.path.join(out, "study-large.part")
+res["study_large_part"] = open(part_file).read().strip() if os.path.exists(part_file) else "quick study in its place"
 json.dump(res, open(os.path.join(out, "device-check.json"), "w"), indent=2)
 md = [f"# Device check", "", f"Adapter: {chosen}", ""]
 md += ["## Cross-check (GPU f32 vs CPU f64)", "", f"{cc['n']} random instances, outcome agreement {cc['outcome_agreement']:.4f} (worst model), "
@@ -83,7 +95,10 @@ md += ["", "| model | instances | GPU/CPU |", "|---|---|---|"]
 for b in bench:
     for r in b["ratios"]:
         md.append(f"| {r['model']} | {r['n']} | {r['gpu_over_cpu']:.2f} |")
-md += ["", "## Wall times", "", "| stage | s |", "|---|---|"] + [f"| {k} | {v} |" for k, v in times.items()]
+md += ["", f"Large study: {res['study_large_part']}.", ""]
+for k in ("study-paper", "study-large", "sensing"):
+    md += [f"### {k}", "", "```", res[k].strip()[-1500:], "```", ""]
+md += ["## Wall times", "", "| stage | s |", "|---|---|"] + [f"| {k} | {v} |" for k, v in times.items()]
 open(os.path.join(out, "summary.md"), "w").write("\n".join(md) + "\n")
 print("\n".join(md))
 EOF

@@ -12,3 +12,13 @@ fn chassis_point_force(z: f32, v: vec3<f32>, h: f32) -> vec3<f32> {
     let scale = implicit_scale(h * k * vehicle.contact_inv_m);
     return vec3<f32>(-k * v.x * scale, -k * v.y * scale, f_n);
 }
+
+// What "settled" reads (src/physics/chassis_contact.rs settle_slide): the
+// fastest of the touching contacts' sliding and of the CoG across its
+// heading; with nothing touching, AIRBORNE_SLIDE_MPS.
+fn settle_slide(contacts: f32, touching: bool, v_across: f32) -> f32 {
+    if (touching) {
+        return max(contacts, abs(v_across));
+    }
+    return AIRBORNE_SLIDE_MPS;
+}

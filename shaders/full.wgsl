@@ -173,7 +173,7 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let sl = slips(vx, vy, st.spin[i], r_d, vehicle.v_n); // T1
     let v_t = sl.z;
     let f = combined_force(sl.x, sl.y, cx, cy); // T3, T4
-    let sh = shear_force(soil, z_s, sc.fz, fz_nom, vx, vy); // S3
+    let sh = shear_force(soil, z_s, sc.fz, fz_nom, shear_velocity_x(soil, vx, r_d * st.spin[i]), vy); // S3
     let ks = sh.z;
     let bd = bulldozing_force(soil, z_s, vy); // effect: bulldozing
     if (soil.effects.c_patch_npm != 0.0) {
@@ -286,6 +286,8 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     let w3 = wheel_terms(soil, st, drv, 3u, h);
     var force = w0.force + w1.force + w2.force + w3.force;
     var moment = w0.moment + w1.moment + w2.moment + w3.moment;
+    var slide = max(max(w0.wc.slide, w1.wc.slide), max(w2.wc.slide, w3.wc.slide));
+    var touching = w0.wc.soil.fz > 0.0 || w1.wc.soil.fz > 0.0 || w2.wc.soil.fz > 0.0 || w3.wc.soil.fz > 0.0;
     let n_points = vehicle.n_points;
     for (var j = 0u; j < n_points; j++) {
         let rp = quat_rotate(st.q, vehicle.points[j].pos);
@@ -294,7 +296,15 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
         let f = chassis_point_force(z, v, h);
         force += f;
         moment += cross(rp, f);
+        if (z < 0.0) {
+            // A chassis point on the ground slides with its horizontal speed.
+            touching = true;
+            slide = max(slide, sqrt(v.x * v.x + v.y * v.y));
+        }
     }
+    // The CoG's speed across its heading (the chassis x axis in the ground plane).
+    let ex = quat_rotate(st.q, vec3<f32>(1.0, 0.0, 0.0));
+    let across = (ex.x * st.vel.y - ex.y * st.vel.x) / max(sqrt(ex.x * ex.x + ex.y * ex.y), 1e-6);
     let f_c = quat_rotate_inv(st.q, force);
     let g_c = quat_rotate_inv(st.q, g_vec);
     let acc_c = vec3<f32>(f_c.x / vehicle.mass + g_c.x, f_c.y / vehicle.mass + g_c.y, f_c.z / vehicle.mass_chassis + g_c.z);
@@ -312,7 +322,7 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     rates.spin_dot = vec4<f32>(w0.wc.spin_torque, w1.wc.spin_torque, w2.wc.spin_torque, w3.wc.spin_torque) / vehicle.wheel_spin_inertia;
     rates.soil = array<SoilContact, 4>(w0.wc.soil, w1.wc.soil, w2.wc.soil, w3.wc.soil);
     rates.relax = array<TireRelax, 4>(w0.wc.relax, w1.wc.relax, w2.wc.relax, w3.wc.relax);
-    rates.slide = max(max(w0.wc.slide, w1.wc.slide), max(w2.wc.slide, w3.wc.slide));
+    rates.slide = settle_slide(slide, touching, across);
     return rates;
 }
 

@@ -5,7 +5,7 @@
 #import rollmap::soil
 
 fn instance_soil(p: InstanceParams) -> SoilParams {
-    return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, unpack_effects(p.effects));
+    return SoilParams(p.rigid != 0u, p.c_s, p.d_s, p.mu_sn, p.v_eps, p.shear_on_slip != 0u, unpack_effects(p.effects));
 }
 
 fn new_outcome(speed: f32) -> InstanceOutcome {

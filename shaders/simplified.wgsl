@@ -114,7 +114,8 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let v_t = abs(st.u) + vehicle.v_n;
     let inv_m = 4.0 * (1.0 / vehicle.mass + vehicle.cog_height * vehicle.cog_height / vehicle.inertia_xx) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel_mass);
     let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
-    let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, st.u, vy); // S3
+    // The wheels roll freely (s_x = 0): their sliding velocity has no x part.
+    let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, shear_velocity_x(soil, st.u, st.u), vy); // S3
     let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
     let scale = implicit_scale(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
     let fy_tire = 2.0 * f.x * scale;
@@ -192,7 +193,8 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     var fx = left.fx + right.fx;
     rates.soil[0] = left.soil;
     rates.soil[1] = right.soil;
-    rates.slide = max(left.slide, right.slide);
+    var slide = max(left.slide, right.slide);
+    var touching = left.soil.fz > 0.0 || right.soil.fz > 0.0;
     // A constant trip count (the pipeline's PLANE_POINTS, the vehicle's
     // outline; MAX_PLANE_POINTS with weight-0 padding in the generic kernel):
     // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to a count in the uniform.
@@ -204,7 +206,13 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
         fy += f.y;
         fz += f.z;
         mx += kin.x * f.z - kin.y * f.y;
+        if (pt.weight != 0.0 && st.z + kin.y < 0.0) {
+            touching = true;
+            slide = max(slide, sqrt(st.u * st.u + kin.z * kin.z));
+        }
     }
+    // The roll plane's heading is x: the CoG's speed across it is v_y.
+    rates.slide = settle_slide(slide, touching, st.vy);
     let f_cy = c * fy + s * fz;
     let f_cz = -s * fy + c * fz;
     let a_cy = f_cy / vehicle.mass + c * g_y + s * g_z;

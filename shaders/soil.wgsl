@@ -10,7 +10,13 @@ struct SoilParams {
     d_s: f32,
     mu_sn: f32,
     v_eps: f32,
+    shear_on_slip: bool,
     effects: Effects,
+}
+
+// Rigid pavement (road maneuvers): no soil deformation and no soil shear.
+fn rigid_road() -> SoilParams {
+    return SoilParams(true, 0.0, 0.0, 0.0, DEFAULT_V_EPS_MPS, false, effects_off());
 }
 
 // The virgin loading curve of S1's soil spring and its stiffness: c_S z_S,
@@ -102,6 +108,15 @@ fn shear_force(soil: SoilParams, z_s: f32, fz: f32, fz_nom: f32, vx: f32, vy: f3
     let f_s = mu_s * fz;
     let k = f_s / sqrt(speed2 + soil.v_eps * soil.v_eps);
     return vec3<f32>(-k * vx, -k * vy, k);
+}
+
+// The longitudinal velocity S3 opposes: the contact point's v_x, or with
+// shear_on_slip the sliding velocity v_x - r_D omega (rolling = r_D omega).
+fn shear_velocity_x(soil: SoilParams, vx: f32, rolling: f32) -> f32 {
+    if (soil.shear_on_slip) {
+        return vx - rolling;
+    }
+    return vx;
 }
 
 // bulldozing: k_b z_S^2 against the lateral contact velocity, regularised

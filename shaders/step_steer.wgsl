@@ -20,7 +20,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = params[i];
-    let soil = SoilParams(true, 0.0, 0.0, 0.0, 0.01, effects_off());
+    let soil = rigid_road();
     var st: FullState;
     if (o.status == STATUS_NEW) {
         st = full_driving_state(p.speed);

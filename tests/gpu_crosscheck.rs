@@ -5,6 +5,7 @@
 mod common;
 use rollmap::analysis::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
 use rollmap::engine::{Backend, Batch, Instance};
+use rollmap::physics::soil::SoilParams;
 use rollmap::simulation::soil_trip::{Integration, ModelKind, Outcome};
 
 #[test]
@@ -36,6 +37,34 @@ fn gpu_agrees_with_the_cpu_reference_with_the_effects_switched_on() {
         assert!(r.gpu_vs_cpu_f64.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f64);
         assert!(r.trace.passed, "{model:?}: trace check failed: {:?}", r.trace);
         assert!(r.rolled_over > 5 && r.rolled_over < r.n - 5, "{model:?}: the sample does not span both outcomes");
+    }
+}
+
+/// S3 against the sliding velocity (soil file `shear_velocity = "slip"`):
+/// the kernels agree with the CPU reference, and the option changes outcomes
+/// (so that the flag reaches the kernels at all).
+#[test]
+fn gpu_agrees_with_the_cpu_reference_with_the_shear_on_the_sliding_velocity() {
+    let Some(gpu) = common::gpu() else { return };
+    let v = common::suv();
+    let base = sample_instances(&Space::default(), 200, 13, 0.01);
+    let slip: Vec<Instance> = base.iter().map(|i| Instance { soil: SoilParams { shear_on_slip: true, ..i.soil }, ..*i }).collect();
+    for model in [ModelKind::Simplified, ModelKind::Full] {
+        let r = crosscheck_model(&gpu, &v, model, &slip, 0.02, 12).unwrap();
+        assert_eq!(r.diverged_gpu, r.diverged_cpu, "{model:?}: diverged counts differ");
+        assert!(r.gpu_vs_cpu_f64.outcome_agreement >= 0.99, "{model:?}: {:?}", r.gpu_vs_cpu_f64);
+        assert!(r.trace.passed, "{model:?}: trace check failed: {:?}", r.trace);
+        let batch = |insts: &[Instance]| Batch {
+            model,
+            vehicle: v.clone(),
+            integ: Integration::default(),
+            instances: insts.to_vec(),
+            trace: vec![],
+        };
+        let (a, b) = (gpu.soil_trips(&batch(&base), None).unwrap(), gpu.soil_trips(&batch(&slip), None).unwrap());
+        let changed = a.outcomes.iter().zip(&b.outcomes).filter(|(x, y)| (x.phi_max_deg - y.phi_max_deg).abs() > 0.1).count();
+        println!("{model:?}: the slip reading changes phi_max by > 0.1 deg in {changed} of {}", a.outcomes.len());
+        assert!(changed > 0, "{model:?}: shear_on_slip changes nothing on the GPU");
     }
 }
 

@@ -105,7 +105,12 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
         );
         check_struct!(&m, "GpuEffects", GpuEffects, [lanes]);
         check_struct!(&m, "Control", GpuControl, [n_instances, steps_this_dispatch, total_steps, trace_every]);
-        check_struct!(&m, "InstanceParams", GpuInstanceParams, [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, effects]);
+        check_struct!(
+            &m,
+            "InstanceParams",
+            GpuInstanceParams,
+            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, shear_on_slip, pad0, pad1, pad2, effects]
+        );
         check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s, z_max, x_e, y_e]);
         check_struct!(
             &m,

@@ -79,3 +79,39 @@ fn gpu_and_cpu_end_runs_alike() {
         assert!(same * 10 >= 9 * a.outcomes.len(), "{model:?}: {same} of {} end alike", a.outcomes.len());
     }
 }
+
+/// What settling reads: a vehicle in the air (nothing touches the ground)
+/// is never settled, however calm; one lowered onto its chassis points,
+/// wheels lifted off, that slides sideways at 0.5 m/s reads that slide
+/// (before, an unloaded patch read 0 and chassis points were not counted).
+#[test]
+fn an_airborne_vehicle_or_one_sliding_on_its_sills_is_not_settled() {
+    use rollmap::physics::chassis_contact::AIRBORNE_SLIDE_MPS;
+    use rollmap::physics::driver::Driver;
+    use rollmap::physics::full::{full_initial_state, full_rates};
+    use rollmap::physics::simplified::{simplified_initial_state, simplified_rates};
+    let v = common::suv();
+    let (vp, soil) = (common::params::<f64>(&v), common::soil::<f64>(&common::sandbed()));
+    let h = Integration::default().dt_s;
+    // Airborne, at rest: 1 m above the bed.
+    let mut st = full_initial_state(&vp, 0.0, 0.0);
+    st.vel = nalgebra::Vector3::zeros();
+    st.pos.z += 1.0;
+    assert_eq!(full_rates(&vp, &soil, &st, &Driver::none(), h).slide, AIRBORNE_SLIDE_MPS, "full model in the air");
+    let mut ss = simplified_initial_state(&vp, 0.0, 0.0);
+    ss.vy = 0.0;
+    ss.z += 1.0;
+    assert_eq!(simplified_rates(&vp, &soil, &ss, h).slide, AIRBORNE_SLIDE_MPS, "simplified model in the air");
+    // On its sills: the body 0.2 m lower than at rest (chassis points in the
+    // ground), the wheels pulled up into the body out of contact, sliding sideways.
+    let mut st = full_initial_state(&vp, 0.0, 0.0);
+    st.pos.z -= 0.2;
+    for i in 0..4 {
+        st.wz[i] += 0.4;
+    }
+    st.vel = nalgebra::Vector3::new(0.0, 0.5, 0.0);
+    let r = full_rates(&vp, &soil, &st, &Driver::none(), h);
+    println!("full model on its sills: slide {:.3} m/s", r.slide);
+    assert!(r.soil.iter().all(|s| s.fz == 0.0), "the wheels should be off the ground here");
+    assert!(r.slide >= 0.5 - 1e-9 && r.slide < AIRBORNE_SLIDE_MPS, "sliding on the sills reads {} m/s", r.slide);
+}

@@ -128,6 +128,10 @@ struct InstanceParams {
     yaw: f32,
     rigid: u32,
     trace_slot: i32,    // -1: no trace
+    shear_on_slip: u32, // S3 against the sliding velocity (soil file shear_velocity = "slip")
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
     effects: GpuEffects, // the effects library's parameters (generated prelude)
 }
 

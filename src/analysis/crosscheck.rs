@@ -38,7 +38,7 @@ pub fn sample_instances(space: &Space, n: usize, seed: u64, v_eps_mps: f64) -> V
         let c_s = log(space.c_s_npm);
         let d_s = log(space.d_s_nspm);
         let mu = log(space.mu_sn);
-        let soil = SoilParams { rigid: false, c_s, d_s, mu_sn: mu, v_eps: v_eps_mps, effects: Default::default() };
+        let soil = SoilParams { rigid: false, c_s, d_s, mu_sn: mu, v_eps: v_eps_mps, shear_on_slip: false, effects: Default::default() };
         out.push(Instance { soil, speed_mps: 0.0, yaw_rad: 0.0 });
     }
     for inst in out.iter_mut() {

@@ -3,11 +3,13 @@
 //! naga's reflection in tests/gpu_layout.rs) and the constants both sides use,
 //! which the WGSL gets from [`wgsl_constants`], so each has one source.
 
+use crate::physics::chassis_contact::AIRBORNE_SLIDE_MPS;
 use crate::physics::detectors::{KIND_ENERGY, KIND_MAP_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_FIRES};
 pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
+use crate::physics::soil::DEFAULT_V_EPS_MPS;
 use crate::physics::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
 use crate::simulation::sensing_run::{MANEUVER_SINE_WITH_DWELL, MANEUVER_SOIL_TRIP, MANEUVER_STEP_STEER};
 use crate::simulation::soil_trip::Integration;
@@ -54,6 +56,8 @@ pub fn wgsl_constants() -> String {
          const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
          const X_EXPLICIT: f32 = {X_EXPLICIT:?};\n\
          const MIN_WHEEL_COS: f32 = {MIN_WHEEL_COS:?};\n\
+         const AIRBORNE_SLIDE_MPS: f32 = {AIRBORNE_SLIDE_MPS:?};\n\
+         const DEFAULT_V_EPS_MPS: f32 = {DEFAULT_V_EPS_MPS:?};\n\
          const STATUS_NEW: u32 = {STATUS_NEW}u;\n\
          const STATUS_RUNNING: u32 = {STATUS_RUNNING}u;\n\
          const STATUS_ROLLED_OVER: u32 = {STATUS_ROLLED_OVER}u;\n\
@@ -216,6 +220,10 @@ pub struct GpuInstanceParams {
     pub yaw: f32,
     pub rigid: u32,
     pub trace_slot: i32,
+    pub shear_on_slip: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
     /// The effects library's parameters in table order (src/physics/effects.rs).
     pub effects: GpuEffects,
 }
@@ -232,6 +240,10 @@ impl GpuInstanceParams {
             yaw: inst.yaw_rad as f32,
             rigid: inst.soil.rigid as u32,
             trace_slot,
+            shear_on_slip: inst.soil.shear_on_slip as u32,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
             effects: GpuEffects::of(&inst.soil.effects),
         }
     }

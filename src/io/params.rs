@@ -148,6 +148,7 @@ impl<T: Real> SoilParams<T> {
             d_s: T::c(s.d_s_nspm),
             mu_sn: T::c(s.mu_sn),
             v_eps: T::c(s.v_eps_mps),
+            shear_on_slip: s.shear_velocity == super::soil::ShearVelocity::Slip,
             effects: s.effects.cast(),
         }
     }

@@ -23,6 +23,10 @@ pub struct SoilFile {
     /// Regularisation speed of the shear direction (docs/model.md S3).
     #[serde(default = "default_v_eps")]
     pub v_eps_mps: f64,
+    /// Which velocity the soil shear opposes (docs/model.md S3): the
+    /// paper's contact-point velocity (default) or the patch's sliding velocity.
+    #[serde(default)]
+    pub shear_velocity: ShearVelocity,
     /// Effects the baseline lacks (docs/model.md), all off by default.
     #[serde(default)]
     pub effects: EffectsSpec,
@@ -30,6 +34,20 @@ pub struct SoilFile {
     /// calibrate`; information for the reader and for studies, not physics).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model_error: Option<SoilModelError>,
+}
+
+/// The velocity S3's soil shear opposes.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ShearVelocity {
+    /// The contact point's velocity over the ground (the paper's eq. 6): a
+    /// sunken wheel rolling freely meets a drag mu_S F_z, the crude stand-in
+    /// for the resistance of the soil it compacts and pushes.
+    #[default]
+    ContactPoint,
+    /// The patch's sliding (slip) velocity v_x - r_D omega, v_y: a freely
+    /// rolling wheel meets no longitudinal soil force.
+    Slip,
 }
 
 /// How far off in sled speed the model calibrated to this soil predicts runs
@@ -74,6 +92,7 @@ impl SoilFile {
             d_s_nspm,
             mu_sn,
             v_eps_mps,
+            shear_velocity: ShearVelocity::ContactPoint,
             effects,
             model_error: None,
         }
@@ -88,6 +107,7 @@ impl SoilFile {
             d_s_nspm: 0.0,
             mu_sn: 0.0,
             v_eps_mps: default_v_eps(),
+            shear_velocity: ShearVelocity::ContactPoint,
             effects: EffectsSpec::default(),
             model_error: None,
         }

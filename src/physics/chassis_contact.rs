@@ -23,3 +23,20 @@ pub fn chassis_point_force<T: Real>(p: &VehicleParams<T>, z: T, v: &Vector3<T>, 
     let scale = implicit_scale(h * k * p.contact_inv_m);
     Vector3::new(-k * v.x * scale, -k * v.y * scale, f_n)
 }
+
+/// The slide reported when nothing touches the ground (airborne): above any
+/// settling threshold, so an airborne vehicle never counts as settled.
+pub const AIRBORNE_SLIDE_MPS: f64 = 1.0e30;
+
+/// What "settled" reads (docs/scenario.md "Outcomes of one run"): the
+/// fastest of the sliding of the contacts that touch (`contacts`, 0 where
+/// none) and of the CoG across its heading (`v_across`); with nothing
+/// touching, AIRBORNE_SLIDE_MPS.
+#[inline]
+pub fn settle_slide<T: Real>(contacts: T, touching: bool, v_across: T) -> T {
+    if touching {
+        contacts.max(v_across.abs())
+    } else {
+        T::c(AIRBORNE_SLIDE_MPS)
+    }
+}

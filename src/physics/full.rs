@@ -20,7 +20,8 @@ use super::implicit::implicit_scale;
 use super::params::{Corner, VehicleParams};
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
 use super::soil::{
-    advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
+    advance_deformation, bulldozing_force, shear_depths, shear_force, shear_velocity_x, soil_contact, track_max_sinkage, SoilContact,
+    SoilParams,
 };
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
@@ -67,7 +68,8 @@ pub struct FullRates<T: Real> {
     pub spin_dot: [T; 4],
     pub soil: [SoilContact<T>; 4],
     pub relax: [TireRelax<T>; 4],
-    /// Fastest sideways sliding of a loaded contact patch [m/s] (Observation::slide).
+    /// What settling reads (Observation::slide, settle_slide): the fastest
+    /// sliding of anything touching the ground [m/s].
     pub slide: T,
 }
 
@@ -253,7 +255,7 @@ pub fn wheel_contact<T: Real>(
     let cy = curve_at_load(&t.y, q_load);
     let (sx, sy, v_t) = slips(vx, vy, st.spin[i], r_d, t.v_n); // T1
     let f = combined_force(sx, sy, &cx, &cy); // T3, T4
-    let (fsx, fsy, ks) = shear_force(soil, z_s, sc.fz, t.fz_nom, vx, vy); // S3
+    let (fsx, fsy, ks) = shear_force(soil, z_s, sc.fz, t.fz_nom, shear_velocity_x(soil, vx, r_d * st.spin[i]), vy); // S3
     let (fby, kb) = bulldozing_force(soil, z_s, vy); // effect: bulldozing
                                                      // Tangential contact stiffness h k / m_eff (tire: secant slope F/s / v_T on
                                                      // the slip velocity, which the wheel spin also feels; soil: |F_S| / |v|).
@@ -408,6 +410,9 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
     let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, soil, st, drv, i, h));
     let mut force = w[0].force + w[1].force + w[2].force + w[3].force;
     let mut moment = w[0].moment + w[1].moment + w[2].moment + w[3].moment;
+    let zero = T::zero();
+    let mut slide = w[0].wc.slide.max(w[1].wc.slide).max(w[2].wc.slide.max(w[3].wc.slide));
+    let mut touching = w[0].wc.soil.fz > zero || w[1].wc.soil.fz > zero || w[2].wc.soil.fz > zero || w[3].wc.soil.fz > zero;
     for j in 0..p.n_points {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let z = st.pos.z + rp.z;
@@ -415,7 +420,15 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         let f = chassis_point_force(p, z, &v, h);
         force += f;
         moment += rp.cross(&f);
+        if z < zero {
+            // A chassis point on the ground slides with its horizontal speed.
+            touching = true;
+            slide = slide.max((v.x * v.x + v.y * v.y).sqrt());
+        }
     }
+    // The CoG's speed across its heading (the chassis x axis in the ground plane).
+    let ex = quat_rotate(&st.q, &Vector3::x());
+    let across = (ex.x * st.vel.y - ex.y * st.vel.x) / (ex.x * ex.x + ex.y * ex.y).sqrt().max(T::c(1e-6));
     // Translational mass diag(m, m, m_c) in the chassis frame.
     let f_c = quat_rotate_inv(&st.q, &force);
     let g_c = quat_rotate_inv(&st.q, &g_vec);
@@ -431,7 +444,7 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         spin_dot: std::array::from_fn(|i| w[i].wc.spin_torque / p.wheel_spin_inertia),
         soil: std::array::from_fn(|i| w[i].wc.soil),
         relax: std::array::from_fn(|i| w[i].wc.relax),
-        slide: w[0].wc.slide.max(w[1].wc.slide).max(w[2].wc.slide.max(w[3].wc.slide)),
+        slide: super::chassis_contact::settle_slide(slide, touching, across),
     }
 }
 
@@ -497,6 +510,7 @@ mod tests {
             d_s: 500.0,
             mu_sn: 0.01,
             v_eps: 0.01,
+            shear_on_slip: false,
             effects: Effects { c_patch_npm: 3000.0, d_patch_nspm: 20.0, ..Effects::default() },
         };
         // A steady lateral force of -30 N with secant slope 30 N s/m (sliding at 1 m/s).

@@ -39,9 +39,11 @@ pub struct Observation<T> {
     pub speed: T,
     /// Lateral (ground Y) position of the CoG [m].
     pub lateral: T,
-    /// Fastest sideways sliding of a loaded tire contact patch (its velocity
-    /// across the wheel heading, in the road plane) [m/s]: 0 when no wheel
-    /// is loaded. What tells a run still sliding from a settled one.
+    /// What tells a run still sliding from a settled one [m/s]
+    /// (chassis_contact::settle_slide): the fastest of a loaded tire patch
+    /// sliding across its wheel's heading, a chassis point on the ground
+    /// sliding, and the CoG moving across the vehicle's heading;
+    /// AIRBORNE_SLIDE_MPS when nothing touches the ground.
     pub slide: T,
     /// Non-finite state or a state outside physical bounds.
     pub diverged: bool,

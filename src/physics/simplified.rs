@@ -18,7 +18,8 @@ use super::chassis_contact::chassis_point_force;
 use super::implicit::implicit_scale;
 use super::params::VehicleParams;
 use super::soil::{
-    advance_deformation, bulldozing_force, shear_depths, shear_force, soil_contact, track_max_sinkage, SoilContact, SoilParams,
+    advance_deformation, bulldozing_force, shear_depths, shear_force, shear_velocity_x, soil_contact, track_max_sinkage, SoilContact,
+    SoilParams,
 };
 use super::tmeasy::{curve_at_load, lateral_force, rolling_resistance};
 use super::Observation;
@@ -58,7 +59,8 @@ pub struct SimplifiedRates<T> {
     /// Suspension travel accelerations of the wheel pairs.
     pub wz_ddot: [T; 2],
     pub soil: [SoilContact<T>; 2],
-    /// Fastest sideways sliding of a loaded contact patch [m/s] (Observation::slide).
+    /// What settling reads (Observation::slide, full::settle_slide): the
+    /// fastest sliding of anything touching the ground [m/s].
     pub slide: T,
 }
 
@@ -191,7 +193,8 @@ pub fn side_contact<T: Real>(
     let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx)
         + gt * gt / ((T::one() + gt * gt) * two * p.wheel_mass);
     let (f_y, k_y) = lateral_force(-vy / v_t, &cy); // T3, T4 at s_x = 0
-    let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, st.u, vy); // S3
+                                                    // The wheels roll freely (s_x = 0): their sliding velocity has no x part.
+    let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, shear_velocity_x(soil, st.u, st.u), vy); // S3
     let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
     let scale = implicit_scale(h * two * (k_y / v_t + ks + kb) * inv_m);
     let fy_tire = two * f_y * scale;
@@ -298,6 +301,8 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
     let mut fz = left.fz + right.fz;
     let mut mx = left.mx + right.mx;
     let mut fx = left.fx + right.fx;
+    let mut slide = left.slide.max(right.slide);
+    let mut touching = left.soil.fz > T::zero() || right.soil.fz > T::zero();
     // The chassis outline in the roll plane: each point stands for the
     // chassis points of its (y, z) (each keeps its own stiffness).
     for pt in &p.plane_points {
@@ -311,6 +316,10 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
         fy += f.y;
         fz += f.z;
         mx += ry * f.z - rz * f.y;
+        if st.z + rz < T::zero() {
+            touching = true;
+            slide = slide.max((st.u * st.u + vy * vy).sqrt());
+        }
     }
     // Translational mass m across the chassis z axis, m_c along it (the wheel
     // pairs carry their own weight along their travel), as the full model.
@@ -325,7 +334,8 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
         alpha: mx / p.inertia.xx,
         ax: fx / p.mass,
         soil: [left.soil, right.soil],
-        slide: left.slide.max(right.slide),
+        // The roll plane's heading is x: the CoG's speed across it is v_y.
+        slide: super::chassis_contact::settle_slide(slide, touching, st.vy),
         ..Default::default()
     };
     rates.wz_ddot = [side_travel_acc(p, st, &rates, &left), side_travel_acc(p, st, &rates, &right)];

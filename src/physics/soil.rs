@@ -23,6 +23,9 @@ pub struct SoilParams<T> {
     pub mu_sn: T,
     /// Regularisation speed of the shear direction (S3) [m/s].
     pub v_eps: T,
+    /// S3 opposes the patch's sliding velocity instead of the contact
+    /// point's (soil file `shear_velocity = "slip"`; docs/model.md S3).
+    pub shear_on_slip: bool,
     /// Effects the baseline lacks (all off by default).
     pub effects: Effects<T>,
 }
@@ -37,6 +40,7 @@ impl<T: Real> SoilParams<T> {
             d_s: T::zero(),
             mu_sn: T::zero(),
             v_eps: T::c(DEFAULT_V_EPS_MPS),
+            shear_on_slip: false,
             effects: Effects::default(),
         }
     }
@@ -49,6 +53,7 @@ impl<T: Real> SoilParams<T> {
             d_s: U::c(self.d_s.f64()),
             mu_sn: U::c(self.mu_sn.f64()),
             v_eps: U::c(self.v_eps.f64()),
+            shear_on_slip: self.shear_on_slip,
             effects: self.effects.cast(),
         }
     }
@@ -148,8 +153,10 @@ pub fn track_max_sinkage<T: Real>(z_max: T, z_s: T) -> T {
 
 /// S3: soil shear force in the contact plane, (F_Sx, F_Sy) and its secant
 /// slope |F_S| / sqrt(|v_t|^2 + v_eps^2) [N s/m] for the implicit treatment.
-/// mu_S = mu_SN c_S z_S / F_zN; the direction opposes the contact-point
-/// velocity (v_x, v_y), regularised near standstill.
+/// mu_S = mu_SN c_S z_S / F_zN; the direction opposes (v_x, v_y),
+/// regularised near standstill: the contact point's velocity (the paper's
+/// eq. 6), or with `shear_on_slip` the patch's sliding velocity (the caller
+/// passes which; `shear_velocity_x`).
 #[inline]
 pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: T, vy: T) -> (T, T, T) {
     if soil.rigid {
@@ -167,6 +174,17 @@ pub fn shear_force<T: Real>(soil: &SoilParams<T>, z_s: T, fz: T, fz_nom: T, vx: 
     let f_s = mu_s * fz;
     let k = f_s / (speed2 + soil.v_eps * soil.v_eps).sqrt();
     (-k * vx, -k * vy, k)
+}
+
+/// The longitudinal velocity S3 opposes: the contact point's v_x, or with
+/// `shear_on_slip` the sliding velocity v_x - r_D omega (`rolling` = r_D omega).
+#[inline]
+pub fn shear_velocity_x<T: Real>(soil: &SoilParams<T>, vx: T, rolling: T) -> T {
+    if soil.shear_on_slip {
+        vx - rolling
+    } else {
+        vx
+    }
 }
 
 /// bulldozing: lateral resistance of soil piled up ahead of a sliding wheel,
@@ -193,7 +211,7 @@ mod tests {
     use super::*;
 
     fn sand() -> SoilParams<f64> {
-        SoilParams { rigid: false, c_s: 4000.0, d_s: 500.0, mu_sn: 0.05, v_eps: 0.01, effects: Effects::default() }
+        SoilParams { rigid: false, c_s: 4000.0, d_s: 500.0, mu_sn: 0.05, v_eps: 0.01, shear_on_slip: false, effects: Effects::default() }
     }
 
     #[test]

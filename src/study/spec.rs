@@ -202,6 +202,7 @@ impl AxisName {
     }
     /// `value` of this axis as a reader writes it: `d_S = 500 N s/m`, `yaw 15 deg`.
     pub fn describe(self, value: &str) -> String {
+        let value = value.strip_suffix(".0").unwrap_or(value);
         match self.symbol_unit() {
             ("yaw", u) => format!("yaw {value} {u}"),
             (s, "") => format!("{s} = {value}"),
