@@ -2,5 +2,6 @@
 
 pub mod bench;
 pub mod crosscheck;
+pub mod paper_timing;
 pub mod roll_gradient;
 pub mod tire_curves;
