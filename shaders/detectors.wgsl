@@ -48,7 +48,7 @@ fn barrier_height(tip: Tip, phi: f32) -> f32 {
 }
 
 fn phase_plane_fires(p0: f32, phi0: f32, rate: f32, phi: f32) -> bool {
-    return rate >= p0 * (1.0 - phi / phi0);
+    return rate > 0.0 && phi >= 0.0 && rate >= p0 * (1.0 - phi / phi0);
 }
 
 fn energy_fires(tip: Tip, k: f32, rate: f32, phi: f32) -> bool {

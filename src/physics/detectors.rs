@@ -98,10 +98,13 @@ pub fn barrier_height<T: Real>(tip: &Tip<T>, phi: T) -> T {
     (tip.b * tip.b + tip.h * tip.h).sqrt() - (tip.h * phi.cos() + tip.b * phi.sin())
 }
 
-/// Phase plane: rate >= p0 (1 - phi / phi0).
+/// Phase plane, on the side it watches: rolling towards it (rate > 0), at a
+/// roll angle on that side (phi >= 0), with rate >= p0 (1 - phi / phi0).
+/// (Without the first two the line's negative part beyond phi0 fired while
+/// the vehicle rolled back.)
 #[inline]
 pub fn phase_plane_fires<T: Real>(p0: T, phi0: T, rate: T, phi: T) -> bool {
-    rate >= p0 * (T::one() - phi / phi0)
+    rate > T::zero() && phi >= T::zero() && rate >= p0 * (T::one() - phi / phi0)
 }
 
 /// Energy: rolling towards the edge with 0.5 I_e rate^2 >= k m g dH(phi).
@@ -190,5 +193,21 @@ mod tests {
         // Rolling back towards level at the same rate does not fire.
         let back = UnitState { phi_hat: 0.3, rate: -0.9, rate_f: -0.9, acc_f: 0.0 };
         assert!(!setting_fires(&s, &t, 0.0, 0.0, &back));
+    }
+
+    #[test]
+    fn the_phase_plane_does_not_fire_rolling_back_beyond_phi0() {
+        // Beyond phi0 the line p0 (1 - phi / phi0) is negative: a vehicle
+        // rolling back from 0.9 rad (phi0 0.7) at -0.5 rad/s is below it on
+        // neither side's reading, and must not fire (it did before).
+        let t = suv();
+        let s = Setting { kind: KIND_PHASE_PLANE, slot: 0, a: 2.0, b: 0.7 };
+        let back = UnitState { phi_hat: 0.9, rate: -0.5, rate_f: -0.5, acc_f: 0.0 };
+        assert!(!setting_fires(&s, &t, 0.0, 0.0, &back));
+        // Rolling on towards the same side beyond phi0 fires.
+        let on = UnitState { phi_hat: 0.9, rate: 0.1, rate_f: 0.1, acc_f: 0.0 };
+        assert!(setting_fires(&s, &t, 0.0, 0.0, &on));
+        // The mirror: a roll angle on the other side with a rate towards this one does not fire on this side's line.
+        assert!(!phase_plane_fires(2.0, 0.7, 2.5, -0.05));
     }
 }
