@@ -45,9 +45,15 @@ pub struct RunSpeedError {
     pub at_limit: bool,
     /// The shift's own noise [m/s]: the margin's measurement noise over its
     /// slope in speed (large for a run far from its threshold, whose peak
-    /// roll hardly depends on the speed).
-    #[serde(default)]
+    /// roll hardly depends on the speed). Infinite where the margin does
+    /// not move with the speed at all, which JSON writes as null.
+    #[serde(default, deserialize_with = "null_as_infinite")]
     pub noise_mps: f64,
+}
+
+/// JSON has no infinity: serde_json writes it as null, read back here.
+fn null_as_infinite<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 impl RunSpeedError {
@@ -254,14 +260,17 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     // margin's slope in speed there (a run whose outcome hardly depends on
     // the speed, far from its threshold, says little about it).
     let noise = margin_noise(problem, k, rolled);
+    // A crossing time moves in whole samples: where +-1 % of the speed does
+    // not move it, the slope is taken over a wider step.
     let shift_noise = |dv: f64| {
-        let h = 0.01 * v0;
-        let slope = (g(dv + h) - g(dv - h)) / (2.0 * h);
-        if slope.is_finite() && slope.abs() > 0.0 {
-            noise / slope.abs()
-        } else {
-            f64::INFINITY
+        for share in [0.01, 0.05, 0.2] {
+            let h = share * v0;
+            let slope = (g(dv + h) - g(dv - h)) / (2.0 * h);
+            if slope.is_finite() && slope.abs() > 0.0 {
+                return noise / slope.abs();
+            }
         }
+        f64::INFINITY
     };
     // A crossing time is a whole number of samples, so a rollover run the
     // model reproduces to the sample has a margin of exactly 0: no shift
@@ -401,6 +410,19 @@ mod tests {
         }
         assert!((student_t_cdf(0.0, 3.0) - 0.5).abs() < 1e-12);
         assert!((student_t_cdf(-2.920, 2.0) - 0.05).abs() < 1e-3);
+    }
+
+    #[test]
+    fn an_infinite_shift_noise_reads_back_from_json() {
+        // serde_json writes infinity as null; report.json must still read (predict loads it).
+        let r =
+            RunSpeedError { id: "a".into(), sled_speed_mps: 6.0, yaw_deg: 0.0, shift_mps: 0.0, at_limit: false, noise_mps: f64::INFINITY };
+        let m = ModelError::from_runs(vec![r.clone(), RunSpeedError { noise_mps: 0.1, ..r }], "held_out");
+        let text = serde_json::to_string(&m).unwrap();
+        assert!(text.contains("\"noise_mps\":null"), "{text}");
+        let back: ModelError = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.runs[0].noise_mps, f64::INFINITY);
+        assert_eq!(back.runs[1].noise_mps, 0.1);
     }
 
     #[test]

@@ -546,12 +546,7 @@ impl GpuEngine {
         let outcomes = outs
             .iter()
             .map(|o| {
-                let label = match o.run.status {
-                    STATUS_ROLLED_OVER => Label::Rollover,
-                    STATUS_AT_REST | STATUS_SETTLED => Label::Misuse,
-                    STATUS_END_TIME => Label::Undecided,
-                    _ => Label::Diverged,
-                };
+                let label = Label::of(end_reason(o.run.status));
                 SensingOutcome {
                     label,
                     t_end_s: o.run.step as f64 * h,
@@ -778,15 +773,22 @@ fn trace_row(s: &GpuTraceSample) -> TraceRow {
     }
 }
 
-/// Converts a kernel outcome into the scenario's [`Outcome`].
-pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
-    let end = match o.status {
+/// Why a kernel's run ended, from its status code (the one mapping; a run
+/// still new or running at the end counts as diverged, which run_kernel's
+/// unfinished-instance check rules out before).
+pub fn end_reason(status: u32) -> EndReason {
+    match status {
         STATUS_ROLLED_OVER => EndReason::RolledOver,
         STATUS_AT_REST => EndReason::AtRest,
         STATUS_SETTLED => EndReason::Settled,
         STATUS_END_TIME => EndReason::Undecided,
         _ => EndReason::Diverged,
-    };
+    }
+}
+
+/// Converts a kernel outcome into the scenario's [`Outcome`].
+pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
+    let end = end_reason(o.status);
     Outcome {
         rolled_over: end == EndReason::RolledOver,
         phi_max_deg: (o.phi_max as f64).to_degrees(),

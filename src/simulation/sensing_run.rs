@@ -120,6 +120,18 @@ pub enum Label {
     Diverged,
 }
 
+impl Label {
+    /// The label of a run that ended for `end` (the one mapping, CPU and GPU).
+    pub fn of(end: EndReason) -> Self {
+        match end {
+            EndReason::RolledOver => Label::Rollover,
+            EndReason::AtRest | EndReason::Settled => Label::Misuse,
+            EndReason::Undecided => Label::Undecided,
+            EndReason::Diverged => Label::Diverged,
+        }
+    }
+}
+
 /// What one sensing run returns.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SensingOutcome {
@@ -211,12 +223,7 @@ pub fn run_sensing<T: Real>(
             }
         }
         if let Some(end) = end {
-            out.label = match end {
-                EndReason::RolledOver => Label::Rollover,
-                EndReason::AtRest | EndReason::Settled => Label::Misuse,
-                EndReason::Undecided => Label::Undecided,
-                EndReason::Diverged => Label::Diverged,
-            };
+            out.label = Label::of(end);
             if end == EndReason::RolledOver {
                 out.t_rollover_s = Some(t);
             }
