@@ -57,3 +57,61 @@ fn without_roll_centre_height_the_roll_gradient_is_the_springs_and_tires_alone()
     let (with, without) = (formula_static_load(&base, 0.3 * g, None), formula_static_load(&p, 0.3 * g, None));
     assert!(with.roll_rad < without.roll_rad, "{with:?} vs {without:?}");
 }
+
+/// The roll centres as the vehicle file gives them: the model's guides tilt
+/// by tan theta = h_rc / (s/2) of the file's heights, and the jacking lift
+/// is the difference the roll centres make: the lift under the lateral load
+/// less the lift of the same vehicle with its roll centres on the ground,
+/// against the same difference of the formula (each with the tire forces of
+/// its own run). The first-order jacking of the textbook, sum over wheels of
+/// (outer +1, inner -1) (-F_y - m_w a_y) h_rc / (s/2) over the four springs,
+/// is printed beside it: it leaves out that the roll centres also cut the
+/// roll, and with it the lift the roll makes (0.040 against 0.025 mm at 0.3 g).
+#[test]
+fn the_jacking_lift_is_the_difference_the_roll_centres_make() {
+    let v = common::suv();
+    let (h_f, h_r) = (v.suspension.roll_centre_height_front_m, v.suspension.roll_centre_height_rear_m);
+    assert!(h_f > 0.0 && h_r > 0.0, "the scaled SUV's file gives roll centres above the ground");
+    let p = common::params::<f64>(&v);
+    for (i, c) in p.corners.iter().enumerate() {
+        let want = if i < 2 { h_f } else { h_r };
+        assert!((c.guide_tan.abs() * p.track / 2.0 - want).abs() < 1e-12, "corner {i}: guide tilt is not the file's roll centre");
+    }
+    let mut v0 = v.clone();
+    v0.suspension.roll_centre_height_front_m = 0.0;
+    v0.suspension.roll_centre_height_rear_m = 0.0;
+    let p0 = common::params::<f64>(&v0);
+    let g = p.gravity;
+    for a_g in [0.1, 0.3] {
+        let a_y = a_g * g;
+        for model in [ModelKind::Full, ModelKind::Simplified] {
+            let (s, s0) = (simulate_static_load(model, &p, a_y, 4.0), simulate_static_load(model, &p0, a_y, 4.0));
+            let jack = s.lift_m - s0.lift_m;
+            let jack_formula =
+                formula_static_load(&p, a_y, Some(&s.tire_fy_n)).lift_m - formula_static_load(&p0, a_y, Some(&s0.tire_fy_n)).lift_m;
+            let textbook: f64 = (0..4)
+                .map(|i| {
+                    let out = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    let h_rc = if i < 2 { h_f } else { h_r };
+                    out * (-s.tire_fy_n[i] - p.wheel_mass * a_y) * h_rc / (p.track / 2.0)
+                })
+                .sum::<f64>()
+                / (4.0 * p.spring);
+            println!(
+                "{model:?} at {a_g} g: jacking {:.4} mm (formula {:.4}, first order {:.4}); lift with roll centres on the ground {:.5} mm",
+                1e3 * jack,
+                1e3 * jack_formula,
+                1e3 * textbook,
+                1e3 * s0.lift_m
+            );
+            // The formula is linear in the roll angle: 5 % of the jacking, or
+            // half a percent of the whole lift where the jacking is near 0
+            // (at 0.1 g the roll centres' lift and their smaller roll nearly cancel).
+            let tol = (0.05 * jack_formula.abs()).max(0.005 * s.lift_m);
+            assert!((jack - jack_formula).abs() <= tol, "{model:?} at {a_g} g: jacking {jack} vs formula {jack_formula}");
+            if a_g > 0.2 {
+                assert!(jack > 0.0, "{model:?} at {a_g} g: the roll centres above the ground lift the body");
+            }
+        }
+    }
+}
