@@ -98,11 +98,12 @@ fn the_jacking_lift_is_the_difference_the_roll_centres_make() {
                 .sum::<f64>()
                 / (4.0 * p.spring);
             println!(
-                "{model:?} at {a_g} g: jacking {:.4} mm (formula {:.4}, first order {:.4}); lift with roll centres on the ground {:.5} mm",
+                "{model:?} at {a_g} g: jacking {:.4} mm (formula {:.4}, first order {:.4}); lift with roll centres on the ground {:.5} mm (formula {:.5})",
                 1e3 * jack,
                 1e3 * jack_formula,
                 1e3 * textbook,
-                1e3 * s0.lift_m
+                1e3 * s0.lift_m,
+                1e3 * formula_static_load(&p0, a_y, Some(&s0.tire_fy_n)).lift_m
             );
             // The formula is linear in the roll angle: 5 % of the jacking, or
             // half a percent of the whole lift where the jacking is near 0

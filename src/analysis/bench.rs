@@ -85,7 +85,7 @@ pub fn soil_trip_bench(
         cpu: cpu.name(),
         vehicle: vehicle.name.clone(),
         bytes_per_instance: BYTES_PER_INSTANCE,
-        steps_per_instance: (integ.t_end_s / integ.dt_s).round() as u64,
+        steps_per_instance: integ.steps() as u64,
         results: vec![],
         ratios: vec![],
         cost_ratios: vec![],

@@ -74,9 +74,9 @@ pub struct GpuEngine {
     pipeline_layout: wgpu::PipelineLayout,
     /// Every kernel's module, in the order of shaders::KERNELS.
     modules: Vec<wgpu::ShaderModule>,
-    /// Pipelines by kernel and specialization: the generic one of every
-    /// kernel built at start (so that a driver error shows at once), the
-    /// specialized ones of a per-batch kernel on first use; all kept.
+    /// Pipelines by kernel and specialization: those of the kernels not
+    /// specialized per batch built at start (so that a driver error shows at
+    /// once), the soil-trip kernels' per specialization on first use; all kept.
     pipelines: Mutex<HashMap<(Kernel, Specialization), wgpu::ComputePipeline>>,
     workgroup_size: u32,
     lost: Arc<Mutex<Option<String>>>,
