@@ -9,11 +9,34 @@ struct UnitState {
     rate: f32,
     rate_f: f32,
     acc_f: f32,
+    sink: f32,     // soil observer: window mean of g - acc_z [m/s^2]
+    shear: f32,    // ... of |acc_y| [m/s^2]
+    observed: f32, // 1 once the window has passed
 }
 
 fn imu_gyro_x(true_rate: f32, bias: f32, sigma: f32, range: f32, seed: u32, n: u32) -> f32 {
     let g = true_rate + bias + sigma * gaussian(seed, n);
     return min(max(g, -range), range);
+}
+
+fn imu_acc(true_acc: f32, bias: f32, sigma: f32, seed: u32, n: u32, channel: u32) -> f32 {
+    return true_acc + bias + sigma * gaussian(seed ^ acc_stream(channel), n);
+}
+
+fn acc_stream(channel: u32) -> u32 {
+    return 0x85ebca6bu * (channel + 1u);
+}
+
+fn observer_update(u: ptr<function, UnitState>, acc_y: f32, acc_z: f32, gravity: f32, n: u32, window: u32) {
+    if (n > window) {
+        return;
+    }
+    let w = f32(window);
+    (*u).sink += (gravity - acc_z) / w;
+    (*u).shear += abs(acc_y) / w;
+    if (n == window) {
+        (*u).observed = 1.0;
+    }
 }
 
 fn unit_update(u: ptr<function, UnitState>, measured: f32, bias_hat: f32, dt: f32, alpha: f32) {
@@ -59,6 +82,17 @@ fn map_precrash_fires(v_y_hat: f32, v_crit_lat: f32, margin: f32, confirm: f32, 
     return abs(v_y_hat) >= v_crit_lat - margin && rate >= confirm;
 }
 
+fn observer_precrash_fires(s: DetectorSetting, v_y_hat: f32, arm_ref: f32, u: UnitState, rate: f32, phi: f32) -> bool {
+    if (phase_plane_fires(s.fallback_p0, s.fallback_phi0, rate, phi)) {
+        return true;
+    }
+    if (u.observed < 0.5) {
+        return false;
+    }
+    let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
+    return log(abs(v_y_hat)) - z >= s.a && rate >= s.b;
+}
+
 fn time_to_rollover_fires(tip: Tip, horizon: f32, phi: f32, rate: f32, acc: f32) -> bool {
     if (rate <= 0.0) {
         return false;
@@ -85,6 +119,8 @@ fn setting_fires(s: DetectorSetting, tip: Tip, v_y_hat: f32, v_crit_lat: f32, u:
             fires = energy_fires(tip, s.a, rate, phi);
         } else if (s.kind == KIND_MAP_PRECRASH) {
             fires = map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate);
+        } else if (s.kind == KIND_OBSERVER_PRECRASH) {
+            fires = observer_precrash_fires(s, v_y_hat, v_crit_lat, u, rate, phi);
         } else {
             fires = time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f);
         }

@@ -71,6 +71,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         o.phi_hat = 0.0;
         o.rate_f = 0.0;
         o.acc_f = 0.0;
+        o.sink = 0.0;
+        o.shear = 0.0;
+        o.observed = 0.0;
         for (var j = 0u; j < MAX_FIRE_VEC4S; j++) {
             o.fire[j] = vec4<f32>(-1.0);
         }
@@ -80,7 +83,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // The run's bookkeeping in its own variable: naga's SPIR-V writer fails on
     // a pointer to a member of `o` passed to a function ("not cached").
     var run = o.run;
-    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f);
+    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed);
     let tip = tip_geometry();
     let h = vehicle.dt;
     let dt = f32(p.sample_every) * h;
@@ -116,9 +119,13 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let n = run.step / p.sample_every;
             let g = imu_gyro_x(obs.gyro.x, p.gyro_bias, p.gyro_sigma, p.gyro_range, p.seed, n);
             unit_update(&u, g, p.bias_hat, dt, p.alpha);
+            let a_y = imu_acc(obs.acc.y, p.acc_bias_y, p.acc_sigma, p.seed, n, 1u);
+            let a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
+            observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window);
             for (var j = 0u; j < p.n_settings; j++) {
                 let s = samples[j];
-                if (o.fire[j / 4u][j % 4u] < 0.0 && setting_fires(s, tip, p.v_y_hat, p.v_crit_lat[s.slot], u)) {
+                let arm = p.v_crit_lat[s.slot / 4u][s.slot % 4u];
+                if (o.fire[j / 4u][j % 4u] < 0.0 && setting_fires(s, tip, p.v_y_hat, arm, u)) {
                     o.fire[j / 4u][j % 4u] = t;
                 }
             }
@@ -131,6 +138,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.phi_hat = u.phi_hat;
     o.rate_f = u.rate_f;
     o.acc_f = u.acc_f;
+    o.sink = u.sink;
+    o.shear = u.shear;
+    o.observed = u.observed;
     states[i] = store_full(st);
     outcomes[i] = o;
 }

@@ -161,14 +161,23 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
                 alpha,
                 deadline,
                 v_y_hat,
+                acc_sigma,
+                acc_bias_y,
+                acc_bias_z,
+                observer_window,
                 pad0,
                 pad1,
                 pad2,
                 v_crit_lat
             ]
         );
-        check_struct!(&m, "DetectorSetting", GpuDetectorSetting, [kind, slot, a, b]);
-        check_struct!(&m, "SensingOutcome", GpuSensingOutcome, [run, t_deadline, phi_hat, rate_f, acc_f, fire]);
+        check_struct!(&m, "DetectorSetting", GpuDetectorSetting, [kind, slot, a, b, obs_sink, obs_shear, fallback_p0, fallback_phi0]);
+        check_struct!(
+            &m,
+            "SensingOutcome",
+            GpuSensingOutcome,
+            [run, t_deadline, phi_hat, rate_f, acc_f, sink, shear, observed, pad0, fire]
+        );
     }
 }
 

@@ -60,11 +60,11 @@ fn energy_criterion_fires_exactly_when_a_rigid_vehicle_tips() {
         p_crit
     );
     assert!((p_crit - 4.67).abs() < 0.02, "docs/sensing.md gives 4.67 rad/s for the scaled SUV, got {p_crit}");
-    let k1 = Setting { kind: KIND_ENERGY, slot: 0, a: 1.0, b: 0.0 };
+    let k1 = Setting::simple(KIND_ENERGY, 0, 1.0, 0.0);
     for (f, rolls) in [(1.01, true), (0.99, false), (1.001, true), (0.999, false)] {
         let p0 = f * p_crit;
         assert_eq!(rigid_tips(tip.i_e, tip.weight, tip.b, tip.h, p0), rolls, "rigid vehicle at {f} x the critical rate");
-        let u = UnitState { phi_hat: 0.0, rate: p0, rate_f: p0, acc_f: 0.0 };
+        let u = UnitState { phi_hat: 0.0, rate: p0, rate_f: p0, acc_f: 0.0, ..Default::default() };
         assert_eq!(setting_fires(&k1, &tip, 0.0, 0.0, &u), rolls, "energy criterion k = 1 at {f} x the critical rate");
     }
 }
@@ -171,8 +171,14 @@ fn a_detector_that_always_fires_detects_everything_and_misfires_on_everything_an
     let s = write_outputs(&out, &study, &info.checkpoint).unwrap();
     println!("labels {:?}", s.labels);
     assert!(s.labels.rollovers >= 2 && s.labels.misuse_soil_trips + s.labels.misuse_road >= 4, "both outcomes present: {:?}", s.labels);
+    // Rates come from the evaluation part, tuning from the tuning part: together the whole ensemble.
     let always = &s.detectors[0].settings[0];
-    assert_eq!((always.in_time, always.rollovers), (always.rollovers, s.labels.rollovers));
+    let tuned_on = &s.detectors[0].tuning[0];
+    assert!(always.rollovers > 0 && tuned_on.rollovers > 0, "both parts have rollovers");
+    assert_eq!(always.rollovers + tuned_on.rollovers, s.labels.rollovers);
+    assert_eq!(always.misuse_runs + tuned_on.misuse_runs, s.labels.misuse_soil_trips + s.labels.misuse_road);
+    assert_eq!(s.tuning_events + s.evaluation_events, s.instances);
+    assert_eq!(always.in_time, always.rollovers);
     assert_eq!(always.misuse_fires, always.misuse_runs);
     assert_eq!((always.detection_rate(), always.misuse_rate()), (1.0, 1.0));
     let never = &s.detectors[1].settings[0];

@@ -273,10 +273,14 @@ struct SensingParams {
     alpha: f32,         // rate filter dt / (tau + dt)
     deadline: f32,      // [rad]
     v_y_hat: f32,
-    pad0: f32,
-    pad1: f32,
-    pad2: f32,
-    v_crit_lat: vec4<f32>, // per detector slot [m/s]
+    acc_sigma: f32,     // accelerometer white noise [m/s^2]
+    acc_bias_y: f32,    // accelerometer biases [m/s^2]
+    acc_bias_z: f32,
+    observer_window: u32, // soil observer's window [IMU samples]
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    v_crit_lat: array<vec4<f32>, 2>, // per detector slot: [m/s] (map-based), ln [m/s] reference (observer-armed)
 }
 
 // One threshold setting of one detector (src/physics/detectors.rs Setting).
@@ -285,6 +289,10 @@ struct DetectorSetting {
     slot: u32,
     a: f32,
     b: f32,
+    obs_sink: f32,      // observer-armed: weights of the soil features
+    obs_shear: f32,
+    fallback_p0: f32,   // observer-armed: fallback phase plane [rad/s], [rad]
+    fallback_phi0: f32,
 }
 
 // Per-instance outcome of a sensing run: the run's bookkeeping, the deadline,
@@ -295,5 +303,9 @@ struct SensingOutcome {
     phi_hat: f32,
     rate_f: f32,
     acc_f: f32,
+    sink: f32,     // soil observer's features (UnitState)
+    shear: f32,
+    observed: f32,
+    pad0: f32,
     fire: array<vec4<f32>, MAX_FIRE_VEC4S>,
 }

@@ -131,27 +131,36 @@ fn print_summary(s: &rollmap::sensing::outputs::SensingSummary, dir: &std::path:
         s.instance_steps as f64 / s.elapsed_s.max(1e-9),
         s.backend
     );
+    println!(
+        "  tuned on the tuning part ({} instances), scored on the evaluation part ({} instances), rates with 95 % intervals:",
+        s.tuning_events, s.evaluation_events
+    );
     for r in &s.detectors {
         let t = &r.settings[r.tuned];
         println!(
-            "  {:<18} tuned {}: {:.1} % in time, {:.1} % misuse{}, margin median {} ms",
+            "  {:<18} tuned {}{}: in time {}, misuse {}{}, margin median {} ms",
             r.name,
             t.setting,
-            100.0 * t.detection_rate(),
-            100.0 * t.misuse_rate(),
+            if r.at_edge.is_some() { " (AT THE SWEEP'S EDGE)" } else { "" },
+            rollmap::sensing::outputs::rate_ci(t.in_time, t.rollovers),
+            rollmap::sensing::outputs::rate_ci(t.misuse_fires, t.misuse_runs),
             if r.clean { "" } else { " (no clean setting)" },
             t.margin_quantile_s(0.5).map(|m| format!("{:.0}", m * 1000.0)).unwrap_or("-".into())
         );
     }
-    if let Some(l) = &s.lead {
-        let med = rollmap::sensing::evaluate::quantile(&l.leads_s, 0.5);
-        let share = rollmap::sensing::evaluate::quantile(&l.shares, 0.5);
+    for l in &s.leads {
+        let q =
+            |v: &[f64], x: f64, k: f64| rollmap::sensing::evaluate::quantile(v, x).map(|m| format!("{:.0}", m * k)).unwrap_or("-".into());
         println!(
-            "  lead of {} over {}: median {} ms ({} % of the phase-plane time) on {} rollovers both detect in time",
+            "  lead of {} over {}: median {} ms (5-95 %: {} to {} ms), {} % of the phase-plane time (5-95 %: {} to {} %) on {} rollovers both detect in time",
             l.early,
             l.late,
-            med.map(|m| format!("{:.0}", m * 1000.0)).unwrap_or("-".into()),
-            share.map(|m| format!("{:.0}", m * 100.0)).unwrap_or("-".into()),
+            q(&l.leads_s, 0.5, 1000.0),
+            q(&l.leads_s, 0.05, 1000.0),
+            q(&l.leads_s, 0.95, 1000.0),
+            q(&l.shares, 0.5, 100.0),
+            q(&l.shares, 0.05, 100.0),
+            q(&l.shares, 0.95, 100.0),
             l.both
         );
     }

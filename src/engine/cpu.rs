@@ -55,8 +55,7 @@ pub fn soil_trips<T: Real + Send + Sync>(batch: &Batch, progress: Option<Progres
 /// Sensing runs on the CPU reference, parallel over instances.
 pub fn sensing_runs<T: Real + Send + Sync>(batch: &SensingBatch, progress: Option<ProgressFn>) -> SensingResult {
     let vp = VehicleParams::<T>::from_file(&batch.vehicle);
-    let settings: Vec<Setting<T>> =
-        batch.settings.iter().map(|s| Setting { kind: s.kind, slot: s.slot, a: T::c(s.a), b: T::c(s.b) }).collect();
+    let settings: Vec<Setting<T>> = batch.settings.iter().map(|s| s.cast::<T>()).collect();
     let start = Instant::now();
     let done = AtomicUsize::new(0);
     let steps = AtomicU64::new(0);

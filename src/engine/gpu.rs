@@ -517,15 +517,37 @@ impl GpuEngine {
                     alpha: (dt / (u.rate_filter_tau_s + dt)) as f32,
                     deadline: u.deadline_roll_deg.to_radians() as f32,
                     v_y_hat: inst.v_y_hat_mps as f32,
-                    pad0: 0.0,
-                    pad1: 0.0,
-                    pad2: 0.0,
-                    v_crit_lat: inst.v_crit_lat_mps.map(|v| v as f32),
+                    acc_sigma: u.acc_noise_mps2 as f32,
+                    acc_bias_y: inst.acc_bias_mps2[0] as f32,
+                    acc_bias_z: inst.acc_bias_mps2[1] as f32,
+                    observer_window: u.observer_window,
+                    pad0: 0,
+                    pad1: 0,
+                    pad2: 0,
+                    v_crit_lat: {
+                        let mut v = [[0.0f32; 4]; 2];
+                        for (k, x) in inst.v_crit_lat_mps.iter().enumerate() {
+                            v[k / 4][k % 4] = *x as f32;
+                        }
+                        v
+                    },
                 }
             })
             .collect();
-        let mut settings: Vec<GpuDetectorSetting> =
-            batch.settings.iter().map(|s| GpuDetectorSetting { kind: s.kind, slot: s.slot, a: s.a as f32, b: s.b as f32 }).collect();
+        let mut settings: Vec<GpuDetectorSetting> = batch
+            .settings
+            .iter()
+            .map(|s| GpuDetectorSetting {
+                kind: s.kind,
+                slot: s.slot,
+                a: s.a as f32,
+                b: s.b as f32,
+                obs_sink: s.obs_sink as f32,
+                obs_shear: s.obs_shear as f32,
+                fallback_p0: s.fallback_p0 as f32,
+                fallback_phi0: s.fallback_phi0 as f32,
+            })
+            .collect();
         if settings.is_empty() {
             settings.push(GpuDetectorSetting::zeroed());
         }
@@ -559,6 +581,7 @@ impl GpuEngine {
                             (f >= 0.0).then_some(f as f64)
                         })
                         .collect(),
+                    features: (o.observed > 0.5).then_some([o.sink as f64, o.shear as f64]),
                 }
             })
             .collect();

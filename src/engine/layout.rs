@@ -4,7 +4,9 @@
 //! which the WGSL gets from [`wgsl_constants`], so each has one source.
 
 use crate::physics::chassis_contact::AIRBORNE_SLIDE_MPS;
-use crate::physics::detectors::{KIND_ENERGY, KIND_MAP_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_FIRES};
+use crate::physics::detectors::{
+    KIND_ENERGY, KIND_MAP_PRECRASH, KIND_OBSERVER_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_FIRES,
+};
 pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
 use crate::physics::implicit::X_EXPLICIT;
@@ -71,6 +73,7 @@ pub fn wgsl_constants() -> String {
          const KIND_ENERGY: u32 = {KIND_ENERGY}u;\n\
          const KIND_MAP_PRECRASH: u32 = {KIND_MAP_PRECRASH}u;\n\
          const KIND_TIME_TO_ROLLOVER: u32 = {KIND_TIME_TO_ROLLOVER}u;\n\
+         const KIND_OBSERVER_PRECRASH: u32 = {KIND_OBSERVER_PRECRASH}u;\n\
          const MANEUVER_SOIL_TRIP: u32 = {MANEUVER_SOIL_TRIP}u;\n\
          const MANEUVER_STEP_STEER: u32 = {MANEUVER_STEP_STEER}u;\n\
          const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n{}{}",
@@ -389,10 +392,14 @@ pub struct GpuSensingParams {
     pub alpha: f32,
     pub deadline: f32,
     pub v_y_hat: f32,
-    pub pad0: f32,
-    pub pad1: f32,
-    pub pad2: f32,
-    pub v_crit_lat: [f32; 4],
+    pub acc_sigma: f32,
+    pub acc_bias_y: f32,
+    pub acc_bias_z: f32,
+    pub observer_window: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+    pub v_crit_lat: [[f32; 4]; 2],
 }
 
 /// Twin of WGSL `DetectorSetting`.
@@ -403,6 +410,10 @@ pub struct GpuDetectorSetting {
     pub slot: u32,
     pub a: f32,
     pub b: f32,
+    pub obs_sink: f32,
+    pub obs_shear: f32,
+    pub fallback_p0: f32,
+    pub fallback_phi0: f32,
 }
 
 /// Twin of WGSL `SensingOutcome`.
@@ -414,6 +425,10 @@ pub struct GpuSensingOutcome {
     pub phi_hat: f32,
     pub rate_f: f32,
     pub acc_f: f32,
+    pub sink: f32,
+    pub shear: f32,
+    pub observed: f32,
+    pub pad0: f32,
     pub fire: [[f32; 4]; MAX_FIRES / 4],
 }
 

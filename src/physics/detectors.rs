@@ -9,7 +9,7 @@ use crate::physics::params::VehicleParams;
 use crate::physics::real::Real;
 
 /// Most detectors one sensing study runs at once.
-pub const MAX_DETECTORS: usize = 4;
+pub const MAX_DETECTORS: usize = 6;
 /// Most threshold settings (the sweep) of one detector.
 pub const MAX_SETTINGS: usize = 16;
 /// Fire times one instance returns.
@@ -20,17 +20,49 @@ pub const KIND_PHASE_PLANE: u32 = 0;
 pub const KIND_ENERGY: u32 = 1;
 pub const KIND_MAP_PRECRASH: u32 = 2;
 pub const KIND_TIME_TO_ROLLOVER: u32 = 3;
+pub const KIND_OBSERVER_PRECRASH: u32 = 4;
 
 /// One threshold setting of one detector. `a`, `b` by kind: phase plane
 /// (p0 [rad/s], phi0 [rad]); energy (k [-], -); map-based pre-crash (margin
-/// [m/s], confirm rate [rad/s]); time to rollover (horizon T [s], -).
+/// [m/s], confirm rate [rad/s]); time to rollover (horizon T [s], -);
+/// observer-armed pre-crash (margin on ln v [-], confirm rate [rad/s]).
 /// `slot` is the detector's index (its pre-crash threshold in the instance).
+/// The observer-armed kind also reads the observer's weights of its two
+/// soil features and its fallback phase-plane line (0 for the other kinds).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Setting<T> {
     pub kind: u32,
     pub slot: u32,
     pub a: T,
     pub b: T,
+    /// d ln v_crit / d (sinkage feature) [1 / (m/s^2)] ...
+    pub obs_sink: T,
+    /// ... and d ln v_crit / d (shear feature) [1 / (m/s^2)].
+    pub obs_shear: T,
+    /// Fallback phase plane: p0 [rad/s] (1e9: none), phi0 [rad].
+    pub fallback_p0: T,
+    pub fallback_phi0: T,
+}
+
+impl<T: Real> Setting<T> {
+    /// A setting of a kind that reads only `a` and `b`.
+    pub fn simple(kind: u32, slot: u32, a: T, b: T) -> Self {
+        Setting { kind, slot, a, b, obs_sink: T::zero(), obs_shear: T::zero(), fallback_p0: T::zero(), fallback_phi0: T::zero() }
+    }
+    /// The setting in another precision.
+    pub fn cast<U: Real>(&self) -> Setting<U> {
+        let c = |x: T| U::c(x.f64());
+        Setting {
+            kind: self.kind,
+            slot: self.slot,
+            a: c(self.a),
+            b: c(self.b),
+            obs_sink: c(self.obs_sink),
+            obs_shear: c(self.obs_shear),
+            fallback_p0: c(self.fallback_p0),
+            fallback_phi0: c(self.fallback_phi0),
+        }
+    }
 }
 
 /// What the unit knows after each IMU sample (docs/sensing.md "What a detector may use").
@@ -44,6 +76,13 @@ pub struct UnitState<T> {
     pub rate_f: T,
     /// ... and of its derivative: the roll acceleration estimate [rad/s^2].
     pub acc_f: T,
+    /// The soil observer's features, means over its window from event start
+    /// (docs/sensing.md "Soil observer"): g - acc_z (the sinkage signature) ...
+    pub sink: T,
+    /// ... and |acc_y| (the lateral deceleration) [m/s^2] ...
+    pub shear: T,
+    /// ... complete (1) once the window has passed.
+    pub observed: T,
 }
 
 /// The simulated gyro x of sample `n` (docs/model.md "Sensors"): the true
@@ -53,6 +92,35 @@ pub struct UnitState<T> {
 pub fn imu_gyro_x<T: Real>(true_rate: T, bias: T, sigma: T, range: T, seed: u32, n: u32) -> T {
     let g = true_rate + bias + sigma * gaussian::<T>(seed, n);
     g.max(-range).min(range)
+}
+
+/// The simulated accelerometer channel `channel` (1: y, 2: z) of sample `n`:
+/// the true specific force plus the unit's bias and white noise from the
+/// instance's stream for that channel.
+#[inline]
+pub fn imu_acc<T: Real>(true_acc: T, bias: T, sigma: T, seed: u32, n: u32, channel: u32) -> T {
+    true_acc + bias + sigma * gaussian::<T>(seed ^ acc_stream(channel), n)
+}
+
+/// The noise stream of accelerometer channel `channel` within an instance's seed.
+#[inline]
+pub fn acc_stream(channel: u32) -> u32 {
+    0x85eb_ca6b_u32.wrapping_mul(channel + 1)
+}
+
+/// Accumulates sample `n` (1-based) of the accelerometer into the soil
+/// observer's window means (`window` samples; nothing after it).
+#[inline]
+pub fn observer_update<T: Real>(u: &mut UnitState<T>, acc_y: T, acc_z: T, gravity: T, n: u32, window: u32) {
+    if n > window {
+        return;
+    }
+    let w = T::c(window as f64);
+    u.sink += (gravity - acc_z) / w;
+    u.shear += acc_y.abs() / w;
+    if n == window {
+        u.observed = T::one();
+    }
 }
 
 /// Advances the unit by one sample of gyro x `measured`, `dt` after the last;
@@ -121,6 +189,23 @@ pub fn map_precrash_fires<T: Real>(v_y_hat: T, v_crit_lat: T, margin: T, confirm
     v_y_hat.abs() >= v_crit_lat - margin && rate >= confirm
 }
 
+/// Observer-armed pre-crash (docs/sensing.md "Soil observer"): once the
+/// observer's window has passed, armed when ln |v_y_hat| exceeds its
+/// estimate of ln of the critical lateral speed, arm_ref + w_sink sink +
+/// w_shear shear, by the margin; then fires on a confirming roll rate. The
+/// fallback phase-plane line fires at any time.
+#[inline]
+pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, v_y_hat: T, arm_ref: T, u: &UnitState<T>, rate: T, phi: T) -> bool {
+    if phase_plane_fires(s.fallback_p0, s.fallback_phi0, rate, phi) {
+        return true;
+    }
+    if u.observed < T::c(0.5) {
+        return false;
+    }
+    let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
+    v_y_hat.abs().ln() - z >= s.a && rate >= s.b
+}
+
 /// Time to rollover: the roll angle extrapolated with the filtered rate and
 /// acceleration reaches phi_tip within the horizon (its largest value on
 /// [0, T] is at T or at the turning point).
@@ -151,6 +236,7 @@ pub fn setting_fires<T: Real>(s: &Setting<T>, tip: &Tip<T>, v_y_hat: T, v_crit_l
             KIND_PHASE_PLANE => phase_plane_fires(s.a, s.b, rate, phi),
             KIND_ENERGY => energy_fires(tip, s.a, rate, phi),
             KIND_MAP_PRECRASH => map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate),
+            KIND_OBSERVER_PRECRASH => observer_precrash_fires(s, v_y_hat, v_crit_lat, u, rate, phi),
             _ => time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f),
         };
         if fires {
@@ -185,13 +271,13 @@ mod tests {
     #[test]
     fn detectors_watch_both_sides() {
         let t = suv();
-        let s = Setting { kind: KIND_PHASE_PLANE, slot: 0, a: 2.0, b: 0.7 };
-        let left = UnitState { phi_hat: 0.3, rate: 1.5, rate_f: 1.5, acc_f: 0.0 };
-        let right = UnitState { phi_hat: -0.3, rate: -1.5, rate_f: -1.5, acc_f: 0.0 };
+        let s = Setting::simple(KIND_PHASE_PLANE, 0, 2.0, 0.7);
+        let left = UnitState { phi_hat: 0.3, rate: 1.5, rate_f: 1.5, acc_f: 0.0, ..Default::default() };
+        let right = UnitState { phi_hat: -0.3, rate: -1.5, rate_f: -1.5, acc_f: 0.0, ..Default::default() };
         assert!(setting_fires(&s, &t, 0.0, 0.0, &left));
         assert!(setting_fires(&s, &t, 0.0, 0.0, &right));
         // Rolling back towards level at the same rate does not fire.
-        let back = UnitState { phi_hat: 0.3, rate: -0.9, rate_f: -0.9, acc_f: 0.0 };
+        let back = UnitState { phi_hat: 0.3, rate: -0.9, rate_f: -0.9, acc_f: 0.0, ..Default::default() };
         assert!(!setting_fires(&s, &t, 0.0, 0.0, &back));
     }
 
@@ -201,11 +287,11 @@ mod tests {
         // rolling back from 0.9 rad (phi0 0.7) at -0.5 rad/s is below it on
         // neither side's reading, and must not fire (it did before).
         let t = suv();
-        let s = Setting { kind: KIND_PHASE_PLANE, slot: 0, a: 2.0, b: 0.7 };
-        let back = UnitState { phi_hat: 0.9, rate: -0.5, rate_f: -0.5, acc_f: 0.0 };
+        let s = Setting::simple(KIND_PHASE_PLANE, 0, 2.0, 0.7);
+        let back = UnitState { phi_hat: 0.9, rate: -0.5, rate_f: -0.5, acc_f: 0.0, ..Default::default() };
         assert!(!setting_fires(&s, &t, 0.0, 0.0, &back));
         // Rolling on towards the same side beyond phi0 fires.
-        let on = UnitState { phi_hat: 0.9, rate: 0.1, rate_f: 0.1, acc_f: 0.0 };
+        let on = UnitState { phi_hat: 0.9, rate: 0.1, rate_f: 0.1, acc_f: 0.0, ..Default::default() };
         assert!(setting_fires(&s, &t, 0.0, 0.0, &on));
         // The mirror: a roll angle on the other side with a rate towards this one does not fire on this side's line.
         assert!(!phase_plane_fires(2.0, 0.7, 2.5, -0.05));

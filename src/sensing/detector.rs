@@ -4,9 +4,13 @@
 //! format, without a sweep, so `rollmap sensing --series DIR --detector FILE`
 //! loads it. See docs/sensing.md "Detector files".
 
+use super::map_lookup::SoilMap;
 use super::map_lookup::{PrecrashMap, SoilClass};
+use super::observer::ObserverFit;
 use crate::io::{error::Checker, DataError};
-use crate::physics::detectors::{Setting, KIND_ENERGY, KIND_MAP_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_SETTINGS};
+use crate::physics::detectors::{
+    Setting, KIND_ENERGY, KIND_MAP_PRECRASH, KIND_OBSERVER_PRECRASH, KIND_PHASE_PLANE, KIND_TIME_TO_ROLLOVER, MAX_SETTINGS,
+};
 use crate::simulation::soil_trip::ModelKind;
 use crate::study::spec::Axis;
 use serde::{Deserialize, Serialize};
@@ -24,6 +28,11 @@ pub enum DetectorKind {
     MapPrecrash,
     /// The extrapolated roll angle reaches the tipping angle within the horizon.
     TimeToRollover,
+    /// The combined detector: armed once the soil observer's window has
+    /// passed, from its estimate of the critical speed (fitted against a map
+    /// over soil classes), fired on a confirming roll rate, with a phase-plane
+    /// line as the fallback.
+    ObserverPrecrash,
 }
 
 impl DetectorKind {
@@ -33,7 +42,12 @@ impl DetectorKind {
             DetectorKind::Energy => KIND_ENERGY,
             DetectorKind::MapPrecrash => KIND_MAP_PRECRASH,
             DetectorKind::TimeToRollover => KIND_TIME_TO_ROLLOVER,
+            DetectorKind::ObserverPrecrash => KIND_OBSERVER_PRECRASH,
         }
+    }
+    /// Whether the kind arms before the roll builds up (its lead over the phase plane is reported).
+    pub fn is_precrash(self) -> bool {
+        matches!(self, DetectorKind::MapPrecrash | DetectorKind::ObserverPrecrash)
     }
     /// The one parameter a sweep of this kind varies.
     pub fn swept(self) -> &'static str {
@@ -42,6 +56,7 @@ impl DetectorKind {
             DetectorKind::Energy => "k",
             DetectorKind::MapPrecrash => "margin_mps",
             DetectorKind::TimeToRollover => "horizon_s",
+            DetectorKind::ObserverPrecrash => "margin_sd",
         }
     }
 }
@@ -90,6 +105,19 @@ pub struct DetectorFile {
     /// Time to rollover: horizon T [s].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub horizon_s: Option<f64>,
+    /// Observer-armed pre-crash: arm when ln |v_y_hat| - ln v_crit,lat_hat >=
+    /// margin_sd sigma (sigma: the observer's residual sd) [-] ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_sd: Option<f64>,
+    /// ... a map without a threshold at a soil means v_crit above this (the
+    /// map study's highest searched speed) [m/s] ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_speed_max_mps: Option<f64>,
+    /// ... and the fitted observer (written by `rollmap sensing` into the
+    /// tuned file; fitted on the study's tuning part when absent). Its fallback
+    /// is the phase plane of `p0_radps` and `phi0_deg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer: Option<ObserverFit>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sweep: Option<Sweep>,
 }
@@ -101,6 +129,8 @@ pub struct Detector {
     pub spec: DetectorFile,
     /// The map (map-based pre-crash only).
     pub map: Option<PrecrashMap>,
+    /// The map over soil classes (observer-armed pre-crash only).
+    pub soil_map: Option<SoilMap>,
 }
 
 impl Detector {
@@ -120,6 +150,15 @@ impl Detector {
             "must be non-empty letters, digits, - or _",
         )?;
         let mut map = None;
+        let mut soil_map = None;
+        let map_path = |m: &Option<String>| -> Result<PathBuf, DataError> {
+            let m = m.as_ref().ok_or_else(|| DataError::Field {
+                file: file.to_path_buf(),
+                field: "map".into(),
+                problem: format!("is required for kind {:?} (a study's map.csv)", spec.kind),
+            })?;
+            Ok(file.parent().unwrap_or(Path::new(".")).join(m))
+        };
         match spec.kind {
             DetectorKind::PhasePlane => {
                 c.positive("p0_radps", need("p0_radps", spec.p0_radps)?)?;
@@ -148,6 +187,27 @@ impl Detector {
                 })?);
             }
             DetectorKind::TimeToRollover => c.positive("horizon_s", need("horizon_s", spec.horizon_s)?)?,
+            DetectorKind::ObserverPrecrash => {
+                c.finite("margin_sd", need("margin_sd", spec.margin_sd)?)?;
+                c.finite("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
+                c.positive("p0_radps", need("p0_radps", spec.p0_radps)?)?;
+                c.range("phi0_deg", need("phi0_deg", spec.phi0_deg)?, 1.0, 180.0)?;
+                c.positive("map_speed_max_mps", need("map_speed_max_mps", spec.map_speed_max_mps)?)?;
+                let path = map_path(&spec.map)?;
+                let model = spec.model.unwrap_or(ModelKind::Full);
+                soil_map = Some(SoilMap::load(&path, model).map_err(|e| DataError::Field {
+                    file: file.to_path_buf(),
+                    field: "map".into(),
+                    problem: format!("{e:#}"),
+                })?);
+                if let Some(o) = &spec.observer {
+                    c.positive("observer.window_s", o.window_s)?;
+                    c.positive("observer.sigma", o.sigma)?;
+                    for x in o.ln_v_crit.iter().chain(o.soil.iter().flatten()) {
+                        c.finite("observer", *x)?;
+                    }
+                }
+            }
         }
         if let Some(s) = &spec.sweep {
             c.rule(
@@ -161,7 +221,7 @@ impl Detector {
                 c.finite("sweep.values", *x)?;
             }
         }
-        Ok(Detector { file: file.to_path_buf(), spec, map })
+        Ok(Detector { file: file.to_path_buf(), spec, map, soil_map })
     }
 
     pub fn name(&self) -> &str {
@@ -184,10 +244,17 @@ impl Detector {
             DetectorKind::Energy => s.k.unwrap_or_default(),
             DetectorKind::MapPrecrash => s.margin_mps.unwrap_or_default(),
             DetectorKind::TimeToRollover => s.horizon_s.unwrap_or_default(),
+            DetectorKind::ObserverPrecrash => s.margin_sd.unwrap_or_default(),
         }
     }
 
+    /// The fitted observer (observer-armed pre-crash, once fitted).
+    pub fn observer(&self) -> Option<&ObserverFit> {
+        self.spec.observer.as_ref()
+    }
+
     /// The kernel setting of swept value `v`, for detector slot `slot`.
+    /// An observer-armed detector not yet fitted never arms (its fallback still fires).
     pub fn setting(&self, slot: usize, v: f64) -> Setting<f64> {
         let s = &self.spec;
         let (a, b) = match s.kind {
@@ -195,8 +262,20 @@ impl Detector {
             DetectorKind::Energy => (v, 0.0),
             DetectorKind::MapPrecrash => (v, s.confirm_radps.unwrap_or_default()),
             DetectorKind::TimeToRollover => (v, 0.0),
+            DetectorKind::ObserverPrecrash => (
+                self.observer().map(|o| v * o.sigma).unwrap_or(crate::sensing::map_lookup::ARM_SENTINEL_MPS),
+                s.confirm_radps.unwrap_or_default(),
+            ),
         };
-        Setting { kind: s.kind.code(), slot: slot as u32, a, b }
+        let mut set = Setting::simple(s.kind.code(), slot as u32, a, b);
+        if s.kind == DetectorKind::ObserverPrecrash {
+            let c = self.observer().map(|o| o.ln_v_crit).unwrap_or_default();
+            set.obs_sink = c[1];
+            set.obs_shear = c[2];
+            set.fallback_p0 = s.p0_radps.unwrap_or_default();
+            set.fallback_phi0 = s.phi0_deg.unwrap_or_default().to_radians();
+        }
+        set
     }
 
     /// The setting in words, e.g. `p0 2.40 rad/s, phi0 48.0 deg`.
@@ -213,6 +292,12 @@ impl Detector {
             DetectorKind::Energy => format!("k {v:.3}"),
             DetectorKind::MapPrecrash => format!("margin {v:.2} m/s, confirm {:.2} rad/s", s.confirm_radps.unwrap_or_default()),
             DetectorKind::TimeToRollover => format!("horizon {v:.3} s"),
+            DetectorKind::ObserverPrecrash => format!(
+                "margin {v:.2} sd, confirm {:.2} rad/s, fallback p0 {:.2} rad/s phi0 {:.1} deg",
+                s.confirm_radps.unwrap_or_default(),
+                s.p0_radps.unwrap_or_default(),
+                s.phi0_deg.unwrap_or_default()
+            ),
         }
     }
 
@@ -232,6 +317,10 @@ impl Detector {
                 f.map = map_ref;
             }
             DetectorKind::TimeToRollover => f.horizon_s = Some(v),
+            DetectorKind::ObserverPrecrash => {
+                f.margin_sd = Some(v);
+                f.map = map_ref;
+            }
         }
         f
     }

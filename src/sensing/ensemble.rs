@@ -3,7 +3,7 @@
 //! study seed (so an instance is the same whichever shard or backend runs it).
 
 use super::map_lookup::Lookup;
-use super::spec::SensingStudy;
+use super::spec::{SensingStudy, SplitMethod};
 use crate::io::SoilFile;
 use crate::physics::detectors::MAX_DETECTORS;
 use crate::physics::noise::{gaussian, instance_seed, pcg_hash, uniform01};
@@ -28,6 +28,36 @@ pub struct Condition {
     pub bias_hat_radps: f64,
     pub v_y_hat_mps: f64,
     pub yaw_hat_deg: f64,
+    /// The part of the ensemble the instance belongs to.
+    #[serde(default)]
+    pub part: Part,
+}
+
+/// Tuning or evaluation part (spec::SplitMethod).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Part {
+    #[default]
+    Tuning,
+    Evaluation,
+    /// No split: in both.
+    Both,
+}
+
+impl Part {
+    pub fn tunes(self) -> bool {
+        self != Part::Evaluation
+    }
+    pub fn evaluates(self) -> bool {
+        self != Part::Tuning
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Part::Tuning => "tuning",
+            Part::Evaluation => "evaluation",
+            Part::Both => "both",
+        }
+    }
 }
 
 /// One instance of the ensemble: what events.csv says and what the engine runs.
@@ -39,17 +69,24 @@ pub struct Member {
     pub lookups: Vec<Option<Lookup>>,
 }
 
-/// A maneuver with what events.csv says of it: the soil (c_S, d_S, mu_SN), yaw and steering input.
-type Entry = (Maneuver, Option<[f64; 3]>, Option<f64>, Option<f64>);
+/// A maneuver with what events.csv says of it: the soil (c_S, d_S, mu_SN), yaw and steering input, and its part.
+type Entry = (Maneuver, Option<[f64; 3]>, Option<f64>, Option<f64>, Part);
 
 /// Every instance of the study, in index order.
 pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
     let s = &study.spec;
     let t = &s.soil_trips;
     let mut maneuvers: Vec<Entry> = vec![];
-    for c_s in t.c_s_npm.values() {
-        for d_s in t.d_s_nspm.values() {
-            for mu in t.mu_sn.values() {
+    let split = s.split.method;
+    let soil_part = |ijk: usize| match split {
+        SplitMethod::None => Part::Both,
+        SplitMethod::SoilCheckerboard if ijk % 2 == 1 => Part::Evaluation,
+        SplitMethod::SoilCheckerboard => Part::Tuning,
+    };
+    for (i, c_s) in t.c_s_npm.values().into_iter().enumerate() {
+        for (j, d_s) in t.d_s_nspm.values().into_iter().enumerate() {
+            for (k, mu) in t.mu_sn.values().into_iter().enumerate() {
+                let part = soil_part(i + j + k);
                 let soil = SoilParams::from_file(&SoilFile::bed(c_s, d_s, mu, study.v_eps_mps, Default::default()));
                 for v in t.speed_mps.values() {
                     for y in t.yaw_deg.values() {
@@ -58,6 +95,7 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                             Some([c_s, d_s, mu]),
                             Some(y),
                             None,
+                            part,
                         ));
                     }
                 }
@@ -74,7 +112,10 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                     ramp_s: g.ramp_s,
                     t_end_s: g.t_end_s,
                 };
-                maneuvers.push((m, None, None, Some(d)));
+                {
+                    let part = soil_part(maneuvers.len());
+                    maneuvers.push((m, None, None, Some(d), part));
+                }
             }
         }
     }
@@ -89,7 +130,10 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                     dwell_s: g.dwell_s,
                     t_end_s: g.t_end_s,
                 };
-                maneuvers.push((m, None, None, Some(d)));
+                {
+                    let part = soil_part(maneuvers.len());
+                    maneuvers.push((m, None, None, Some(d), part));
+                }
             }
         }
     }
@@ -97,12 +141,13 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
     maneuvers
         .into_iter()
         .enumerate()
-        .map(|(index, (m, soil, yaw, steer))| {
+        .map(|(index, (m, soil, yaw, steer, part))| {
             let seed = instance_seed(s.seed, index);
             // The unit's own errors come from a second stream of the instance.
             let e = pcg_hash(seed ^ 0x6a09_e667);
             let bias = (2.0 * uniform01::<f64>(e, 0) - 1.0) * u.gyro_bias_radps;
             let bias_hat = bias + (2.0 * uniform01::<f64>(e, 1) - 1.0) * u.bias_estimate_error_radps;
+            let acc_bias = [2, 3].map(|k| (2.0 * uniform01::<f64>(e, k) - 1.0) * u.acc_bias_mps2);
             // True lateral speed (chassis y) and yaw at event start: the sled's
             // for a soil trip; driving straight ahead (psi 90 deg) on the road.
             let (v_y, psi) = match m {
@@ -118,6 +163,9 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                     let (v, l) = map.critical_lateral_speed(yaw_hat);
                     v_crit[slot] = v;
                     lookups[slot] = Some(l);
+                }
+                if d.soil_map.is_some() {
+                    v_crit[slot] = d.observer().map(|o| o.arm_ref(yaw_hat)).unwrap_or(super::map_lookup::ARM_SENTINEL_MPS);
                 }
             }
             let (c_s, d_s, mu) = match soil {
@@ -138,12 +186,14 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                     bias_hat_radps: bias_hat,
                     v_y_hat_mps: v_y_hat,
                     yaw_hat_deg: yaw_hat,
+                    part,
                 },
                 instance: SensingInstance {
                     maneuver: m,
                     seed,
                     gyro_bias_radps: bias,
                     bias_hat_radps: bias_hat,
+                    acc_bias_mps2: acc_bias,
                     v_y_hat_mps: v_y_hat,
                     v_crit_lat_mps: v_crit,
                 },

@@ -3,6 +3,7 @@
 //! the misuse fires over the runs that did not roll over, the time margins,
 //! the tuned setting, and the lead of the map-based detector over the phase plane.
 
+use super::binomial::clopper_pearson;
 use super::detector::{Detector, DetectorKind};
 use super::ensemble::Condition;
 use crate::simulation::sensing_run::Label;
@@ -19,6 +20,9 @@ pub struct Event {
     pub phi_max_deg: f64,
     /// Per setting, in the study's order: the first fire [s from event start].
     pub fire_s: Vec<Option<f64>>,
+    /// The soil observer's features (sinkage, shear) [m/s^2], where the run outlasted its window.
+    #[serde(default)]
+    pub features: Option<[f64; 2]>,
 }
 
 /// The figures of one setting of one detector.
@@ -45,6 +49,13 @@ impl SettingStats {
     pub fn misuse_rate(&self) -> f64 {
         self.misuse_fires as f64 / self.misuse_runs.max(1) as f64
     }
+    /// 95 % Clopper-Pearson intervals of the two rates.
+    pub fn detection_ci(&self) -> (f64, f64) {
+        clopper_pearson(self.in_time, self.rollovers, 0.95)
+    }
+    pub fn misuse_ci(&self) -> (f64, f64) {
+        clopper_pearson(self.misuse_fires, self.misuse_runs, 0.95)
+    }
     pub fn margin_quantile_s(&self, q: f64) -> Option<f64> {
         quantile(&self.margins_s, q)
     }
@@ -65,12 +76,19 @@ pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
 pub struct DetectorReport {
     pub name: String,
     pub kind: DetectorKind,
+    /// Every setting on the evaluation part (the reported rates) ...
     pub settings: Vec<SettingStats>,
-    /// Index of the tuned setting: the most in-time detections with no misuse
-    /// fire (ties: the larger median margin); with none clean, the fewest misuse fires.
+    /// ... and on the tuning part (what the tuned setting was chosen on).
+    pub tuning: Vec<SettingStats>,
+    /// Index of the tuned setting, chosen on the tuning part: the most
+    /// in-time detections with no misuse fire (ties: the larger median
+    /// margin); with none clean, the fewest misuse fires.
     pub tuned: usize,
-    /// Whether the tuned setting has no misuse fire.
+    /// Whether the tuned setting has no misuse fire on the tuning part.
     pub clean: bool,
+    /// The tuned value is the sweep's first or last (`low` / `high`): the
+    /// best setting may lie beyond the sweep.
+    pub at_edge: Option<&'static str>,
 }
 
 /// Counts of the ensemble's labels.
@@ -128,15 +146,31 @@ pub fn setting_stats(events: &[Event], column: usize, value: f64, setting: Strin
     s
 }
 
-/// Every detector's sweep evaluated; `columns[d]` are detector d's setting columns with their swept values.
+/// The events of the tuning part and of the evaluation part.
+pub fn split_parts(events: &[Event]) -> (Vec<Event>, Vec<Event>) {
+    let tune = events.iter().filter(|e| e.condition.part.tunes()).cloned().collect();
+    let eval = events.iter().filter(|e| e.condition.part.evaluates()).cloned().collect();
+    (tune, eval)
+}
+
+/// Every detector's sweep tuned on the tuning part and scored on the
+/// evaluation part; `columns[d]` are detector d's setting columns with their swept values.
 pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> Vec<DetectorReport> {
+    let (tune_ev, eval_ev) = split_parts(events);
     detectors
         .iter()
         .zip(columns)
         .map(|(d, cols)| {
-            let settings: Vec<SettingStats> = cols.iter().map(|&(c, v)| setting_stats(events, c, v, d.describe(v))).collect();
-            let (tuned, clean) = tune(&settings);
-            DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuned, clean }
+            let stats = |ev: &[Event]| -> Vec<SettingStats> { cols.iter().map(|&(c, v)| setting_stats(ev, c, v, d.describe(v))).collect() };
+            let (settings, tuning) = (stats(&eval_ev), stats(&tune_ev));
+            let (tuned, clean) = tune(&tuning);
+            let at_edge = match cols.len() {
+                0 | 1 => None,
+                _ if tuned == 0 => Some("low"),
+                n if tuned == n - 1 => Some("high"),
+                _ => None,
+            };
+            DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuning, tuned, clean, at_edge }
         })
         .collect()
 }

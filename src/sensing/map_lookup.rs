@@ -1,6 +1,7 @@
-//! The map-based pre-crash detector's knowledge: a study's map.csv read at
-//! the soil class the unit assumes, as the critical sled speed over yaw, and
-//! its lookup at the observed yaw (docs/sensing.md "Map-based pre-crash").
+//! The pre-crash detectors' knowledge: a study's map.csv as the critical
+//! sled speed over yaw at one soil class (`PrecrashMap`, the map-based
+//! detector) or over soil and yaw (`SoilMap`, the observer-armed detector),
+//! and their lookups (docs/sensing.md "Map-based pre-crash", "Soil observer").
 
 use crate::simulation::soil_trip::ModelKind;
 use crate::study::outputs::read_map_csv;
@@ -48,7 +49,11 @@ fn same(a: f64, b: f64) -> bool {
 
 impl PrecrashMap {
     pub fn load(file: &Path, model: ModelKind, soil: SoilClass) -> Result<Self> {
-        let all = read_map_csv(file)?;
+        Self::of_rows(file, &read_map_csv(file)?, model, soil)
+    }
+
+    /// The rows of `all` (map.csv of `file`) at one soil class.
+    pub fn of_rows(file: &Path, all: &[crate::study::outputs::MapRow], model: ModelKind, soil: SoilClass) -> Result<Self> {
         let mut rows: Vec<_> = all
             .iter()
             .filter(|r| r.model == model && same(r.c_s_npm, soil.c_s_npm) && same(r.d_s_nspm, soil.d_s_nspm) && same(r.mu_sn, soil.mu_sn))
@@ -111,5 +116,167 @@ impl PrecrashMap {
             Lookup::NeverArms => ARM_SENTINEL_MPS,
         };
         (v, l)
+    }
+}
+
+/// A map over soil classes and yaw: one [`PrecrashMap`] per soil of the
+/// map's grid (c_S x d_S x mu_SN), looked up between grid soils
+/// multilinearly in ln of each soil parameter where all eight neighbours
+/// have a threshold, else at the nearest grid soil.
+#[derive(Clone, Debug)]
+pub struct SoilMap {
+    pub file: PathBuf,
+    pub model: ModelKind,
+    /// The grid's values of c_S, d_S, mu_SN, ascending.
+    pub axes: [Vec<f64>; 3],
+    /// Per grid soil (index (i * n_d + j) * n_mu + k): its map over yaw.
+    pub maps: Vec<PrecrashMap>,
+}
+
+fn distinct(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| same(*a, *b));
+    v
+}
+
+/// Where `x` lies on `axis` in ln: (lower index, weight of the upper), clamped to the axis.
+fn bracket(axis: &[f64], x: f64) -> (usize, f64) {
+    if axis.len() == 1 || x <= axis[0] {
+        return (0, 0.0);
+    }
+    let last = axis.len() - 1;
+    if x >= axis[last] {
+        return (last - 1, 1.0);
+    }
+    let i = axis.iter().rposition(|&a| a <= x).unwrap_or(0).min(last - 1);
+    let w = (x.ln() - axis[i].ln()) / (axis[i + 1].ln() - axis[i].ln());
+    (i, w)
+}
+
+impl SoilMap {
+    pub fn load(file: &Path, model: ModelKind) -> Result<Self> {
+        let all = read_map_csv(file)?;
+        let rows: Vec<_> = all.iter().filter(|r| r.model == model).cloned().collect();
+        if rows.is_empty() {
+            bail!("{}: no rows of model {}", file.display(), model.name());
+        }
+        let axes = [
+            distinct(rows.iter().map(|r| r.c_s_npm).collect()),
+            distinct(rows.iter().map(|r| r.d_s_nspm).collect()),
+            distinct(rows.iter().map(|r| r.mu_sn).collect()),
+        ];
+        let mut maps = vec![];
+        for &c_s_npm in &axes[0] {
+            for &d_s_nspm in &axes[1] {
+                for &mu_sn in &axes[2] {
+                    maps.push(PrecrashMap::of_rows(file, &rows, model, SoilClass { c_s_npm, d_s_nspm, mu_sn }).map_err(|e| {
+                        anyhow::anyhow!("{e:#} (a map over soil classes needs every combination of its c_S, d_S and mu_SN values)")
+                    })?);
+                }
+            }
+        }
+        Ok(SoilMap { file: file.to_path_buf(), model, axes, maps })
+    }
+
+    fn at(&self, i: usize, j: usize, k: usize) -> &PrecrashMap {
+        &self.maps[(i * self.axes[1].len() + j) * self.axes[2].len() + k]
+    }
+
+    /// The largest yaw the map covers [deg].
+    pub fn yaw_max_deg(&self) -> f64 {
+        self.maps.iter().map(|m| m.rows[m.rows.len() - 1].0).fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The map at soil `soil` and |yaw| `yaw_deg`.
+    pub fn lookup(&self, soil: &SoilClass, yaw_deg: f64) -> Lookup {
+        let b = [bracket(&self.axes[0], soil.c_s_npm), bracket(&self.axes[1], soil.d_s_nspm), bracket(&self.axes[2], soil.mu_sn)];
+        let idx = |ax: usize, hi: bool| (b[ax].0 + hi as usize).min(self.axes[ax].len() - 1);
+        let mut v = 0.0;
+        let mut all_threshold = true;
+        let mut nearest = (f64::INFINITY, Lookup::NeverArms);
+        for corner in 0..8usize {
+            let hi = [corner & 1 == 1, corner & 2 == 2, corner & 4 == 4];
+            let w: f64 = (0..3).map(|ax| if hi[ax] { b[ax].1 } else { 1.0 - b[ax].1 }).product();
+            let dist: f64 = (0..3).map(|ax| if hi[ax] { 1.0 - b[ax].1 } else { b[ax].1 }).map(|d| d * d).sum();
+            let l = self.at(idx(0, hi[0]), idx(1, hi[1]), idx(2, hi[2])).lookup(yaw_deg);
+            if dist < nearest.0 {
+                nearest = (dist, l);
+            }
+            match l {
+                Lookup::Threshold(x) => v += w * x,
+                _ if w > 0.0 => all_threshold = false,
+                _ => {}
+            }
+        }
+        if all_threshold {
+            Lookup::Threshold(v)
+        } else {
+            nearest.1
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(c: f64, d: f64, mu: f64, yaw: f64, status: Status, v: Option<f64>) -> crate::study::outputs::MapRow {
+        crate::study::outputs::MapRow {
+            model: ModelKind::Full,
+            cell: 0,
+            c_s_npm: c,
+            d_s_nspm: d,
+            mu_sn: mu,
+            yaw_deg: yaw,
+            status,
+            v_crit_mps: v,
+            v_crit_kmh: None,
+            v_below_mps: None,
+            phi_max_deg: None,
+            t_rollover_s: None,
+            peak_roll_rate_radps: None,
+            ladder: String::new(),
+        }
+    }
+
+    #[test]
+    fn a_soil_map_interpolates_between_thresholds_and_takes_the_nearest_status_elsewhere() {
+        // v_crit = 4 + c / 1000 + d / 100 at yaw 0 and 10 (+1), except the
+        // (c 2000, d 400) column at mu 0.02, which has no threshold.
+        let mut rows = vec![];
+        for c in [1000.0, 2000.0] {
+            for d in [200.0, 400.0] {
+                for mu in [0.01, 0.02] {
+                    for yaw in [0.0, 10.0] {
+                        let v = 4.0 + c / 1000.0 + d / 100.0 + yaw / 10.0;
+                        if c == 2000.0 && d == 400.0 && mu == 0.02 {
+                            rows.push(row(c, d, mu, yaw, Status::NoneInRange, None));
+                        } else {
+                            rows.push(row(c, d, mu, yaw, Status::Threshold, Some(v)));
+                        }
+                    }
+                }
+            }
+        }
+        let tmp = std::env::temp_dir().join(format!("rollmap-soilmap-{}.csv", std::process::id()));
+        let mut w = csv::Writer::from_path(&tmp).unwrap();
+        for r in &rows {
+            w.serialize(r).unwrap();
+        }
+        w.flush().unwrap();
+        let m = SoilMap::load(&tmp, ModelKind::Full).unwrap();
+        let _ = std::fs::remove_file(&tmp);
+        let soil = |c_s_npm, d_s_nspm, mu_sn| SoilClass { c_s_npm, d_s_nspm, mu_sn };
+        // A grid soil: its own value.
+        assert_eq!(m.lookup(&soil(1000.0, 200.0, 0.01), 0.0), Lookup::Threshold(7.0));
+        // Halfway in ln c between 1000 and 2000, at d 200, mu below the grid
+        // (clamped to 0.01), yaw 5: the weights 1/2, 1/2 give 4 + 1.5 + 2 + 0.5 = 8.0.
+        let Lookup::Threshold(v) = m.lookup(&soil((1000.0f64 * 2000.0).sqrt(), 200.0, 0.001), 5.0) else { panic!() };
+        assert!((v - 8.0).abs() < 1e-9, "{v}");
+        // Near the corner without a threshold: its status.
+        assert_eq!(m.lookup(&soil(1900.0, 390.0, 0.019), 0.0), Lookup::NeverArms);
+        // Beyond the map's yaw: never armed.
+        assert_eq!(m.lookup(&soil(1000.0, 200.0, 0.01), 12.0), Lookup::NeverArms);
+        assert_eq!(m.yaw_max_deg(), 10.0);
     }
 }

@@ -2,10 +2,12 @@
 //! in the sensing kernel over an ensemble of soil trips and misuse maneuvers;
 //! labels, deadlines, rates, ROC, tuned settings; detectors on measured series.
 
+pub mod binomial;
 pub mod detector;
 pub mod ensemble;
 pub mod evaluate;
 pub mod map_lookup;
+pub mod observer;
 pub mod outputs;
 pub mod plots;
 pub mod run;

@@ -3,11 +3,12 @@
 //! detector (with the map it reads copied beside it). Written atomically.
 
 use super::detector::DetectorKind;
-use super::evaluate::{evaluate, label_counts, lead, DetectorReport, Event, LabelCounts, Lead};
-use super::map_lookup::Lookup;
+use super::evaluate::{evaluate, label_counts, lead, quantile, split_parts, DetectorReport, Event, LabelCounts, Lead};
+use super::map_lookup::{Lookup, SoilClass};
+use super::observer::{observer_errors, target_v_crit, FitSample, ObserverErrors};
 use super::plots;
 use super::run::SensingCheckpoint;
-use super::spec::SensingStudy;
+use super::spec::{SensingStudy, SplitMethod};
 use crate::io::output::write_atomic;
 use anyhow::Result;
 use serde::Serialize;
@@ -23,8 +24,32 @@ pub struct SensingSummary {
     pub instance_steps: u64,
     pub elapsed_s: f64,
     pub backend: String,
+    pub split: SplitMethod,
+    pub tuning_events: usize,
+    pub evaluation_events: usize,
     pub detectors: Vec<DetectorReport>,
-    pub lead: Option<Lead>,
+    /// Each pre-crash detector's lead over the phase plane (tuned settings, evaluation part).
+    pub leads: Vec<Lead>,
+    /// Each fitted soil observer's errors on the evaluation part's soil trips.
+    pub observers: Vec<ObserverErrors>,
+}
+
+/// The observer's fit samples of the events of one part (soil trips that outlasted its window).
+pub fn observer_samples(d: &super::detector::Detector, events: &[Event]) -> Vec<FitSample> {
+    let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { return vec![] };
+    events
+        .iter()
+        .filter_map(|e| {
+            let c = &e.condition;
+            let soil = SoilClass { c_s_npm: c.c_s_npm?, d_s_nspm: c.d_s_nspm?, mu_sn: c.mu_sn? };
+            Some(FitSample {
+                features: e.features?,
+                yaw_hat_deg: c.yaw_hat_deg,
+                v_crit_mps: target_v_crit(map, &soil, c.yaw_hat_deg, censor),
+                soil,
+            })
+        })
+        .collect()
 }
 
 /// Each detector's setting columns in the events' fire times, with their swept values.
@@ -61,9 +86,17 @@ pub fn write_events(dir: &Path, study: &SensingStudy, events: &[Event]) -> Resul
         "t_rollover_s",
         "t_deadline_s",
         "phi_max_deg",
+        "obs_sink_mps2",
+        "obs_shear_mps2",
     ]
     .map(String::from)
     .to_vec();
+    let observers: Vec<_> = study.detectors.iter().filter_map(|d| d.observer().map(|o| (d.name(), o))).collect();
+    for (name, _) in &observers {
+        for col in ["v_crit_hat_mps", "c_s_hat_npm", "d_s_hat_nspm", "mu_sn_hat"] {
+            header.push(format!("{col}_{name}"));
+        }
+    }
     for (slot, d) in study.detectors.iter().enumerate() {
         for (k, _) in columns(study)[slot].iter().enumerate() {
             header.push(format!("fire_s_{}_{k}", d.name()));
@@ -90,11 +123,43 @@ pub fn write_events(dir: &Path, study: &SensingStudy, events: &[Event]) -> Resul
             e.t_rollover_s.map(|t| format!("{t:.4}")).unwrap_or_default(),
             e.t_deadline_s.map(|t| format!("{t:.4}")).unwrap_or_default(),
             format!("{:.2}", e.phi_max_deg),
+            e.features.map(|f| format!("{:.4}", f[0])).unwrap_or_default(),
+            e.features.map(|f| format!("{:.4}", f[1])).unwrap_or_default(),
         ];
+        for (_, o) in &observers {
+            match e.features {
+                Some(f) if c.maneuver == "soil_trip" => {
+                    let soil = o.soil_estimate(f);
+                    rec.push(format!("{:.3}", o.v_crit_mps(f, c.yaw_hat_deg)));
+                    rec.push(format!("{:.0}", soil.c_s_npm));
+                    rec.push(format!("{:.1}", soil.d_s_nspm));
+                    rec.push(format!("{:.5}", soil.mu_sn));
+                }
+                _ => rec.extend(std::iter::repeat_n(String::new(), 4)),
+            }
+        }
         rec.extend(e.fire_s.iter().map(|f| f.map(|t| format!("{t:.4}")).unwrap_or_default()));
         w.write_record(&rec)?;
     }
     write_atomic(&dir.join("events.csv"), &w.into_inner()?)
+}
+
+/// `12.3 % [11.0, 13.7]`: a rate with its 95 % Clopper-Pearson interval.
+pub fn rate_ci(k: usize, n: usize) -> String {
+    let (lo, hi) = super::binomial::clopper_pearson(k, n, 0.95);
+    let r = k as f64 / n.max(1) as f64;
+    let digits = if hi < 0.01 { 2 } else { 1 };
+    format!("{:.d$} % [{:.d$}, {:.d$}]", 100.0 * r, 100.0 * lo, 100.0 * hi, d = digits)
+}
+
+fn edge_note(r: &DetectorReport) -> String {
+    match r.at_edge {
+        Some(e) => format!(
+            " (the tuned value is the sweep's {} end: the best setting may lie beyond it; widen the sweep)",
+            if e == "low" { "low" } else { "high" }
+        ),
+        None => String::new(),
+    }
 }
 
 fn ms(v: Option<f64>) -> String {
@@ -103,18 +168,25 @@ fn ms(v: Option<f64>) -> String {
 
 /// Evaluates the events and writes every output of a whole study.
 pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -> Result<SensingSummary> {
+    let fitted = study.with_observers(&cp.observers);
+    let study = &fitted;
     let events = &cp.events;
     write_events(dir, study, events)?;
     let reports = evaluate(events, &study.detectors, &columns(study));
     let cols = columns(study);
-    let find = |k: DetectorKind| study.detectors.iter().position(|d| d.spec.kind == k);
-    let lead = match (find(DetectorKind::MapPrecrash), find(DetectorKind::PhasePlane)) {
-        (Some(m), Some(p)) => Some(lead(
-            events,
-            (study.detectors[m].name(), cols[m][reports[m].tuned].0),
-            (study.detectors[p].name(), cols[p][reports[p].tuned].0),
-        )),
-        _ => None,
+    let (_, eval_events) = split_parts(events);
+    // The lead of every pre-crash detector over the phase plane, on the evaluation part.
+    let leads: Vec<Lead> = match study.detectors.iter().position(|d| d.spec.kind == DetectorKind::PhasePlane) {
+        Some(p) => study
+            .detectors
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.spec.kind.is_precrash())
+            .map(|(m, d)| {
+                lead(&eval_events, (d.name(), cols[m][reports[m].tuned].0), (study.detectors[p].name(), cols[p][reports[p].tuned].0))
+            })
+            .collect(),
+        None => vec![],
     };
     let summary = SensingSummary {
         study: study.spec.name.clone(),
@@ -123,32 +195,42 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
         instance_steps: cp.instance_steps,
         elapsed_s: cp.elapsed_s,
         backend: cp.backend.clone(),
+        split: study.spec.split.method,
+        tuning_events: events.iter().filter(|e| e.condition.part.tunes()).count(),
+        evaluation_events: eval_events.len(),
         detectors: reports.clone(),
-        lead: lead.clone(),
+        leads: leads.clone(),
+        observers: study
+            .detectors
+            .iter()
+            .filter_map(|d| d.observer().map(|o| observer_errors(d.name(), o, &observer_samples(d, &eval_events))))
+            .collect(),
     };
     // Tuned detectors, loadable back; a map-based one gets its map beside it.
     for (d, r) in study.detectors.iter().zip(&reports) {
         let s = &r.settings[r.tuned];
-        let map_ref = match &d.map {
-            Some(m) => {
+        let map_file = d.map.as_ref().map(|m| &m.file).or(d.soil_map.as_ref().map(|m| &m.file));
+        let map_ref = match map_file {
+            Some(f) => {
                 let name = format!("{}-map.csv", d.name());
-                write_atomic(&dir.join(&name), &std::fs::read(&m.file)?)?;
+                write_atomic(&dir.join(&name), &std::fs::read(f)?)?;
                 Some(name)
             }
             None => None,
         };
         let tuned = d.tuned(s.value, map_ref);
         let text = format!(
-            "# Tuned by `rollmap sensing {}` ({}): {} of {} rollovers in time ({:.1} %), {} of {} misuse runs fired on ({:.1} %){}; margin median {} ms, 5th percentile {} ms.\n{}",
+            "# Tuned by `rollmap sensing {}` ({}) on its tuning part; on the evaluation part: {} of {} rollovers in time ({}), {} of {} misuse runs fired on ({}){}{}; margin median {} ms, 5th percentile {} ms.\n{}",
             study.file.display(),
             s.setting,
             s.in_time,
             s.rollovers,
-            100.0 * s.detection_rate(),
+            rate_ci(s.in_time, s.rollovers),
             s.misuse_fires,
             s.misuse_runs,
-            100.0 * s.misuse_rate(),
-            if r.clean { "" } else { " (NO setting of the sweep was free of misuse fires: the fewest is shown)" },
+            rate_ci(s.misuse_fires, s.misuse_runs),
+            if r.clean { "" } else { " (NO setting of the sweep was free of misuse fires on the tuning part: the fewest is shown)" },
+            edge_note(r),
             ms(s.margin_quantile_s(0.5)),
             ms(s.margin_quantile_s(0.05)),
             toml::to_string(&tuned)?
@@ -189,50 +271,91 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
         s.elapsed_s,
         s.instance_steps as f64 / s.elapsed_s.max(1e-9)
     );
-    let _ = writeln!(o, "## Tuned settings (no misuse fire, most in-time detections)\n");
-    let _ = writeln!(o, "| detector | setting | in time | detection rate | late | missed | misuse fires | misuse rate | margin median [ms] | margin 5 % [ms] |");
+    let split = match s.split {
+        SplitMethod::SoilCheckerboard => format!(
+            "The ensemble is split by soil (a checkerboard of the soil grid: no evaluation soil is tuned on) and, for the road maneuvers, by index: settings are tuned on the {} instances of the tuning part, and every rate below comes from the {} instances of the evaluation part, with its 95 % Clopper-Pearson interval.",
+            s.tuning_events, s.evaluation_events
+        ),
+        SplitMethod::None => "`split.method = \"none\"`: settings are tuned and scored on the same ensemble, so the rates flatter the tuned settings.".to_string(),
+    };
+    let _ = writeln!(o, "{split}\n");
+    let _ = writeln!(
+        o,
+        "## Tuned settings (chosen on the tuning part: no misuse fire, most in-time detections), scored on the evaluation part\n"
+    );
+    let _ = writeln!(o, "| detector | setting | in time | detection rate [95 % CI] | late | missed | misuse fires | misuse rate [95 % CI] | margin median [ms] | margin 5 % [ms] |");
     let _ = writeln!(o, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for r in &s.detectors {
         let t = &r.settings[r.tuned];
         let _ = writeln!(
             o,
-            "| {}{} | {} | {} / {} | {:.1} % | {} | {} | {} / {} | {:.1} % | {} | {} |",
+            "| {}{} | {} | {} / {} | {} | {} | {} | {} / {} | {} | {} | {} |",
             r.name,
             if r.clean { "" } else { " (none clean)" },
             t.setting,
             t.in_time,
             t.rollovers,
-            100.0 * t.detection_rate(),
+            rate_ci(t.in_time, t.rollovers),
             t.late,
             t.missed,
             t.misuse_fires,
             t.misuse_runs,
-            100.0 * t.misuse_rate(),
+            rate_ci(t.misuse_fires, t.misuse_runs),
             ms(t.margin_quantile_s(0.5)),
             ms(t.margin_quantile_s(0.05))
         );
     }
-    if let Some(ld) = &s.lead {
-        let med_fire = {
-            let mut v: Vec<f64> = ld.leads_s.clone();
-            v.sort_by(f64::total_cmp);
-            v
-        };
+    for r in s.detectors.iter().filter(|r| r.at_edge.is_some()) {
+        let _ = writeln!(o, "\n`{}`: {}.", r.name, edge_note(r).trim().trim_start_matches('(').trim_end_matches(')'));
+    }
+    for ld in &s.leads {
+        let q = |v: &[f64], x: f64| quantile(v, x);
         let _ = writeln!(
             o,
-            "\n## Lead of `{}` over `{}` (tuned settings)\n\nOn the {} rollovers both detect in time, `{}` fires a median {} ms earlier (5th-95th percentile {} to {} ms), a median {:.0} % of the phase-plane fire time earlier (lead = (t_B - t_A) / t_B). In time by `{}` only: {}; by `{}` only: {}.",
+            "\n## Lead of `{}` over `{}` (tuned settings, evaluation part)\n\nOn the {} rollovers both detect in time, `{}` fires a median {} ms earlier (5th, 25th, 75th, 95th percentile: {}, {}, {}, {} ms); as a share of the phase-plane fire time (from event start), a median {:.0} % earlier (5th-95th percentile {:.0} to {:.0} %). In time by `{}` only: {}; by `{}` only: {}.",
             ld.early,
             ld.late,
             ld.both,
             ld.early,
-            ms(super::evaluate::quantile(&med_fire, 0.5)),
-            ms(super::evaluate::quantile(&med_fire, 0.05)),
-            ms(super::evaluate::quantile(&med_fire, 0.95)),
-            100.0 * super::evaluate::quantile(&ld.shares, 0.5).unwrap_or(f64::NAN),
+            ms(q(&ld.leads_s, 0.5)),
+            ms(q(&ld.leads_s, 0.05)),
+            ms(q(&ld.leads_s, 0.25)),
+            ms(q(&ld.leads_s, 0.75)),
+            ms(q(&ld.leads_s, 0.95)),
+            100.0 * q(&ld.shares, 0.5).unwrap_or(f64::NAN),
+            100.0 * q(&ld.shares, 0.05).unwrap_or(f64::NAN),
+            100.0 * q(&ld.shares, 0.95).unwrap_or(f64::NAN),
             ld.early,
             ld.early_only,
             ld.late,
             ld.late_only
+        );
+    }
+    for ob in &s.observers {
+        let f = &ob.fit;
+        let pct = |x: f64| format!("{:.0} %", 100.0 * x);
+        let _ = writeln!(
+            o,
+            "\n## Soil observer of `{}`\n\nFitted on {} soil trips of the tuning part (features: the means of g - acc_z and |acc_y| over the first {:.0} ms): ln v_crit = {:.3} {:+.3} sink {:+.3} shear {:+.4} |psi_hat| [deg], residual sd {:.3} (a factor {:.2} on v_crit); beyond yaw {:.0} deg (the map's range) it never arms. On the {} soil trips of the evaluation part (soils it was not fitted on), |estimate / truth - 1| median (90th percentile): v_crit {} ({}), c_S {} ({}), d_S {} ({}), mu_SN {} ({}).",
+            ob.detector,
+            f.n_fit,
+            1000.0 * f.window_s,
+            f.ln_v_crit[0],
+            f.ln_v_crit[1],
+            f.ln_v_crit[2],
+            f.ln_v_crit[3],
+            f.sigma,
+            f.sigma.exp(),
+            f.yaw_max_deg,
+            ob.soil_trips,
+            pct(ob.v_crit_median),
+            pct(ob.v_crit_p90),
+            pct(ob.soil_median[0]),
+            pct(ob.soil_p90[0]),
+            pct(ob.soil_median[1]),
+            pct(ob.soil_p90[1]),
+            pct(ob.soil_median[2]),
+            pct(ob.soil_p90[2]),
         );
     }
     for (slot, d) in study.detectors.iter().enumerate() {
@@ -258,19 +381,23 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
             );
         }
     }
-    let _ = writeln!(o, "\n## Every setting\n");
+    let _ = writeln!(o, "\n## Every setting (tuning part, and the evaluation part's figures)\n");
     for r in &s.detectors {
         let _ = writeln!(
             o,
-            "### {}\n\n| setting | in time | late | missed | misuse fires | margin median [ms] |\n| --- | --- | --- | --- | --- | --- |",
+            "### {}\n\n| setting | tuning: in time | tuning: misuse fires | evaluation: in time | late | missed | misuse fires | margin median [ms] |\n| --- | --- | --- | --- | --- | --- | --- | --- |",
             r.name
         );
-        for (k, t) in r.settings.iter().enumerate() {
+        for (k, (t, u)) in r.settings.iter().zip(&r.tuning).enumerate() {
             let _ = writeln!(
                 o,
-                "| {}{} | {} / {} | {} | {} | {} / {} | {} |",
+                "| {}{} | {} / {} | {} / {} | {} / {} | {} | {} | {} / {} | {} |",
                 t.setting,
                 if k == r.tuned { " **(tuned)**" } else { "" },
+                u.in_time,
+                u.rollovers,
+                u.misuse_fires,
+                u.misuse_runs,
                 t.in_time,
                 t.rollovers,
                 t.late,

@@ -5,6 +5,8 @@
 
 use super::ensemble::{ensemble, Member};
 use super::evaluate::Event;
+use super::map_lookup::SoilClass;
+use super::observer::{target_v_crit, FitSample, ObserverFit};
 use super::spec::SensingStudy;
 use crate::engine::{Backend, ProgressFn, SensingBatch};
 use crate::study::shard::{check_resume, check_shard_set, load_checkpoint, save_checkpoint, Shard, ShardPart};
@@ -31,6 +33,9 @@ pub struct SensingCheckpoint {
     pub instance_steps: u64,
     pub elapsed_s: f64,
     pub backend: String,
+    /// Per detector slot: the soil observer fitted on the tuning part (observer-armed detectors without one in their file).
+    #[serde(default)]
+    pub observers: Vec<Option<ObserverFit>>,
 }
 
 impl SensingCheckpoint {
@@ -70,6 +75,53 @@ pub fn shard_members(study: &SensingStudy, shard: Shard) -> Vec<Member> {
     ensemble(study).into_iter().filter(|m| shard.contains_index(m.condition.index)).collect()
 }
 
+/// Fits every observer-armed detector of the study that has no fit yet
+/// (docs/sensing.md "Soil observer"): the soil trips of the tuning part run
+/// to the end of the observer's window only, and their features are fitted
+/// against the detector's map at each trip's soil. Every shard fits on the
+/// whole tuning part, so all shards arm alike.
+pub fn fit_observers(study: &SensingStudy, backend: &Backend) -> Result<Vec<Option<ObserverFit>>> {
+    let slots = study.unfitted_observers();
+    let mut fits = vec![None; study.detectors.len()];
+    if slots.is_empty() {
+        return Ok(fits);
+    }
+    let members: Vec<Member> =
+        ensemble(study).into_iter().filter(|m| m.condition.part.tunes() && m.condition.maneuver == "soil_trip").collect();
+    let refs: Vec<&Member> = members.iter().collect();
+    let mut batch = batch_of(study, &refs);
+    batch.settings.clear();
+    batch.integ.t_end_s = (study.unit.observer_window + 2) as f64 * study.unit.sample_every as f64 * study.integ.dt_s;
+    eprintln!(
+        "fitting the soil observer: {} soil trips of the tuning part over its {:.0} ms window",
+        members.len(),
+        1000.0 * study.observer_window_s()
+    );
+    let r = backend.sensing_runs(&batch, None)?;
+    for slot in slots {
+        let d = &study.detectors[slot];
+        let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { continue };
+        let samples: Vec<FitSample> = members
+            .iter()
+            .zip(&r.outcomes)
+            .filter_map(|(m, o)| {
+                let c = &m.condition;
+                let soil = SoilClass { c_s_npm: c.c_s_npm?, d_s_nspm: c.d_s_nspm?, mu_sn: c.mu_sn? };
+                Some(FitSample {
+                    features: o.features?,
+                    yaw_hat_deg: c.yaw_hat_deg,
+                    v_crit_mps: target_v_crit(map, &soil, c.yaw_hat_deg, censor),
+                    soil,
+                })
+            })
+            .collect();
+        let fit =
+            ObserverFit::fit(&samples, study.observer_window_s(), map.yaw_max_deg()).with_context(|| format!("detector `{}`", d.name()))?;
+        fits[slot] = Some(fit);
+    }
+    Ok(fits)
+}
+
 /// Runs (or resumes) the study's shard into `dir` in batches of `batch`
 /// instances; `after_batch(done)` may return false to stop (the checkpoint stays).
 pub fn run_sensing_study(
@@ -82,13 +134,21 @@ pub fn run_sensing_study(
     after_batch: &mut dyn FnMut(usize) -> bool,
 ) -> Result<RunInfo> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let members = shard_members(study, shard);
     let fingerprint = study.fingerprint();
-    let mut cp = match SensingCheckpoint::load(dir)? {
-        Some(cp) => {
-            check_resume(dir, &cp.fingerprint, cp.shard, &fingerprint, shard)?;
-            cp
-        }
+    let saved = SensingCheckpoint::load(dir)?;
+    if let Some(cp) = &saved {
+        check_resume(dir, &cp.fingerprint, cp.shard, &fingerprint, shard)?;
+    }
+    // The observer fits: the checkpoint's when resuming (the events so far used them).
+    let observers = match &saved {
+        Some(cp) if cp.observers.len() == study.detectors.len() => cp.observers.clone(),
+        _ => fit_observers(study, backend)?,
+    };
+    let fitted = study.with_observers(&observers);
+    let study = &fitted;
+    let members = shard_members(study, shard);
+    let mut cp = match saved {
+        Some(cp) => cp,
         None => SensingCheckpoint {
             study: study.spec.name.clone(),
             fingerprint,
@@ -98,6 +158,7 @@ pub fn run_sensing_study(
             instance_steps: 0,
             elapsed_s: 0.0,
             backend: backend.name(),
+            observers,
         },
     };
     let resumed = cp.events.len();
@@ -114,6 +175,7 @@ pub fn run_sensing_study(
                 t_deadline_s: o.t_deadline_s,
                 phi_max_deg: o.phi_max_deg,
                 fire_s: o.fire_s,
+                features: o.features,
             });
         }
         cp.instance_steps += r.instance_steps;
@@ -150,6 +212,13 @@ pub fn merge_shards(study: &SensingStudy, dirs: &[PathBuf]) -> Result<SensingChe
         })
         .collect();
     check_shard_set(&described)?;
+    if let Some(k) = parts.iter().position(|p| p.observers != parts[0].observers) {
+        anyhow::bail!(
+            "{} and {}: their soil observers were fitted differently (another backend?): rerun the shards on one backend",
+            dirs[0].display(),
+            dirs[k].display()
+        );
+    }
     if parts[0].fingerprint != fingerprint {
         anyhow::bail!("{}: its events belong to another study (or another version of this one)", dirs[0].display());
     }
@@ -162,6 +231,7 @@ pub fn merge_shards(study: &SensingStudy, dirs: &[PathBuf]) -> Result<SensingChe
         instance_steps: 0,
         elapsed_s: 0.0,
         backend: parts[0].backend.clone(),
+        observers: parts[0].observers.clone(),
     };
     for p in parts {
         all.total += p.total;

@@ -35,7 +35,31 @@ pub struct SensingFile {
     #[serde(default)]
     pub labels: LabelSpec,
     #[serde(default)]
+    pub split: SplitSpec,
+    #[serde(default)]
     pub integration: IntegrationSpec,
+}
+
+/// How the ensemble splits into the part the settings are tuned on and the
+/// part every reported rate comes from (docs/sensing.md "Tuning and evaluation").
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SplitSpec {
+    #[serde(default)]
+    pub method: SplitMethod,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitMethod {
+    /// Soils on a checkerboard of the soil grid (i_c + i_d + i_mu odd:
+    /// evaluation), so every evaluation soil lies between tuning soils and
+    /// none is tuned on; road maneuvers alternate by index. Each instance has
+    /// its own noise seed, so the parts share no draw either.
+    #[default]
+    SoilCheckerboard,
+    /// Tune and score on the whole ensemble (rates then flatter the setting).
+    None,
 }
 fn d_seed() -> u64 {
     1
@@ -138,6 +162,24 @@ pub struct UnitFile {
     pub v_y_error_mps: f64,
     #[serde(default = "d_yaw_err")]
     pub yaw_error_deg: f64,
+    /// Accelerometer white noise, 1 sigma [m/s^2] (synth-series' default) ...
+    #[serde(default = "d_acc_noise")]
+    pub acc_noise_mps2: f64,
+    /// ... and its constant biases, drawn per instance and channel uniformly within +- this [m/s^2].
+    #[serde(default = "d_acc_bias")]
+    pub acc_bias_mps2: f64,
+    /// The soil observer's window from event start [s]. ASSUMED.
+    #[serde(default = "d_window")]
+    pub observer_window_s: f64,
+}
+fn d_acc_noise() -> f64 {
+    0.15
+}
+fn d_acc_bias() -> f64 {
+    0.1
+}
+fn d_window() -> f64 {
+    0.04
 }
 fn d_rate() -> f64 {
     1000.0
@@ -279,11 +321,20 @@ impl SensingStudy {
             ("unit.bias_estimate_error_radps", u.bias_estimate_error_radps),
             ("unit.v_y_error_mps", u.v_y_error_mps),
             ("unit.yaw_error_deg", u.yaw_error_deg),
+            ("unit.acc_noise_mps2", u.acc_noise_mps2),
+            ("unit.acc_bias_mps2", u.acc_bias_mps2),
         ] {
             c.non_negative(k, v).map_err(|e| fail(k, e.to_string()))?;
         }
         c.positive("unit.gyro_range_radps", u.gyro_range_radps).map_err(|e| fail("unit.gyro_range_radps", e.to_string()))?;
         c.positive("unit.rate_filter_tau_s", u.rate_filter_tau_s).map_err(|e| fail("unit.rate_filter_tau_s", e.to_string()))?;
+        let window = (u.observer_window_s * u.sample_rate_hz).round();
+        if !(window >= 1.0 && u.observer_window_s <= 1.0) {
+            return Err(fail(
+                "unit.observer_window_s",
+                format!("must be at least one IMU sample and at most 1 s, got {} s", u.observer_window_s),
+            ));
+        }
         let deadline = spec.labels.deadline_roll_deg;
         if !(deadline > 0.0 && deadline <= integ.phi_roll_deg) {
             return Err(fail("labels.deadline_roll_deg", format!("must lie in (0, {}] deg (the rollover angle)", integ.phi_roll_deg)));
@@ -294,9 +345,36 @@ impl SensingStudy {
             gyro_range_radps: u.gyro_range_radps,
             rate_filter_tau_s: u.rate_filter_tau_s,
             deadline_roll_deg: deadline,
+            acc_noise_mps2: u.acc_noise_mps2,
+            observer_window: window as u32,
         };
         let v_eps_mps = default_soil()?.v_eps_mps;
         Ok(SensingStudy { file: file.to_path_buf(), spec, vehicle, integ, unit, detectors, v_eps_mps })
+    }
+
+    /// The soil observer's window as the unit runs it [s] (whole IMU samples).
+    pub fn observer_window_s(&self) -> f64 {
+        self.unit.observer_window as f64 / self.spec.unit.sample_rate_hz
+    }
+
+    /// Slots of the observer-armed detectors not yet fitted.
+    pub fn unfitted_observers(&self) -> Vec<usize> {
+        (0..self.detectors.len())
+            .filter(|&k| {
+                self.detectors[k].spec.kind == super::detector::DetectorKind::ObserverPrecrash && self.detectors[k].observer().is_none()
+            })
+            .collect()
+    }
+
+    /// The study with observer fits (per slot; None leaves a detector as it is).
+    pub fn with_observers(&self, fits: &[Option<super::observer::ObserverFit>]) -> SensingStudy {
+        let mut s = self.clone();
+        for (d, f) in s.detectors.iter_mut().zip(fits) {
+            if let Some(f) = f {
+                d.spec.observer = Some(f.clone());
+            }
+        }
+        s
     }
 
     /// Every setting of every detector, in slot order, with (detector, swept value).
@@ -320,6 +398,9 @@ impl SensingStudy {
             h.update(serde_json::to_string(&d.spec).unwrap());
             if let Some(m) = &d.map {
                 h.update(format!("{:?}", m.rows));
+            }
+            if let Some(m) = &d.soil_map {
+                h.update(format!("{:?}", m.maps.iter().map(|x| &x.rows).collect::<Vec<_>>()));
             }
         }
         h.update(format!("{:?}", self.vehicle));

@@ -6,7 +6,9 @@
 //! deployment deadline and one fire time per setting, never a trace.
 //! Mirror of shaders/sensing_run.wgsl.
 
-use crate::physics::detectors::{imu_gyro_x, setting_fires, tip_geometry, unit_update, Setting, UnitState, MAX_DETECTORS};
+use crate::physics::detectors::{
+    imu_acc, imu_gyro_x, observer_update, setting_fires, tip_geometry, unit_update, Setting, UnitState, MAX_DETECTORS,
+};
 use crate::physics::driver::{sine_with_dwell, smoothed_step, speed_controller, Driver};
 use crate::physics::full::{full_driving_state, full_initial_state, full_observe, full_step};
 use crate::physics::params::VehicleParams;
@@ -90,6 +92,10 @@ pub struct UnitSpec {
     pub rate_filter_tau_s: f64,
     /// The deployment deadline: |roll angle| reaches this [deg].
     pub deadline_roll_deg: f64,
+    /// White noise of the accelerometer, 1 sigma [m/s^2].
+    pub acc_noise_mps2: f64,
+    /// The soil observer's window from event start [IMU samples].
+    pub observer_window: u32,
 }
 
 /// One instance: the maneuver and this unit's own errors.
@@ -101,10 +107,14 @@ pub struct SensingInstance {
     /// The gyro's constant bias [rad/s] and the unit's estimate of it.
     pub gyro_bias_radps: f64,
     pub bias_hat_radps: f64,
+    /// The accelerometer's constant biases, y and z [m/s^2].
+    pub acc_bias_mps2: [f64; 2],
     /// The state observer's lateral velocity at event start [m/s] (chassis y).
     pub v_y_hat_mps: f64,
     /// Per detector slot: the map's critical lateral speed at the observed
-    /// yaw [m/s] (map-based pre-crash; +-1e9 for never / always armed).
+    /// yaw [m/s] (map-based pre-crash; +-1e9 for never / always armed); the
+    /// observer's per-instance part of ln of the critical lateral speed
+    /// (observer-armed pre-crash; 1e9: never armed).
     pub v_crit_lat_mps: [f64; MAX_DETECTORS],
 }
 
@@ -143,6 +153,8 @@ pub struct SensingOutcome {
     pub phi_max_deg: f64,
     /// Per setting (in batch order): the first fire [s].
     pub fire_s: Vec<Option<f64>>,
+    /// The soil observer's features (sinkage, shear) [m/s^2], once its window passed.
+    pub features: Option<[f64; 2]>,
 }
 
 /// Runs one instance with the unit evaluating `settings` at every IMU sample.
@@ -176,7 +188,9 @@ pub fn run_sensing<T: Real>(
         t_deadline_s: None,
         phi_max_deg: 0.0,
         fire_s: vec![None; settings.len()],
+        features: None,
     };
+    let (acc_sigma, acc_by, acc_bz) = (T::c(unit.acc_noise_mps2), T::c(inst.acc_bias_mps2[0]), T::c(inst.acc_bias_mps2[1]));
     let mut u = UnitState::<T>::default();
     let mut check = EndCheck::default();
     for k in 1..=end_step {
@@ -216,6 +230,9 @@ pub fn run_sensing<T: Real>(
             let n = k / unit.sample_every;
             let g = imu_gyro_x(o.gyro.x, bias, sigma, range, inst.seed, n);
             unit_update(&mut u, g, bias_hat, dt, alpha);
+            let a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
+            let a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
+            observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window);
             for (s, fire) in settings.iter().zip(out.fire_s.iter_mut()) {
                 if fire.is_none() && setting_fires(s, &tip, v_y_hat, v_crit[s.slot as usize], &u) {
                     *fire = Some(t);
@@ -229,6 +246,9 @@ pub fn run_sensing<T: Real>(
             }
             break;
         }
+    }
+    if u.observed > T::c(0.5) {
+        out.features = Some([u.sink.f64(), u.shear.f64()]);
     }
     out
 }
