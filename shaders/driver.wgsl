@@ -42,6 +42,23 @@ fn sine_with_dwell(t: f32, t0: f32, freq: f32, dwell: f32) -> f32 {
     return sin(w * (tau - dwell));
 }
 
+fn fishhook(t: f32, t0: f32, ramp: f32, dwell: f32) -> f32 {
+    let tau = t - t0;
+    if (tau <= 0.0) {
+        return 0.0;
+    }
+    if (tau < ramp) {
+        return tau / ramp;
+    }
+    if (tau < ramp + dwell) {
+        return 1.0;
+    }
+    if (tau < 3.0 * ramp + dwell) {
+        return 1.0 - (tau - ramp - dwell) / ramp;
+    }
+    return -1.0;
+}
+
 // (drive torque, new error integral), anti-windup.
 fn speed_controller(v_set: f32, v_forward: f32, integral: f32, h: f32) -> vec2<f32> {
     let e = v_set - v_forward;

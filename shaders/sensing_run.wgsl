@@ -17,7 +17,10 @@ fn road_steer(p: SensingParams, t: f32) -> f32 {
         return p.steer_input * smoothed_step(t, p.steer_start, p.steer_start + p.steer_ramp);
     }
     if (p.maneuver == MANEUVER_SINE_WITH_DWELL) {
-        return p.steer_input * sine_with_dwell(t, p.steer_start, p.sine_frequency, p.sine_dwell);
+        return p.steer_input * sine_with_dwell(t, p.steer_start, p.sine_frequency, p.steer_dwell);
+    }
+    if (p.maneuver == MANEUVER_FISHHOOK) {
+        return p.steer_input * fishhook(t, p.steer_start, p.steer_ramp, p.steer_dwell);
     }
     return 0.0;
 }

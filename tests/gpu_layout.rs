@@ -149,7 +149,7 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
                 steer_start,
                 steer_ramp,
                 sine_frequency,
-                sine_dwell,
+                steer_dwell,
                 end_step,
                 seed,
                 sample_every,

@@ -259,9 +259,9 @@ struct SensingParams {
     maneuver: u32,      // MANEUVER_* constants
     steer_input: f32,   // [rad], before the steering ratio
     steer_start: f32,
-    steer_ramp: f32,    // step steer: ramp time [s]
+    steer_ramp: f32,    // step steer, fishhook: ramp time [s]
     sine_frequency: f32, // sine with dwell [Hz]
-    sine_dwell: f32,    // sine with dwell [s]
+    steer_dwell: f32,   // sine with dwell, fishhook: dwell [s]
     end_step: u32,
     seed: u32,
     sample_every: u32,
@@ -274,7 +274,7 @@ struct SensingParams {
     deadline: f32,      // [rad]
     v_y_hat: f32,
     acc_sigma: f32,     // accelerometer white noise [m/s^2]
-    acc_bias_y: f32,    // accelerometer biases [m/s^2]
+    acc_bias_y: f32,    // accelerometer bias left after the unit's estimate [m/s^2]
     acc_bias_z: f32,
     observer_window: u32, // soil observer's window [IMU samples]
     pad0: u32,

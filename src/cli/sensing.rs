@@ -175,8 +175,17 @@ fn on_series(a: &SensingArgs, dir: &std::path::Path) -> Result<()> {
     let series = Series::load(dir)?;
     let unit = SeriesUnit { bias_hat_radps: a.bias_radps, rate_filter_tau_s: a.rate_filter_tau_s, deadline_roll_deg: a.deadline_deg };
     let runs = detect_on_series(&series, &det, &unit)?;
+    // The combined detector's lead over its fallback phase plane, on the rollovers both detect.
+    let mut leads: Vec<f64> =
+        runs.iter().filter(|r| r.rolled_over == Some(true)).filter_map(|r| Some(r.t_phase_plane_s? - r.t_fire_s?)).collect();
+    leads.sort_by(f64::total_cmp);
+    let lead_median_s = rollmap::sensing::evaluate::quantile(&leads, 0.5);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "detector": det.name(), "series": dir, "runs": runs }))?);
+        let mut j = serde_json::json!({ "detector": det.name(), "series": dir, "runs": runs });
+        if det.observer().is_some() {
+            j["lead_over_phase_plane"] = serde_json::json!({ "rollovers": leads.len(), "median_s": lead_median_s, "leads_s": leads });
+        }
+        println!("{}", serde_json::to_string_pretty(&j)?);
         return Ok(());
     }
     println!("detector {} ({}) on {}:", det.name(), det.describe(det.base_value()), dir.display());
@@ -201,6 +210,23 @@ fn on_series(a: &SensingArgs, dir: &std::path::Path) -> Result<()> {
             if r.fired { "yes" } else { "no" },
             r.t_fire_s.map(|t| format!("{t:.3} s")).unwrap_or("-".into()),
             r.t_deadline_s.map(|t| format!("{t:.3} s")).unwrap_or("-".into())
+        );
+        if let (Some(soil), Some(v)) = (&r.soil_estimate, r.v_crit_hat_mps) {
+            println!(
+                "  {:<10} soil estimate c_S {:.0} N/m, d_S {:.0} N s/m, mu_SN {:.4}; v_crit estimate {v:.2} m/s; fallback phase plane alone {}",
+                "",
+                soil.c_s_npm,
+                soil.d_s_nspm,
+                soil.mu_sn,
+                r.t_phase_plane_s.map(|t| format!("{t:.3} s")).unwrap_or("silent".into())
+            );
+        }
+    }
+    if det.observer().is_some() {
+        println!(
+            "  lead over the fallback phase plane: median {} on the {} rollovers both detect",
+            lead_median_s.map(|l| format!("{:.0} ms", 1000.0 * l)).unwrap_or("-".into()),
+            leads.len()
         );
     }
     Ok(())

@@ -497,6 +497,9 @@ impl GpuEngine {
                     Maneuver::SineWithDwell { speed_mps, steer_rad, start_s, freq_hz, dwell_s, .. } => {
                         (SoilParams::rigid_road(), speed_mps, 0.0, [steer_rad, start_s, 0.0, freq_hz, dwell_s])
                     }
+                    Maneuver::Fishhook { speed_mps, steer_rad, start_s, ramp_s, dwell_s, .. } => {
+                        (SoilParams::rigid_road(), speed_mps, 0.0, [steer_rad, start_s, ramp_s, 0.0, dwell_s])
+                    }
                 };
                 GpuSensingParams {
                     instance: GpuInstanceParams::of(&crate::engine::Instance { soil, speed_mps: speed, yaw_rad: yaw }, -1),
@@ -505,7 +508,7 @@ impl GpuEngine {
                     steer_start: steer[1] as f32,
                     steer_ramp: steer[2] as f32,
                     sine_frequency: steer[3] as f32,
-                    sine_dwell: steer[4] as f32,
+                    steer_dwell: steer[4] as f32,
                     end_step: inst.maneuver.end_step(&batch.integ),
                     seed: inst.seed,
                     sample_every: u.sample_every,

@@ -13,7 +13,7 @@ use crate::physics::implicit::X_EXPLICIT;
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::DEFAULT_V_EPS_MPS;
 use crate::physics::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
-use crate::simulation::sensing_run::{MANEUVER_SINE_WITH_DWELL, MANEUVER_SOIL_TRIP, MANEUVER_STEP_STEER};
+use crate::simulation::sensing_run::{MANEUVER_FISHHOOK, MANEUVER_SINE_WITH_DWELL, MANEUVER_SOIL_TRIP, MANEUVER_STEP_STEER};
 use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
 
@@ -76,7 +76,8 @@ pub fn wgsl_constants() -> String {
          const KIND_OBSERVER_PRECRASH: u32 = {KIND_OBSERVER_PRECRASH}u;\n\
          const MANEUVER_SOIL_TRIP: u32 = {MANEUVER_SOIL_TRIP}u;\n\
          const MANEUVER_STEP_STEER: u32 = {MANEUVER_STEP_STEER}u;\n\
-         const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n{}{}",
+         const MANEUVER_SINE_WITH_DWELL: u32 = {MANEUVER_SINE_WITH_DWELL}u;\n\
+         const MANEUVER_FISHHOOK: u32 = {MANEUVER_FISHHOOK}u;\n{}{}",
         spin,
         MAX_FIRES / 4,
         crate::physics::effects::wgsl_effects(),
@@ -380,7 +381,7 @@ pub struct GpuSensingParams {
     pub steer_start: f32,
     pub steer_ramp: f32,
     pub sine_frequency: f32,
-    pub sine_dwell: f32,
+    pub steer_dwell: f32,
     pub end_step: u32,
     pub seed: u32,
     pub sample_every: u32,

@@ -39,7 +39,7 @@ pub struct Setting<T> {
     pub obs_sink: T,
     /// ... and d ln v_crit / d (shear feature) [1 / (m/s^2)].
     pub obs_shear: T,
-    /// Fallback phase plane: p0 [rad/s] (1e9: none), phi0 [rad].
+    /// Fallback phase plane: p0 [rad/s], phi0 [rad] (both 1e9: none).
     pub fallback_p0: T,
     pub fallback_phi0: T,
 }

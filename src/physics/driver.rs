@@ -60,6 +60,25 @@ pub fn sine_with_dwell<T: Real>(t: T, t0: T, freq: T, dwell: T) -> T {
     }
 }
 
+/// The fishhook steering shape (NHTSA's rollover-resistance maneuver), unit
+/// amplitude: a ramp at constant rate to +1 over `ramp`, held for `dwell`,
+/// a ramp at the same rate to -1 (over 2 `ramp`), then held.
+#[inline]
+pub fn fishhook<T: Real>(t: T, t0: T, ramp: T, dwell: T) -> T {
+    let tau = t - t0;
+    if tau <= T::zero() {
+        T::zero()
+    } else if tau < ramp {
+        tau / ramp
+    } else if tau < ramp + dwell {
+        T::one()
+    } else if tau < T::c(3.0) * ramp + dwell {
+        T::one() - (tau - ramp - dwell) / ramp
+    } else {
+        -T::one()
+    }
+}
+
 /// PI speed controller on the forward speed: returns (drive torque, new error
 /// integral). The integral only grows while the torque is not saturated
 /// (anti-windup).

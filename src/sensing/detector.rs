@@ -115,7 +115,11 @@ pub struct DetectorFile {
     pub map_speed_max_mps: Option<f64>,
     /// ... and the fitted observer (written by `rollmap sensing` into the
     /// tuned file; fitted on the study's tuning part when absent). Its fallback
-    /// is the phase plane of `p0_radps` and `phi0_deg`.
+    /// is the phase plane of `p0_radps` and `phi0_deg`, or, in a sensing
+    /// study, `fallback`: the name of the study's phase-plane detector, at the
+    /// setting tuned for it (the tuned file then holds its p0 and phi0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer: Option<ObserverFit>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -190,8 +194,18 @@ impl Detector {
             DetectorKind::ObserverPrecrash => {
                 c.finite("margin_sd", need("margin_sd", spec.margin_sd)?)?;
                 c.finite("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
-                c.positive("p0_radps", need("p0_radps", spec.p0_radps)?)?;
-                c.range("phi0_deg", need("phi0_deg", spec.phi0_deg)?, 1.0, 180.0)?;
+                if spec.fallback.is_none() {
+                    c.positive(
+                        "p0_radps",
+                        need("p0_radps", spec.p0_radps).map_err(|_| DataError::Field {
+                            file: file.to_path_buf(),
+                            field: "p0_radps".into(),
+                            problem: "is required for kind observer_precrash without `fallback` (the fallback phase plane's p0 and phi0)"
+                                .into(),
+                        })?,
+                    )?;
+                    c.range("phi0_deg", need("phi0_deg", spec.phi0_deg)?, 1.0, 180.0)?;
+                }
                 c.positive("map_speed_max_mps", need("map_speed_max_mps", spec.map_speed_max_mps)?)?;
                 let path = map_path(&spec.map)?;
                 let model = spec.model.unwrap_or(ModelKind::Full);
@@ -272,8 +286,9 @@ impl Detector {
             let c = self.observer().map(|o| o.ln_v_crit).unwrap_or_default();
             set.obs_sink = c[1];
             set.obs_shear = c[2];
-            set.fallback_p0 = s.p0_radps.unwrap_or_default();
-            set.fallback_phi0 = s.phi0_deg.unwrap_or_default().to_radians();
+            // A study's fallback detector is merged after the run (evaluate::merge_fallbacks).
+            set.fallback_p0 = if s.fallback.is_some() { 1.0e9 } else { s.p0_radps.unwrap_or_default() };
+            set.fallback_phi0 = if s.fallback.is_some() { 1.0e9 } else { s.phi0_deg.unwrap_or_default().to_radians() };
         }
         set
     }
@@ -292,20 +307,29 @@ impl Detector {
             DetectorKind::Energy => format!("k {v:.3}"),
             DetectorKind::MapPrecrash => format!("margin {v:.2} m/s, confirm {:.2} rad/s", s.confirm_radps.unwrap_or_default()),
             DetectorKind::TimeToRollover => format!("horizon {v:.3} s"),
-            DetectorKind::ObserverPrecrash => format!(
-                "margin {v:.2} sd, confirm {:.2} rad/s, fallback p0 {:.2} rad/s phi0 {:.1} deg",
-                s.confirm_radps.unwrap_or_default(),
-                s.p0_radps.unwrap_or_default(),
-                s.phi0_deg.unwrap_or_default()
-            ),
+            DetectorKind::ObserverPrecrash => match &s.fallback {
+                Some(f) => format!("margin {v:.2} sd, confirm {:.2} rad/s, fallback `{f}` (tuned)", s.confirm_radps.unwrap_or_default()),
+                None => format!(
+                    "margin {v:.2} sd, confirm {:.2} rad/s, fallback p0 {:.2} rad/s phi0 {:.1} deg",
+                    s.confirm_radps.unwrap_or_default(),
+                    s.p0_radps.unwrap_or_default(),
+                    s.phi0_deg.unwrap_or_default()
+                ),
+            },
         }
     }
 
     /// The detector file of one tuned setting: the swept value folded into the
-    /// parameters, no sweep, the map referenced as `map_ref`.
-    pub fn tuned(&self, v: f64, map_ref: Option<String>) -> DetectorFile {
+    /// parameters, no sweep, the map referenced as `map_ref`, a study's
+    /// fallback detector replaced by its tuned line `fallback_line` (p0 [rad/s], phi0 [deg]).
+    pub fn tuned(&self, v: f64, map_ref: Option<String>, fallback_line: Option<(f64, f64)>) -> DetectorFile {
         let mut f = self.spec.clone();
         f.sweep = None;
+        if let Some((p0, phi0)) = fallback_line {
+            f.fallback = None;
+            f.p0_radps = Some(p0);
+            f.phi0_deg = Some(phi0);
+        }
         match f.kind {
             DetectorKind::PhasePlane => {
                 f.p0_radps = f.p0_radps.map(|p| p * v);

@@ -137,6 +137,33 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
             }
         }
     }
+    if let Some(g) = &s.misuse.fishhook {
+        for v in g.speed_mps.values() {
+            for d in g.steer_deg.values() {
+                let m = Maneuver::Fishhook {
+                    speed_mps: v,
+                    steer_rad: d.to_radians(),
+                    start_s: g.start_s,
+                    ramp_s: g.ramp_s,
+                    dwell_s: g.dwell_s,
+                    t_end_s: g.t_end_s,
+                };
+                let part = soil_part(maneuvers.len());
+                maneuvers.push((m, None, None, Some(d), part));
+            }
+        }
+    }
+    // Kerb strikes: soil trips on the kerb-like bed, listed apart from the soil grid's.
+    let first_kerb = maneuvers.len();
+    if let Some(g) = &s.misuse.kerb_strike {
+        let soil = SoilParams::from_file(&SoilFile::bed(g.c_s_npm, g.d_s_nspm, g.mu_sn, study.v_eps_mps, Default::default()));
+        for v in g.speed_mps.values() {
+            for y in g.yaw_deg.values() {
+                let part = soil_part(maneuvers.len());
+                maneuvers.push((Maneuver::SoilTrip { soil, speed_mps: v, yaw_rad: y.to_radians() }, None, Some(y), None, part));
+            }
+        }
+    }
     let u = &s.unit;
     maneuvers
         .into_iter()
@@ -147,7 +174,7 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
             let e = pcg_hash(seed ^ 0x6a09_e667);
             let bias = (2.0 * uniform01::<f64>(e, 0) - 1.0) * u.gyro_bias_radps;
             let bias_hat = bias + (2.0 * uniform01::<f64>(e, 1) - 1.0) * u.bias_estimate_error_radps;
-            let acc_bias = [2, 3].map(|k| (2.0 * uniform01::<f64>(e, k) - 1.0) * u.acc_bias_mps2);
+            let acc_bias = [2, 3].map(|k| (2.0 * uniform01::<f64>(e, k) - 1.0) * u.acc_bias_error_mps2);
             // True lateral speed (chassis y) and yaw at event start: the sled's
             // for a soil trip; driving straight ahead (psi 90 deg) on the road.
             let (v_y, psi) = match m {
@@ -175,7 +202,7 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
             Member {
                 condition: Condition {
                     index,
-                    maneuver: m.name().into(),
+                    maneuver: if index >= first_kerb { "kerb_strike".into() } else { m.name().into() },
                     c_s_npm: c_s,
                     d_s_nspm: d_s,
                     mu_sn: mu,

@@ -153,26 +153,44 @@ pub fn split_parts(events: &[Event]) -> (Vec<Event>, Vec<Event>) {
     (tune, eval)
 }
 
-/// Every detector's sweep tuned on the tuning part and scored on the
-/// evaluation part; `columns[d]` are detector d's setting columns with their swept values.
-pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> Vec<DetectorReport> {
+fn report(d: &Detector, cols: &[(usize, f64)], events: &[Event]) -> DetectorReport {
     let (tune_ev, eval_ev) = split_parts(events);
-    detectors
-        .iter()
-        .zip(columns)
-        .map(|(d, cols)| {
-            let stats = |ev: &[Event]| -> Vec<SettingStats> { cols.iter().map(|&(c, v)| setting_stats(ev, c, v, d.describe(v))).collect() };
-            let (settings, tuning) = (stats(&eval_ev), stats(&tune_ev));
-            let (tuned, clean) = tune(&tuning);
-            let at_edge = match cols.len() {
-                0 | 1 => None,
-                _ if tuned == 0 => Some("low"),
-                n if tuned == n - 1 => Some("high"),
-                _ => None,
-            };
-            DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuning, tuned, clean, at_edge }
-        })
-        .collect()
+    let stats = |ev: &[Event]| -> Vec<SettingStats> { cols.iter().map(|&(c, v)| setting_stats(ev, c, v, d.describe(v))).collect() };
+    let (settings, tuning) = (stats(&eval_ev), stats(&tune_ev));
+    let (tuned, clean) = tune(&tuning);
+    let at_edge = match cols.len() {
+        0 | 1 => None,
+        _ if tuned == 0 => Some("low"),
+        n if tuned == n - 1 => Some("high"),
+        _ => None,
+    };
+    DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuning, tuned, clean, at_edge }
+}
+
+/// Every detector's sweep tuned on the tuning part and scored on the
+/// evaluation part; `columns[d]` are detector d's setting columns with their
+/// swept values. A detector with a `fallback` detector is evaluated after
+/// it: each of its fire times becomes the earlier of its own and the
+/// fallback's at the fallback's tuned setting (an OR of two online criteria
+/// is exactly that). Returns the reports and the events so merged.
+pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> (Vec<DetectorReport>, Vec<Event>) {
+    let mut reports: Vec<DetectorReport> = detectors.iter().zip(columns).map(|(d, cols)| report(d, cols, events)).collect();
+    let mut merged = events.to_vec();
+    for (k, d) in detectors.iter().enumerate() {
+        let Some(f) = d.spec.fallback.as_ref().and_then(|name| detectors.iter().position(|x| x.name() == name)) else { continue };
+        let fallback_col = columns[f][reports[f].tuned].0;
+        for e in merged.iter_mut() {
+            let fb = e.fire_s[fallback_col];
+            for &(c, _) in &columns[k] {
+                e.fire_s[c] = match (e.fire_s[c], fb) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+            }
+        }
+        reports[k] = report(d, &columns[k], &merged);
+    }
+    (reports, merged)
 }
 
 /// The tuned setting (see [`DetectorReport::tuned`]).

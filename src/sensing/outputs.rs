@@ -171,10 +171,11 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
     let fitted = study.with_observers(&cp.observers);
     let study = &fitted;
     let events = &cp.events;
-    write_events(dir, study, events)?;
-    let reports = evaluate(events, &study.detectors, &columns(study));
+    let (reports, merged) = evaluate(events, &study.detectors, &columns(study));
+    // events.csv as evaluated: a detector with a fallback carries the merged fire times.
+    write_events(dir, study, &merged)?;
     let cols = columns(study);
-    let (_, eval_events) = split_parts(events);
+    let (_, eval_events) = split_parts(&merged);
     // The lead of every pre-crash detector over the phase plane, on the evaluation part.
     let leads: Vec<Lead> = match study.detectors.iter().position(|d| d.spec.kind == DetectorKind::PhasePlane) {
         Some(p) => study
@@ -218,7 +219,14 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
             }
             None => None,
         };
-        let tuned = d.tuned(s.value, map_ref);
+        // A study's fallback detector folded in at its tuned line.
+        let fallback_line = d.spec.fallback.as_ref().and_then(|name| {
+            let f = study.detectors.iter().position(|x| x.name() == name)?;
+            let v = reports[f].settings[reports[f].tuned].value;
+            let t = study.detectors[f].tuned(v, None, None);
+            Some((t.p0_radps?, t.phi0_deg?))
+        });
+        let tuned = d.tuned(s.value, map_ref, fallback_line);
         let text = format!(
             "# Tuned by `rollmap sensing {}` ({}) on its tuning part; on the evaluation part: {} of {} rollovers in time ({}), {} of {} misuse runs fired on ({}){}{}; margin median {} ms, 5th percentile {} ms.\n{}",
             study.file.display(),

@@ -3,8 +3,10 @@
 //! sample by sample, from the run's first sample (event start).
 
 use super::detector::Detector;
+use super::detector::DetectorKind;
+use super::map_lookup::SoilClass;
 use crate::measured::series::Series;
-use crate::physics::detectors::{setting_fires, tip_geometry, unit_update, UnitState};
+use crate::physics::detectors::{observer_update, setting_fires, tip_geometry, unit_update, Setting, UnitState, KIND_PHASE_PLANE};
 use crate::physics::params::VehicleParams;
 use anyhow::Result;
 use serde::Serialize;
@@ -31,6 +33,15 @@ pub struct SeriesRun {
     pub t_deadline_s: Option<f64>,
     /// Fired at or before the deadline on a run that rolled over (null where the outcome is unknown).
     pub in_time: Option<bool>,
+    /// Observer-armed detector: the soil observer's estimate of the soil and
+    /// of the critical sled speed, from the run's accelerometer over its window ...
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub soil_estimate: Option<SoilClass>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub v_crit_hat_mps: Option<f64>,
+    /// ... and the fire time of its fallback phase plane alone [s] (the lead is the difference).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_phase_plane_s: Option<f64>,
 }
 
 /// Runs the detector's setting (its file's values; a sweep is not used) on every run of the series.
@@ -39,12 +50,28 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
     let vp = VehicleParams::<f64>::from_file(&vf);
     let tip = tip_geometry(&vp);
     let setting = det.setting(0, det.base_value());
+    let observer = det.observer();
+    if det.spec.kind == DetectorKind::ObserverPrecrash && observer.is_none() {
+        anyhow::bail!(
+            "{}: an observer-armed detector needs its fitted `observer` (a sensing study's detector-NAME.toml)",
+            det.file.display()
+        );
+    }
+    // The combined detector's fallback line alone, for its lead.
+    let fallback = observer.map(|_| Setting::simple(KIND_PHASE_PLANE, 0, setting.fallback_p0, setting.fallback_phi0));
+    let window = observer.map(|o| (o.window_s * series.spec.sample_rate_hz).round().max(1.0) as u32).unwrap_or(0);
     let mut out = vec![];
     for run in &series.runs {
         let e = &run.entry;
         // What the observer reports at event start: the run's sled speed and yaw.
         let v_y_hat = e.sled_speed_mps * e.yaw_deg.to_radians().cos();
-        let v_crit = det.map.as_ref().map(|m| m.critical_lateral_speed(e.yaw_deg).0).unwrap_or(0.0);
+        let v_crit = match (&det.map, observer) {
+            (Some(m), _) => m.critical_lateral_speed(e.yaw_deg).0,
+            (_, Some(o)) => o.arm_ref(e.yaw_deg),
+            _ => 0.0,
+        };
+        let mut n_acc = 0u32;
+        let mut t_pp = None;
         let mut u = UnitState::<f64>::default();
         let mut last_t: Option<f64> = None;
         let mut fire = None;
@@ -61,6 +88,15 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             last_t = Some(t);
             let alpha = dt / (unit.rate_filter_tau_s + dt);
             unit_update(&mut u, g, unit.bias_hat_radps, dt, alpha);
+            if let (Some(ay), Some(az)) = (run.channels[4][k], run.channels[5][k]) {
+                n_acc += 1;
+                observer_update(&mut u, ay, az, vp.gravity, n_acc, window);
+            }
+            if let Some(f) = &fallback {
+                if t_pp.is_none() && setting_fires(f, &tip, v_y_hat, 0.0, &u) {
+                    t_pp = Some(t);
+                }
+            }
             let roll = match (&run.roll_deg, video) {
                 (Some(_), Some(r)) => Some(r.to_radians()),
                 (Some(_), None) => None,
@@ -82,6 +118,9 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             t_fire_s: fire,
             t_deadline_s: deadline,
             in_time,
+            soil_estimate: observer.filter(|_| u.observed > 0.5).map(|o| o.soil_estimate([u.sink, u.shear])),
+            v_crit_hat_mps: observer.filter(|_| u.observed > 0.5).map(|o| o.v_crit_mps([u.sink, u.shear], e.yaw_deg)),
+            t_phase_plane_s: t_pp,
         });
     }
     Ok(out)

@@ -84,6 +84,63 @@ pub struct MisuseSpec {
     pub step_steer: Option<StepSteerGrid>,
     #[serde(default)]
     pub sine_with_dwell: Option<SineDwellGrid>,
+    #[serde(default)]
+    pub fishhook: Option<FishhookGrid>,
+    #[serde(default)]
+    pub kerb_strike: Option<KerbStrikeGrid>,
+}
+
+/// Fishhook (NHTSA's rollover-resistance shape): ramp to the input, dwell,
+/// ramp at the same rate to minus the input, hold. Defaults: full-scale
+/// 720 deg/s handwheel rate and 250 ms dwell on the 1:5 model's time scale,
+/// ramp 0.05 s, dwell 0.11 s. ASSUMED.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FishhookGrid {
+    pub speed_mps: Axis,
+    /// Amplitude of the steering input [deg].
+    pub steer_deg: Axis,
+    #[serde(default = "d_start")]
+    pub start_s: f64,
+    #[serde(default = "d_hook_ramp")]
+    pub ramp_s: f64,
+    #[serde(default = "d_hook_dwell")]
+    pub dwell_s: f64,
+    #[serde(default = "d_road_end")]
+    pub t_end_s: f64,
+}
+fn d_hook_ramp() -> f64 {
+    0.05
+}
+fn d_hook_dwell() -> f64 {
+    0.11
+}
+
+/// A kerb strike: the flying-floor slide onto a bed so stiff, damped and
+/// shearing that it trips the vehicle like a rigid kerb at its wheels (the
+/// hard-trip limit of docs/model.md; with the defaults the critical speed is
+/// about 2.36 m/s at yaw 0). Meant below its critical speed: a trip-like
+/// jolt that does not roll over. Labelled by its outcome like every run.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KerbStrikeGrid {
+    pub speed_mps: Axis,
+    pub yaw_deg: Axis,
+    #[serde(default = "d_kerb_c")]
+    pub c_s_npm: f64,
+    #[serde(default = "d_kerb_d")]
+    pub d_s_nspm: f64,
+    #[serde(default = "d_kerb_mu")]
+    pub mu_sn: f64,
+}
+fn d_kerb_c() -> f64 {
+    50000.0
+}
+fn d_kerb_d() -> f64 {
+    2000.0
+}
+fn d_kerb_mu() -> f64 {
+    1.0
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -165,9 +222,11 @@ pub struct UnitFile {
     /// Accelerometer white noise, 1 sigma [m/s^2] (synth-series' default) ...
     #[serde(default = "d_acc_noise")]
     pub acc_noise_mps2: f64,
-    /// ... and its constant biases, drawn per instance and channel uniformly within +- this [m/s^2].
+    /// ... and what the unit's estimate of its constant biases misses (it
+    /// zeroes them while driving before the event), drawn per instance and
+    /// channel uniformly within +- this [m/s^2]. ASSUMED.
     #[serde(default = "d_acc_bias")]
-    pub acc_bias_mps2: f64,
+    pub acc_bias_error_mps2: f64,
     /// The soil observer's window from event start [s]. ASSUMED.
     #[serde(default = "d_window")]
     pub observer_window_s: f64,
@@ -176,7 +235,7 @@ fn d_acc_noise() -> f64 {
     0.15
 }
 fn d_acc_bias() -> f64 {
-    0.1
+    0.02
 }
 fn d_window() -> f64 {
     0.04
@@ -257,6 +316,16 @@ impl SensingStudy {
             }
             detectors.push(det);
         }
+        for d in &detectors {
+            if let Some(name) = &d.spec.fallback {
+                if !detectors.iter().any(|x| x.name() == name && x.spec.kind == super::detector::DetectorKind::PhasePlane) {
+                    return Err(fail(
+                        "detectors",
+                        format!("detector `{}` falls back on `{name}`, which is not a phase-plane detector of this study", d.name()),
+                    ));
+                }
+            }
+        }
         let c = Checker { file };
         let positive_axis = |key: &str, a: &Axis| -> Result<(), DataError> {
             let v = a.values();
@@ -299,6 +368,36 @@ impl SensingStudy {
                 return Err(fail("misuse.sine_with_dwell.t_end_s", "must leave the whole maneuver before it (and be <= 30 s)".into()));
             }
         }
+        if let Some(s) = &spec.misuse.fishhook {
+            positive_axis("misuse.fishhook.speed_mps", &s.speed_mps)?;
+            if s.steer_deg.values().iter().any(|d| !d.is_finite() || d.abs() > 60.0) {
+                return Err(fail("misuse.fishhook.steer_deg", "must lie in [-60, 60] deg".into()));
+            }
+            if !(s.start_s >= 0.0
+                && s.ramp_s > 0.0
+                && s.dwell_s >= 0.0
+                && s.t_end_s > s.start_s + 3.0 * s.ramp_s + s.dwell_s
+                && s.t_end_s <= 30.0)
+            {
+                return Err(fail(
+                    "misuse.fishhook.t_end_s",
+                    "needs start_s >= 0, ramp_s > 0, dwell_s >= 0 and the whole maneuver before t_end_s <= 30 s".into(),
+                ));
+            }
+        }
+        if let Some(s) = &spec.misuse.kerb_strike {
+            positive_axis("misuse.kerb_strike.speed_mps", &s.speed_mps)?;
+            for (k, v) in [
+                ("misuse.kerb_strike.c_s_npm", s.c_s_npm),
+                ("misuse.kerb_strike.d_s_nspm", s.d_s_nspm),
+                ("misuse.kerb_strike.mu_sn", s.mu_sn),
+            ] {
+                c.positive(k, v).map_err(|e| fail(k, e.to_string()))?;
+            }
+            if s.yaw_deg.values().iter().any(|y| !(0.0..=90.0).contains(y)) {
+                return Err(fail("misuse.kerb_strike.yaw_deg", "must lie in [0, 90] deg".into()));
+            }
+        }
         let i = &spec.integration;
         if !(i.dt_s > 0.0 && i.dt_s <= 0.01) {
             return Err(fail("integration.dt_s", format!("must lie in (0, 0.01] s, got {}", i.dt_s)));
@@ -322,7 +421,7 @@ impl SensingStudy {
             ("unit.v_y_error_mps", u.v_y_error_mps),
             ("unit.yaw_error_deg", u.yaw_error_deg),
             ("unit.acc_noise_mps2", u.acc_noise_mps2),
-            ("unit.acc_bias_mps2", u.acc_bias_mps2),
+            ("unit.acc_bias_error_mps2", u.acc_bias_error_mps2),
         ] {
             c.non_negative(k, v).map_err(|e| fail(k, e.to_string()))?;
         }

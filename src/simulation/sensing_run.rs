@@ -9,7 +9,7 @@
 use crate::physics::detectors::{
     imu_acc, imu_gyro_x, observer_update, setting_fires, tip_geometry, unit_update, Setting, UnitState, MAX_DETECTORS,
 };
-use crate::physics::driver::{sine_with_dwell, smoothed_step, speed_controller, Driver};
+use crate::physics::driver::{fishhook, sine_with_dwell, smoothed_step, speed_controller, Driver};
 use crate::physics::full::{full_driving_state, full_initial_state, full_observe, full_step};
 use crate::physics::params::VehicleParams;
 use crate::physics::real::Real;
@@ -29,12 +29,16 @@ pub enum Maneuver {
     /// On dry pavement, speed held: a sine with dwell of amplitude
     /// `steer_rad` (steering input), frequency `freq_hz`, dwell `dwell_s`.
     SineWithDwell { speed_mps: f64, steer_rad: f64, start_s: f64, freq_hz: f64, dwell_s: f64, t_end_s: f64 },
+    /// On dry pavement, speed held: a fishhook of amplitude `steer_rad`
+    /// (steering input), ramp `ramp_s`, dwell `dwell_s`.
+    Fishhook { speed_mps: f64, steer_rad: f64, start_s: f64, ramp_s: f64, dwell_s: f64, t_end_s: f64 },
 }
 
 /// Maneuver codes as the kernel reads them (`SensingParams::maneuver`).
 pub const MANEUVER_SOIL_TRIP: u32 = 0;
 pub const MANEUVER_STEP_STEER: u32 = 1;
 pub const MANEUVER_SINE_WITH_DWELL: u32 = 2;
+pub const MANEUVER_FISHHOOK: u32 = 3;
 
 impl Maneuver {
     pub fn code(&self) -> u32 {
@@ -42,6 +46,7 @@ impl Maneuver {
             Maneuver::SoilTrip { .. } => MANEUVER_SOIL_TRIP,
             Maneuver::StepSteer { .. } => MANEUVER_STEP_STEER,
             Maneuver::SineWithDwell { .. } => MANEUVER_SINE_WITH_DWELL,
+            Maneuver::Fishhook { .. } => MANEUVER_FISHHOOK,
         }
     }
     pub fn name(&self) -> &'static str {
@@ -49,20 +54,24 @@ impl Maneuver {
             Maneuver::SoilTrip { .. } => "soil_trip",
             Maneuver::StepSteer { .. } => "step_steer",
             Maneuver::SineWithDwell { .. } => "sine_with_dwell",
+            Maneuver::Fishhook { .. } => "fishhook",
         }
     }
     pub fn speed_mps(&self) -> f64 {
         match *self {
-            Maneuver::SoilTrip { speed_mps, .. } | Maneuver::StepSteer { speed_mps, .. } | Maneuver::SineWithDwell { speed_mps, .. } => {
-                speed_mps
-            }
+            Maneuver::SoilTrip { speed_mps, .. }
+            | Maneuver::StepSteer { speed_mps, .. }
+            | Maneuver::SineWithDwell { speed_mps, .. }
+            | Maneuver::Fishhook { speed_mps, .. } => speed_mps,
         }
     }
     /// Steps of the run: a soil trip runs to its end check or the cap, a road maneuver to its end.
     pub fn end_step(&self, integ: &Integration) -> u32 {
         match *self {
             Maneuver::SoilTrip { .. } => integ.steps(),
-            Maneuver::StepSteer { t_end_s, .. } | Maneuver::SineWithDwell { t_end_s, .. } => (t_end_s / integ.dt_s).round() as u32,
+            Maneuver::StepSteer { t_end_s, .. } | Maneuver::SineWithDwell { t_end_s, .. } | Maneuver::Fishhook { t_end_s, .. } => {
+                (t_end_s / integ.dt_s).round() as u32
+            }
         }
     }
     /// Steering input (before the steering ratio) at time t of a road maneuver [rad].
@@ -74,6 +83,9 @@ impl Maneuver {
             }
             Maneuver::SineWithDwell { steer_rad, start_s, freq_hz, dwell_s, .. } => {
                 T::c(steer_rad) * sine_with_dwell(t, T::c(start_s), T::c(freq_hz), T::c(dwell_s))
+            }
+            Maneuver::Fishhook { steer_rad, start_s, ramp_s, dwell_s, .. } => {
+                T::c(steer_rad) * fishhook(t, T::c(start_s), T::c(ramp_s), T::c(dwell_s))
             }
         }
     }
@@ -107,7 +119,7 @@ pub struct SensingInstance {
     /// The gyro's constant bias [rad/s] and the unit's estimate of it.
     pub gyro_bias_radps: f64,
     pub bias_hat_radps: f64,
-    /// The accelerometer's constant biases, y and z [m/s^2].
+    /// The accelerometer's bias left after the unit's estimate, y and z [m/s^2].
     pub acc_bias_mps2: [f64; 2],
     /// The state observer's lateral velocity at event start [m/s] (chassis y).
     pub v_y_hat_mps: f64,
