@@ -12,6 +12,9 @@ struct UnitState {
     sink: f32,     // soil observer: window mean of g - acc_z [m/s^2]
     shear: f32,    // ... of |acc_y| [m/s^2]
     observed: f32, // 1 once the window has passed
+    barrier_pos: f32, // derived per sample (unit_derive): dH on each side [m]
+    barrier_neg: f32,
+    ln_v_y: f32,      // ln |v_y_hat|
 }
 
 fn imu_gyro_x(true_rate: f32, bias: f32, sigma: f32, range: f32, seed: u32, n: u32) -> f32 {
@@ -70,19 +73,25 @@ fn barrier_height(tip: Tip, phi: f32) -> f32 {
     return sqrt(tip.b * tip.b + tip.h * tip.h) - (tip.h * cos(phi) + tip.b * sin(phi));
 }
 
+fn unit_derive(u: ptr<function, UnitState>, tip: Tip, v_y_hat: f32) {
+    (*u).barrier_pos = barrier_height(tip, (*u).phi_hat);
+    (*u).barrier_neg = barrier_height(tip, -(*u).phi_hat);
+    (*u).ln_v_y = log(abs(v_y_hat));
+}
+
 fn phase_plane_fires(p0: f32, phi0: f32, rate: f32, phi: f32) -> bool {
     return rate > 0.0 && phi >= 0.0 && rate >= p0 * (1.0 - phi / phi0);
 }
 
-fn energy_fires(tip: Tip, k: f32, rate: f32, phi: f32) -> bool {
-    return rate > 0.0 && 0.5 * tip.i_e * rate * rate >= k * tip.weight * barrier_height(tip, phi);
+fn energy_fires(tip: Tip, k: f32, rate: f32, barrier: f32) -> bool {
+    return rate > 0.0 && 0.5 * tip.i_e * rate * rate >= k * tip.weight * barrier;
 }
 
 fn map_precrash_fires(v_y_hat: f32, v_crit_lat: f32, margin: f32, confirm: f32, rate: f32) -> bool {
     return abs(v_y_hat) >= v_crit_lat - margin && rate >= confirm;
 }
 
-fn observer_precrash_fires(s: DetectorSetting, v_y_hat: f32, arm_ref: f32, u: UnitState, rate: f32, phi: f32) -> bool {
+fn observer_precrash_fires(s: DetectorSetting, arm_ref: f32, u: UnitState, rate: f32, phi: f32) -> bool {
     if (phase_plane_fires(s.fallback_p0, s.fallback_phi0, rate, phi)) {
         return true;
     }
@@ -90,7 +99,7 @@ fn observer_precrash_fires(s: DetectorSetting, v_y_hat: f32, arm_ref: f32, u: Un
         return false;
     }
     let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
-    return log(abs(v_y_hat)) - z >= s.a && rate >= s.b;
+    return u.ln_v_y - z >= s.a && rate >= s.b;
 }
 
 fn time_to_rollover_fires(tip: Tip, horizon: f32, phi: f32, rate: f32, acc: f32) -> bool {
@@ -112,15 +121,19 @@ fn setting_fires(s: DetectorSetting, tip: Tip, v_y_hat: f32, v_crit_lat: f32, u:
     for (var side = 0u; side < 2u; side++) {
         let phi = d * u.phi_hat;
         let rate = d * u.rate;
+        var barrier = u.barrier_pos;
+        if (side == 1u) {
+            barrier = u.barrier_neg;
+        }
         var fires = false;
         if (s.kind == KIND_PHASE_PLANE) {
             fires = phase_plane_fires(s.a, s.b, rate, phi);
         } else if (s.kind == KIND_ENERGY) {
-            fires = energy_fires(tip, s.a, rate, phi);
+            fires = energy_fires(tip, s.a, rate, barrier);
         } else if (s.kind == KIND_MAP_PRECRASH) {
             fires = map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate);
         } else if (s.kind == KIND_OBSERVER_PRECRASH) {
-            fires = observer_precrash_fires(s, v_y_hat, v_crit_lat, u, rate, phi);
+            fires = observer_precrash_fires(s, v_crit_lat, u, rate, phi);
         } else {
             fires = time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f);
         }
@@ -130,4 +143,37 @@ fn setting_fires(s: DetectorSetting, tip: Tip, v_y_hat: f32, v_crit_lat: f32, u:
         d = -d;
     }
     return false;
+}
+
+fn sweep_fires_prefix(kind: u32) -> bool {
+    return kind != KIND_MAP_PRECRASH && kind != KIND_TIME_TO_ROLLOVER;
+}
+
+fn sweep_index(first: u32, n: u32, k: u32, prefix: bool) -> u32 {
+    if (prefix) {
+        return first + k;
+    }
+    return first + n - 1u - k;
+}
+
+// The settings live in binding 5 (`samples`).
+fn sweep_fired_count(first: u32, n: u32, fired: u32, tip: Tip, v_y_hat: f32, arm: f32, u: UnitState) -> u32 {
+    if (fired >= n) {
+        return n;
+    }
+    let prefix = sweep_fires_prefix(samples[first].kind);
+    if (!setting_fires(samples[sweep_index(first, n, fired, prefix)], tip, v_y_hat, arm, u)) {
+        return fired;
+    }
+    var lo = fired + 1u;
+    var hi = n;
+    while (lo < hi) {
+        let mid = (lo + hi + 1u) / 2u;
+        if (setting_fires(samples[sweep_index(first, n, mid - 1u, prefix)], tip, v_y_hat, arm, u)) {
+            lo = mid;
+        } else {
+            hi = mid - 1u;
+        }
+    }
+    return lo;
 }

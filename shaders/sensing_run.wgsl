@@ -86,8 +86,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // The run's bookkeeping in its own variable: naga's SPIR-V writer fails on
     // a pointer to a member of `o` passed to a function ("not cached").
     var run = o.run;
-    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed);
+    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed, 0.0, 0.0, 0.0);
     let tip = tip_geometry();
+    // Each detector's sweep (settings in slot order, ascending swept value)
+    // and how many of it have fired: the fired ones are its firing end
+    // (sweep_fires_prefix), so a count says which.
+    var first: array<u32, MAX_DETECTORS>;
+    var count: array<u32, MAX_DETECTORS>;
+    var fired: array<u32, MAX_DETECTORS>;
+    var n_slots = 0u;
+    for (var j = 0u; j < p.n_settings; j++) {
+        let slot = samples[j].slot;
+        if (count[slot] == 0u) {
+            first[slot] = j;
+        }
+        count[slot] += 1u;
+        n_slots = max(n_slots, slot + 1u);
+        if (o.fire[j / 4u][j % 4u] >= 0.0) {
+            fired[slot] += 1u;
+        }
+    }
     let h = vehicle.dt;
     let dt = f32(p.sample_every) * h;
     for (var k = 0u; k < control.steps_this_dispatch; k++) {
@@ -122,15 +140,25 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let n = run.step / p.sample_every;
             let g = imu_gyro_x(obs.gyro.x, p.gyro_bias, p.gyro_sigma, p.gyro_range, p.seed, n);
             unit_update(&u, g, p.bias_hat, dt, p.alpha);
-            let a_y = imu_acc(obs.acc.y, p.acc_bias_y, p.acc_sigma, p.seed, n, 1u);
-            let a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
-            observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window);
-            for (var j = 0u; j < p.n_settings; j++) {
-                let s = samples[j];
-                let arm = p.v_crit_lat[s.slot / 4u][s.slot % 4u];
-                if (o.fire[j / 4u][j % 4u] < 0.0 && setting_fires(s, tip, p.v_y_hat, arm, u)) {
+            // The accelerometer is read only while the observer's window lasts.
+            if (n <= p.observer_window) {
+                let a_y = imu_acc(obs.acc.y, p.acc_bias_y, p.acc_sigma, p.seed, n, 1u);
+                let a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
+                observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window);
+            }
+            unit_derive(&u, tip, p.v_y_hat);
+            for (var slot = 0u; slot < n_slots; slot++) {
+                if (count[slot] == 0u) {
+                    continue;
+                }
+                let arm = p.v_crit_lat[slot / 4u][slot % 4u];
+                let now = sweep_fired_count(first[slot], count[slot], fired[slot], tip, p.v_y_hat, arm, u);
+                let prefix = sweep_fires_prefix(samples[first[slot]].kind);
+                for (var k = fired[slot]; k < now; k++) {
+                    let j = sweep_index(first[slot], count[slot], k, prefix);
                     o.fire[j / 4u][j % 4u] = t;
                 }
+                fired[slot] = now;
             }
         }
         if (done) {

@@ -8,7 +8,7 @@ mod common;
 use rollmap::engine::{Backend, SensingBatch};
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::write_series;
-use rollmap::physics::detectors::{setting_fires, tip_geometry, Setting, UnitState, KIND_ENERGY};
+use rollmap::physics::detectors::{setting_fires, tip_geometry, unit_derive, Setting, UnitState, KIND_ENERGY};
 use rollmap::sensing::detector::Detector;
 use rollmap::sensing::ensemble::ensemble;
 use rollmap::sensing::outputs::write_outputs;
@@ -64,7 +64,8 @@ fn energy_criterion_fires_exactly_when_a_rigid_vehicle_tips() {
     for (f, rolls) in [(1.01, true), (0.99, false), (1.001, true), (0.999, false)] {
         let p0 = f * p_crit;
         assert_eq!(rigid_tips(tip.i_e, tip.weight, tip.b, tip.h, p0), rolls, "rigid vehicle at {f} x the critical rate");
-        let u = UnitState { phi_hat: 0.0, rate: p0, rate_f: p0, acc_f: 0.0, ..Default::default() };
+        let mut u = UnitState { phi_hat: 0.0, rate: p0, rate_f: p0, acc_f: 0.0, ..Default::default() };
+        unit_derive(&mut u, &tip, 0.0);
         assert_eq!(setting_fires(&k1, &tip, 0.0, 0.0, &u), rolls, "energy criterion k = 1 at {f} x the critical rate");
     }
 }

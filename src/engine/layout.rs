@@ -69,6 +69,7 @@ pub fn wgsl_constants() -> String {
          const STATUS_SETTLED: u32 = {STATUS_SETTLED}u;\n\
          const SPIN_SIDESLIP_RAD: f32 = {:?};\n\
          const MAX_FIRE_VEC4S: u32 = {}u;\n\
+         const MAX_DETECTORS: u32 = {}u;\n\
          const KIND_PHASE_PLANE: u32 = {KIND_PHASE_PLANE}u;\n\
          const KIND_ENERGY: u32 = {KIND_ENERGY}u;\n\
          const KIND_MAP_PRECRASH: u32 = {KIND_MAP_PRECRASH}u;\n\
@@ -80,6 +81,7 @@ pub fn wgsl_constants() -> String {
          const MANEUVER_FISHHOOK: u32 = {MANEUVER_FISHHOOK}u;\n{}{}",
         spin,
         MAX_FIRES / 4,
+        crate::physics::detectors::MAX_DETECTORS,
         crate::physics::effects::wgsl_effects(),
         super::specialization::wgsl_overrides()
     )

@@ -83,6 +83,12 @@ pub struct UnitState<T> {
     pub shear: T,
     /// ... complete (1) once the window has passed.
     pub observed: T,
+    /// Derived once per sample for every setting (unit_derive): the barrier
+    /// dH on the positive and the negative side [m] ...
+    pub barrier_pos: T,
+    pub barrier_neg: T,
+    /// ... and ln |v_y_hat| [ln m/s].
+    pub ln_v_y: T,
 }
 
 /// The simulated gyro x of sample `n` (docs/model.md "Sensors"): the true
@@ -166,6 +172,15 @@ pub fn barrier_height<T: Real>(tip: &Tip<T>, phi: T) -> T {
     (tip.b * tip.b + tip.h * tip.h).sqrt() - (tip.h * phi.cos() + tip.b * phi.sin())
 }
 
+/// What every setting reads of this sample, computed once (the settings loop
+/// is the kernel's hot path): the barrier on each side, ln |v_y_hat|.
+#[inline]
+pub fn unit_derive<T: Real>(u: &mut UnitState<T>, tip: &Tip<T>, v_y_hat: T) {
+    u.barrier_pos = barrier_height(tip, u.phi_hat);
+    u.barrier_neg = barrier_height(tip, -u.phi_hat);
+    u.ln_v_y = v_y_hat.abs().ln();
+}
+
 /// Phase plane, on the side it watches: rolling towards it (rate > 0), at a
 /// roll angle on that side (phi >= 0), with rate >= p0 (1 - phi / phi0).
 /// (Without the first two the line's negative part beyond phi0 fired while
@@ -175,10 +190,11 @@ pub fn phase_plane_fires<T: Real>(p0: T, phi0: T, rate: T, phi: T) -> bool {
     rate > T::zero() && phi >= T::zero() && rate >= p0 * (T::one() - phi / phi0)
 }
 
-/// Energy: rolling towards the edge with 0.5 I_e rate^2 >= k m g dH(phi).
+/// Energy: rolling towards the edge with 0.5 I_e rate^2 >= k m g dH(phi)
+/// (`barrier` = dH(phi) on the side watched).
 #[inline]
-pub fn energy_fires<T: Real>(tip: &Tip<T>, k: T, rate: T, phi: T) -> bool {
-    rate > T::zero() && T::c(0.5) * tip.i_e * rate * rate >= k * tip.weight * barrier_height(tip, phi)
+pub fn energy_fires<T: Real>(tip: &Tip<T>, k: T, rate: T, barrier: T) -> bool {
+    rate > T::zero() && T::c(0.5) * tip.i_e * rate * rate >= k * tip.weight * barrier
 }
 
 /// Map-based pre-crash: armed at event start when the observed lateral speed
@@ -195,7 +211,7 @@ pub fn map_precrash_fires<T: Real>(v_y_hat: T, v_crit_lat: T, margin: T, confirm
 /// w_shear shear, by the margin; then fires on a confirming roll rate. The
 /// fallback phase-plane line fires at any time.
 #[inline]
-pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, v_y_hat: T, arm_ref: T, u: &UnitState<T>, rate: T, phi: T) -> bool {
+pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, arm_ref: T, u: &UnitState<T>, rate: T, phi: T) -> bool {
     if phase_plane_fires(s.fallback_p0, s.fallback_phi0, rate, phi) {
         return true;
     }
@@ -203,7 +219,7 @@ pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, v_y_hat: T, arm_ref: T, 
         return false;
     }
     let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
-    v_y_hat.abs().ln() - z >= s.a && rate >= s.b
+    u.ln_v_y - z >= s.a && rate >= s.b
 }
 
 /// Time to rollover: the roll angle extrapolated with the filtered rate and
@@ -225,18 +241,20 @@ pub fn time_to_rollover_fires<T: Real>(tip: &Tip<T>, horizon: T, phi: T, rate: T
     reach >= tip.phi_tip
 }
 
-/// Whether setting `s` fires on the unit's state, watching both roll
-/// directions (a unit does not know to which side a vehicle will trip).
+/// Whether setting `s` fires on the unit's state (after unit_derive),
+/// watching both roll directions (a unit does not know to which side a
+/// vehicle will trip).
 #[inline]
 pub fn setting_fires<T: Real>(s: &Setting<T>, tip: &Tip<T>, v_y_hat: T, v_crit_lat: T, u: &UnitState<T>) -> bool {
     let mut d = T::one();
-    for _ in 0..2 {
+    for side in 0..2 {
         let (phi, rate) = (d * u.phi_hat, d * u.rate);
+        let barrier = if side == 0 { u.barrier_pos } else { u.barrier_neg };
         let fires = match s.kind {
             KIND_PHASE_PLANE => phase_plane_fires(s.a, s.b, rate, phi),
-            KIND_ENERGY => energy_fires(tip, s.a, rate, phi),
+            KIND_ENERGY => energy_fires(tip, s.a, rate, barrier),
             KIND_MAP_PRECRASH => map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate),
-            KIND_OBSERVER_PRECRASH => observer_precrash_fires(s, v_y_hat, v_crit_lat, u, rate, phi),
+            KIND_OBSERVER_PRECRASH => observer_precrash_fires(s, v_crit_lat, u, rate, phi),
             _ => time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f),
         };
         if fires {
@@ -245,6 +263,61 @@ pub fn setting_fires<T: Real>(s: &Setting<T>, tip: &Tip<T>, v_y_hat: T, v_crit_l
         d = -d;
     }
     false
+}
+
+/// Whether the settings of a sweep (ascending swept value) that fire at a
+/// sample are a prefix of it (a low value fires first: phase plane, energy,
+/// observer-armed) or a suffix (a high value fires first: map-based margin,
+/// time-to-rollover horizon). Every kind's criterion is monotone in its swept
+/// value, so one sweep needs a binary search, not a test per setting.
+#[inline]
+pub fn sweep_fires_prefix(kind: u32) -> bool {
+    kind != KIND_MAP_PRECRASH && kind != KIND_TIME_TO_ROLLOVER
+}
+
+/// Index in the settings of the `k`-th setting of the sweep `first..first + n`
+/// counted from its firing end.
+#[inline]
+pub fn sweep_index(first: usize, n: usize, k: usize, prefix: bool) -> usize {
+    if prefix {
+        first + k
+    } else {
+        first + n - 1 - k
+    }
+}
+
+/// How many settings of one detector's sweep (`settings[first..first + n]`,
+/// ascending swept value) have fired after this sample, `fired` having fired
+/// before: the firing end's settings, found by a binary search (one test
+/// when nothing new fires).
+pub fn sweep_fired_count<T: Real>(
+    settings: &[Setting<T>],
+    first: usize,
+    n: usize,
+    fired: usize,
+    tip: &Tip<T>,
+    v_y_hat: T,
+    arm: T,
+    u: &UnitState<T>,
+) -> usize {
+    if fired >= n {
+        return n;
+    }
+    let prefix = sweep_fires_prefix(settings[first].kind);
+    let fires = |k: usize| setting_fires(&settings[sweep_index(first, n, k, prefix)], tip, v_y_hat, arm, u);
+    if !fires(fired) {
+        return fired;
+    }
+    let (mut lo, mut hi) = (fired + 1, n);
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        if fires(mid - 1) {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    lo
 }
 
 #[cfg(test)]

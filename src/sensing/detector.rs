@@ -242,10 +242,17 @@ impl Detector {
         &self.spec.name
     }
 
-    /// The swept values (one: the file's own setting, when there is no sweep).
+    /// The swept values, ascending and distinct, as the kernel evaluates a
+    /// sweep (physics::detectors::sweep_fired_count); one, the file's own
+    /// setting, when there is no sweep.
     pub fn sweep_values(&self) -> Vec<f64> {
         match &self.spec.sweep {
-            Some(s) => s.values.values(),
+            Some(s) => {
+                let mut v = s.values.values();
+                v.sort_by(f64::total_cmp);
+                v.dedup();
+                v
+            }
             None => vec![self.base_value()],
         }
     }

@@ -6,7 +6,9 @@ use super::detector::Detector;
 use super::detector::DetectorKind;
 use super::map_lookup::SoilClass;
 use crate::measured::series::Series;
-use crate::physics::detectors::{observer_update, setting_fires, tip_geometry, unit_update, Setting, UnitState, KIND_PHASE_PLANE};
+use crate::physics::detectors::{
+    observer_update, setting_fires, tip_geometry, unit_derive, unit_update, Setting, UnitState, KIND_PHASE_PLANE,
+};
 use crate::physics::params::VehicleParams;
 use anyhow::Result;
 use serde::Serialize;
@@ -92,6 +94,7 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
                 n_acc += 1;
                 observer_update(&mut u, ay, az, vp.gravity, n_acc, window);
             }
+            unit_derive(&mut u, &tip, v_y_hat);
             if let Some(f) = &fallback {
                 if t_pp.is_none() && setting_fires(f, &tip, v_y_hat, 0.0, &u) {
                     t_pp = Some(t);

@@ -7,7 +7,8 @@
 //! Mirror of shaders/sensing_run.wgsl.
 
 use crate::physics::detectors::{
-    imu_acc, imu_gyro_x, observer_update, setting_fires, tip_geometry, unit_update, Setting, UnitState, MAX_DETECTORS,
+    imu_acc, imu_gyro_x, observer_update, sweep_fired_count, sweep_fires_prefix, sweep_index, tip_geometry, unit_derive, unit_update,
+    Setting, UnitState, MAX_DETECTORS,
 };
 use crate::physics::driver::{fishhook, sine_with_dwell, smoothed_step, speed_controller, Driver};
 use crate::physics::full::{full_driving_state, full_initial_state, full_observe, full_step};
@@ -205,6 +206,17 @@ pub fn run_sensing<T: Real>(
     let (acc_sigma, acc_by, acc_bz) = (T::c(unit.acc_noise_mps2), T::c(inst.acc_bias_mps2[0]), T::c(inst.acc_bias_mps2[1]));
     let mut u = UnitState::<T>::default();
     let mut check = EndCheck::default();
+    // Each detector's sweep (first setting, count; settings in slot order,
+    // ascending swept value) and how many of it have fired (its firing end).
+    let mut sweeps = [(0usize, 0usize); MAX_DETECTORS];
+    for (j, s) in settings.iter().enumerate() {
+        let e = &mut sweeps[s.slot as usize];
+        if e.1 == 0 {
+            e.0 = j;
+        }
+        e.1 += 1;
+    }
+    let mut fired = [0usize; MAX_DETECTORS];
     for k in 1..=end_step {
         let t = k as f64 * integ.dt_s;
         let mut drv = Driver::none();
@@ -242,13 +254,23 @@ pub fn run_sensing<T: Real>(
             let n = k / unit.sample_every;
             let g = imu_gyro_x(o.gyro.x, bias, sigma, range, inst.seed, n);
             unit_update(&mut u, g, bias_hat, dt, alpha);
-            let a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
-            let a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
-            observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window);
-            for (s, fire) in settings.iter().zip(out.fire_s.iter_mut()) {
-                if fire.is_none() && setting_fires(s, &tip, v_y_hat, v_crit[s.slot as usize], &u) {
-                    *fire = Some(t);
+            // The accelerometer is read only while the observer's window lasts.
+            if n <= unit.observer_window {
+                let a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
+                let a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
+                observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window);
+            }
+            unit_derive(&mut u, &tip, v_y_hat);
+            for (slot, &(first, n)) in sweeps.iter().enumerate() {
+                if n == 0 {
+                    continue;
                 }
+                let now = sweep_fired_count(settings, first, n, fired[slot], &tip, v_y_hat, v_crit[slot], &u);
+                let prefix = sweep_fires_prefix(settings[first].kind);
+                for k in fired[slot]..now {
+                    out.fire_s[sweep_index(first, n, k, prefix)] = Some(t);
+                }
+                fired[slot] = now;
             }
         }
         if let Some(end) = end {
