@@ -286,14 +286,13 @@ pub fn sweep_index(first: usize, n: usize, k: usize, prefix: bool) -> usize {
     }
 }
 
-/// How many settings of one detector's sweep (`settings[first..first + n]`,
+/// How many settings of one detector's sweep (`(first, n)`: `settings[first..first + n]`,
 /// ascending swept value) have fired after this sample, `fired` having fired
 /// before: the firing end's settings, found by a binary search (one test
 /// when nothing new fires).
 pub fn sweep_fired_count<T: Real>(
     settings: &[Setting<T>],
-    first: usize,
-    n: usize,
+    (first, n): (usize, usize),
     fired: usize,
     tip: &Tip<T>,
     v_y_hat: T,
@@ -368,5 +367,65 @@ mod tests {
         assert!(setting_fires(&s, &t, 0.0, 0.0, &on));
         // The mirror: a roll angle on the other side with a rate towards this one does not fire on this side's line.
         assert!(!phase_plane_fires(2.0, 0.7, 2.5, -0.05));
+    }
+
+    #[test]
+    fn a_sweeps_fired_settings_are_its_firing_end_for_every_kind() {
+        // The binary search of sweep_fired_count against testing every
+        // setting, over a grid of unit states, for a 16-value sweep of each kind.
+        let t = suv();
+        let kinds: [(u32, fn(f64) -> Setting<f64>); 5] = [
+            (KIND_PHASE_PLANE, |v| Setting::simple(KIND_PHASE_PLANE, 0, v * 2.5, v * 0.785)),
+            (KIND_ENERGY, |v| Setting::simple(KIND_ENERGY, 0, v, 0.0)),
+            (KIND_MAP_PRECRASH, |v| Setting::simple(KIND_MAP_PRECRASH, 0, v - 1.0, 1.5)),
+            (KIND_TIME_TO_ROLLOVER, |v| Setting::simple(KIND_TIME_TO_ROLLOVER, 0, 0.02 * v, 0.0)),
+            (KIND_OBSERVER_PRECRASH, |v| Setting {
+                obs_sink: -1.9,
+                obs_shear: 0.4,
+                fallback_p0: 5.0,
+                fallback_phi0: 1.5,
+                ..Setting::simple(KIND_OBSERVER_PRECRASH, 0, 0.3 * v - 1.0, 1.5)
+            }),
+        ];
+        let mut checked = 0;
+        for (kind, make) in kinds {
+            let sweep: Vec<Setting<f64>> = (0..16).map(|k| make(0.2 + 0.25 * k as f64)).collect();
+            let prefix = sweep_fires_prefix(kind);
+            let mut both_ends = (false, false);
+            for phi in [-0.9, -0.3, 0.0, 0.2, 0.5, 0.8, 1.1] {
+                for rate in [-4.0, -1.0, 0.5, 1.7, 3.0, 5.0] {
+                    for acc in [-20.0, 0.0, 15.0] {
+                        for (sink, observed) in [(0.5, 1.0), (1.1, 1.0), (0.9, 0.0)] {
+                            let mut u = UnitState {
+                                phi_hat: phi,
+                                rate,
+                                rate_f: rate,
+                                acc_f: acc,
+                                sink,
+                                shear: 6.0,
+                                observed,
+                                ..Default::default()
+                            };
+                            unit_derive(&mut u, &t, 5.0);
+                            let arm = if kind == KIND_MAP_PRECRASH { 4.5 } else { 1.2 };
+                            let n = sweep_fired_count(&sweep, (0, 16), 0, &t, 5.0, arm, &u);
+                            for k in 0..16 {
+                                let j = sweep_index(0, 16, k, prefix);
+                                assert_eq!(
+                                    setting_fires(&sweep[j], &t, 5.0, arm, &u),
+                                    k < n,
+                                    "kind {kind}, phi {phi}, rate {rate}, setting {j}: not the firing end"
+                                );
+                            }
+                            both_ends.0 |= n == 0;
+                            both_ends.1 |= n > 0 && n < 16;
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+            assert!(both_ends.0 && both_ends.1, "kind {kind}: the grid reaches no and some partial fires");
+        }
+        assert!(checked > 1000);
     }
 }

@@ -265,7 +265,7 @@ pub fn run_sensing<T: Real>(
                 if n == 0 {
                     continue;
                 }
-                let now = sweep_fired_count(settings, first, n, fired[slot], &tip, v_y_hat, v_crit[slot], &u);
+                let now = sweep_fired_count(settings, (first, n), fired[slot], &tip, v_y_hat, v_crit[slot], &u);
                 let prefix = sweep_fires_prefix(settings[first].kind);
                 for k in fired[slot]..now {
                     out.fire_s[sweep_index(first, n, k, prefix)] = Some(t);
