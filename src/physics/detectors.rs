@@ -374,7 +374,8 @@ mod tests {
         // The binary search of sweep_fired_count against testing every
         // setting, over a grid of unit states, for a 16-value sweep of each kind.
         let t = suv();
-        let kinds: [(u32, fn(f64) -> Setting<f64>); 5] = [
+        type Make = fn(f64) -> Setting<f64>;
+        let kinds: [(u32, Make); 5] = [
             (KIND_PHASE_PLANE, |v| Setting::simple(KIND_PHASE_PLANE, 0, v * 2.5, v * 0.785)),
             (KIND_ENERGY, |v| Setting::simple(KIND_ENERGY, 0, v, 0.0)),
             (KIND_MAP_PRECRASH, |v| Setting::simple(KIND_MAP_PRECRASH, 0, v - 1.0, 1.5)),
