@@ -98,6 +98,9 @@ fn observer_precrash_fires(s: DetectorSetting, arm_ref: f32, u: UnitState, rate:
     if (u.observed < 0.5) {
         return false;
     }
+    if (u.sink >= s.sink_lo && u.sink <= s.sink_hi && phase_plane_fires(s.soil_p0, s.soil_phi0, rate, phi)) {
+        return true;
+    }
     let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
     return u.ln_v_y - z >= s.a && rate >= s.b;
 }

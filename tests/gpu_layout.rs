@@ -171,7 +171,12 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
                 v_crit_lat
             ]
         );
-        check_struct!(&m, "DetectorSetting", GpuDetectorSetting, [kind, slot, a, b, obs_sink, obs_shear, fallback_p0, fallback_phi0]);
+        check_struct!(
+            &m,
+            "DetectorSetting",
+            GpuDetectorSetting,
+            [kind, slot, a, b, obs_sink, obs_shear, fallback_p0, fallback_phi0, soil_p0, soil_phi0, sink_lo, sink_hi]
+        );
         check_struct!(
             &m,
             "SensingOutcome",

@@ -298,3 +298,136 @@ fn the_shipped_precrash_map_is_what_its_study_gives() {
         );
     }
 }
+
+#[test]
+fn the_shipped_soil_class_map_is_what_its_study_gives() {
+    let Some(gpu) = common::gpu() else { return };
+    let study = rollmap::study::spec::Study::load(&studies().join("sensing-soil-map.toml")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    rollmap::study::run_study(&study, &gpu, None, Shard::whole(), tmp.path(), None, &mut |_| true).unwrap().unwrap();
+    let fresh = rollmap::study::outputs::read_map_csv(&tmp.path().join("map.csv")).unwrap();
+    let shipped = rollmap::study::outputs::read_map_csv(&studies().join("maps/soil-classes-yaw.csv")).unwrap();
+    assert_eq!(fresh.len(), shipped.len());
+    for (a, b) in fresh.iter().zip(&shipped) {
+        assert_eq!(
+            (a.c_s_npm, a.d_s_nspm, a.mu_sn, a.yaw_deg, a.status, a.v_crit_mps),
+            (b.c_s_npm, b.d_s_nspm, b.mu_sn, b.yaw_deg, b.status, b.v_crit_mps),
+            "studies/maps/soil-classes-yaw.csv is stale: regenerate it (studies/sensing-soil-map.toml says how)"
+        );
+    }
+}
+
+/// A study of soils on the soil-class map's grid (split by the soil
+/// checkerboard), kerb strikes and road maneuvers, with the shipped phase
+/// plane and observer-armed detectors.
+fn observer_study(dir: &Path) -> SensingStudy {
+    let pp = std::fs::read_to_string(studies().join("detectors/phase-plane.toml")).unwrap();
+    let map = studies().join("maps/soil-classes-yaw.csv");
+    let ob = std::fs::read_to_string(studies().join("detectors/observer-precrash.toml"))
+        .unwrap()
+        .replace("\"../maps/soil-classes-yaw.csv\"", &format!("{:?}", map.to_str().unwrap()));
+    std::fs::write(dir.join("phase-plane.toml"), pp).unwrap();
+    std::fs::write(dir.join("observer-precrash.toml"), ob).unwrap();
+    let text = "name = \"observer\"\nvehicle = \"scaled-suv\"\ndetectors = [\"phase-plane.toml\", \"observer-precrash.toml\"]\n\n\
+        [soil_trips]\nc_s_npm = [2800.0, 5600.0]\nd_s_nspm = [350.0, 500.0, 700.0]\nmu_sn = [0.0115, 0.0195]\n\
+        speed_mps = [3.5, 4.5, 5.5, 7.0, 8.5]\nyaw_deg = [0.0, 15.0]\n\n\
+        [misuse.step_steer]\nspeed_mps = [3.0, 5.0]\nsteer_deg = [-25.0, 25.0]\nt_end_s = 1.5\n\n\
+        [misuse.kerb_strike]\nspeed_mps = [1.4, 1.8, 2.2]\nyaw_deg = [0.0, 15.0]\n";
+    std::fs::write(dir.join("observer.toml"), text).unwrap();
+    SensingStudy::load(&dir.join("observer.toml")).unwrap()
+}
+
+#[test]
+fn the_soil_observer_tells_damping_apart_on_soils_it_was_not_fitted_on_and_the_combined_detector_stays_silent_on_kerb_strikes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let study = observer_study(tmp.path());
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: false });
+    let out = tmp.path().join("out");
+    let info = run_sensing_study(&study, &backend, Shard::whole(), &out, 4096, None, &mut |_| true).unwrap();
+    let s = write_outputs(&out, &study, &info.checkpoint).unwrap();
+    let ob = &s.observers[0];
+    println!(
+        "observer fitted on {} trips: sd {:.3}; on {} evaluation trips |d_S/d_S,true - 1| median {:.3} (90 %: {:.3}), v_crit median {:.3}",
+        ob.fit.n_fit, ob.fit.sigma, ob.soil_trips, ob.soil_median[1], ob.soil_p90[1], ob.v_crit_median
+    );
+    // The evaluation soils are not the fitted ones (the checkerboard), and
+    // guessing the middle damping (500 N s/m) for them would be off by 29 % or
+    // 43 %: the sinkage signature tells damping apart to well within that.
+    assert!(ob.fit.n_fit > 0 && ob.soil_trips > 0);
+    assert!(ob.soil_median[1] < 0.15, "the observer's damping estimate is off by a median {:.0} %", 100.0 * ob.soil_median[1]);
+    // Detection: the combined detector's tuned setting, on the evaluation part.
+    let (pp, comb) = (&s.detectors[0], &s.detectors[1]);
+    let (p, c) = (&pp.settings[pp.tuned], &comb.settings[comb.tuned]);
+    println!(
+        "phase plane {}: {} / {} in time, {} misuse; combined {}: {} / {} in time, {} misuse",
+        p.setting, p.in_time, p.rollovers, p.misuse_fires, c.setting, c.in_time, c.rollovers, c.misuse_fires
+    );
+    assert!(c.rollovers >= 10, "the evaluation part has rollovers");
+    assert!(c.in_time >= p.in_time, "the combined detector (phase plane as fallback) detects no fewer in time");
+    // Kerb strikes jolt the vehicle at roll rates a soil trip reaches only
+    // when it rolls; the observer tells them from soft-soil trips by their
+    // sinkage, so the combined detector's soft-soil line never fires on one.
+    let (_, merged) =
+        rollmap::sensing::evaluate::evaluate(&info.checkpoint.events, &study.detectors, &rollmap::sensing::outputs::columns(&study));
+    let comb_col = rollmap::sensing::outputs::columns(&study)[1][comb.tuned].0;
+    let kerbs: Vec<_> = merged.iter().filter(|e| e.condition.maneuver == "kerb_strike").collect();
+    assert_eq!(kerbs.len(), 6);
+    for e in &kerbs {
+        assert!(
+            e.features.is_some_and(|f| f[0] < ob.fit.soil_domain().0),
+            "kerb strike {} outside the observer's soft-soil domain",
+            e.condition.index
+        );
+        if e.label == Label::Misuse {
+            assert!(
+                e.fire_s[comb_col].is_none(),
+                "the combined detector fired on kerb strike {} ({} m/s)",
+                e.condition.index,
+                e.condition.speed_mps
+            );
+        }
+    }
+}
+
+#[test]
+fn the_tuned_combined_detector_on_a_series_reports_its_soil_estimate_and_lead() {
+    let tmp = tempfile::tempdir().unwrap();
+    let study = observer_study(tmp.path());
+    let backend = common::gpu().unwrap_or(Backend::Cpu { f64: false });
+    let out = tmp.path().join("out");
+    let info = run_sensing_study(&study, &backend, Shard::whole(), &out, 4096, None, &mut |_| true).unwrap();
+    write_outputs(&out, &study, &info.checkpoint).unwrap();
+    // A series at a soil off the map's grid (c_S 4800 N/m, mu_SN 0.017), made with synth-series' own noise and biases.
+    let soil = rollmap::io::SoilFile { c_s_npm: 4800.0, mu_sn: 0.017, ..common::sandbed() };
+    let runs = vec![("fast".to_string(), 8.0, 0.0), ("slow".to_string(), 3.5, 0.0)];
+    let series_dir = tmp.path().join("series");
+    write_series(&rollmap::measured::synth::SynthSpec { t_end_s: 2.0, ..common::synth_spec("off-grid", soil, runs, 4) }, &series_dir)
+        .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rollmap"))
+        .args([
+            "sensing",
+            "--series",
+            series_dir.to_str().unwrap(),
+            "--detector",
+            out.join("detector-observer-precrash.toml").to_str().unwrap(),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    println!("{}", serde_json::to_string_pretty(&v).unwrap());
+    for r in v["runs"].as_array().unwrap() {
+        // The bed's damping is 500 N s/m; the unit reads it through
+        // synth-series' accelerometer bias (up to 0.1 m/s^2) and noise.
+        let d = r["soil_estimate"]["d_s_nspm"].as_f64().expect("a soil estimate per run");
+        assert!((d / 500.0 - 1.0).abs() < 0.3, "{}: d_S estimate {d} N s/m for a 500 N s/m bed", r["id"]);
+        assert!(r["v_crit_hat_mps"].as_f64().is_some_and(|x| x > 0.0));
+        if r["rolled_over"] == serde_json::Value::Bool(true) {
+            assert_eq!(r["in_time"], serde_json::Value::Bool(true), "{}: the rollover is detected in time", r["id"]);
+        } else {
+            assert_eq!(r["fired"], serde_json::Value::Bool(false), "{}: silent on a run that did not roll over", r["id"]);
+        }
+    }
+    assert!(v["lead_over_phase_plane"]["rollovers"].as_u64().is_some());
+}

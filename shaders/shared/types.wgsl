@@ -293,6 +293,10 @@ struct DetectorSetting {
     obs_shear: f32,
     fallback_p0: f32,   // observer-armed: fallback phase plane [rad/s], [rad]
     fallback_phi0: f32,
+    soil_p0: f32,       // observer-armed: soft-soil line [rad/s], [rad] ...
+    soil_phi0: f32,
+    sink_lo: f32,       // ... where the sinkage feature lies in [sink_lo, sink_hi] [m/s^2]
+    sink_hi: f32,
 }
 
 // Per-instance outcome of a sensing run: the run's bookkeeping, the deadline,

@@ -549,6 +549,10 @@ impl GpuEngine {
                 obs_shear: s.obs_shear as f32,
                 fallback_p0: s.fallback_p0 as f32,
                 fallback_phi0: s.fallback_phi0 as f32,
+                soil_p0: s.soil_p0 as f32,
+                soil_phi0: s.soil_phi0 as f32,
+                sink_lo: s.sink_lo as f32,
+                sink_hi: s.sink_hi as f32,
             })
             .collect();
         if settings.is_empty() {

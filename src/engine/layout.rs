@@ -417,6 +417,10 @@ pub struct GpuDetectorSetting {
     pub obs_shear: f32,
     pub fallback_p0: f32,
     pub fallback_phi0: f32,
+    pub soil_p0: f32,
+    pub soil_phi0: f32,
+    pub sink_lo: f32,
+    pub sink_hi: f32,
 }
 
 /// Twin of WGSL `SensingOutcome`.

@@ -42,12 +42,33 @@ pub struct Setting<T> {
     /// Fallback phase plane: p0 [rad/s], phi0 [rad] (both 1e9: none).
     pub fallback_p0: T,
     pub fallback_phi0: T,
+    /// Soft-soil line: a phase plane (p0 [rad/s], phi0 [rad]; 1e9: none)
+    /// that fires once the observer has recognised a soft-soil trip, its
+    /// sinkage feature within [sink_lo, sink_hi] [m/s^2] (the fitted domain).
+    pub soil_p0: T,
+    pub soil_phi0: T,
+    pub sink_lo: T,
+    pub sink_hi: T,
 }
 
 impl<T: Real> Setting<T> {
     /// A setting of a kind that reads only `a` and `b`.
     pub fn simple(kind: u32, slot: u32, a: T, b: T) -> Self {
-        Setting { kind, slot, a, b, obs_sink: T::zero(), obs_shear: T::zero(), fallback_p0: T::zero(), fallback_phi0: T::zero() }
+        let z = T::zero();
+        Setting {
+            kind,
+            slot,
+            a,
+            b,
+            obs_sink: z,
+            obs_shear: z,
+            fallback_p0: z,
+            fallback_phi0: z,
+            soil_p0: z,
+            soil_phi0: z,
+            sink_lo: z,
+            sink_hi: z,
+        }
     }
     /// The setting in another precision.
     pub fn cast<U: Real>(&self) -> Setting<U> {
@@ -61,6 +82,10 @@ impl<T: Real> Setting<T> {
             obs_shear: c(self.obs_shear),
             fallback_p0: c(self.fallback_p0),
             fallback_phi0: c(self.fallback_phi0),
+            soil_p0: c(self.soil_p0),
+            soil_phi0: c(self.soil_phi0),
+            sink_lo: c(self.sink_lo),
+            sink_hi: c(self.sink_hi),
         }
     }
 }
@@ -205,8 +230,9 @@ pub fn map_precrash_fires<T: Real>(v_y_hat: T, v_crit_lat: T, margin: T, confirm
     v_y_hat.abs() >= v_crit_lat - margin && rate >= confirm
 }
 
-/// Observer-armed pre-crash (docs/sensing.md "Soil observer"): once the
-/// observer's window has passed, armed when ln |v_y_hat| exceeds its
+/// Observer-armed pre-crash (docs/sensing.md "Soil observer"): the
+/// fallback line at any time; once the observer's window has passed, the
+/// soft-soil line where the observer recognised a soft-soil trip, and armed when ln |v_y_hat| exceeds its
 /// estimate of ln of the critical lateral speed, arm_ref + w_sink sink +
 /// w_shear shear, by the margin; then fires on a confirming roll rate. The
 /// fallback phase-plane line fires at any time.
@@ -217,6 +243,9 @@ pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, arm_ref: T, u: &UnitStat
     }
     if u.observed < T::c(0.5) {
         return false;
+    }
+    if u.sink >= s.sink_lo && u.sink <= s.sink_hi && phase_plane_fires(s.soil_p0, s.soil_phi0, rate, phi) {
+        return true;
     }
     let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
     u.ln_v_y - z >= s.a && rate >= s.b

@@ -120,6 +120,13 @@ pub struct DetectorFile {
     /// setting tuned for it (the tuned file then holds its p0 and phi0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fallback: Option<String>,
+    /// ... and its soft-soil line: a phase plane (p0 [rad/s], phi0 [deg]) that
+    /// fires where the observer recognised a soft-soil trip like those it was
+    /// fitted on (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soil_p0_radps: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soil_phi0_deg: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer: Option<ObserverFit>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -207,6 +214,15 @@ impl Detector {
                     c.range("phi0_deg", need("phi0_deg", spec.phi0_deg)?, 1.0, 180.0)?;
                 }
                 c.positive("map_speed_max_mps", need("map_speed_max_mps", spec.map_speed_max_mps)?)?;
+                c.rule(
+                    "soil_p0_radps",
+                    spec.soil_p0_radps.is_some() == spec.soil_phi0_deg.is_some(),
+                    "the soft-soil line needs both soil_p0_radps and soil_phi0_deg (or neither)",
+                )?;
+                if let (Some(p0), Some(phi0)) = (spec.soil_p0_radps, spec.soil_phi0_deg) {
+                    c.positive("soil_p0_radps", p0)?;
+                    c.range("soil_phi0_deg", phi0, 1.0, 180.0)?;
+                }
                 let path = map_path(&spec.map)?;
                 let model = spec.model.unwrap_or(ModelKind::Full);
                 soil_map = Some(SoilMap::load(&path, model).map_err(|e| DataError::Field {
@@ -296,6 +312,11 @@ impl Detector {
             // A study's fallback detector is merged after the run (evaluate::merge_fallbacks).
             set.fallback_p0 = if s.fallback.is_some() { 1.0e9 } else { s.p0_radps.unwrap_or_default() };
             set.fallback_phi0 = if s.fallback.is_some() { 1.0e9 } else { s.phi0_deg.unwrap_or_default().to_radians() };
+            set.soil_p0 = s.soil_p0_radps.unwrap_or(1.0e9);
+            set.soil_phi0 = s.soil_phi0_deg.map(f64::to_radians).unwrap_or(1.0e9);
+            let (lo, hi) = self.observer().map(|o| o.soil_domain()).unwrap_or((1.0, -1.0));
+            set.sink_lo = lo;
+            set.sink_hi = hi;
         }
         set
     }
@@ -314,15 +335,19 @@ impl Detector {
             DetectorKind::Energy => format!("k {v:.3}"),
             DetectorKind::MapPrecrash => format!("margin {v:.2} m/s, confirm {:.2} rad/s", s.confirm_radps.unwrap_or_default()),
             DetectorKind::TimeToRollover => format!("horizon {v:.3} s"),
-            DetectorKind::ObserverPrecrash => match &s.fallback {
-                Some(f) => format!("margin {v:.2} sd, confirm {:.2} rad/s, fallback `{f}` (tuned)", s.confirm_radps.unwrap_or_default()),
-                None => format!(
-                    "margin {v:.2} sd, confirm {:.2} rad/s, fallback p0 {:.2} rad/s phi0 {:.1} deg",
-                    s.confirm_radps.unwrap_or_default(),
-                    s.p0_radps.unwrap_or_default(),
-                    s.phi0_deg.unwrap_or_default()
-                ),
-            },
+            DetectorKind::ObserverPrecrash => {
+                let fallback = match &s.fallback {
+                    Some(f) => format!("fallback `{f}` (tuned)"),
+                    None => {
+                        format!("fallback p0 {:.2} rad/s phi0 {:.1} deg", s.p0_radps.unwrap_or_default(), s.phi0_deg.unwrap_or_default())
+                    }
+                };
+                let soil = match (s.soil_p0_radps, s.soil_phi0_deg) {
+                    (Some(p0), Some(phi0)) => format!(", soft-soil line p0 {p0:.2} rad/s phi0 {phi0:.1} deg"),
+                    _ => String::new(),
+                };
+                format!("margin {v:.2} sd, confirm {:.2} rad/s, {fallback}{soil}", s.confirm_radps.unwrap_or_default())
+            }
         }
     }
 

@@ -28,8 +28,11 @@ pub struct ObserverFit {
     pub soil: [[f64; 3]; 3],
     /// Residual standard deviations of ln c_S, ln d_S, ln mu_SN [-].
     pub soil_sigma: [f64; 3],
-    /// Soil trips the fit used.
+    /// Soil trips the fit used ...
     pub n_fit: usize,
+    /// ... and the range of their sinkage feature [m/s^2] (the observer's
+    /// domain: a soft-soil trip like those it was fitted on).
+    pub sink_range: [f64; 2],
 }
 
 /// One fitted instance: features (sinkage, shear) [m/s^2], observed yaw
@@ -89,7 +92,8 @@ impl ObserverFit {
             *coef = [b[0], b[1], b[2]];
             *sd = e;
         }
-        Ok(ObserverFit { window_s, yaw_max_deg, ln_v_crit: [b[0], b[1], b[2], b[3]], sigma, soil, soil_sigma, n_fit: n })
+        let sink_range = samples.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |r, s| [r[0].min(s.features[0]), r[1].max(s.features[0])]);
+        Ok(ObserverFit { window_s, yaw_max_deg, ln_v_crit: [b[0], b[1], b[2], b[3]], sigma, soil, soil_sigma, n_fit: n, sink_range })
     }
 
     /// The per-instance part of ln of the critical lateral speed, c0 +
@@ -101,6 +105,13 @@ impl ObserverFit {
             return ARM_SENTINEL_MPS;
         }
         self.ln_v_crit[0] + self.ln_v_crit[3] * y + y.to_radians().cos().ln()
+    }
+
+    /// The sinkage range where the soft-soil line applies: the fitted range
+    /// widened by a quarter of its width on each side [m/s^2].
+    pub fn soil_domain(&self) -> (f64, f64) {
+        let w = 0.25 * (self.sink_range[1] - self.sink_range[0]);
+        (self.sink_range[0] - w, self.sink_range[1] + w)
     }
 
     /// The estimated critical sled speed [m/s] at features and observed yaw.

@@ -420,14 +420,22 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
     let tip_deg = crate::physics::detectors::tip_geometry(&crate::physics::params::VehicleParams::<f64>::from_file(&study.vehicle))
         .phi_tip
         .to_degrees();
-    let misuse =
-        |lo: f64| events.iter().filter(|e| e.label == crate::simulation::sensing_run::Label::Misuse && e.phi_max_deg.abs() >= lo).count();
+    // The hard misuse cases, per maneuver: runs that did not roll over but tipped far and fell back.
+    let deadline = study.unit.deadline_roll_deg;
     let _ = writeln!(
         o,
-        "The hard misuse cases: {} runs that did not roll over tipped beyond 20 deg, {} beyond the rigid tipping angle atan(b/h) = {tip_deg:.1} deg and fell back (a criterion that fires at the tipping angle, as the energy and time-to-rollover criteria do, cannot stay silent on those).",
-        misuse(20.0),
-        misuse(tip_deg)
+        "## Misuse runs\n\nRuns that did not roll over, per maneuver, and how far they tipped before falling back (a criterion that fires at the tipping angle atan(b/h) = {tip_deg:.1} deg, as the energy and time-to-rollover criteria do, cannot stay silent on those beyond it):\n\n| maneuver | misuse runs | beyond 20 deg | beyond the deadline {deadline} deg | beyond {tip_deg:.1} deg |\n| --- | --- | --- | --- | --- |"
     );
+    let mut kinds: Vec<&str> = events.iter().map(|e| e.condition.maneuver.as_str()).collect();
+    kinds.dedup();
+    kinds.sort();
+    kinds.dedup();
+    for k in kinds {
+        let m: Vec<&Event> =
+            events.iter().filter(|e| e.condition.maneuver == k && e.label == crate::simulation::sensing_run::Label::Misuse).collect();
+        let beyond = |lo: f64| m.iter().filter(|e| e.phi_max_deg.abs() >= lo).count();
+        let _ = writeln!(o, "| {k} | {} | {} | {} | {} |", m.len(), beyond(20.0), beyond(deadline), beyond(tip_deg));
+    }
     let _ = writeln!(o, "\nPictures: roc.png (in-time detection vs misuse fires over each sweep), margin.png (margins of the tuned settings). Tuned detectors: detector-NAME.toml.");
     o
 }
