@@ -118,7 +118,7 @@ fn print_summary(s: &rollmap::sensing::outputs::SensingSummary, dir: &std::path:
         println!("{}", serde_json::to_string_pretty(s)?);
         return Ok(());
     }
-    println!("wrote {}/events.csv, summary.md, report.json, roc.png, margin.png and detector-NAME.toml", dir.display());
+    println!("wrote {}/events.csv, summary.md, report.json, roc.png, margin.png, lead.png and detector-NAME.toml", dir.display());
     println!(
         "  {} instances ({} rollovers, {} misuse, {} undecided, {} diverged); {:.3e} instance-steps in {:.1} s = {:.3e} instance-steps/s on {}",
         s.instances,

@@ -1,5 +1,5 @@
 //! Sensing-study outputs: events.csv (one row per instance), summary.md,
-//! report.json, roc.png, margin.png and detector-NAME.toml per tuned
+//! report.json, roc.png, margin.png, lead.png and detector-NAME.toml per tuned
 //! detector (with the map it reads copied beside it). Written atomically.
 
 use super::detector::DetectorKind;
@@ -247,6 +247,15 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
     }
     plots::roc(&dir.join("roc.png"), &format!("{}: in-time detection vs misuse fires over each sweep", study.spec.name), &reports)?;
     plots::margins(&dir.join("margin.png"), &format!("{}: time margins of the tuned settings", study.spec.name), &reports)?;
+    if !leads.is_empty() {
+        let colour = |name: &str| study.detectors.iter().position(|d| d.name() == name).unwrap_or(0);
+        plots::leads(
+            &dir.join("lead.png"),
+            &format!("{}: lead of the pre-crash detectors over the phase plane", study.spec.name),
+            &leads,
+            &colour,
+        )?;
+    }
     write_atomic(&dir.join("summary.md"), summary_md(study, &summary, events).as_bytes())?;
     write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(summary)
@@ -436,6 +445,6 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
         let beyond = |lo: f64| m.iter().filter(|e| e.phi_max_deg.abs() >= lo).count();
         let _ = writeln!(o, "| {k} | {} | {} | {} | {} |", m.len(), beyond(20.0), beyond(deadline), beyond(tip_deg));
     }
-    let _ = writeln!(o, "\nPictures: roc.png (in-time detection vs misuse fires over each sweep), margin.png (margins of the tuned settings). Tuned detectors: detector-NAME.toml.");
+    let _ = writeln!(o, "\nPictures: roc.png (in-time detection vs misuse fires over each sweep), margin.png (margins of the tuned settings), lead.png (the pre-crash detectors' lead over the phase plane). Tuned detectors: detector-NAME.toml.");
     o
 }
