@@ -141,7 +141,7 @@ fn a_batch_above_the_binding_limit_is_split_or_refused_by_name() {
     // Traces are not split: under a limit below one trace's samples the batch is refused by name.
     let e = g.soil_trips(&Batch { trace: vec![0], ..batch.clone() }, None).unwrap_err().to_string();
     assert!(e.contains("samples (binding 5: trace samples (written)) buffer") && e.contains("whatever the batch size"), "{e}");
-    // The error of a batch too large for its buffers (here: a sensing outcome's 320 bytes).
+    // The error of a batch too large for its buffers (here: outcomes of 320 bytes).
     let e = rollmap::engine::gpu::check_buffer_sizes(32 * state, 90, &[("states", 90 * state, state), ("outcomes", 90 * 320, 320)])
         .unwrap_err();
     assert!(e.contains("outcomes buffer: a batch of 90 instances") && e.contains("the largest batch that fits is 17 instances"), "{e}");

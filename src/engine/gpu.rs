@@ -839,7 +839,7 @@ mod tests {
 
     #[test]
     fn a_buffer_above_the_binding_limit_names_itself_and_the_largest_batch() {
-        // 320 B of outcome per instance (a sensing outcome) under a 1 MiB limit.
+        // 320 B of outcome per instance under a 1 MiB limit.
         let limit = 1 << 20;
         assert!(check_buffer_sizes(limit, 3000, &[("states", 3000 * 176, 176), ("outcomes", 3000 * 320, 320)]).is_ok());
         let e = check_buffer_sizes(limit, 4000, &[("states", 4000 * 176, 176), ("outcomes", 4000 * 320, 320)]).unwrap_err();
