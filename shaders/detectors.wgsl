@@ -119,33 +119,33 @@ fn time_to_rollover_fires(tip: Tip, horizon: f32, phi: f32, rate: f32, acc: f32)
     return reach >= tip.phi_tip;
 }
 
+// Only the side the rate points to can fire (see the Rust twin).
 fn setting_fires(s: DetectorSetting, tip: Tip, v_y_hat: f32, v_crit_lat: f32, u: UnitState) -> bool {
-    var d = 1.0;
-    for (var side = 0u; side < 2u; side++) {
-        let phi = d * u.phi_hat;
-        let rate = d * u.rate;
-        var barrier = u.barrier_pos;
-        if (side == 1u) {
-            barrier = u.barrier_neg;
-        }
-        var fires = false;
-        if (s.kind == KIND_PHASE_PLANE) {
-            fires = phase_plane_fires(s.a, s.b, rate, phi);
-        } else if (s.kind == KIND_ENERGY) {
-            fires = energy_fires(tip, s.a, rate, barrier);
-        } else if (s.kind == KIND_MAP_PRECRASH) {
-            fires = map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate);
-        } else if (s.kind == KIND_OBSERVER_PRECRASH) {
-            fires = observer_precrash_fires(s, v_crit_lat, u, rate, phi);
-        } else {
-            fires = time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f);
-        }
-        if (fires) {
-            return true;
-        }
-        d = -d;
+    var towards = u.rate;
+    if (s.kind == KIND_TIME_TO_ROLLOVER) {
+        towards = u.rate_f;
     }
-    return false;
+    var d = 1.0;
+    var barrier = u.barrier_pos;
+    if (towards < 0.0) {
+        d = -1.0;
+        barrier = u.barrier_neg;
+    }
+    let phi = d * u.phi_hat;
+    let rate = d * u.rate;
+    if (s.kind == KIND_PHASE_PLANE) {
+        return phase_plane_fires(s.a, s.b, rate, phi);
+    }
+    if (s.kind == KIND_ENERGY) {
+        return energy_fires(tip, s.a, rate, barrier);
+    }
+    if (s.kind == KIND_MAP_PRECRASH) {
+        return map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate);
+    }
+    if (s.kind == KIND_OBSERVER_PRECRASH) {
+        return observer_precrash_fires(s, v_crit_lat, u, rate, phi);
+    }
+    return time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f);
 }
 
 fn sweep_fires_prefix(kind: u32) -> bool {

@@ -214,6 +214,10 @@ pub struct BenchArgs {
     /// candidate soils, GPU vs CPU reference (f64).
     #[arg(long)]
     pub series: Option<std::path::PathBuf>,
+    /// Benchmark the sensing kernel against the soil-trip kernel on the soil
+    /// trips of this sensing study (the same trips, side by side, best of --repeat).
+    #[arg(long)]
+    pub sensing: Option<std::path::PathBuf>,
     /// Vehicle of the soil-trip benchmark: a name known to rollmap or a vehicle file.
     #[arg(long, default_value = "scaled-suv")]
     pub vehicle: String,
@@ -247,6 +251,27 @@ fn bench_residual(a: &BenchArgs, dir: &std::path::Path) -> Result<()> {
 pub fn bench(a: BenchArgs) -> Result<()> {
     if let Some(dir) = &a.series {
         return bench_residual(&a, dir);
+    }
+    if let Some(file) = &a.sensing {
+        let study = rollmap::sensing::spec::SensingStudy::load(file)?;
+        let gpu = open_gpu()?;
+        let r = rollmap::sensing::bench::sensing_bench(&study, &gpu, a.repeat)?;
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+            return Ok(());
+        }
+        println!(
+            "sensing kernel   {} soil trips x {} settings: {:.3e} instance-steps/s\nsoil-trip kernel the same trips:           {:.3e} instance-steps/s\nratio sensing / soil trip: {:.2} ({:.3e} instance-steps each, best of {}, {})",
+            r.soil_trips,
+            r.settings,
+            r.sensing_instance_steps_per_s,
+            r.soil_trip_instance_steps_per_s,
+            r.ratio,
+            r.instance_steps as f64,
+            a.repeat.max(1),
+            r.backend
+        );
+        return Ok(());
     }
     let vehicle = VehicleFile::load(&a.vehicle)?;
     let gpu = open_gpu()?;

@@ -274,24 +274,24 @@ pub fn time_to_rollover_fires<T: Real>(tip: &Tip<T>, horizon: T, phi: T, rate: T
 /// watching both roll directions (a unit does not know to which side a
 /// vehicle will trip).
 #[inline]
+///
+/// Every criterion fires only rolling towards the side it watches (a rate,
+/// the filtered one for time to rollover, above zero; the confirm rates are
+/// positive), so only the side the rate points to is evaluated: the other
+/// cannot fire (`detectors_watch_both_sides` checks both).
 pub fn setting_fires<T: Real>(s: &Setting<T>, tip: &Tip<T>, v_y_hat: T, v_crit_lat: T, u: &UnitState<T>) -> bool {
-    let mut d = T::one();
-    for side in 0..2 {
-        let (phi, rate) = (d * u.phi_hat, d * u.rate);
-        let barrier = if side == 0 { u.barrier_pos } else { u.barrier_neg };
-        let fires = match s.kind {
-            KIND_PHASE_PLANE => phase_plane_fires(s.a, s.b, rate, phi),
-            KIND_ENERGY => energy_fires(tip, s.a, rate, barrier),
-            KIND_MAP_PRECRASH => map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate),
-            KIND_OBSERVER_PRECRASH => observer_precrash_fires(s, v_crit_lat, u, rate, phi),
-            _ => time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f),
-        };
-        if fires {
-            return true;
-        }
-        d = -d;
+    let towards = if s.kind == KIND_TIME_TO_ROLLOVER { u.rate_f } else { u.rate };
+    let positive = towards >= T::zero();
+    let d = if positive { T::one() } else { -T::one() };
+    let (phi, rate) = (d * u.phi_hat, d * u.rate);
+    let barrier = if positive { u.barrier_pos } else { u.barrier_neg };
+    match s.kind {
+        KIND_PHASE_PLANE => phase_plane_fires(s.a, s.b, rate, phi),
+        KIND_ENERGY => energy_fires(tip, s.a, rate, barrier),
+        KIND_MAP_PRECRASH => map_precrash_fires(v_y_hat, v_crit_lat, s.a, s.b, rate),
+        KIND_OBSERVER_PRECRASH => observer_precrash_fires(s, v_crit_lat, u, rate, phi),
+        _ => time_to_rollover_fires(tip, s.a, phi, d * u.rate_f, d * u.acc_f),
     }
-    false
 }
 
 /// Whether the settings of a sweep (ascending swept value) that fire at a

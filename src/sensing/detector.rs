@@ -178,7 +178,7 @@ impl Detector {
             DetectorKind::Energy => c.non_negative("k", need("k", spec.k)?)?,
             DetectorKind::MapPrecrash => {
                 c.finite("margin_mps", need("margin_mps", spec.margin_mps)?)?;
-                c.finite("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
+                c.positive("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
                 let m = spec.map.as_ref().ok_or_else(|| DataError::Field {
                     file: file.to_path_buf(),
                     field: "map".into(),
@@ -200,7 +200,7 @@ impl Detector {
             DetectorKind::TimeToRollover => c.positive("horizon_s", need("horizon_s", spec.horizon_s)?)?,
             DetectorKind::ObserverPrecrash => {
                 c.finite("margin_sd", need("margin_sd", spec.margin_sd)?)?;
-                c.finite("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
+                c.positive("confirm_radps", need("confirm_radps", spec.confirm_radps)?)?;
                 if spec.fallback.is_none() {
                     c.positive(
                         "p0_radps",

@@ -2,6 +2,7 @@
 //! in the sensing kernel over an ensemble of soil trips and misuse maneuvers;
 //! labels, deadlines, rates, ROC, tuned settings; detectors on measured series.
 
+pub mod bench;
 pub mod binomial;
 pub mod detector;
 pub mod ensemble;
