@@ -98,7 +98,7 @@ fn detector_modified(name: &str, find: &str, replace: &str) -> String {
 
 #[test]
 fn bad_detector_files_name_the_file_and_field() {
-    for f in ["phase-plane.toml", "energy.toml", "map-precrash.toml", "time-to-rollover.toml"] {
+    for f in ["phase-plane.toml", "energy.toml", "map-precrash.toml", "time-to-rollover.toml", "observer-precrash.toml"] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/detectors").join(f);
         rollmap::sensing::detector::Detector::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
     }
@@ -110,6 +110,28 @@ fn bad_detector_files_name_the_file_and_field() {
     assert!(e.contains("field `map`") && e.contains("no rows of model full at soil class") && e.contains("0.05"), "{e}");
     let e = detector_modified("time-to-rollover.toml", "horizon_s = 0.2\n", "");
     assert!(e.contains("horizon_s") && e.contains("required"), "{e}");
+    let e = detector_modified("observer-precrash.toml", "map_speed_max_mps = 14.0\n", "");
+    assert!(e.contains("map_speed_max_mps") && e.contains("required"), "{e}");
+    let e = detector_modified("observer-precrash.toml", "soil_phi0_deg = 85.0\n", "");
+    assert!(e.contains("field `soil_p0_radps`") && e.contains("both soil_p0_radps and soil_phi0_deg"), "{e}");
+    let e = detector_modified("observer-precrash.toml", "fallback = \"phase-plane\"\n", "");
+    assert!(e.contains("field `p0_radps`") && e.contains("without `fallback`"), "{e}");
+    let e = detector_modified("observer-precrash.toml", "confirm_radps = 2.0", "confirm_radps = 0.0");
+    assert!(e.contains("field `confirm_radps`"), "{e}");
+    let e = detector_modified("observer-precrash.toml", "map = \"../maps/soil-classes-yaw.csv\"", "map = \"../maps/none.csv\"");
+    assert!(e.contains("field `map`") && e.contains("none.csv"), "{e}");
+}
+
+#[test]
+fn a_sensing_study_whose_fallback_is_not_its_phase_plane_is_refused() {
+    let studies = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies");
+    let text = std::fs::read_to_string(studies.join("sensing-paper.toml")).unwrap();
+    let find = "\"detectors/phase-plane.toml\", ";
+    assert!(text.contains(find));
+    let tmp = tempfile::Builder::new().prefix(".bad-").suffix(".toml").tempfile_in(&studies).unwrap();
+    std::fs::write(tmp.path(), text.replacen(find, "", 1)).unwrap();
+    let e = rollmap::sensing::spec::SensingStudy::load(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains(".bad-") && e.contains("detectors") && e.contains("falls back on `phase-plane`"), "{e}");
 }
 
 #[test]
