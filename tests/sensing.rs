@@ -144,6 +144,16 @@ fn gpu_fire_times_match_the_cpu_reference() {
     assert!(share >= 0.99, "only {:.2} % of the fire times agree", 100.0 * share);
 }
 
+/// `rollmap sensing --series DIR --detector FILE --json`, parsed.
+fn series_json(series_dir: &Path, detector: &Path) -> serde_json::Value {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rollmap"))
+        .args(["sensing", "--series", series_dir.to_str().unwrap(), "--detector", detector.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
 /// A small study in `dir` with the given detector files (written there).
 fn small_study(dir: &Path, detectors: &[(&str, &str)]) -> SensingStudy {
     let mut names = vec![];
@@ -259,19 +269,7 @@ fn a_tuned_detector_on_synth_series_at_other_soils_and_speeds() {
         );
     }
     // The CLI's JSON form.
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rollmap"))
-        .args([
-            "sensing",
-            "--series",
-            series_dir.to_str().unwrap(),
-            "--detector",
-            out.join("detector-phase-plane.toml").to_str().unwrap(),
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = series_json(&series_dir, &out.join("detector-phase-plane.toml"));
     let runs = v["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 4);
     for r in runs {
@@ -403,19 +401,7 @@ fn the_tuned_combined_detector_on_a_series_reports_its_soil_estimate_and_lead() 
     let series_dir = tmp.path().join("series");
     write_series(&rollmap::measured::synth::SynthSpec { t_end_s: 2.0, ..common::synth_spec("off-grid", soil, runs, 4) }, &series_dir)
         .unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rollmap"))
-        .args([
-            "sensing",
-            "--series",
-            series_dir.to_str().unwrap(),
-            "--detector",
-            out.join("detector-observer-precrash.toml").to_str().unwrap(),
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = series_json(&series_dir, &out.join("detector-observer-precrash.toml"));
     println!("{}", serde_json::to_string_pretty(&v).unwrap());
     for r in v["runs"].as_array().unwrap() {
         // The bed's damping is 500 N s/m; the unit reads it through

@@ -537,24 +537,7 @@ impl GpuEngine {
                 }
             })
             .collect();
-        let mut settings: Vec<GpuDetectorSetting> = batch
-            .settings
-            .iter()
-            .map(|s| GpuDetectorSetting {
-                kind: s.kind,
-                slot: s.slot,
-                a: s.a as f32,
-                b: s.b as f32,
-                obs_sink: s.obs_sink as f32,
-                obs_shear: s.obs_shear as f32,
-                fallback_p0: s.fallback_p0 as f32,
-                fallback_phi0: s.fallback_phi0 as f32,
-                soil_p0: s.soil_p0 as f32,
-                soil_phi0: s.soil_phi0 as f32,
-                sink_lo: s.sink_lo as f32,
-                sink_hi: s.sink_hi as f32,
-            })
-            .collect();
+        let mut settings: Vec<GpuDetectorSetting> = batch.settings.iter().map(GpuDetectorSetting::of).collect();
         if settings.is_empty() {
             settings.push(GpuDetectorSetting::zeroed());
         }

@@ -443,6 +443,25 @@ pub struct GpuSensingOutcome {
 pub const BYTES_PER_INSTANCE: usize =
     std::mem::size_of::<GpuInstanceParams>() + std::mem::size_of::<GpuInstanceState>() + std::mem::size_of::<GpuInstanceOutcome>();
 
+impl GpuDetectorSetting {
+    pub fn of(s: &crate::physics::detectors::Setting<f64>) -> Self {
+        GpuDetectorSetting {
+            kind: s.kind,
+            slot: s.slot,
+            a: s.a as f32,
+            b: s.b as f32,
+            obs_sink: s.obs_sink as f32,
+            obs_shear: s.obs_shear as f32,
+            fallback_p0: s.fallback_p0 as f32,
+            fallback_phi0: s.fallback_phi0 as f32,
+            soil_p0: s.soil_p0 as f32,
+            soil_phi0: s.soil_phi0 as f32,
+            sink_lo: s.sink_lo as f32,
+            sink_hi: s.sink_hi as f32,
+        }
+    }
+}
+
 impl GpuVehicle {
     pub fn new(p: &VehicleParams<f32>, integ: &Integration) -> Self {
         let t = &p.tire;

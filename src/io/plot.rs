@@ -33,7 +33,8 @@ pub struct Panel {
     pub x_label: Option<String>,
 }
 
-const COLOURS: [RGBColor; 6] = [
+/// The line colours of every plot (one per series, in order).
+pub const COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),

@@ -57,6 +57,17 @@ pub fn target_v_crit(map: &SoilMap, soil: &SoilClass, yaw_deg: f64, censor_mps: 
     }
 }
 
+/// The fit sample of one instance: a soil trip of the soil grid that outlasted the window.
+pub fn fit_sample(map: &SoilMap, censor_mps: f64, c: &super::ensemble::Condition, features: Option<[f64; 2]>) -> Option<FitSample> {
+    let soil = SoilClass { c_s_npm: c.c_s_npm?, d_s_nspm: c.d_s_nspm?, mu_sn: c.mu_sn? };
+    Some(FitSample {
+        features: features?,
+        yaw_hat_deg: c.yaw_hat_deg,
+        v_crit_mps: target_v_crit(map, &soil, c.yaw_hat_deg, censor_mps),
+        soil,
+    })
+}
+
 fn least_squares(x: &DMatrix<f64>, y: &DVector<f64>) -> Result<(DVector<f64>, f64)> {
     let svd = x.clone().svd(true, true);
     let beta = svd.solve(y, 1e-12).map_err(|e| anyhow::anyhow!("observer fit: {e}"))?;

@@ -4,8 +4,8 @@
 
 use super::detector::DetectorKind;
 use super::evaluate::{evaluate, label_counts, lead, quantile, split_parts, DetectorReport, Event, LabelCounts, Lead};
-use super::map_lookup::{Lookup, SoilClass};
-use super::observer::{observer_errors, target_v_crit, FitSample, ObserverErrors};
+use super::map_lookup::Lookup;
+use super::observer::{fit_sample, observer_errors, FitSample, ObserverErrors};
 use super::plots;
 use super::run::SensingCheckpoint;
 use super::spec::{SensingStudy, SplitMethod};
@@ -37,19 +37,7 @@ pub struct SensingSummary {
 /// The observer's fit samples of the events of one part (soil trips that outlasted its window).
 pub fn observer_samples(d: &super::detector::Detector, events: &[Event]) -> Vec<FitSample> {
     let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { return vec![] };
-    events
-        .iter()
-        .filter_map(|e| {
-            let c = &e.condition;
-            let soil = SoilClass { c_s_npm: c.c_s_npm?, d_s_nspm: c.d_s_nspm?, mu_sn: c.mu_sn? };
-            Some(FitSample {
-                features: e.features?,
-                yaw_hat_deg: c.yaw_hat_deg,
-                v_crit_mps: target_v_crit(map, &soil, c.yaw_hat_deg, censor),
-                soil,
-            })
-        })
-        .collect()
+    events.iter().filter_map(|e| fit_sample(map, censor, &e.condition, e.features)).collect()
 }
 
 /// Each detector's setting columns in the events' fire times, with their swept values.

@@ -5,8 +5,7 @@
 
 use super::ensemble::{ensemble, Member};
 use super::evaluate::Event;
-use super::map_lookup::SoilClass;
-use super::observer::{target_v_crit, FitSample, ObserverFit};
+use super::observer::{fit_sample, FitSample, ObserverFit};
 use super::spec::SensingStudy;
 use crate::engine::{Backend, ProgressFn, SensingBatch};
 use crate::study::shard::{check_resume, check_shard_set, load_checkpoint, save_checkpoint, Shard, ShardPart};
@@ -101,20 +100,8 @@ pub fn fit_observers(study: &SensingStudy, backend: &Backend) -> Result<Vec<Opti
     for slot in slots {
         let d = &study.detectors[slot];
         let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { continue };
-        let samples: Vec<FitSample> = members
-            .iter()
-            .zip(&r.outcomes)
-            .filter_map(|(m, o)| {
-                let c = &m.condition;
-                let soil = SoilClass { c_s_npm: c.c_s_npm?, d_s_nspm: c.d_s_nspm?, mu_sn: c.mu_sn? };
-                Some(FitSample {
-                    features: o.features?,
-                    yaw_hat_deg: c.yaw_hat_deg,
-                    v_crit_mps: target_v_crit(map, &soil, c.yaw_hat_deg, censor),
-                    soil,
-                })
-            })
-            .collect();
+        let samples: Vec<FitSample> =
+            members.iter().zip(&r.outcomes).filter_map(|(m, o)| fit_sample(map, censor, &m.condition, o.features)).collect();
         let fit =
             ObserverFit::fit(&samples, study.observer_window_s(), map.yaw_max_deg()).with_context(|| format!("detector `{}`", d.name()))?;
         fits[slot] = Some(fit);
