@@ -112,8 +112,14 @@ fn bad_detector_files_name_the_file_and_field() {
     assert!(e.contains("horizon_s") && e.contains("required"), "{e}");
     let e = detector_modified("observer-precrash.toml", "map_speed_max_mps = 14.0\n", "");
     assert!(e.contains("map_speed_max_mps") && e.contains("required"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "soil_phi0_deg = 85.0\n", "");
+    let e = detector_modified("observer-precrash.toml", "soil_line = \"phase-plane\"\n", "soil_p0_radps = 4.7\n");
     assert!(e.contains("field `soil_p0_radps`") && e.contains("both soil_p0_radps and soil_phi0_deg"), "{e}");
+    let e = detector_modified(
+        "observer-precrash.toml",
+        "soil_line = \"phase-plane\"\n",
+        "soil_line = \"phase-plane\"\nsoil_p0_radps = 4.7\nsoil_phi0_deg = 85.0\n",
+    );
+    assert!(e.contains("field `soil_line`") && e.contains("not both"), "{e}");
     let e = detector_modified("observer-precrash.toml", "fallback = \"phase-plane\"\n", "");
     assert!(e.contains("field `p0_radps`") && e.contains("without `fallback`"), "{e}");
     let e = detector_modified("observer-precrash.toml", "confirm_radps = 2.0", "confirm_radps = 0.0");

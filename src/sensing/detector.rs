@@ -127,6 +127,12 @@ pub struct DetectorFile {
     pub soil_p0_radps: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soil_phi0_deg: Option<f64>,
+    /// ... or, in a sensing study, `soil_line`: the name of the study's
+    /// phase-plane detector, at its most sensitive setting with no misuse
+    /// fire among the tuning part's soft-soil trips (the tuned file then holds
+    /// it as soil_p0_radps, soil_phi0_deg).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soil_line: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer: Option<ObserverFit>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -218,6 +224,11 @@ impl Detector {
                     "soil_p0_radps",
                     spec.soil_p0_radps.is_some() == spec.soil_phi0_deg.is_some(),
                     "the soft-soil line needs both soil_p0_radps and soil_phi0_deg (or neither)",
+                )?;
+                c.rule(
+                    "soil_line",
+                    !(spec.soil_line.is_some() && spec.soil_p0_radps.is_some()),
+                    "give the soft-soil line as soil_line or as soil_p0_radps and soil_phi0_deg, not both",
                 )?;
                 if let (Some(p0), Some(phi0)) = (spec.soil_p0_radps, spec.soil_phi0_deg) {
                     c.positive("soil_p0_radps", p0)?;
@@ -312,6 +323,7 @@ impl Detector {
             // A study's fallback detector is merged after the run (evaluate::merge_fallbacks).
             set.fallback_p0 = if s.fallback.is_some() { 1.0e9 } else { s.p0_radps.unwrap_or_default() };
             set.fallback_phi0 = if s.fallback.is_some() { 1.0e9 } else { s.phi0_deg.unwrap_or_default().to_radians() };
+            // A study's soil line is merged after the run too (evaluate::evaluate).
             set.soil_p0 = s.soil_p0_radps.unwrap_or(1.0e9);
             set.soil_phi0 = s.soil_phi0_deg.map(f64::to_radians).unwrap_or(1.0e9);
             let (lo, hi) = self.observer().map(|o| o.soil_domain()).unwrap_or((1.0, -1.0));
@@ -342,8 +354,9 @@ impl Detector {
                         format!("fallback p0 {:.2} rad/s phi0 {:.1} deg", s.p0_radps.unwrap_or_default(), s.phi0_deg.unwrap_or_default())
                     }
                 };
-                let soil = match (s.soil_p0_radps, s.soil_phi0_deg) {
-                    (Some(p0), Some(phi0)) => format!(", soft-soil line p0 {p0:.2} rad/s phi0 {phi0:.1} deg"),
+                let soil = match (s.soil_p0_radps, s.soil_phi0_deg, &s.soil_line) {
+                    (Some(p0), Some(phi0), _) => format!(", soft-soil line p0 {p0:.2} rad/s phi0 {phi0:.1} deg"),
+                    (_, _, Some(name)) => format!(", soft-soil line `{name}` (tuned on soft-soil trips)"),
                     _ => String::new(),
                 };
                 format!("margin {v:.2} sd, confirm {:.2} rad/s, {fallback}{soil}", s.confirm_radps.unwrap_or_default())
@@ -354,9 +367,14 @@ impl Detector {
     /// The detector file of one tuned setting: the swept value folded into the
     /// parameters, no sweep, the map referenced as `map_ref`, a study's
     /// fallback detector replaced by its tuned line `fallback_line` (p0 [rad/s], phi0 [deg]).
-    pub fn tuned(&self, v: f64, map_ref: Option<String>, fallback_line: Option<(f64, f64)>) -> DetectorFile {
+    pub fn tuned(&self, v: f64, map_ref: Option<String>, fallback_line: Option<(f64, f64)>, soil_line: Option<(f64, f64)>) -> DetectorFile {
         let mut f = self.spec.clone();
         f.sweep = None;
+        if let Some((p0, phi0)) = soil_line {
+            f.soil_line = None;
+            f.soil_p0_radps = Some(p0);
+            f.soil_phi0_deg = Some(phi0);
+        }
         if let Some((p0, phi0)) = fallback_line {
             f.fallback = None;
             f.p0_radps = Some(p0);

@@ -89,6 +89,9 @@ pub struct DetectorReport {
     /// The tuned value is the sweep's first or last (`low` / `high`): the
     /// best setting may lie beyond the sweep.
     pub at_edge: Option<&'static str>,
+    /// A detector with a study's soil line: the phase-plane line chosen for
+    /// it (p0 [rad/s], phi0 [deg]), or none when no setting was clean.
+    pub soil_line: Option<(f64, f64)>,
 }
 
 /// Counts of the ensemble's labels.
@@ -164,7 +167,29 @@ fn report(d: &Detector, cols: &[(usize, f64)], events: &[Event]) -> DetectorRepo
         n if tuned == n - 1 => Some("high"),
         _ => None,
     };
-    DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuning, tuned, clean, at_edge }
+    DetectorReport { name: d.name().to_string(), kind: d.spec.kind, settings, tuning, tuned, clean, at_edge, soil_line: None }
+}
+
+/// The soft-soil line of an observer-armed detector `d` from the phase-plane
+/// detector `f`: of `f`'s sweep (ascending scale), the most sensitive setting
+/// with no misuse fire among the tuning part's runs inside the observer's
+/// soft-soil domain. Returns its column and its value.
+fn soil_line_column(d: &Detector, cols: &[(usize, f64)], events: &[Event]) -> Option<(usize, f64)> {
+    let (lo, hi) = d.observer()?.soil_domain();
+    let soft: Vec<&Event> =
+        events.iter().filter(|e| e.condition.part.tunes() && e.label == Label::Misuse && in_domain(e, lo, hi)).collect();
+    cols.iter().copied().find(|&(c, _)| soft.iter().all(|e| e.fire_s[c].is_none()))
+}
+
+fn in_domain(e: &Event, lo: f64, hi: f64) -> bool {
+    e.features.is_some_and(|f| f[0] >= lo && f[0] <= hi)
+}
+
+fn earlier(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, y) => x.or(y),
+    }
 }
 
 /// Every detector's sweep tuned on the tuning part and scored on the
@@ -172,23 +197,34 @@ fn report(d: &Detector, cols: &[(usize, f64)], events: &[Event]) -> DetectorRepo
 /// swept values. A detector with a `fallback` detector is evaluated after
 /// it: each of its fire times becomes the earlier of its own and the
 /// fallback's at the fallback's tuned setting (an OR of two online criteria
-/// is exactly that). Returns the reports and the events so merged.
+/// is exactly that), and, with a `soil_line`, of that phase plane's chosen
+/// setting where the observer saw a soft-soil trip (soil_line_column).
+/// Returns the reports and the events so merged.
 pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> (Vec<DetectorReport>, Vec<Event>) {
     let mut reports: Vec<DetectorReport> = detectors.iter().zip(columns).map(|(d, cols)| report(d, cols, events)).collect();
     let mut merged = events.to_vec();
+    let slot_of = |name: &Option<String>| name.as_ref().and_then(|n| detectors.iter().position(|x| x.name() == n));
     for (k, d) in detectors.iter().enumerate() {
-        let Some(f) = d.spec.fallback.as_ref().and_then(|name| detectors.iter().position(|x| x.name() == name)) else { continue };
-        let fallback_col = columns[f][reports[f].tuned].0;
+        let fallback = slot_of(&d.spec.fallback);
+        let soil = slot_of(&d.spec.soil_line);
+        if fallback.is_none() && soil.is_none() {
+            continue;
+        }
+        let fallback_col = fallback.map(|f| columns[f][reports[f].tuned].0);
+        let chosen = soil.and_then(|f| soil_line_column(d, &columns[f], events).map(|(c, v)| (f, c, v)));
+        let domain = d.observer().map(|o| o.soil_domain()).unwrap_or((1.0, -1.0));
         for e in merged.iter_mut() {
-            let fb = e.fire_s[fallback_col];
+            let fb = fallback_col.and_then(|c| e.fire_s[c]);
+            let sl = chosen.and_then(|(_, c, _)| if in_domain(e, domain.0, domain.1) { e.fire_s[c] } else { None });
             for &(c, _) in &columns[k] {
-                e.fire_s[c] = match (e.fire_s[c], fb) {
-                    (Some(a), Some(b)) => Some(a.min(b)),
-                    (a, b) => a.or(b),
-                };
+                e.fire_s[c] = earlier(earlier(e.fire_s[c], fb), sl);
             }
         }
         reports[k] = report(d, &columns[k], &merged);
+        reports[k].soil_line = chosen.and_then(|(f, _, v)| {
+            let t = detectors[f].tuned(v, None, None, None);
+            Some((t.p0_radps?, t.phi0_deg?))
+        });
     }
     (reports, merged)
 }

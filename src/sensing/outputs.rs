@@ -213,10 +213,10 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
         let fallback_line = d.spec.fallback.as_ref().and_then(|name| {
             let f = study.detectors.iter().position(|x| x.name() == name)?;
             let v = reports[f].settings[reports[f].tuned].value;
-            let t = study.detectors[f].tuned(v, None, None);
+            let t = study.detectors[f].tuned(v, None, None, None);
             Some((t.p0_radps?, t.phi0_deg?))
         });
-        let tuned = d.tuned(s.value, map_ref, fallback_line);
+        let tuned = d.tuned(s.value, map_ref, fallback_line, r.soil_line);
         let text = format!(
             "# Tuned by `rollmap sensing {}` ({}) on its tuning part; on the evaluation part: {} of {} rollovers in time ({}), {} of {} misuse runs fired on ({}){}{}; margin median {} ms, 5th percentile {} ms.\n{}",
             study.file.display(),
@@ -314,6 +314,18 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
             ms(t.margin_quantile_s(0.5)),
             ms(t.margin_quantile_s(0.05))
         );
+    }
+    for (r, d) in s.detectors.iter().zip(&study.detectors) {
+        if let Some(name) = &d.spec.soil_line {
+            match r.soil_line {
+                Some((p0, phi0)) => {
+                    let _ = writeln!(o, "\n`{}`: soft-soil line p0 {p0:.2} rad/s, phi0 {phi0:.1} deg: the most sensitive setting of `{name}` with no misuse fire among the tuning part's runs in the observer's soft-soil domain.", r.name);
+                }
+                None => {
+                    let _ = writeln!(o, "\n`{}`: no setting of `{name}` was free of misuse fires among the tuning part's soft-soil runs: no soft-soil line.", r.name);
+                }
+            }
+        }
     }
     for r in s.detectors.iter().filter(|r| r.at_edge.is_some()) {
         let _ = writeln!(o, "\n`{}`: {}.", r.name, edge_note(r).trim().trim_start_matches('(').trim_end_matches(')'));

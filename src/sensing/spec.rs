@@ -317,11 +317,11 @@ impl SensingStudy {
             detectors.push(det);
         }
         for d in &detectors {
-            if let Some(name) = &d.spec.fallback {
+            for name in d.spec.soil_line.iter().chain(d.spec.fallback.iter()) {
                 if !detectors.iter().any(|x| x.name() == name && x.spec.kind == super::detector::DetectorKind::PhasePlane) {
                     return Err(fail(
                         "detectors",
-                        format!("detector `{}` falls back on `{name}`, which is not a phase-plane detector of this study", d.name()),
+                        format!("detector `{}` falls back on `{name}` (fallback or soil_line), which is not a phase-plane detector of this study", d.name()),
                     ));
                 }
             }
