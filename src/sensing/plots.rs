@@ -13,38 +13,54 @@ use std::path::Path;
 pub fn roc(path: &Path, title: &str, reports: &[DetectorReport]) -> Result<()> {
     with_atomic_path(path, |tmp| {
         register_font();
-        let root = BitMapBackend::new(tmp, (1000, 760)).into_drawing_area();
+        let root = BitMapBackend::new(tmp, (1500, 760)).into_drawing_area();
         root.fill(&WHITE)?;
         let root = root.titled(title, ("sans-serif", 24))?;
-        let mut chart =
-            ChartBuilder::on(&root).margin(16).x_label_area_size(50).y_label_area_size(70).build_cartesian_2d(-2.0..102.0, -2.0..102.0)?;
-        chart
-            .configure_mesh()
-            .x_desc("misuse runs fired on [%]")
-            .y_desc("rollovers detected in time [%]")
-            .label_style(("sans-serif", 16))
-            .axis_desc_style(("sans-serif", 18))
-            .draw()?;
-        for (k, r) in reports.iter().enumerate() {
-            let c = COLOURS[k % COLOURS.len()];
-            let mut pts: Vec<(f64, f64)> = r.settings.iter().map(|s| (100.0 * s.misuse_rate(), 100.0 * s.detection_rate())).collect();
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-            let t = &r.settings[r.tuned];
-            let label = format!("{} (tuned: {:.1} % in time, {:.1} % misuse)", r.name, 100.0 * t.detection_rate(), 100.0 * t.misuse_rate());
+        // Left: the whole sweep; right: the corner where tuned settings sit
+        // (misuse 0-2 %, detection 50-100 %).
+        let (left, right) = root.split_horizontally(800);
+        for (area, (x, y), legend) in [(&left, ((-2.0, 102.0), (-2.0, 102.0)), true), (&right, ((-0.05, 2.0), (50.0, 100.5)), false)] {
+            let mut chart = ChartBuilder::on(area)
+                .margin(16)
+                .caption(if legend { "every setting" } else { "zoom: misuse below 2 %" }, ("sans-serif", 18))
+                .x_label_area_size(50)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
             chart
-                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))?;
-            chart.draw_series([Circle::new((100.0 * t.misuse_rate(), 100.0 * t.detection_rate()), 10, c.stroke_width(3))])?;
+                .configure_mesh()
+                .x_desc("misuse runs fired on [%]")
+                .y_desc("rollovers detected in time [%]")
+                .label_style(("sans-serif", 16))
+                .axis_desc_style(("sans-serif", 18))
+                .draw()?;
+            for (k, r) in reports.iter().enumerate() {
+                let c = COLOURS[k % COLOURS.len()];
+                let mut pts: Vec<(f64, f64)> = r.settings.iter().map(|s| (100.0 * s.misuse_rate(), 100.0 * s.detection_rate())).collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                let inside: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 <= x.1 && p.1 >= y.0).collect();
+                let t = &r.settings[r.tuned];
+                let label =
+                    format!("{} (tuned: {:.1} % in time, {:.2} % misuse)", r.name, 100.0 * t.detection_rate(), 100.0 * t.misuse_rate());
+                let line = chart.draw_series(LineSeries::new(if legend { pts.clone() } else { inside.clone() }, c.stroke_width(2)))?;
+                if legend {
+                    line.label(label).legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+                }
+                chart.draw_series(inside.iter().map(|&p| Circle::new(p, 4, c.filled())))?;
+                let tp = (100.0 * t.misuse_rate(), 100.0 * t.detection_rate());
+                if tp.0 <= x.1 && tp.1 >= y.0 {
+                    chart.draw_series([Circle::new(tp, 10, c.stroke_width(3))])?;
+                }
+            }
+            if legend {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 16))
+                    .position(SeriesLabelPosition::LowerRight)
+                    .draw()?;
+            }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()?;
         root.present()?;
         Ok(())
     })
