@@ -14,7 +14,7 @@ struct UnitState {
     observed: f32, // 1 once the window has passed
     barrier_pos: f32, // derived per sample (unit_derive): dH on each side [m]
     barrier_neg: f32,
-    ln_v_y: f32,      // ln |v_y_hat|
+    ln_v_y: f32,      // ln |v_y_hat|, set once at event start
 }
 
 fn imu_gyro_x(true_rate: f32, bias: f32, sigma: f32, range: f32, seed: u32, n: u32) -> f32 {
@@ -73,10 +73,9 @@ fn barrier_height(tip: Tip, phi: f32) -> f32 {
     return sqrt(tip.b * tip.b + tip.h * tip.h) - (tip.h * cos(phi) + tip.b * sin(phi));
 }
 
-fn unit_derive(u: ptr<function, UnitState>, tip: Tip, v_y_hat: f32) {
+fn unit_derive(u: ptr<function, UnitState>, tip: Tip) {
     (*u).barrier_pos = barrier_height(tip, (*u).phi_hat);
     (*u).barrier_neg = barrier_height(tip, -(*u).phi_hat);
-    (*u).ln_v_y = log(abs(v_y_hat));
 }
 
 fn phase_plane_fires(p0: f32, phi0: f32, rate: f32, phi: f32) -> bool {

@@ -86,7 +86,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // The run's bookkeeping in its own variable: naga's SPIR-V writer fails on
     // a pointer to a member of `o` passed to a function ("not cached").
     var run = o.run;
-    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed, 0.0, 0.0, 0.0);
+    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed, 0.0, 0.0, log(abs(p.v_y_hat)));
     let tip = tip_geometry();
     // Each detector's sweep (settings in slot order, ascending swept value)
     // and how many of it have fired: the fired ones are its firing end
@@ -146,7 +146,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 let a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
                 observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window);
             }
-            unit_derive(&u, tip, p.v_y_hat);
+            unit_derive(&u, tip);
             for (var slot = 0u; slot < n_slots; slot++) {
                 if (count[slot] == 0u) {
                     continue;

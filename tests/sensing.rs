@@ -65,7 +65,7 @@ fn energy_criterion_fires_exactly_when_a_rigid_vehicle_tips() {
         let p0 = f * p_crit;
         assert_eq!(rigid_tips(tip.i_e, tip.weight, tip.b, tip.h, p0), rolls, "rigid vehicle at {f} x the critical rate");
         let mut u = UnitState { phi_hat: 0.0, rate: p0, rate_f: p0, acc_f: 0.0, ..Default::default() };
-        unit_derive(&mut u, &tip, 0.0);
+        unit_derive(&mut u, &tip);
         assert_eq!(setting_fires(&k1, &tip, 0.0, 0.0, &u), rolls, "energy criterion k = 1 at {f} x the critical rate");
     }
 }

@@ -109,10 +109,10 @@ pub struct UnitState<T> {
     /// ... complete (1) once the window has passed.
     pub observed: T,
     /// Derived once per sample for every setting (unit_derive): the barrier
-    /// dH on the positive and the negative side [m] ...
+    /// dH on the positive and the negative side [m].
     pub barrier_pos: T,
     pub barrier_neg: T,
-    /// ... and ln |v_y_hat| [ln m/s].
+    /// ln |v_y_hat| [ln m/s], set once at event start (the observer's report does not change).
     pub ln_v_y: T,
 }
 
@@ -198,12 +198,11 @@ pub fn barrier_height<T: Real>(tip: &Tip<T>, phi: T) -> T {
 }
 
 /// What every setting reads of this sample, computed once (the settings loop
-/// is the kernel's hot path): the barrier on each side, ln |v_y_hat|.
+/// is the kernel's hot path): the barrier on each side.
 #[inline]
-pub fn unit_derive<T: Real>(u: &mut UnitState<T>, tip: &Tip<T>, v_y_hat: T) {
+pub fn unit_derive<T: Real>(u: &mut UnitState<T>, tip: &Tip<T>) {
     u.barrier_pos = barrier_height(tip, u.phi_hat);
     u.barrier_neg = barrier_height(tip, -u.phi_hat);
-    u.ln_v_y = v_y_hat.abs().ln();
 }
 
 /// Phase plane, on the side it watches: rolling towards it (rate > 0), at a
@@ -434,9 +433,10 @@ mod tests {
                                 sink,
                                 shear: 6.0,
                                 observed,
+                                ln_v_y: 5.0f64.ln(),
                                 ..Default::default()
                             };
-                            unit_derive(&mut u, &t, 5.0);
+                            unit_derive(&mut u, &t);
                             let arm = if kind == KIND_MAP_PRECRASH { 4.5 } else { 1.2 };
                             let n = sweep_fired_count(&sweep, (0, 16), 0, &t, 5.0, arm, &u);
                             for k in 0..16 {

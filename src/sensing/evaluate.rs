@@ -119,7 +119,7 @@ pub fn label_counts(events: &[Event]) -> LabelCounts {
 }
 
 /// The figures of the setting at `column` of the events' fire times.
-pub fn setting_stats(events: &[Event], column: usize, value: f64, setting: String) -> SettingStats {
+pub fn setting_stats(events: &[&Event], column: usize, value: f64, setting: String) -> SettingStats {
     let mut s =
         SettingStats { value, setting, rollovers: 0, in_time: 0, late: 0, missed: 0, misuse_runs: 0, misuse_fires: 0, margins_s: vec![] };
     for e in events {
@@ -150,15 +150,15 @@ pub fn setting_stats(events: &[Event], column: usize, value: f64, setting: Strin
 }
 
 /// The events of the tuning part and of the evaluation part.
-pub fn split_parts(events: &[Event]) -> (Vec<Event>, Vec<Event>) {
-    let tune = events.iter().filter(|e| e.condition.part.tunes()).cloned().collect();
-    let eval = events.iter().filter(|e| e.condition.part.evaluates()).cloned().collect();
+pub fn split_parts(events: &[Event]) -> (Vec<&Event>, Vec<&Event>) {
+    let tune = events.iter().filter(|e| e.condition.part.tunes()).collect();
+    let eval = events.iter().filter(|e| e.condition.part.evaluates()).collect();
     (tune, eval)
 }
 
 fn report(d: &Detector, cols: &[(usize, f64)], events: &[Event]) -> DetectorReport {
     let (tune_ev, eval_ev) = split_parts(events);
-    let stats = |ev: &[Event]| -> Vec<SettingStats> { cols.iter().map(|&(c, v)| setting_stats(ev, c, v, d.describe(v))).collect() };
+    let stats = |ev: &[&Event]| -> Vec<SettingStats> { cols.iter().map(|&(c, v)| setting_stats(ev, c, v, d.describe(v))).collect() };
     let (settings, tuning) = (stats(&eval_ev), stats(&tune_ev));
     let (tuned, clean) = tune(&tuning);
     let at_edge = match cols.len() {
@@ -265,7 +265,7 @@ pub struct Lead {
     pub shares: Vec<f64>,
 }
 
-pub fn lead(events: &[Event], early: (&str, usize), late: (&str, usize)) -> Lead {
+pub fn lead(events: &[&Event], early: (&str, usize), late: (&str, usize)) -> Lead {
     let mut l = Lead { early: early.0.into(), late: late.0.into(), both: 0, early_only: 0, late_only: 0, leads_s: vec![], shares: vec![] };
     for e in events.iter().filter(|e| e.label == Label::Rollover) {
         let deadline = e.t_deadline_s.or(e.t_rollover_s).unwrap_or(e.t_end_s);

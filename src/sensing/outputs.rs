@@ -35,7 +35,7 @@ pub struct SensingSummary {
 }
 
 /// The observer's fit samples of the events of one part (soil trips that outlasted its window).
-pub fn observer_samples(d: &super::detector::Detector, events: &[Event]) -> Vec<FitSample> {
+pub fn observer_samples(d: &super::detector::Detector, events: &[&Event]) -> Vec<FitSample> {
     let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { return vec![] };
     events.iter().filter_map(|e| fit_sample(map, censor, &e.condition, e.features)).collect()
 }

@@ -74,7 +74,7 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
         };
         let mut n_acc = 0u32;
         let mut t_pp = None;
-        let mut u = UnitState::<f64>::default();
+        let mut u = UnitState::<f64> { ln_v_y: v_y_hat.abs().ln(), ..Default::default() };
         let mut last_t: Option<f64> = None;
         let mut fire = None;
         let mut deadline = None;
@@ -94,7 +94,7 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
                 n_acc += 1;
                 observer_update(&mut u, ay, az, vp.gravity, n_acc, window);
             }
-            unit_derive(&mut u, &tip, v_y_hat);
+            unit_derive(&mut u, &tip);
             if let Some(f) = &fallback {
                 if t_pp.is_none() && setting_fires(f, &tip, v_y_hat, 0.0, &u) {
                     t_pp = Some(t);

@@ -204,7 +204,7 @@ pub fn run_sensing<T: Real>(
         features: None,
     };
     let (acc_sigma, acc_by, acc_bz) = (T::c(unit.acc_noise_mps2), T::c(inst.acc_bias_mps2[0]), T::c(inst.acc_bias_mps2[1]));
-    let mut u = UnitState::<T>::default();
+    let mut u = UnitState::<T> { ln_v_y: v_y_hat.abs().ln(), ..Default::default() };
     let mut check = EndCheck::default();
     // Each detector's sweep (first setting, count; settings in slot order,
     // ascending swept value) and how many of it have fired (its firing end).
@@ -260,7 +260,7 @@ pub fn run_sensing<T: Real>(
                 let a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
                 observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window);
             }
-            unit_derive(&mut u, &tip, v_y_hat);
+            unit_derive(&mut u, &tip);
             for (slot, &(first, n)) in sweeps.iter().enumerate() {
                 if n == 0 {
                     continue;
