@@ -32,6 +32,7 @@ struct FullRates {
     soil: array<SoilContact, 4>,
     relax: array<TireRelax, 4>,
     slide: f32,
+    stiff_points: bool,
 }
 
 // tire_relaxation of one wheel (Rill 2006): x_e' = lambda (x_ss - x_e).
@@ -53,6 +54,13 @@ struct WheelContact {
     soil: SoilContact,
     relax: TireRelax,
     slide: f32,
+    e_x: vec3<f32>,
+    e_y: vec3<f32>,
+    stiff_y: StiffDirection,
+    stiff_xt: StiffDirection,
+    stiff_xs: StiffDirection,
+    depth_y: f32,
+    depth_xs: f32,
 }
 
 // The full state in the shared per-instance buffer (the controller integral in pos.w).
@@ -142,6 +150,14 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     let rc = soil.effects.c_patch_npm;
     let rd = soil.effects.d_patch_nspm;
     out.relax = TireRelax(0.0, 0.0, rc / rd, rc / rd);
+    out.slide = 0.0;
+    out.e_x = vec3<f32>(0.0);
+    out.e_y = vec3<f32>(0.0);
+    out.stiff_y = no_stiff_direction();
+    out.stiff_xt = no_stiff_direction();
+    out.stiff_xs = no_stiff_direction();
+    out.depth_y = 0.0;
+    out.depth_xs = 0.0;
     var drive = 0.0;
     if (i >= 2u) {
         drive = drv.drive_torque * 0.5;
@@ -181,26 +197,51 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     }
     let tr = tire_relaxation(soil, out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
     let inv_spin = r_d * r_d / vehicle.wheel_spin_inertia;
-    let scale_x = implicit_scale(h * (tr.z * (corner.inv_m_x + inv_spin) + ks * corner.inv_m_x));
-    let scale_y = implicit_scale(h * (tr.w + ks + bd.y) * corner.inv_m_y);
-    let fx = tr.x * scale_x;
-    let fy = tr.y * scale_y;
-    let fsx = sh.x * scale_x;
-    let fsy = sh.y * scale_y;
+    let g_c = guide(i);
+    let m_travel = vehicle.wheel_mass * dot(g_c, g_c);
+    let gx = dot(guide_g, e_x);
+    let gy = dot(guide_g, e_y);
+    let inv_x = corner.inv_m_x + gx * gx / m_travel;
+    let inv_y = corner.inv_m_y + gy * gy / m_travel;
+    let share_x = implicit_share(h * (tr.z * (inv_x + inv_spin) + ks * inv_x));
+    let share_y = implicit_share(h * (tr.w + ks + bd.y) * inv_y);
+    let fx = tr.x;
+    let fy = tr.y;
     let mz = aligning_torque(sl.y, fy, cy.ss); // T7
     let my = rolling_resistance(sc.fz, st.spin[i]);
     let depth = shear_depths(z_s); // S4
     let f_tire = e_x * fx + e_y * fy + e_n * sc.fz;
-    let f_soil_x = e_x * fsx;
-    let f_soil_y = e_y * fsy;
-    let f_bull = e_y * (bd.x * scale_y); // at depth z_S / 2
+    let f_soil_x = e_x * sh.x;
+    let f_soil_y = e_y * sh.y;
+    let f_bull = e_y * bd.x; // at depth z_S / 2
     out.force = f_tire + f_soil_x + f_soil_y + f_bull;
     out.moment = cross(arm, f_tire) + cross(arm - e_n * depth.x, f_soil_x) + cross(arm - e_n * depth.y, f_soil_y)
         + cross(arm - e_n * depth.x, f_bull) + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
+    out.e_x = e_x;
+    out.e_y = e_y;
+    let e_g = guide_g / length(guide_g);
+    let rho = arm - rg;
+    out.stiff_y = stiff_direction(st.q, (tr.w + ks + bd.y) * share_y, e_y, e_g, rg, rho, 0.0);
+    out.stiff_xt = stiff_direction(st.q, tr.z * share_x, e_x, e_g, rg, rho, -r_d);
+    out.stiff_xs = stiff_direction(st.q, ks * share_x, e_x, e_g, rg, rho, 0.0);
+    let k_y = tr.w + ks + bd.y;
+    if (k_y > 0.0) {
+        out.depth_y = (ks * depth.y + bd.y * depth.x) / k_y;
+    }
+    out.depth_xs = depth.x;
     out.slide = abs(vy);
     return out;
+}
+
+// A contact direction d's Jacobian in the block-diagonal coordinates (the
+// CPU wheel_contact's closure): across the guide e on the chassis, along it
+// the wheel alone.
+fn stiff_direction(q: vec4<f32>, k: f32, d: vec3<f32>, e_g: vec3<f32>, rg: vec3<f32>, rho: vec3<f32>, spin: f32) -> StiffDirection {
+    let along = dot(e_g, d);
+    let perp = d - e_g * along;
+    return StiffDirection(k, quat_rotate_inv(q, perp), quat_rotate_inv(q, cross(rg, perp) + cross(rho, d)), along, spin);
 }
 
 // tire_relaxation's lag of a loaded wheel.
@@ -252,11 +293,10 @@ struct WheelTerms {
     wc: WheelContact,
 }
 
-fn wheel_terms(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -> WheelTerms {
+fn wheel_terms(st: FullState, wc: WheelContact, i: u32) -> WheelTerms {
     let ez_g = quat_rotate(st.q, vec3<f32>(0.0, 0.0, 1.0));
     let g_vec = gravity_vector();
     let wheel_mass = vehicle.wheel_mass;
-    let wc = wheel_contact(soil, st, drv, i, h);
     let rg = wc.centre;
     let len = length(guide(i));
     let e = wc.guide / len;
@@ -278,22 +318,59 @@ fn wheel_travel_acc(t: WheelTerms, acc: vec3<f32>, alpha_g: vec3<f32>, omega_g: 
 }
 
 fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates {
+    let c0 = wheel_contact(soil, st, drv, 0u, h);
+    let c1 = wheel_contact(soil, st, drv, 1u, h);
+    let c2 = wheel_contact(soil, st, drv, 2u, h);
+    let c3 = wheel_contact(soil, st, drv, 3u, h);
+    let none = VelocityChange(vec3<f32>(0.0), vec3<f32>(0.0));
+    let r = contact_rates(st, c0, c1, c2, c3, false, none, h);
+    if (!(r.stiff_points || wheel_is_stiff(c0) || wheel_is_stiff(c1) || wheel_is_stiff(c2) || wheel_is_stiff(c3))) {
+        return r;
+    }
+    let p = predict_velocity_change(st, c0, c1, c2, c3, r, h);
+    return contact_rates(
+        st,
+        corrected_contact(c0, p.du, p.dzw[0].x, p.dzw[0].y),
+        corrected_contact(c1, p.du, p.dzw[1].x, p.dzw[1].y),
+        corrected_contact(c2, p.du, p.dzw[2].x, p.dzw[2].y),
+        corrected_contact(c3, p.du, p.dzw[3].x, p.dzw[3].y),
+        true,
+        p.du,
+        h,
+    );
+}
+
+fn wheel_is_stiff(w: WheelContact) -> bool {
+    return w.stiff_y.k > 0.0 || w.stiff_xt.k > 0.0 || w.stiff_xs.k > 0.0;
+}
+
+fn contact_rates(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelContact, c3: WheelContact, corrected: bool, du: VelocityChange, h: f32) -> FullRates {
     let omega_g = quat_rotate(st.q, st.omega);
     let g_vec = gravity_vector();
-    let w0 = wheel_terms(soil, st, drv, 0u, h);
-    let w1 = wheel_terms(soil, st, drv, 1u, h);
-    let w2 = wheel_terms(soil, st, drv, 2u, h);
-    let w3 = wheel_terms(soil, st, drv, 3u, h);
+    let w0 = wheel_terms(st, c0, 0u);
+    let w1 = wheel_terms(st, c1, 1u);
+    let w2 = wheel_terms(st, c2, 2u);
+    let w3 = wheel_terms(st, c3, 3u);
     var force = w0.force + w1.force + w2.force + w3.force;
     var moment = w0.moment + w1.moment + w2.moment + w3.moment;
     var slide = max(max(w0.wc.slide, w1.wc.slide), max(w2.wc.slide, w3.wc.slide));
     var touching = w0.wc.soil.fz > 0.0 || w1.wc.soil.fz > 0.0 || w2.wc.soil.fz > 0.0 || w3.wc.soil.fz > 0.0;
+    var stiff_points = false;
     let n_points = vehicle.n_points;
     for (var j = 0u; j < n_points; j++) {
-        let rp = quat_rotate(st.q, vehicle.points[j].pos);
+        let point = vehicle.points[j].pos;
+        let rp = quat_rotate(st.q, point);
         let z = st.pos.z + rp.z;
         let v = st.vel + cross(omega_g, rp);
-        let f = chassis_point_force(z, v, h);
+        let pc = chassis_point_contact(z, v, h);
+        var f = pc.force;
+        stiff_points = stiff_points || pc.k > 0.0;
+        if (corrected) {
+            // Friction at the predicted velocity (implicit.wgsl), ground X and Y.
+            let dv = quat_rotate(st.q, du.lin + cross(du.ang, point));
+            f.x -= pc.k * dv.x;
+            f.y -= pc.k * dv.y;
+        }
         force += f;
         moment += cross(rp, f);
         if (z < 0.0) {
@@ -323,7 +400,69 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     rates.soil = array<SoilContact, 4>(w0.wc.soil, w1.wc.soil, w2.wc.soil, w3.wc.soil);
     rates.relax = array<TireRelax, 4>(w0.wc.relax, w1.wc.relax, w2.wc.relax, w3.wc.relax);
     rates.slide = settle_slide(slide, touching, across);
+    rates.stiff_points = stiff_points;
     return rates;
+}
+
+// The predicted change: chassis and each wheel's (travel rate, spin).
+struct PredictedChange {
+    du: VelocityChange,
+    dzw: array<vec2<f32>, 4>,
+}
+
+// A wheel's explicit acceleration along its guide (absolute).
+fn wheel_along_acc(st: FullState, wc: WheelContact, r: FullRates, z_ddot: f32, i: u32) -> f32 {
+    let len = length(guide(i));
+    let omega_g = quat_rotate(st.q, st.omega);
+    let alpha_g = quat_rotate(st.q, r.alpha);
+    let rg = wc.centre;
+    let a_att = r.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
+    return dot(a_att, wc.guide / len) + len * z_ddot;
+}
+
+// One wheel's block with its three stiff directions, eliminated from the system.
+fn wheel_stiff_block(sys: ptr<function, ImplicitSystem>, w: WheelContact, a_along: f32, spin_dot: f32, h: f32) -> WheelBlock {
+    var b = wheel_block(vehicle.wheel_mass, vehicle.wheel_spin_inertia, a_along, spin_dot, h);
+    add_wheel_stiff(sys, &b, w.stiff_y, h);
+    add_wheel_stiff(sys, &b, w.stiff_xt, h);
+    add_wheel_stiff(sys, &b, w.stiff_xs, h);
+    eliminate_wheel(sys, b);
+    return b;
+}
+
+fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelContact, c3: WheelContact, r: FullRates, h: f32) -> PredictedChange {
+    let mass = vec3<f32>(vehicle.mass, vehicle.mass, vehicle.mass_chassis);
+    var sys = implicit_system(mass, inertia_matrix(), quat_rotate_inv(st.q, r.acc), r.alpha, h);
+    let omega_g = quat_rotate(st.q, st.omega);
+    let n_points = vehicle.n_points;
+    for (var j = 0u; j < n_points; j++) {
+        let point = vehicle.points[j].pos;
+        let rp = quat_rotate(st.q, point);
+        let pc = chassis_point_contact(st.pos.z + rp.z, st.vel + cross(omega_g, rp), h);
+        if (pc.k > 0.0) {
+            add_stiff(&sys, point_direction(st.q, point, pc.k, vec3<f32>(1.0, 0.0, 0.0)), h);
+            add_stiff(&sys, point_direction(st.q, point, pc.k, vec3<f32>(0.0, 1.0, 0.0)), h);
+        }
+    }
+    let b0 = wheel_stiff_block(&sys, c0, wheel_along_acc(st, c0, r, r.wz_ddot.x, 0u), r.spin_dot.x, h);
+    let b1 = wheel_stiff_block(&sys, c1, wheel_along_acc(st, c1, r, r.wz_ddot.y, 1u), r.spin_dot.y, h);
+    let b2 = wheel_stiff_block(&sys, c2, wheel_along_acc(st, c2, r, r.wz_ddot.z, 2u), r.spin_dot.z, h);
+    let b3 = wheel_stiff_block(&sys, c3, wheel_along_acc(st, c3, r, r.wz_ddot.w, 3u), r.spin_dot.w, h);
+    let du = solve_chassis(sys);
+    return PredictedChange(du, array<vec2<f32>, 4>(wheel_change(b0, du), wheel_change(b1, du), wheel_change(b2, du), wheel_change(b3, du)));
+}
+
+fn corrected_contact(wc: WheelContact, du: VelocityChange, dz: f32, dw: f32) -> WheelContact {
+    let fy = wc.e_y * stiff_correction(wc.stiff_y, du, dz, dw);
+    let dxt = stiff_correction(wc.stiff_xt, du, dz, dw);
+    let fxt = wc.e_x * dxt;
+    let fxs = wc.e_x * stiff_correction(wc.stiff_xs, du, dz, dw);
+    let e_n = vec3<f32>(0.0, 0.0, 1.0);
+    var out = wc;
+    out.force = wc.force + fy + fxt + fxs;
+    out.moment = wc.moment + cross(wc.arm - e_n * wc.depth_y, fy) + cross(wc.arm, fxt) + cross(wc.arm - e_n * wc.depth_xs, fxs);
+    out.spin_torque = wc.spin_torque + wc.stiff_xt.spin * dxt;
+    return out;
 }
 
 fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32) -> FullRates {

@@ -52,6 +52,12 @@ fn inertia_apply(w: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(xx * w.x - xz * w.z, yy * w.y, zz * w.z - xz * w.x);
 }
 
+// The tensor as a matrix (Inertia::matrix).
+fn inertia_matrix() -> mat3x3<f32> {
+    let xz = vehicle.inertia_xz;
+    return mat3x3<f32>(vec3<f32>(vehicle.inertia_xx, 0.0, -xz), vec3<f32>(0.0, vehicle.inertia_yy, 0.0), vec3<f32>(-xz, 0.0, vehicle.inertia_zz));
+}
+
 fn inertia_solve(b: vec3<f32>) -> vec3<f32> {
     let xx = vehicle.inertia_xx;
     let yy = vehicle.inertia_yy;

@@ -30,6 +30,7 @@ struct SimplifiedRates {
     wz_ddot: vec2<f32>,
     soil: array<SoilContact, 2>,
     slide: f32,
+    stiff_points: bool,
 }
 
 // (Y, Z, v_Y, v_Z) of a chassis-frame roll-plane point relative to the CoG.
@@ -85,6 +86,9 @@ struct SideContact {
     slide: f32, // |v_Y| of the loaded patch, 0 unloaded
     fx: f32,
     centre: vec2<f32>, // wheel-pair centre relative to the CoG, ground frame
+    arm_z: f32,        // contact point's height relative to the CoG
+    stiff_y: StiffDirection,
+    k_x: f32,
 }
 
 // Contact of side j (0 left, 1 right), one wheel's tire and soil times two.
@@ -98,12 +102,12 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let centre_z = st.z + k.y;
     if (c < MIN_WHEEL_COS) {
         let sc = soil_contact(soil, vehicle.a1, vehicle.a2, vehicle.tire_damping, st.z_s[j], st.z_max[j], -1.0, 0.0);
-        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy, 0.0, no_stiff_direction(), 0.0);
     }
     let dz_geo = vehicle.r0 - centre_z / c;
     let sc = soil_contact(soil, vehicle.a1, vehicle.a2, vehicle.tire_damping, st.z_s[j], st.z_max[j], dz_geo, -vz_w / c); // S1, S2, T5
     if (sc.fz <= 0.0) {
-        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy);
+        return SideContact(0.0, 0.0, 0.0, sc, 0.0, 0.0, k.xy, 0.0, no_stiff_direction(), 0.0);
     }
     let r_s = (centre_z + st.z_s[j]) / c;
     let ay_arm = k.x + s * r_s;
@@ -112,22 +116,31 @@ fn side_contact(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h
     let q_load = sc.fz / fz_nom;
     let cy = curve_at_load(1u, q_load); // T2
     let v_t = abs(st.u) + vehicle.v_n;
-    let inv_m = 4.0 * (1.0 / vehicle.mass + vehicle.cog_height * vehicle.cog_height / vehicle.inertia_xx) + gt * gt / ((1.0 + gt * gt) * 2.0 * vehicle.wheel_mass);
+    let j_travel = c * gt - s;
+    let inv_m = 4.0 * (1.0 / vehicle.mass + vehicle.cog_height * vehicle.cog_height / vehicle.inertia_xx) + j_travel * j_travel / ((1.0 + gt * gt) * 2.0 * vehicle.wheel_mass);
     let f = lateral_force(-vy / v_t, cy); // T3, T4 at s_x = 0
     // The wheels roll freely (s_x = 0): their sliding velocity has no x part.
     let sh = shear_force(soil, st.z_s[j], sc.fz, fz_nom, shear_velocity_x(soil, st.u, st.u), vy); // S3
     let bd = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
-    let scale = implicit_scale(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
-    let fy_tire = 2.0 * f.x * scale;
-    let fy_soil = 2.0 * sh.y * scale;
-    let fy_bull = 2.0 * bd.x * scale;
+    let share = implicit_share(h * 2.0 * (f.y / v_t + sh.z + bd.y) * inv_m);
+    let fy_tire = 2.0 * f.x;
+    let fy_soil = 2.0 * sh.y;
+    let fy_bull = 2.0 * bd.x;
     let fz = 2.0 * sc.fz;
     let depth = shear_depths(st.z_s[j]);
     let moment = ay_arm * fz - az_arm * fy_tire - (az_arm - depth.y) * fy_soil - (az_arm - depth.x) * fy_bull;
     let r0 = vehicle.r0;
     let f_roll = 2.0 * rolling_resistance(sc.fz, st.u / r0) / r0;
-    let fx = 2.0 * sh.x * implicit_scale(h * 4.0 * sh.z / vehicle.mass) + f_roll;
-    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx, k.xy);
+    let fx = 2.0 * sh.x + f_roll;
+    let len = sqrt(1.0 + gt * gt);
+    let ey = j_travel / len;
+    let ez = (s * gt + c) / len;
+    let py = 1.0 - ey * ey;
+    let pz = -ez * ey;
+    let lin = vec3<f32>(c * py + s * pz, -s * py + c * pz, k.x * pz - k.y * py - (az_arm - k.y));
+    let stiff_y = StiffDirection(2.0 * (f.y / v_t + sh.z + bd.y) * share, lin, vec3<f32>(0.0), ey, 0.0);
+    let k_x = 2.0 * sh.z * implicit_share(h * 4.0 * sh.z / vehicle.mass);
+    return SideContact(fy_tire + fy_soil + fy_bull, fz, moment, sc, abs(vy), fx, k.xy, az_arm, stiff_y, k_x);
 }
 
 // One side's share of the chassis' forces and moment, and what its wheel
@@ -146,11 +159,10 @@ struct SideTerms {
     slide: f32,
 }
 
-fn side_terms(soil: SoilParams, st: SimplifiedState, s: f32, c: f32, j: u32, h: f32) -> SideTerms {
+fn side_terms(st: SimplifiedState, sc: SideContact, s: f32, c: f32, j: u32) -> SideTerms {
     let g_y = vehicle.lateral_field;
     let g_z = -vehicle.gravity;
     let m_pair = 2.0 * vehicle.wheel_mass;
-    let sc = side_contact(soil, st, s, c, j, h);
     let kin = sc.centre;
     let gt = side_guide_tan(j);
     let len = sqrt(1.0 + gt * gt);
@@ -182,11 +194,33 @@ fn side_travel_acc(st: SimplifiedState, r: SimplifiedRates, t: SideTerms) -> f32
 fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> SimplifiedRates {
     let s = sin(st.phi);
     let c = cos(st.phi);
+    let left = side_contact(soil, st, s, c, 0u, h);
+    let right = side_contact(soil, st, s, c, 1u, h);
+    let none = VelocityChange(vec3<f32>(0.0), vec3<f32>(0.0));
+    let r = plane_rates(st, left, right, s, c, false, none, 0.0, h);
+    if (!(r.stiff_points || left.stiff_y.k > 0.0 || right.stiff_y.k > 0.0 || left.k_x > 0.0 || right.k_x > 0.0)) {
+        return r;
+    }
+    let p = predict_plane_change(st, left, right, r, s, c, h);
+    return plane_rates(st, fix_side(left, p.du, p.dz.x, p.d_u), fix_side(right, p.du, p.dz.y, p.d_u), s, c, true, p.du, p.d_u, h);
+}
+
+// A side's contact with its stiff directions' forces at the predicted velocities.
+fn fix_side(sc: SideContact, du: VelocityChange, dz: f32, d_u: f32) -> SideContact {
+    let dy = stiff_correction(sc.stiff_y, du, dz, 0.0);
+    var out = sc;
+    out.fy = sc.fy + dy;
+    out.moment = sc.moment - sc.arm_z * dy;
+    out.fx = sc.fx - sc.k_x * d_u;
+    return out;
+}
+
+fn plane_rates(st: SimplifiedState, left_c: SideContact, right_c: SideContact, s: f32, c: f32, corrected: bool, du: VelocityChange, d_u: f32, h: f32) -> SimplifiedRates {
     let g_y = vehicle.lateral_field;
     let g_z = -vehicle.gravity;
     var rates: SimplifiedRates;
-    let left = side_terms(soil, st, s, c, 0u, h);
-    let right = side_terms(soil, st, s, c, 1u, h);
+    let left = side_terms(st, left_c, s, c, 0u);
+    let right = side_terms(st, right_c, s, c, 1u);
     var fy = left.fy + right.fy;
     var fz = left.fz + right.fz;
     var mx = left.mx + right.mx;
@@ -195,13 +229,22 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     rates.soil[1] = right.soil;
     var slide = max(left.slide, right.slide);
     var touching = left.soil.fz > 0.0 || right.soil.fz > 0.0;
+    var stiff_points = false;
     // A constant trip count (the pipeline's PLANE_POINTS, the vehicle's
     // outline; MAX_PLANE_POINTS with weight-0 padding in the generic kernel):
     // the compiler unrolls it, 2x cheaper on llvmpipe than a loop to a count in the uniform.
     for (var k = 0u; k < PLANE_POINTS; k++) {
         let pt = vehicle.plane[k];
         let kin = point_kinematics(st, s, c, pt.y, pt.z);
-        let f = chassis_point_force(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h) * pt.weight;
+        let pc = chassis_point_contact(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h);
+        var f = pc.force;
+        stiff_points = stiff_points || pc.k * pt.weight > 0.0;
+        if (corrected) {
+            // Friction at the predicted velocity (implicit.wgsl).
+            f.x -= pc.k * d_u;
+            f.y -= pc.k * (c * du.lin.x - s * du.lin.y - kin.y * du.lin.z);
+        }
+        f = f * pt.weight;
         fx += f.x;
         fy += f.y;
         fz += f.z;
@@ -213,6 +256,7 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     }
     // The roll plane's heading is x: the CoG's speed across it is v_y.
     rates.slide = settle_slide(slide, touching, st.vy);
+    rates.stiff_points = stiff_points;
     let f_cy = c * fy + s * fz;
     let f_cz = -s * fy + c * fz;
     let a_cy = f_cy / vehicle.mass + c * g_y + s * g_z;
@@ -223,6 +267,54 @@ fn simplified_rates(soil: SoilParams, st: SimplifiedState, h: f32) -> Simplified
     rates.ax = fx / vehicle.mass;
     rates.wz_ddot = vec2<f32>(side_travel_acc(st, rates, left), side_travel_acc(st, rates, right));
     return rates;
+}
+
+// The predicted change: roll plane (in the linear block), pairs' travel rates, forward speed.
+struct PlaneChange {
+    du: VelocityChange,
+    dz: vec2<f32>,
+    d_u: f32,
+}
+
+// Side j's wheel pair's explicit acceleration along its guide (absolute).
+fn side_along_acc(st: SimplifiedState, sc: SideContact, r: SimplifiedRates, s: f32, c: f32, j: u32) -> f32 {
+    let gt = side_guide_tan(j);
+    let len = sqrt(1.0 + gt * gt);
+    let kin = sc.centre;
+    let w2 = st.wx * st.wx;
+    let a_ty = r.ay - r.alpha * kin.y - w2 * kin.x;
+    let a_tz = r.az + r.alpha * kin.x - w2 * kin.y;
+    return (a_ty * (c * gt - s) + a_tz * (s * gt + c)) / len + len * r.wz_ddot[j];
+}
+
+// One side's block with its lateral stiff direction, eliminated from the system.
+fn side_stiff_block(sys: ptr<function, ImplicitSystem>, sc: SideContact, a_along: f32, h: f32) -> WheelBlock {
+    var b = wheel_block(2.0 * vehicle.wheel_mass, 1.0, a_along, 0.0, h);
+    add_wheel_stiff(sys, &b, sc.stiff_y, h);
+    eliminate_wheel(sys, b);
+    return b;
+}
+
+fn predict_plane_change(st: SimplifiedState, left: SideContact, right: SideContact, r: SimplifiedRates, s: f32, c: f32, h: f32) -> PlaneChange {
+    let mass = vec3<f32>(vehicle.mass, vehicle.mass_chassis, vehicle.inertia_xx);
+    let acc = vec3<f32>(c * r.ay + s * r.az, -s * r.ay + c * r.az, r.alpha);
+    let eye = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
+    var sys = implicit_system(mass, eye, acc, vec3<f32>(0.0), h);
+    var k_u = left.k_x + right.k_x;
+    for (var k = 0u; k < PLANE_POINTS; k++) {
+        let pt = vehicle.plane[k];
+        let kin = point_kinematics(st, s, c, pt.y, pt.z);
+        let pc = chassis_point_contact(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h);
+        if (pc.k * pt.weight > 0.0) {
+            k_u += pc.k * pt.weight;
+            add_stiff(&sys, StiffDirection(pc.k * pt.weight, vec3<f32>(c, -s, -kin.y), vec3<f32>(0.0), 0.0, 0.0), h);
+        }
+    }
+    let bl = side_stiff_block(&sys, left, side_along_acc(st, left, r, s, c, 0u), h);
+    let br = side_stiff_block(&sys, right, side_along_acc(st, right, r, s, c, 1u), h);
+    let du = solve_chassis(sys);
+    let d_u = h * vehicle.mass * r.ax / (vehicle.mass + h * k_u);
+    return PlaneChange(du, vec2<f32>(wheel_change(bl, du).x, wheel_change(br, du).x), d_u);
 }
 
 fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32) -> SimplifiedRates {

@@ -67,7 +67,12 @@ fn the_residual_kernel_gives_the_cpu_objective() {
 }
 
 /// The residual sums themselves: the GPU kernel against its CPU mirror
-/// (engine::cpu::residuals) in f32 and f64, job by job.
+/// (engine::cpu::residuals) in f32 and f64, job by job. A run that pivots
+/// on its wheels meets contact events whose timing a rounding error can
+/// shift by a step (a speed 1e-6 higher moves a sample's lateral
+/// acceleration by 0.3 m/s^2 there), so the floor of what precision alone
+/// does is the larger of CPU f32's own error and that of CPU f32 runs with
+/// the sled speed moved by +-1e-6; the GPU must stay within twice it.
 #[test]
 fn the_residual_kernel_matches_its_cpu_mirror() {
     let Some(g) = common::gpu() else { return };
@@ -82,26 +87,34 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
     write_series(&spec, tmp.path()).unwrap();
     let s = Series::load(tmp.path()).unwrap();
     let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
-    let mut jobs = vec![];
-    for (k, mu) in [0.5, 1.0, 2.0].iter().enumerate() {
-        let bed = rollmap::io::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };
-        for (i, run) in s.runs.iter().enumerate() {
-            let inst = rollmap::engine::Instance::new(&bed, run.entry.sled_speed_mps, run.entry.yaw_deg.to_radians());
-            jobs.push(rollmap::engine::ResidualJob { instance: inst, run: i, samples: p.lens[i] - k });
+    let batch_at = |speed_factor: f64| {
+        let mut jobs = vec![];
+        for (k, mu) in [0.5, 1.0, 2.0].iter().enumerate() {
+            let bed = rollmap::io::SoilFile { mu_sn: soil.mu_sn * mu, ..soil.clone() };
+            for (i, run) in s.runs.iter().enumerate() {
+                let inst = rollmap::engine::Instance::new(&bed, run.entry.sled_speed_mps * speed_factor, run.entry.yaw_deg.to_radians());
+                jobs.push(rollmap::engine::ResidualJob { instance: inst, run: i, samples: p.lens[i] - k });
+            }
         }
-    }
-    let batch = rollmap::engine::ResidualBatch { vehicle: p.vehicle.clone(), integ: p.integ, measured: p.measured_samples(), jobs };
+        rollmap::engine::ResidualBatch { vehicle: p.vehicle.clone(), integ: p.integ, measured: p.measured_samples(), jobs }
+    };
+    let batch = batch_at(1.0);
     let gpu = g.residuals(&batch).unwrap();
-    let c32 = Backend::Cpu { f64: false }.residuals(&batch).unwrap();
+    let f32_cpu = Backend::Cpu { f64: false };
+    let c32 = f32_cpu.residuals(&batch).unwrap();
     let c64 = Backend::Cpu { f64: true }.residuals(&batch).unwrap();
+    let (up, down) = (f32_cpu.residuals(&batch_at(1.0 + 1e-6)).unwrap(), f32_cpu.residuals(&batch_at(1.0 - 1e-6)).unwrap());
     for (j, ((a, b), c)) in gpu.iter().zip(&c32).zip(&c64).enumerate() {
         assert_eq!(a.n, b.n, "job {j}: samples per channel");
         assert!(!a.diverged && !b.diverged && !c.diverged);
         for ch in 0..6 {
             let (ga, fb, dc) = (a.sq[ch], b.sq[ch], c.sq[ch]);
-            let prec = (fb - dc).abs() / dc;
+            let floor = [fb, up[j].sq[ch], down[j].sq[ch]].iter().map(|x| (x - dc).abs() / dc).fold(0.0, f64::max);
             let err = (ga - dc).abs() / dc;
-            assert!(err <= 2.0 * prec + 1e-3, "job {j} channel {ch}: sum of squares GPU {ga} CPU f32 {fb} f64 {dc}");
+            assert!(
+                err <= 2.0 * floor + 1e-3,
+                "job {j} channel {ch}: sum of squares GPU {ga} CPU f32 {fb} f64 {dc} (precision floor {floor:.2e})"
+            );
         }
     }
 }

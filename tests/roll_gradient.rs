@@ -3,7 +3,7 @@
 //! and CoG heights imply (issue 13 item 3; src/analysis/roll_gradient.rs).
 
 mod common;
-use rollmap::analysis::roll_gradient::{formula_static_load, simulate_static_load};
+use rollmap::analysis::roll_gradient::{formula_static_load, simulate_static_load, simulate_static_load_with_step, tmeasy_axle_shares};
 use rollmap::physics::params::VehicleParams;
 use rollmap::simulation::soil_trip::ModelKind;
 
@@ -14,21 +14,30 @@ fn check(p: &VehicleParams<f64>, label: &str) {
         for model in [ModelKind::Full, ModelKind::Simplified] {
             let s = simulate_static_load(model, p, a_g * g, 4.0);
             let (gs, gf) = (s.roll_gradient_deg_per_g(g), f.roll_gradient_deg_per_g(g));
-            // The tires creep at a slip the implicit friction update sets, which
-            // shares the load almost equally (not by TMeasy's load sensitivity):
-            // the jacking is checked on the tire forces the simulation has.
+            // The jacking is checked on the tire forces the simulation has,
+            // and those against TMeasy: at each axle's common creep slip the
+            // outer tire carries 1.14x the inner at 0.1 g, 1.5x at 0.3 g (the
+            // degressive load sensitivity). The creep does not depend on the
+            // step (src/physics/implicit.rs).
             let j = formula_static_load(p, a_g * g, Some(&s.tire_fy_n));
+            let tm = tmeasy_axle_shares(p, &s.tire_fz_n, &s.tire_fy_n);
             println!(
-                "{label} {model:?} a_y {a_g} g: roll gradient {gs:.4} deg/g (formula {gf:.4}), lift {:.5} mm (formula {:.5}), outer/inner tire force {:.3}",
+                "{label} {model:?} a_y {a_g} g: roll gradient {gs:.4} deg/g (formula {gf:.4}), lift {:.5} mm (formula {:.5}), outer/inner tire force {:.3} (TMeasy {:.3})",
                 1e3 * s.lift_m,
                 1e3 * j.lift_m,
-                s.tire_fy_n[0] / s.tire_fy_n[1]
+                s.tire_fy_n[0] / s.tire_fy_n[1],
+                tm[0] / tm[1]
             );
+            for (i, (fs, ft)) in s.tire_fy_n.iter().zip(&tm).enumerate() {
+                assert!((fs / ft - 1.0).abs() < 0.005, "{label} {model:?} at {a_g} g: tire {i} force {fs} vs TMeasy {ft}");
+            }
             let sum: f64 = s.tire_fy_n.iter().sum();
             assert!((sum / (-p.mass * a_g * g) - 1.0).abs() < 1e-3, "the tires carry m a_y: {sum}");
             // The formula is linear in the roll angle (up to 3 deg here) and
-            // leaves out the O(theta^2) terms of the guides' tilt: 1 %.
-            assert!((gs / gf - 1.0).abs() < 0.01, "{label} {model:?} at {a_g} g: roll gradient {gs} vs formula {gf}");
+            // leaves out the O(theta^2) terms of the guides' tilt: 0.5 %
+            // (0.16 % at most; without the guides' turn with the body under
+            // the tires' unequal shares it was 1.1 % at 0.3 g).
+            assert!((gs / gf - 1.0).abs() < 0.005, "{label} {model:?} at {a_g} g: roll gradient {gs} vs formula {gf}");
             // The lift: the guides' tilt (roll centre) and the body's roll
             // turn the link forces along the guides; the formula takes the
             // loads from the linear load transfer: 2 %.
@@ -113,6 +122,28 @@ fn the_jacking_lift_is_the_difference_the_roll_centres_make() {
             if a_g > 0.2 {
                 assert!(jack > 0.0, "{model:?} at {a_g} g: the roll centres above the ground lift the body");
             }
+        }
+    }
+}
+
+/// The steady creep under a lateral load is the tires' own force law's,
+/// not the step's: halving h leaves the creep speed within 1 % and every
+/// tire force within 0.1 % (the force-scaling update made the steady force
+/// m_eff v / h, so the creep halved with h).
+#[test]
+fn static_creep_does_not_depend_on_the_step() {
+    let p = common::params::<f64>(&common::suv());
+    let a_y = 0.3 * p.gravity;
+    for model in [ModelKind::Full, ModelKind::Simplified] {
+        let (a, b) =
+            (simulate_static_load_with_step(model, &p, a_y, 3.0, 2.5e-4), simulate_static_load_with_step(model, &p, a_y, 3.0, 1.25e-4));
+        println!(
+            "{model:?}: creep {:.3e} m/s at h, {:.3e} m/s at h/2; tire forces at h {:?} N, at h/2 {:?} N",
+            a.creep_mps, b.creep_mps, a.tire_fy_n, b.tire_fy_n
+        );
+        assert!((a.creep_mps / b.creep_mps - 1.0).abs() < 0.01, "{model:?}: creep {} at h, {} at h/2", a.creep_mps, b.creep_mps);
+        for (i, (fa, fb)) in a.tire_fy_n.iter().zip(&b.tire_fy_n).enumerate() {
+            assert!((fa / fb - 1.0).abs() < 1e-3, "{model:?} tire {i}: {fa} at h, {fb} at h/2");
         }
     }
 }

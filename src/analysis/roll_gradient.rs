@@ -25,6 +25,11 @@ pub struct StaticLoad {
     /// Lateral tire forces (ground Y) of the four wheels, FL FR RL RR [N]
     /// (the simplified model: each side's force halved on its two wheels).
     pub tire_fy_n: [f64; 4],
+    /// Their wheel loads [N] (the formula: from the linear load transfer).
+    pub tire_fz_n: [f64; 4],
+    /// The CoG's lateral velocity at the end: the tires' steady creep [m/s]
+    /// (the formula: 0, it does not say).
+    pub creep_mps: f64,
 }
 
 impl StaticLoad {
@@ -38,9 +43,13 @@ impl StaticLoad {
 /// switched on at t = 0 for `t_s` seconds (the dampers settle it; the tires
 /// creep sideways at the slip their lateral force needs).
 pub fn simulate_static_load(model: ModelKind, p: &VehicleParams<f64>, a_y: f64, t_s: f64) -> StaticLoad {
+    simulate_static_load_with_step(model, p, a_y, t_s, crate::simulation::soil_trip::Integration::default().dt_s)
+}
+
+/// [`simulate_static_load`] with the step `h` [s].
+pub fn simulate_static_load_with_step(model: ModelKind, p: &VehicleParams<f64>, a_y: f64, t_s: f64, h: f64) -> StaticLoad {
     let p = VehicleParams { lateral_field: a_y, ..*p };
     let soil = SoilParams::<f64>::from_file(&SoilFile::rigid());
-    let h = 2.5e-4;
     let n = (t_s / h) as usize;
     match model {
         ModelKind::Full => {
@@ -49,8 +58,9 @@ pub fn simulate_static_load(model: ModelKind, p: &VehicleParams<f64>, a_y: f64, 
                 full_step(&p, &soil, &mut st, &Driver::none(), h);
             }
             let travel = (0..4).map(|i| st.wz[i] - p.corners[i].z0).sum::<f64>() / 4.0;
-            let tire_fy_n = std::array::from_fn(|i| wheel_contact(&p, &soil, &st, &Driver::none(), i, h).force.y);
-            StaticLoad { a_y_mps2: a_y, roll_rad: -roll_angle(&st.q), lift_m: -travel, tire_fy_n }
+            let wc: [_; 4] = std::array::from_fn(|i| wheel_contact(&p, &soil, &st, &Driver::none(), i, h));
+            let (tire_fy_n, tire_fz_n) = (wc.map(|w| w.force.y), wc.map(|w| w.force.z));
+            StaticLoad { a_y_mps2: a_y, roll_rad: -roll_angle(&st.q), lift_m: -travel, tire_fy_n, tire_fz_n, creep_mps: st.vel.y }
         }
         ModelKind::Simplified => {
             let mut st = simplified_initial_state(&p, 0.0, 0.0);
@@ -59,11 +69,40 @@ pub fn simulate_static_load(model: ModelKind, p: &VehicleParams<f64>, a_y: f64, 
             }
             let z0 = |j: usize| 0.5 * (p.corners[j].z0 + p.corners[j + 2].z0);
             let travel = (0..2).map(|j| st.wz[j] - z0(j)).sum::<f64>() / 2.0;
-            let side = |j: usize| 0.5 * side_contact(&p, &soil, &st, st.phi.sin(), st.phi.cos(), j, h).fy;
-            let tire_fy_n = [side(0), side(1), side(0), side(1)];
-            StaticLoad { a_y_mps2: a_y, roll_rad: -st.phi, lift_m: -travel, tire_fy_n }
+            let side: [_; 2] = std::array::from_fn(|j| side_contact(&p, &soil, &st, st.phi.sin(), st.phi.cos(), j, h));
+            let (fy, fz) = (side.map(|c| 0.5 * c.fy), side.map(|c| 0.5 * c.fz));
+            let (tire_fy_n, tire_fz_n) = ([fy[0], fy[1], fy[0], fy[1]], [fz[0], fz[1], fz[0], fz[1]]);
+            StaticLoad { a_y_mps2: a_y, roll_rad: -st.phi, lift_m: -travel, tire_fy_n, tire_fz_n, creep_mps: st.vy }
         }
     }
+}
+
+/// The lateral tire forces at the common creep slip that carries `total`
+/// (the wheels do not spin: s_y = -v_y / v_N); they push towards -Y.
+fn creep_forces<const N: usize>(loads: &[f64; N], total: f64, force: &dyn Fn(f64, f64) -> f64) -> [f64; N] {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if loads.iter().map(|&fz| force(mid, fz)).sum::<f64>() < total {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let sy = 0.5 * (lo + hi);
+    loads.map(|fz| -force(sy, fz))
+}
+
+/// TMeasy's lateral forces at the wheel loads `fz`, each axle's pair at the
+/// common creep slip that carries the axle's force in `fy` (the axles' shares
+/// are statics: the yaw moment balances): how the tires of an axle share its
+/// lateral load [N].
+pub fn tmeasy_axle_shares(p: &VehicleParams<f64>, fz: &[f64; 4], fy: &[f64; 4]) -> [f64; 4] {
+    let t = &p.tire;
+    let force = |sy: f64, fz: f64| lateral_force(sy, &curve_at_load(&t.y, fz / t.fz_nom)).0;
+    let front = creep_forces(&[fz[0], fz[1]], -(fy[0] + fy[1]), &force);
+    let rear = creep_forces(&[fz[2], fz[3]], -(fy[2] + fy[3]), &force);
+    [front[0], front[1], rear[0], rear[1]]
 }
 
 /// The same from the vehicle data, linear in the roll angle:
@@ -90,7 +129,11 @@ pub fn simulate_static_load(model: ModelKind, p: &VehicleParams<f64>, a_y: f64, 
 ///   F_y from TMeasy's lateral characteristic at the wheel loads at the
 ///   common creep slip that carries m a_y, or, given `tire_fy`, those forces
 ///   (the jacking is the suspension's answer to how the tires share the
-///   load); the loads from the tire roll: dF_z = K_t phi_t / (2 s) per wheel.
+///   load); the loads from the tire roll: dF_z = K_t phi_t / (2 s) per wheel;
+/// - the guides' turn with the body: across an axle the springs answer
+///   phi (|P_out| - |P_in|), which rolls the body back by
+///   (s / 2) phi (|P_out| - |P_in|) / K_s (solved with phi, the forces from a
+///   first round).
 pub fn formula_static_load(p: &VehicleParams<f64>, a_y: f64, tire_fy: Option<&[f64; 4]>) -> StaticLoad {
     let g = p.gravity;
     let s = p.track;
@@ -108,26 +151,28 @@ pub fn formula_static_load(p: &VehicleParams<f64>, a_y: f64, tire_fy: Option<&[f
     let m_d = m_s * d + 4.0 * m_w * (r_w - h_ra);
     let k_t = c_t * s * s - g * m * h_ra;
     let a = m_d / k_s;
-    let phi = a_y * (a + m * h / k_t) / (1.0 - g * (a + m_d / k_t));
-    let phi_t = (m * h * a_y + g * m_d * phi) / k_t;
-    // Load transfer per wheel, the same on both axles (half the tires' moment each).
-    let df = k_t * phi_t / (2.0 * s);
-    // Wheel loads: the left wheels (index 0, 2) are the outer, loaded ones.
-    let loads: [f64; 4] = std::array::from_fn(|i| c[i].load0 + if i % 2 == 0 { df } else { -df });
     let force = |sy: f64, fz: f64| lateral_force(sy, &curve_at_load(&t.y, fz / t.fz_nom)).0;
-    // Common creep slip carrying m a_y (the wheels do not spin: s_y = -v_y / v_N).
-    let (mut lo, mut hi) = (0.0, 1.0);
-    for _ in 0..100 {
-        let mid = 0.5 * (lo + hi);
-        if loads.iter().map(|&fz| force(mid, fz)).sum::<f64>() < m * a_y {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
+    // Two rounds: the tires' lateral forces depend on the loads, and their
+    // difference across an axle turns the body (the guides' tilt, below).
+    let (mut phi, mut kappa) = (0.0, 0.0);
+    let mut loads = [0.0; 4];
+    let mut tire_fy_n = [0.0; 4];
+    for _ in 0..2 {
+        phi = a_y * (a + m * h / k_t) / (1.0 - g * (a + m_d / k_t) - kappa / k_s);
+        let phi_t = (m * h * a_y + g * m_d * phi) / k_t;
+        // Load transfer per wheel, the same on both axles (half the tires' moment each).
+        let df = k_t * phi_t / (2.0 * s);
+        // Wheel loads: the left wheels (index 0, 2) are the outer, loaded ones.
+        loads = std::array::from_fn(|i| c[i].load0 + if i % 2 == 0 { df } else { -df });
+        tire_fy_n = tire_fy.copied().unwrap_or_else(|| creep_forces(&loads, m * a_y, &force));
+        // The guides turn with the body: a lateral link force P has the share
+        // phi P along its guide, which the spring answers, so across an axle
+        // the springs' forces differ by phi (|P_out| - |P_in|) more than the
+        // loads: the body rolls back by (s / 2) phi (|P_out| - |P_in|) / K_s
+        // per axle (second order; it counts once the tires share the load
+        // by their load sensitivity, 1.5 : 1 at 0.3 g).
+        kappa = 0.5 * s * (tire_fy_n[0] + tire_fy_n[2] - tire_fy_n[1] - tire_fy_n[3]);
     }
-    let sy = 0.5 * (lo + hi);
-    // The tires push towards -Y.
-    let tire_fy_n = tire_fy.copied().unwrap_or_else(|| loads.map(|fz| -force(sy, fz)));
     let mut lift = 0.0;
     for (i, ci) in c.iter().enumerate() {
         // The outer side's guides tilt towards +Y, the inner side's towards -Y.
@@ -139,5 +184,5 @@ pub fn formula_static_load(p: &VehicleParams<f64>, a_y: f64, tire_fy: Option<&[f
         let along0 = (ci.load0 - m_w * g) * theta.cos();
         lift -= (along - along0) / (4.0 * p.spring * theta.cos());
     }
-    StaticLoad { a_y_mps2: a_y, roll_rad: phi, lift_m: lift, tire_fy_n }
+    StaticLoad { a_y_mps2: a_y, roll_rad: phi, lift_m: lift, tire_fy_n, tire_fz_n: loads, creep_mps: 0.0 }
 }

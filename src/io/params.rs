@@ -64,9 +64,9 @@ impl<T: Real> VehicleParams<T> {
                 dz0: T::c(dz0[i]),
                 arb: T::c(arbs[i] / (s * s)),
                 inv_m_x: T::c(inv_m(r, [1.0, 0.0, 0.0])),
-                // A tilted guide lets the wheel itself give way sideways:
-                // its mobility sin^2(theta) / m_w adds to the chassis'.
-                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0]) + tilt[i / 2].powi(2) / (1.0 + tilt[i / 2].powi(2)) / mw),
+                // The chassis' part; the wheel's own along its guide is added
+                // where the guide's turn is known (full::wheel_contact).
+                inv_m_y: T::c(inv_m(r, [0.0, 1.0, 0.0])),
                 guide_tan: T::c(ys[i].signum() * tilt[i / 2]),
             }
         });

@@ -14,9 +14,12 @@
 //!
 //! `shaders/full.wgsl` mirrors this file function by function, in this order.
 
-use super::chassis_contact::chassis_point_force;
+use super::chassis_contact::{chassis_point_contact, point_direction};
 use super::driver::Driver;
-use super::implicit::implicit_scale;
+use super::implicit::{
+    add_stiff, add_wheel_stiff, eliminate_wheel, implicit_share, implicit_system, solve_chassis, stiff_correction, wheel_block,
+    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
+};
 use super::params::{Corner, VehicleParams};
 use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
 use super::soil::{
@@ -71,6 +74,8 @@ pub struct FullRates<T: Real> {
     /// What settling reads (Observation::slide, settle_slide): the fastest
     /// sliding of anything touching the ground [m/s].
     pub slide: T,
+    /// A chassis point's friction is stiff (implicit.rs).
+    pub stiff_points: bool,
 }
 
 /// tire_relaxation of one wheel (Rill 2006, first-order tire dynamics): the
@@ -107,6 +112,20 @@ pub struct WheelContact<T: Real> {
     pub relax: TireRelax<T>,
     /// |v_y| of the loaded patch [m/s] (0 unloaded).
     pub slide: T,
+    /// The patch's road-plane directions, ground frame.
+    pub e_x: Vector3<T>,
+    pub e_y: Vector3<T>,
+    /// Its stiff directions (implicit.rs): lateral (tire, soil, bulldozing
+    /// together), longitudinal tire (on the slip velocity: the spin feels
+    /// it) and longitudinal soil; slope 0 where explicit or unloaded.
+    pub stiff_y: StiffDirection<T>,
+    pub stiff_xt: StiffDirection<T>,
+    pub stiff_xs: StiffDirection<T>,
+    /// How far below the contact point the lateral and the longitudinal soil
+    /// corrections act (S4; the lateral one the stiffness-weighted depth of
+    /// its tire, soil and bulldozing parts) [m].
+    pub depth_y: T,
+    pub depth_xs: T,
 }
 
 impl<T: Real> Default for FullRates<T> {
@@ -119,6 +138,7 @@ impl<T: Real> Default for FullRates<T> {
             soil: [SoilContact::default(); 4],
             relax: [TireRelax::default(); 4],
             slide: T::zero(),
+            stiff_points: false,
         }
     }
 }
@@ -136,6 +156,13 @@ impl<T: Real> Default for WheelContact<T> {
             soil: SoilContact::default(),
             relax: TireRelax::default(),
             slide: T::zero(),
+            e_x: Vector3::zeros(),
+            e_y: Vector3::zeros(),
+            stiff_y: StiffDirection::default(),
+            stiff_xt: StiffDirection::default(),
+            stiff_xs: StiffDirection::default(),
+            depth_y: T::zero(),
+            depth_xs: T::zero(),
         }
     }
 }
@@ -263,11 +290,18 @@ pub fn wheel_contact<T: Real>(
         out.relax = tire_relax_lag(soil, f.fx, f.fy, f.kx / v_t, f.ky / v_t); // effect: tire_relaxation
     }
     let (tfx, tfy, kx, ky) = tire_relaxation(soil, &out.relax, st.x_e[i], st.y_e[i], f.fx, f.fy, f.kx / v_t, f.ky / v_t);
+    // Stiffness ratios h k / m_eff (tire: secant slope F/s / v_T on the
+    // slip velocity, which the wheel spin also feels; soil: |F_S| / |v|):
+    // their excess over X_EXPLICIT is implicit (implicit.rs).
+    // The wheel gives way along its guide too: (g . e)^2 / (m_w |g|^2),
+    // which grows as the body rolls (the guide turns towards the road).
     let inv_spin = r_d * r_d / p.wheel_spin_inertia;
-    let scale_x = implicit_scale(h * (kx * (c.inv_m_x + inv_spin) + ks * c.inv_m_x));
-    let scale_y = implicit_scale(h * (ky + ks + kb) * c.inv_m_y);
-    let (fx, fy) = (tfx * scale_x, tfy * scale_y);
-    let (fsx, fsy, fby) = (fsx * scale_x, fsy * scale_y, fby * scale_y);
+    let m_travel = p.wheel_mass * guide(c).norm_squared();
+    let (gx, gy) = (guide_g.dot(&e_x), guide_g.dot(&e_y));
+    let (inv_x, inv_y) = (c.inv_m_x + gx * gx / m_travel, c.inv_m_y + gy * gy / m_travel);
+    let share_x = implicit_share(h * (kx * (inv_x + inv_spin) + ks * inv_x));
+    let share_y = implicit_share(h * (ky + ks + kb) * inv_y);
+    let (fx, fy) = (tfx, tfy);
     let mz = aligning_torque(t, sy, fy, cy.ss); // T7
     let my = rolling_resistance(t, sc.fz, st.spin[i]);
     let (depth_x, depth_y) = shear_depths(z_s); // S4
@@ -283,8 +317,42 @@ pub fn wheel_contact<T: Real>(
         + e_n * mz;
     out.arm = arm;
     out.spin_torque = drive - r_d * fx + my;
+    out.e_x = e_x;
+    out.e_y = e_y;
+    // The sliding velocities' Jacobians in the coordinates whose mass is
+    // block-diagonal here: the chassis feels a contact force's part across
+    // the guide (at the contact) and its moment about the wheel centre; the
+    // part along the guide moves the wheel alone, whose velocity along the
+    // guide is a rate of its own (mass m_w); the spin feels the tire's x.
+    let zero = T::zero();
+    let e_g = guide_g / guide_g.norm();
+    let rho = arm - rg;
+    out.stiff_y = stiff_direction(&st.q, (ky + ks + kb) * share_y, &e_y, &e_g, &rg, &rho, zero);
+    out.stiff_xt = stiff_direction(&st.q, kx * share_x, &e_x, &e_g, &rg, &rho, -r_d);
+    out.stiff_xs = stiff_direction(&st.q, ks * share_x, &e_x, &e_g, &rg, &rho, zero);
+    let k_y = ky + ks + kb;
+    out.depth_y = if k_y > zero { (ks * depth_y + kb * depth_x) / k_y } else { zero };
+    out.depth_xs = depth_x;
     out.slide = vy.abs();
     out
+}
+
+/// A contact direction `d`'s Jacobian in the block-diagonal coordinates:
+/// its part across the unit guide `e_g` on the chassis (at the contact
+/// `rg + rho`, rg the wheel centre), its part along it on the wheel alone.
+#[inline]
+pub fn stiff_direction<T: Real>(
+    q: &Quat<T>,
+    k: T,
+    d: &Vector3<T>,
+    e_g: &Vector3<T>,
+    rg: &Vector3<T>,
+    rho: &Vector3<T>,
+    spin: T,
+) -> StiffDirection<T> {
+    let along = e_g.dot(d);
+    let perp = d - e_g * along;
+    StiffDirection { k, lin: quat_rotate_inv(q, &perp), ang: quat_rotate_inv(q, &(rg.cross(&perp) + rho.cross(d))), travel: along, spin }
 }
 
 /// tire_relaxation's lag of a loaded wheel: steady deflections of the
@@ -350,17 +418,9 @@ pub struct WheelTerms<T: Real> {
     pub wc: WheelContact<T>,
 }
 
-pub fn wheel_terms<T: Real>(
-    p: &VehicleParams<T>,
-    soil: &SoilParams<T>,
-    st: &FullState<T>,
-    drv: &Driver<T>,
-    i: usize,
-    h: T,
-) -> WheelTerms<T> {
+pub fn wheel_terms<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &WheelContact<T>, i: usize) -> WheelTerms<T> {
     let ez_g = quat_rotate(&st.q, &Vector3::z());
     let g_vec = gravity_vector(p);
-    let wc = wheel_contact(p, soil, st, drv, i, h);
     let rg = wc.centre;
     // The suspension force is per unit of z travel; along the unit guide
     // e it is fs / |g| (the same work over the guide's length |g| dz).
@@ -381,7 +441,7 @@ pub fn wheel_terms<T: Real>(
     let force = wc.force - e * f_along + e * fs_e + ez_g * g_perp.dot(&ez_g);
     // The wheel's spin takes its share of the angular momentum.
     let moment = wc.moment + rg.cross(&(e * (fs_e - f_along))) + rg.cross(&g_perp) - wc.axis * wc.spin_torque;
-    WheelTerms { force, moment, e, len, susp: fs, wc }
+    WheelTerms { force, moment, e, len, susp: fs, wc: *wc }
 }
 
 /// The wheel's travel acceleration z'' from its guide equation, once the
@@ -401,23 +461,58 @@ pub fn wheel_travel_acc<T: Real>(
     f_e / (p.wheel_mass * t.len)
 }
 
-/// The rates of every coordinate. The four corners are four calls of
-/// wheel_terms, not a loop, in the WGSL twin: llvmpipe keeps a loop-indexed
-/// local array in per-lane scratch memory, which made the kernel 2.9x slower.
+/// The rates of every coordinate: the contacts at this step's velocities,
+/// and where one is stiff, at the predicted next velocities (implicit.rs).
 pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
+    let wc: [WheelContact<T>; 4] = std::array::from_fn(|i| wheel_contact(p, soil, st, drv, i, h));
+    let r = contact_rates(p, st, &wc, None, h);
+    if !(r.stiff_points || wheel_is_stiff(&wc[0]) || wheel_is_stiff(&wc[1]) || wheel_is_stiff(&wc[2]) || wheel_is_stiff(&wc[3])) {
+        return r;
+    }
+    let (du, dzw) = predict_velocity_change(p, st, &wc, &r, h);
+    let wc: [WheelContact<T>; 4] = std::array::from_fn(|i| corrected_contact(&wc[i], &du, dzw[i].0, dzw[i].1));
+    contact_rates(p, st, &wc, Some(&du), h)
+}
+
+#[inline]
+pub fn wheel_is_stiff<T: Real>(w: &WheelContact<T>) -> bool {
+    let zero = T::zero();
+    w.stiff_y.k > zero || w.stiff_xt.k > zero || w.stiff_xs.k > zero
+}
+
+/// The rates from the wheels' contacts; the chassis points' friction at the
+/// predicted velocity change `du` where given. The four corners are four
+/// calls of wheel_terms, not a loop, in the WGSL twin: llvmpipe keeps a
+/// loop-indexed local array in per-lane scratch memory, which made the kernel 2.9x slower.
+pub fn contact_rates<T: Real>(
+    p: &VehicleParams<T>,
+    st: &FullState<T>,
+    wc: &[WheelContact<T>; 4],
+    du: Option<&VelocityChange<T>>,
+    h: T,
+) -> FullRates<T> {
     let omega_g = quat_rotate(&st.q, &st.omega);
     let g_vec = gravity_vector(p);
-    let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, soil, st, drv, i, h));
+    let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, st, &wc[i], i));
     let mut force = w[0].force + w[1].force + w[2].force + w[3].force;
     let mut moment = w[0].moment + w[1].moment + w[2].moment + w[3].moment;
     let zero = T::zero();
     let mut slide = w[0].wc.slide.max(w[1].wc.slide).max(w[2].wc.slide.max(w[3].wc.slide));
     let mut touching = w[0].wc.soil.fz > zero || w[1].wc.soil.fz > zero || w[2].wc.soil.fz > zero || w[3].wc.soil.fz > zero;
+    let mut stiff_points = false;
     for j in 0..p.n_points {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let z = st.pos.z + rp.z;
         let v = st.vel + omega_g.cross(&rp);
-        let f = chassis_point_force(p, z, &v, h);
+        let pc = chassis_point_contact(p, z, &v, h);
+        let mut f = pc.force;
+        stiff_points = stiff_points || pc.k > zero;
+        if let Some(du) = du {
+            // Friction at the predicted velocity (implicit.rs), ground X and Y.
+            let dv = quat_rotate(&st.q, &(du.lin + du.ang.cross(&p.points[j])));
+            f.x -= pc.k * dv.x;
+            f.y -= pc.k * dv.y;
+        }
         force += f;
         moment += rp.cross(&f);
         if z < zero {
@@ -445,6 +540,80 @@ pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &Full
         soil: std::array::from_fn(|i| w[i].wc.soil),
         relax: std::array::from_fn(|i| w[i].wc.relax),
         slide: super::chassis_contact::settle_slide(slide, touching, across),
+        stiff_points,
+    }
+}
+
+/// The explicit acceleration of a wheel along its guide (absolute: its
+/// attachment's plus its travel's), the rate the implicit system has for it.
+pub fn wheel_along_acc<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &WheelContact<T>, r: &FullRates<T>, i: usize) -> T {
+    let len = guide(&p.corners[i]).norm();
+    let (omega_g, alpha_g) = (quat_rotate(&st.q, &st.omega), quat_rotate(&st.q, &r.alpha));
+    let rg = wc.centre;
+    let a_att = r.acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
+    a_att.dot(&(wc.guide / len)) + len * r.wz_ddot[i]
+}
+
+/// One wheel's block (its mass along the guide, its spin inertia) with its
+/// three stiff directions, eliminated from the system.
+pub fn wheel_stiff_block<T: Real>(
+    p: &VehicleParams<T>,
+    sys: &mut ImplicitSystem<T>,
+    w: &WheelContact<T>,
+    a_along: T,
+    spin_dot: T,
+    h: T,
+) -> WheelBlock<T> {
+    let mut b = wheel_block(p.wheel_mass, p.wheel_spin_inertia, a_along, spin_dot, h);
+    add_wheel_stiff(sys, &mut b, &w.stiff_y, h);
+    add_wheel_stiff(sys, &mut b, &w.stiff_xt, h);
+    add_wheel_stiff(sys, &mut b, &w.stiff_xs, h);
+    eliminate_wheel(sys, &b);
+    b
+}
+
+/// The velocity change over the step with the stiff contacts implicit
+/// (implicit.rs): chassis (chassis frame) and each wheel's (velocity along
+/// its guide, spin).
+pub fn predict_velocity_change<T: Real>(
+    p: &VehicleParams<T>,
+    st: &FullState<T>,
+    wc: &[WheelContact<T>; 4],
+    r: &FullRates<T>,
+    h: T,
+) -> (VelocityChange<T>, [(T, T); 4]) {
+    let mass = Vector3::new(p.mass, p.mass, p.mass_chassis);
+    let mut sys = implicit_system(&mass, &p.inertia.matrix(), &quat_rotate_inv(&st.q, &r.acc), &r.alpha, h);
+    let omega_g = quat_rotate(&st.q, &st.omega);
+    for j in 0..p.n_points {
+        let rp = quat_rotate(&st.q, &p.points[j]);
+        let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
+        if pc.k > T::zero() {
+            add_stiff(&mut sys, &point_direction(&st.q, &p.points[j], pc.k, &Vector3::x()), h);
+            add_stiff(&mut sys, &point_direction(&st.q, &p.points[j], pc.k, &Vector3::y()), h);
+        }
+    }
+    let wb: [WheelBlock<T>; 4] =
+        std::array::from_fn(|i| wheel_stiff_block(p, &mut sys, &wc[i], wheel_along_acc(p, st, &wc[i], r, i), r.spin_dot[i], h));
+    let du = solve_chassis(&sys);
+    (du, std::array::from_fn(|i| wheel_change(&wb[i], &du)))
+}
+
+/// A wheel's contact with its stiff directions' forces at the predicted
+/// velocities (`dz`: the wheel's velocity change along its guide), each where its force acts (the tire's at the contact point,
+/// the soil's below it, S4; the spin feels the tire's).
+pub fn corrected_contact<T: Real>(wc: &WheelContact<T>, du: &VelocityChange<T>, dz: T, dw: T) -> WheelContact<T> {
+    let fy = wc.e_y * stiff_correction(&wc.stiff_y, du, dz, dw);
+    let dxt = stiff_correction(&wc.stiff_xt, du, dz, dw);
+    let fxt = wc.e_x * dxt;
+    let fxs = wc.e_x * stiff_correction(&wc.stiff_xs, du, dz, dw);
+    let e_n = Vector3::z();
+    let moment = (wc.arm - e_n * wc.depth_y).cross(&fy) + wc.arm.cross(&fxt) + (wc.arm - e_n * wc.depth_xs).cross(&fxs);
+    WheelContact {
+        force: wc.force + fy + fxt + fxs,
+        moment: wc.moment + moment,
+        spin_torque: wc.spin_torque + wc.stiff_xt.spin * dxt,
+        ..*wc
     }
 }
 

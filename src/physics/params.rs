@@ -35,8 +35,10 @@ pub struct Corner<T> {
     pub dz0: T,
     /// Anti-roll bar stiffness of this corner's axle as a force per travel difference [N/m].
     pub arb: T,
-    /// Inverse effective masses at the contact point along chassis x and y [1/kg],
-    /// for the linearly-implicit tangential contact update.
+    /// Inverse effective masses of the chassis at the contact point along
+    /// chassis x and y [1/kg], which decide where the tangential contact
+    /// update is implicit (the wheel's own mobility along its guide is added
+    /// per step: it turns with the body).
     pub inv_m_x: T,
     pub inv_m_y: T,
     /// Tilt of the wheel's suspension guide: chassis y travelled per unit of

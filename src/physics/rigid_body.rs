@@ -87,6 +87,12 @@ impl<T: Real> Inertia<T> {
     pub fn apply(&self, w: &Vector3<T>) -> Vector3<T> {
         Vector3::new(self.xx * w.x - self.xz * w.z, self.yy * w.y, self.zz * w.z - self.xz * w.x)
     }
+    /// The tensor as a matrix.
+    #[inline]
+    pub fn matrix(&self) -> nalgebra::Matrix3<T> {
+        let z = T::zero();
+        nalgebra::Matrix3::new(self.xx, z, -self.xz, z, self.yy, z, -self.xz, z, self.zz)
+    }
     /// Solves I w = b (the x-z block is 2 x 2).
     #[inline]
     pub fn solve(&self, b: &Vector3<T>) -> Vector3<T> {

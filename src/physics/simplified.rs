@@ -14,8 +14,11 @@
 //!
 //! `shaders/simplified.wgsl` mirrors this file function by function.
 
-use super::chassis_contact::chassis_point_force;
-use super::implicit::implicit_scale;
+use super::chassis_contact::chassis_point_contact;
+use super::implicit::{
+    add_stiff, add_wheel_stiff, eliminate_wheel, implicit_share, implicit_system, solve_chassis, stiff_correction, wheel_block,
+    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
+};
 use super::params::VehicleParams;
 use super::soil::{
     advance_deformation, bulldozing_force, shear_depths, shear_force, shear_velocity_x, soil_contact, track_max_sinkage, SoilContact,
@@ -62,6 +65,8 @@ pub struct SimplifiedRates<T> {
     /// What settling reads (Observation::slide, full::settle_slide): the
     /// fastest sliding of anything touching the ground [m/s].
     pub slide: T,
+    /// A chassis point's friction is stiff (implicit.rs).
+    pub stiff_points: bool,
 }
 
 /// Where a chassis-frame point (y_c, z_c) of the roll plane is and how fast it
@@ -138,7 +143,7 @@ pub fn side_suspension_force<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState
 /// the CoG in the ground frame, the forward force F_X, the soil rates, and how
 /// fast the loaded patch slides sideways, |v_Y| (0 unloaded; Observation::slide).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct SideContact<T> {
+pub struct SideContact<T: Real> {
     pub fy: T,
     pub fz: T,
     pub moment: T,
@@ -147,6 +152,13 @@ pub struct SideContact<T> {
     pub fx: T,
     /// Wheel-pair centre relative to the CoG, ground frame (Y, Z) [m].
     pub centre: (T, T),
+    /// Contact point's height relative to the CoG, ground frame [m].
+    pub arm_z: T,
+    /// The lateral stiff direction (implicit.rs) over the roll plane's
+    /// chassis-frame rates (v_y, v_z, omega_x) and the pair's travel; the
+    /// implicit slope of the forward shear on u [N s/m].
+    pub stiff_y: StiffDirection<T>,
+    pub k_x: T,
 }
 
 /// Contact of side `j` (0 left, 1 right). T1-T5, S1-S4 as in the full model's
@@ -190,16 +202,17 @@ pub fn side_contact<T: Real>(
     let v_t = st.u.abs() + t.v_n;
     // Stiffness of the lateral contact of both wheels (see full.rs), plus the
     // wheel pair's own mobility along a tilted guide (the full model's inv_m_y).
+    let j_travel = c * gt - s;
     let inv_m = T::c(4.0) * (T::one() / p.mass + p.cog_height * p.cog_height / p.inertia.xx)
-        + gt * gt / ((T::one() + gt * gt) * two * p.wheel_mass);
+        + j_travel * j_travel / ((T::one() + gt * gt) * two * p.wheel_mass);
     let (f_y, k_y) = lateral_force(-vy / v_t, &cy); // T3, T4 at s_x = 0
                                                     // The wheels roll freely (s_x = 0): their sliding velocity has no x part.
     let (fsx, fsy, ks) = shear_force(soil, st.z_s[j], sc.fz, t.fz_nom, shear_velocity_x(soil, st.u, st.u), vy); // S3
     let (fby, kb) = bulldozing_force(soil, st.z_s[j], vy); // effect: bulldozing
-    let scale = implicit_scale(h * two * (k_y / v_t + ks + kb) * inv_m);
-    let fy_tire = two * f_y * scale;
-    let fy_soil = two * fsy * scale;
-    let fy_bull = two * fby * scale;
+    let share = implicit_share(h * two * (k_y / v_t + ks + kb) * inv_m);
+    let fy_tire = two * f_y;
+    let fy_soil = two * fsy;
+    let fy_bull = two * fby;
     let fz = two * sc.fz;
     // Tire force at the contact point, soil force 2 z_S/3 (bulldozing z_S/2) below it (S4).
     let (depth_x, depth_y) = shear_depths(st.z_s[j]);
@@ -208,8 +221,23 @@ pub fn side_contact<T: Real>(
     // patch, wheel speed u / r_0), so that the vehicle comes to rest as the full one.
     let f_roll = two * rolling_resistance(t, sc.fz, st.u / t.r0) / t.r0;
     // The forward shear of both wheels slows the whole vehicle (4 wheels' stiffness on m).
-    let fx = two * fsx * implicit_scale(h * T::c(4.0) * ks / p.mass) + f_roll;
-    SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx, centre }
+    let fx = two * fsx + f_roll;
+    // The lateral sliding velocity's Jacobian in the coordinates whose mass
+    // is block-diagonal (the full model's wheel_contact): the chassis feels
+    // the part across the pair's guide and the moment about its centre,
+    // the part along the guide moves the pair alone (its velocity along
+    // the guide a rate of its own).
+    let len = (T::one() + gt * gt).sqrt();
+    let (ey, ez) = (j_travel / len, (s * gt + c) / len);
+    let (py, pz) = (T::one() - ey * ey, -ez * ey); // ground Y less its part along the guide
+    let stiff_y = StiffDirection {
+        k: two * (k_y / v_t + ks + kb) * share,
+        lin: Vector3::new(c * py + s * pz, -s * py + c * pz, ry * pz - rz * py - (az_arm - rz)),
+        travel: ey,
+        ..StiffDirection::default()
+    };
+    let k_x = two * ks * implicit_share(h * T::c(4.0) * ks / p.mass);
+    SideContact { fy: fy_tire + fy_soil + fy_bull, fz, moment, soil: sc, slide: vy.abs(), fx, centre, arm_z: az_arm, stiff_y, k_x }
 }
 
 /// One side's share of the chassis' force and moment and what its wheel
@@ -233,18 +261,9 @@ pub struct SideTerms<T: Real> {
     pub slide: T,
 }
 
-pub fn side_terms<T: Real>(
-    p: &VehicleParams<T>,
-    soil: &SoilParams<T>,
-    st: &SimplifiedState<T>,
-    s: T,
-    c: T,
-    j: usize,
-    h: T,
-) -> SideTerms<T> {
+pub fn side_terms<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, sc: &SideContact<T>, s: T, c: T, j: usize) -> SideTerms<T> {
     let (g_y, g_z) = (p.lateral_field, -p.gravity); // gravity and the lateral field, ground frame
     let m_pair = T::c(2.0) * p.wheel_mass;
-    let sc = side_contact(p, soil, st, s, c, j, h);
     let (ry, rz) = sc.centre;
     // Unit guide e in the ground frame; the suspension force is per unit
     // of z travel, fs / |g| along e (the full model's wheel_terms).
@@ -289,20 +308,55 @@ pub fn side_travel_acc<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, r
     ((t.along - t.susp) / m_pair + rel) / t.len
 }
 
-/// The rates of every coordinate. The two sides are two calls of side_terms,
-/// not a loop, in the WGSL twin: llvmpipe keeps a loop-indexed local array in
-/// per-lane scratch memory, which made the kernel 1.8x slower.
+/// The rates of every coordinate: the contacts at this step's velocities,
+/// and where one is stiff, at the predicted next velocities (implicit.rs).
 pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let (s, c) = (st.phi.sin(), st.phi.cos());
+    let left = side_contact(p, soil, st, s, c, 0, h);
+    let right = side_contact(p, soil, st, s, c, 1, h);
+    let r = plane_rates(p, st, &left, &right, s, c, None, h);
+    let zero = T::zero();
+    if !(r.stiff_points || left.stiff_y.k > zero || right.stiff_y.k > zero || left.k_x > zero || right.k_x > zero) {
+        return r;
+    }
+    let (du, dz, d_u) = predict_plane_change(p, st, &left, &right, &r, s, c, h);
+    plane_rates(p, st, &fix_side(&left, &du, dz[0], d_u), &fix_side(&right, &du, dz[1], d_u), s, c, Some((&du, d_u)), h)
+}
+
+/// A side's contact with its stiff directions' forces at the predicted
+/// velocities (lateral at the contact point, forward on u).
+#[inline]
+pub fn fix_side<T: Real>(sc: &SideContact<T>, du: &VelocityChange<T>, dz: T, d_u: T) -> SideContact<T> {
+    let dy = stiff_correction(&sc.stiff_y, du, dz, T::zero());
+    SideContact { fy: sc.fy + dy, moment: sc.moment - sc.arm_z * dy, fx: sc.fx - sc.k_x * d_u, ..*sc }
+}
+
+/// The rates from the two sides' contacts; the chassis outline's friction
+/// at the predicted change (roll plane `du`, forward `d_u`) where given. The
+/// two sides are two calls of side_terms, not a loop, in the WGSL twin:
+/// llvmpipe keeps a loop-indexed local array in per-lane scratch memory,
+/// which made the kernel 1.8x slower.
+#[allow(clippy::too_many_arguments)]
+pub fn plane_rates<T: Real>(
+    p: &VehicleParams<T>,
+    st: &SimplifiedState<T>,
+    left: &SideContact<T>,
+    right: &SideContact<T>,
+    s: T,
+    c: T,
+    du: Option<(&VelocityChange<T>, T)>,
+    h: T,
+) -> SimplifiedRates<T> {
     let (g_y, g_z) = (p.lateral_field, -p.gravity); // gravity and the lateral field, ground frame
-    let left = side_terms(p, soil, st, s, c, 0, h);
-    let right = side_terms(p, soil, st, s, c, 1, h);
+    let left = side_terms(p, st, left, s, c, 0);
+    let right = side_terms(p, st, right, s, c, 1);
     let mut fy = left.fy + right.fy;
     let mut fz = left.fz + right.fz;
     let mut mx = left.mx + right.mx;
     let mut fx = left.fx + right.fx;
     let mut slide = left.slide.max(right.slide);
     let mut touching = left.soil.fz > T::zero() || right.soil.fz > T::zero();
+    let mut stiff_points = false;
     // The chassis outline in the roll plane: each point stands for the
     // chassis points of its (y, z) (each keeps its own stiffness).
     for pt in &p.plane_points {
@@ -311,7 +365,15 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
         }
         let (ry, rz, vy, vz) = point_kinematics(st, s, c, pt.y, pt.z);
         // The point also moves forward with u; its friction slows the vehicle.
-        let f = chassis_point_force(p, st.z + rz, &Vector3::new(st.u, vy, vz), h) * pt.weight;
+        let pc = chassis_point_contact(p, st.z + rz, &Vector3::new(st.u, vy, vz), h);
+        let mut f = pc.force;
+        stiff_points = stiff_points || pc.k > T::zero();
+        if let Some((du, d_u)) = du {
+            // Friction at the predicted velocity (implicit.rs).
+            f.x -= pc.k * d_u;
+            f.y -= pc.k * (c * du.lin.x - s * du.lin.y - rz * du.lin.z);
+        }
+        let f = f * pt.weight;
         fx += f.x;
         fy += f.y;
         fz += f.z;
@@ -336,10 +398,84 @@ pub fn simplified_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st:
         soil: [left.soil, right.soil],
         // The roll plane's heading is x: the CoG's speed across it is v_y.
         slide: super::chassis_contact::settle_slide(slide, touching, st.vy),
+        stiff_points,
         ..Default::default()
     };
     rates.wz_ddot = [side_travel_acc(p, st, &rates, &left), side_travel_acc(p, st, &rates, &right)];
     rates
+}
+
+/// The explicit acceleration of side j's wheel pair along its guide
+/// (absolute: its attachment's plus its travel's; the full model's wheel_along_acc).
+pub fn side_along_acc<T: Real>(
+    p: &VehicleParams<T>,
+    st: &SimplifiedState<T>,
+    sc: &SideContact<T>,
+    r: &SimplifiedRates<T>,
+    s: T,
+    c: T,
+    j: usize,
+) -> T {
+    let gt = side_guide_tan(p, j);
+    let len = (T::one() + gt * gt).sqrt();
+    let (ry, rz) = sc.centre;
+    let w2 = st.wx * st.wx;
+    let (a_ty, a_tz) = (r.ay - r.alpha * rz - w2 * ry, r.az + r.alpha * ry - w2 * rz);
+    (a_ty * (c * gt - s) + a_tz * (s * gt + c)) / len + len * r.wz_ddot[j]
+}
+
+/// One side's block (the pair's mass 2 m_w along its guide; no spin: a
+/// unit placeholder) with its lateral stiff direction, eliminated.
+pub fn side_stiff_block<T: Real>(
+    p: &VehicleParams<T>,
+    sys: &mut ImplicitSystem<T>,
+    sc: &SideContact<T>,
+    a_along: T,
+    h: T,
+) -> WheelBlock<T> {
+    let mut b = wheel_block(T::c(2.0) * p.wheel_mass, T::one(), a_along, T::zero(), h);
+    add_wheel_stiff(sys, &mut b, &sc.stiff_y, h);
+    eliminate_wheel(sys, &b);
+    b
+}
+
+/// The velocity change over the step with the stiff contacts implicit
+/// (implicit.rs): the roll plane's chassis-frame rates (v_y, v_z, omega_x)
+/// in the system's linear block (no angular part), each pair's velocity along its guide,
+/// and the forward speed u on its own.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_plane_change<T: Real>(
+    p: &VehicleParams<T>,
+    st: &SimplifiedState<T>,
+    left: &SideContact<T>,
+    right: &SideContact<T>,
+    r: &SimplifiedRates<T>,
+    s: T,
+    c: T,
+    h: T,
+) -> (VelocityChange<T>, [T; 2], T) {
+    let zero = T::zero();
+    let mass = Vector3::new(p.mass, p.mass_chassis, p.inertia.xx);
+    let acc = Vector3::new(c * r.ay + s * r.az, -s * r.ay + c * r.az, r.alpha);
+    let mut sys = implicit_system(&mass, &nalgebra::Matrix3::identity(), &acc, &Vector3::zeros(), h);
+    let mut k_u = left.k_x + right.k_x;
+    for pt in &p.plane_points {
+        if pt.weight == zero {
+            continue;
+        }
+        let (_, rz, vy, vz) = point_kinematics(st, s, c, pt.y, pt.z);
+        let pc = chassis_point_contact(p, st.z + rz, &Vector3::new(st.u, vy, vz), h);
+        if pc.k > zero {
+            k_u += pc.k * pt.weight;
+            let d = StiffDirection { k: pc.k * pt.weight, lin: Vector3::new(c, -s, -rz), ..StiffDirection::default() };
+            add_stiff(&mut sys, &d, h);
+        }
+    }
+    let bl = side_stiff_block(p, &mut sys, left, side_along_acc(p, st, left, r, s, c, 0), h);
+    let br = side_stiff_block(p, &mut sys, right, side_along_acc(p, st, right, r, s, c, 1), h);
+    let du = solve_chassis(&sys);
+    let d_u = h * p.mass * r.ax / (p.mass + h * k_u);
+    (du, [wheel_change(&bl, &du).0, wheel_change(&br, &du).0], d_u)
 }
 
 /// The same integrator as the full model: semi-implicit Euler, linearly-implicit soil.
