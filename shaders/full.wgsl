@@ -221,11 +221,13 @@ fn wheel_contact(soil: SoilParams, st: FullState, drv: Driver, i: u32, h: f32) -
     out.spin_torque = drive - r_d * fx + my;
     out.e_x = e_x;
     out.e_y = e_y;
-    let e_g = guide_g / length(guide_g);
-    let rho = arm - rg;
-    out.stiff_y = stiff_direction(st.q, (tr.w + ks + bd.y) * share_y, e_y, e_g, rg, rho, 0.0);
-    out.stiff_xt = stiff_direction(st.q, tr.z * share_x, e_x, e_g, rg, rho, -r_d);
-    out.stiff_xs = stiff_direction(st.q, ks * share_x, e_x, e_g, rg, rho, 0.0);
+    if (share_x > 0.0 || share_y > 0.0) {
+        let e_g = guide_g / length(guide_g);
+        let rho = arm - rg;
+        out.stiff_y = stiff_direction(st.q, (tr.w + ks + bd.y) * share_y, e_y, e_g, rg, rho, 0.0);
+        out.stiff_xt = stiff_direction(st.q, tr.z * share_x, e_x, e_g, rg, rho, -r_d);
+        out.stiff_xs = stiff_direction(st.q, ks * share_x, e_x, e_g, rg, rho, 0.0);
+    }
     let k_y = tr.w + ks + bd.y;
     if (k_y > 0.0) {
         out.depth_y = (ks * depth.y + bd.y * depth.x) / k_y;
@@ -322,19 +324,18 @@ fn full_rates(soil: SoilParams, st: FullState, drv: Driver, h: f32) -> FullRates
     let c1 = wheel_contact(soil, st, drv, 1u, h);
     let c2 = wheel_contact(soil, st, drv, 2u, h);
     let c3 = wheel_contact(soil, st, drv, 3u, h);
-    let none = VelocityChange(vec3<f32>(0.0), vec3<f32>(0.0));
-    let r = contact_rates(st, c0, c1, c2, c3, false, none, h);
+    let r = contact_rates(st, c0, c1, c2, c3, h);
     if (!(r.stiff_points || wheel_is_stiff(c0) || wheel_is_stiff(c1) || wheel_is_stiff(c2) || wheel_is_stiff(c3))) {
         return r;
     }
     let p = predict_velocity_change(st, c0, c1, c2, c3, r, h);
-    return contact_rates(
+    return corrected_rates(
         st,
-        corrected_contact(c0, p.du, p.dzw[0].x, p.dzw[0].y),
-        corrected_contact(c1, p.du, p.dzw[1].x, p.dzw[1].y),
-        corrected_contact(c2, p.du, p.dzw[2].x, p.dzw[2].y),
-        corrected_contact(c3, p.du, p.dzw[3].x, p.dzw[3].y),
-        true,
+        r,
+        contact_correction(c0, p.du, p.dzw[0].x, p.dzw[0].y),
+        contact_correction(c1, p.du, p.dzw[1].x, p.dzw[1].y),
+        contact_correction(c2, p.du, p.dzw[2].x, p.dzw[2].y),
+        contact_correction(c3, p.du, p.dzw[3].x, p.dzw[3].y),
         p.du,
         h,
     );
@@ -344,7 +345,7 @@ fn wheel_is_stiff(w: WheelContact) -> bool {
     return w.stiff_y.k > 0.0 || w.stiff_xt.k > 0.0 || w.stiff_xs.k > 0.0;
 }
 
-fn contact_rates(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelContact, c3: WheelContact, corrected: bool, du: VelocityChange, h: f32) -> FullRates {
+fn contact_rates(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelContact, c3: WheelContact, h: f32) -> FullRates {
     let omega_g = quat_rotate(st.q, st.omega);
     let g_vec = gravity_vector();
     let w0 = wheel_terms(st, c0, 0u);
@@ -363,14 +364,8 @@ fn contact_rates(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelCon
         let z = st.pos.z + rp.z;
         let v = st.vel + cross(omega_g, rp);
         let pc = chassis_point_contact(z, v, h);
-        var f = pc.force;
+        let f = pc.force;
         stiff_points = stiff_points || pc.k > 0.0;
-        if (corrected) {
-            // Friction at the predicted velocity (implicit.wgsl), ground X and Y.
-            let dv = quat_rotate(st.q, du.lin + cross(du.ang, point));
-            f.x -= pc.k * dv.x;
-            f.y -= pc.k * dv.y;
-        }
         force += f;
         moment += cross(rp, f);
         if (z < 0.0) {
@@ -423,6 +418,9 @@ fn wheel_along_acc(st: FullState, wc: WheelContact, r: FullRates, z_ddot: f32, i
 // One wheel's block with its three stiff directions, eliminated from the system.
 fn wheel_stiff_block(sys: ptr<function, ImplicitSystem>, w: WheelContact, a_along: f32, spin_dot: f32, h: f32) -> WheelBlock {
     var b = wheel_block(vehicle.wheel_mass, vehicle.wheel_spin_inertia, a_along, spin_dot, h);
+    if (!wheel_is_stiff(w)) {
+        return b;
+    }
     add_wheel_stiff(sys, &b, w.stiff_y, h);
     add_wheel_stiff(sys, &b, w.stiff_xt, h);
     add_wheel_stiff(sys, &b, w.stiff_xs, h);
@@ -434,7 +432,10 @@ fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2
     let mass = vec3<f32>(vehicle.mass, vehicle.mass, vehicle.mass_chassis);
     var sys = implicit_system(mass, inertia_matrix(), quat_rotate_inv(st.q, r.acc), r.alpha, h);
     let omega_g = quat_rotate(st.q, st.omega);
-    let n_points = vehicle.n_points;
+    var n_points = 0u;
+    if (r.stiff_points) {
+        n_points = vehicle.n_points;
+    }
     for (var j = 0u; j < n_points; j++) {
         let point = vehicle.points[j].pos;
         let rp = quat_rotate(st.q, point);
@@ -452,16 +453,76 @@ fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2
     return PredictedChange(du, array<vec2<f32>, 4>(wheel_change(b0, du), wheel_change(b1, du), wheel_change(b2, du), wheel_change(b3, du)));
 }
 
-fn corrected_contact(wc: WheelContact, du: VelocityChange, dz: f32, dw: f32) -> WheelContact {
+fn contact_correction(wc: WheelContact, du: VelocityChange, dz: f32, dw: f32) -> WheelContact {
     let fy = wc.e_y * stiff_correction(wc.stiff_y, du, dz, dw);
     let dxt = stiff_correction(wc.stiff_xt, du, dz, dw);
     let fxt = wc.e_x * dxt;
     let fxs = wc.e_x * stiff_correction(wc.stiff_xs, du, dz, dw);
     let e_n = vec3<f32>(0.0, 0.0, 1.0);
     var out = wc;
-    out.force = wc.force + fy + fxt + fxs;
-    out.moment = wc.moment + cross(wc.arm - e_n * wc.depth_y, fy) + cross(wc.arm, fxt) + cross(wc.arm - e_n * wc.depth_xs, fxs);
-    out.spin_torque = wc.spin_torque + wc.stiff_xt.spin * dxt;
+    out.force = fy + fxt + fxs;
+    out.moment = cross(wc.arm - e_n * wc.depth_y, fy) + cross(wc.arm, fxt) + cross(wc.arm - e_n * wc.depth_xs, fxs);
+    out.spin_torque = wc.stiff_xt.spin * dxt;
+    return out;
+}
+
+// One wheel's correction on the chassis (force, moment) and along its unit guide.
+struct CorrectionTerms {
+    force: vec3<f32>,
+    moment: vec3<f32>,
+    along: f32,
+}
+
+fn correction_terms(dc: WheelContact, i: u32) -> CorrectionTerms {
+    let e = dc.guide / length(guide(i));
+    let along = dot(dc.force, e);
+    return CorrectionTerms(dc.force - e * along, dc.moment - cross(dc.centre, e * along) - dc.axis * dc.spin_torque, along);
+}
+
+// The wheel's travel acceleration change: its own share along the guide
+// less its attachment's change.
+fn travel_correction(dc: WheelContact, t: CorrectionTerms, d_acc: vec3<f32>, d_alpha_g: vec3<f32>, i: u32) -> f32 {
+    let len = length(guide(i));
+    let e = dc.guide / len;
+    return (t.along / vehicle.wheel_mass - dot(d_acc + cross(d_alpha_g, dc.centre), e)) / len;
+}
+
+fn corrected_rates(st: FullState, r: FullRates, d0: WheelContact, d1: WheelContact, d2: WheelContact, d3: WheelContact, du: VelocityChange, h: f32) -> FullRates {
+    let t0 = correction_terms(d0, 0u);
+    let t1 = correction_terms(d1, 1u);
+    let t2 = correction_terms(d2, 2u);
+    let t3 = correction_terms(d3, 3u);
+    var force = t0.force + t1.force + t2.force + t3.force;
+    var moment = t0.moment + t1.moment + t2.moment + t3.moment;
+    let omega_g = quat_rotate(st.q, st.omega);
+    var n_points = 0u;
+    if (r.stiff_points) {
+        n_points = vehicle.n_points;
+    }
+    for (var j = 0u; j < n_points; j++) {
+        let point = vehicle.points[j].pos;
+        let rp = quat_rotate(st.q, point);
+        let pc = chassis_point_contact(st.pos.z + rp.z, st.vel + cross(omega_g, rp), h);
+        // Friction at the predicted velocity (implicit.wgsl), ground X and Y.
+        let dv = quat_rotate(st.q, du.lin + cross(du.ang, point));
+        let f = vec3<f32>(-pc.k * dv.x, -pc.k * dv.y, 0.0);
+        force += f;
+        moment += cross(rp, f);
+    }
+    let f_c = quat_rotate_inv(st.q, force);
+    let d_acc = quat_rotate(st.q, vec3<f32>(f_c.x / vehicle.mass, f_c.y / vehicle.mass, f_c.z / vehicle.mass_chassis));
+    let d_alpha = inertia_solve(quat_rotate_inv(st.q, moment));
+    let d_alpha_g = quat_rotate(st.q, d_alpha);
+    var out = r;
+    out.acc = r.acc + d_acc;
+    out.alpha = r.alpha + d_alpha;
+    out.wz_ddot = r.wz_ddot + vec4<f32>(
+        travel_correction(d0, t0, d_acc, d_alpha_g, 0u),
+        travel_correction(d1, t1, d_acc, d_alpha_g, 1u),
+        travel_correction(d2, t2, d_acc, d_alpha_g, 2u),
+        travel_correction(d3, t3, d_acc, d_alpha_g, 3u),
+    );
+    out.spin_dot = r.spin_dot + vec4<f32>(d0.spin_torque, d1.spin_torque, d2.spin_torque, d3.spin_torque) / vehicle.wheel_spin_inertia;
     return out;
 }
 

@@ -305,7 +305,7 @@ fn predict_plane_change(st: SimplifiedState, left: SideContact, right: SideConta
         let pt = vehicle.plane[k];
         let kin = point_kinematics(st, s, c, pt.y, pt.z);
         let pc = chassis_point_contact(st.z + kin.y, vec3<f32>(st.u, kin.z, kin.w), h);
-        if (pc.k * pt.weight > 0.0) {
+        if (r.stiff_points && pc.k * pt.weight > 0.0) {
             k_u += pc.k * pt.weight;
             add_stiff(&sys, StiffDirection(pc.k * pt.weight, vec3<f32>(c, -s, -kin.y), vec3<f32>(0.0), 0.0, 0.0), h);
         }

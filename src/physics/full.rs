@@ -325,11 +325,14 @@ pub fn wheel_contact<T: Real>(
     // part along the guide moves the wheel alone, whose velocity along the
     // guide is a rate of its own (mass m_w); the spin feels the tire's x.
     let zero = T::zero();
-    let e_g = guide_g / guide_g.norm();
-    let rho = arm - rg;
-    out.stiff_y = stiff_direction(&st.q, (ky + ks + kb) * share_y, &e_y, &e_g, &rg, &rho, zero);
-    out.stiff_xt = stiff_direction(&st.q, kx * share_x, &e_x, &e_g, &rg, &rho, -r_d);
-    out.stiff_xs = stiff_direction(&st.q, ks * share_x, &e_x, &e_g, &rg, &rho, zero);
+    // (Only where the contact is stiff: sliding, it is explicit and they go unused.)
+    if share_x > zero || share_y > zero {
+        let e_g = guide_g / guide_g.norm();
+        let rho = arm - rg;
+        out.stiff_y = stiff_direction(&st.q, (ky + ks + kb) * share_y, &e_y, &e_g, &rg, &rho, zero);
+        out.stiff_xt = stiff_direction(&st.q, kx * share_x, &e_x, &e_g, &rg, &rho, -r_d);
+        out.stiff_xs = stiff_direction(&st.q, ks * share_x, &e_x, &e_g, &rg, &rho, zero);
+    }
     let k_y = ky + ks + kb;
     out.depth_y = if k_y > zero { (ks * depth_y + kb * depth_x) / k_y } else { zero };
     out.depth_xs = depth_x;
@@ -465,13 +468,13 @@ pub fn wheel_travel_acc<T: Real>(
 /// and where one is stiff, at the predicted next velocities (implicit.rs).
 pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     let wc: [WheelContact<T>; 4] = std::array::from_fn(|i| wheel_contact(p, soil, st, drv, i, h));
-    let r = contact_rates(p, st, &wc, None, h);
+    let r = contact_rates(p, st, &wc, h);
     if !(r.stiff_points || wheel_is_stiff(&wc[0]) || wheel_is_stiff(&wc[1]) || wheel_is_stiff(&wc[2]) || wheel_is_stiff(&wc[3])) {
         return r;
     }
     let (du, dzw) = predict_velocity_change(p, st, &wc, &r, h);
-    let wc: [WheelContact<T>; 4] = std::array::from_fn(|i| corrected_contact(&wc[i], &du, dzw[i].0, dzw[i].1));
-    contact_rates(p, st, &wc, Some(&du), h)
+    let dc: [WheelContact<T>; 4] = std::array::from_fn(|i| contact_correction(&wc[i], &du, dzw[i].0, dzw[i].1));
+    corrected_rates(p, st, &r, &dc, &du, h)
 }
 
 #[inline]
@@ -480,17 +483,10 @@ pub fn wheel_is_stiff<T: Real>(w: &WheelContact<T>) -> bool {
     w.stiff_y.k > zero || w.stiff_xt.k > zero || w.stiff_xs.k > zero
 }
 
-/// The rates from the wheels' contacts; the chassis points' friction at the
-/// predicted velocity change `du` where given. The four corners are four
-/// calls of wheel_terms, not a loop, in the WGSL twin: llvmpipe keeps a
-/// loop-indexed local array in per-lane scratch memory, which made the kernel 2.9x slower.
-pub fn contact_rates<T: Real>(
-    p: &VehicleParams<T>,
-    st: &FullState<T>,
-    wc: &[WheelContact<T>; 4],
-    du: Option<&VelocityChange<T>>,
-    h: T,
-) -> FullRates<T> {
+/// The rates from the wheels' contacts. The four corners are four calls of
+/// wheel_terms, not a loop, in the WGSL twin: llvmpipe keeps a loop-indexed
+/// local array in per-lane scratch memory, which made the kernel 2.9x slower.
+pub fn contact_rates<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &[WheelContact<T>; 4], h: T) -> FullRates<T> {
     let omega_g = quat_rotate(&st.q, &st.omega);
     let g_vec = gravity_vector(p);
     let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, st, &wc[i], i));
@@ -505,14 +501,8 @@ pub fn contact_rates<T: Real>(
         let z = st.pos.z + rp.z;
         let v = st.vel + omega_g.cross(&rp);
         let pc = chassis_point_contact(p, z, &v, h);
-        let mut f = pc.force;
+        let f = pc.force;
         stiff_points = stiff_points || pc.k > zero;
-        if let Some(du) = du {
-            // Friction at the predicted velocity (implicit.rs), ground X and Y.
-            let dv = quat_rotate(&st.q, &(du.lin + du.ang.cross(&p.points[j])));
-            f.x -= pc.k * dv.x;
-            f.y -= pc.k * dv.y;
-        }
         force += f;
         moment += rp.cross(&f);
         if z < zero {
@@ -565,6 +555,9 @@ pub fn wheel_stiff_block<T: Real>(
     h: T,
 ) -> WheelBlock<T> {
     let mut b = wheel_block(p.wheel_mass, p.wheel_spin_inertia, a_along, spin_dot, h);
+    if !wheel_is_stiff(w) {
+        return b; // no coupling to eliminate
+    }
     add_wheel_stiff(sys, &mut b, &w.stiff_y, h);
     add_wheel_stiff(sys, &mut b, &w.stiff_xt, h);
     add_wheel_stiff(sys, &mut b, &w.stiff_xs, h);
@@ -585,7 +578,7 @@ pub fn predict_velocity_change<T: Real>(
     let mass = Vector3::new(p.mass, p.mass, p.mass_chassis);
     let mut sys = implicit_system(&mass, &p.inertia.matrix(), &quat_rotate_inv(&st.q, &r.acc), &r.alpha, h);
     let omega_g = quat_rotate(&st.q, &st.omega);
-    for j in 0..p.n_points {
+    for j in 0..if r.stiff_points { p.n_points } else { 0 } {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
         if pc.k > T::zero() {
@@ -599,22 +592,82 @@ pub fn predict_velocity_change<T: Real>(
     (du, std::array::from_fn(|i| wheel_change(&wb[i], &du)))
 }
 
-/// A wheel's contact with its stiff directions' forces at the predicted
-/// velocities (`dz`: the wheel's velocity change along its guide), each where its force acts (the tire's at the contact point,
-/// the soil's below it, S4; the spin feels the tire's).
-pub fn corrected_contact<T: Real>(wc: &WheelContact<T>, du: &VelocityChange<T>, dz: T, dw: T) -> WheelContact<T> {
+/// What a wheel's stiff directions add to its contact at the predicted
+/// velocities (`dz`: the wheel's velocity change along its guide): the force,
+/// its moment about the CoG, each part where its force acts (the tire's at
+/// the contact point, the soil's below it, S4), and the spin torque (the tire's).
+pub fn contact_correction<T: Real>(wc: &WheelContact<T>, du: &VelocityChange<T>, dz: T, dw: T) -> WheelContact<T> {
     let fy = wc.e_y * stiff_correction(&wc.stiff_y, du, dz, dw);
     let dxt = stiff_correction(&wc.stiff_xt, du, dz, dw);
     let fxt = wc.e_x * dxt;
     let fxs = wc.e_x * stiff_correction(&wc.stiff_xs, du, dz, dw);
     let e_n = Vector3::z();
     let moment = (wc.arm - e_n * wc.depth_y).cross(&fy) + wc.arm.cross(&fxt) + (wc.arm - e_n * wc.depth_xs).cross(&fxs);
-    WheelContact {
-        force: wc.force + fy + fxt + fxs,
-        moment: wc.moment + moment,
-        spin_torque: wc.spin_torque + wc.stiff_xt.spin * dxt,
-        ..*wc
+    WheelContact { force: fy + fxt + fxs, moment, spin_torque: wc.stiff_xt.spin * dxt, ..*wc }
+}
+
+/// One wheel's correction as the chassis and the wheel feel it (the same
+/// split as wheel_terms, which is linear in the contact's force, moment and
+/// spin torque): (force and moment on the chassis, force along the unit guide).
+#[inline]
+pub fn correction_terms<T: Real>(p: &VehicleParams<T>, dc: &WheelContact<T>, i: usize) -> (Vector3<T>, Vector3<T>, T) {
+    let e = dc.guide / guide(&p.corners[i]).norm();
+    let along = dc.force.dot(&e);
+    (dc.force - e * along, dc.moment - dc.centre.cross(&(e * along)) - dc.axis * dc.spin_torque, along)
+}
+
+/// The rates with the stiff contacts at the predicted velocities: the
+/// explicit rates `r` plus what the corrections `dc` and the chassis
+/// points' friction at `du` add (the rates are linear in the contact forces).
+pub fn corrected_rates<T: Real>(
+    p: &VehicleParams<T>,
+    st: &FullState<T>,
+    r: &FullRates<T>,
+    dc: &[WheelContact<T>; 4],
+    du: &VelocityChange<T>,
+    h: T,
+) -> FullRates<T> {
+    let t: [(Vector3<T>, Vector3<T>, T); 4] = std::array::from_fn(|i| correction_terms(p, &dc[i], i));
+    let mut force = t[0].0 + t[1].0 + t[2].0 + t[3].0;
+    let mut moment = t[0].1 + t[1].1 + t[2].1 + t[3].1;
+    let omega_g = quat_rotate(&st.q, &st.omega);
+    for j in 0..if r.stiff_points { p.n_points } else { 0 } {
+        let rp = quat_rotate(&st.q, &p.points[j]);
+        let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
+        // Friction at the predicted velocity (implicit.rs), ground X and Y.
+        let dv = quat_rotate(&st.q, &(du.lin + du.ang.cross(&p.points[j])));
+        let f = Vector3::new(-pc.k * dv.x, -pc.k * dv.y, T::zero());
+        force += f;
+        moment += rp.cross(&f);
     }
+    let f_c = quat_rotate_inv(&st.q, &force);
+    let d_acc = quat_rotate(&st.q, &Vector3::new(f_c.x / p.mass, f_c.y / p.mass, f_c.z / p.mass_chassis));
+    let d_alpha = p.inertia.solve(&quat_rotate_inv(&st.q, &moment));
+    let d_alpha_g = quat_rotate(&st.q, &d_alpha);
+    let mut out = *r;
+    out.acc += d_acc;
+    out.alpha += d_alpha;
+    for i in 0..4 {
+        out.wz_ddot[i] += travel_correction(p, &dc[i], t[i].2, &d_acc, &d_alpha_g, i);
+        out.spin_dot[i] += dc[i].spin_torque / p.wheel_spin_inertia;
+    }
+    out
+}
+
+/// The wheel's travel acceleration change: its own share `along` the
+/// guide less its attachment's change.
+#[inline]
+pub fn travel_correction<T: Real>(
+    p: &VehicleParams<T>,
+    dc: &WheelContact<T>,
+    along: T,
+    d_acc: &Vector3<T>,
+    d_alpha_g: &Vector3<T>,
+    i: usize,
+) -> T {
+    let len = guide(&p.corners[i]).norm();
+    let e = dc.guide / len;
+    (along / p.wheel_mass - (d_acc + d_alpha_g.cross(&dc.centre)).dot(&e)) / len
 }
 
 /// One step of the integrator (docs/model.md "Integration"): semi-implicit Euler

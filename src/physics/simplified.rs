@@ -460,7 +460,7 @@ pub fn predict_plane_change<T: Real>(
     let mut sys = implicit_system(&mass, &nalgebra::Matrix3::identity(), &acc, &Vector3::zeros(), h);
     let mut k_u = left.k_x + right.k_x;
     for pt in &p.plane_points {
-        if pt.weight == zero {
+        if pt.weight == zero || !r.stiff_points {
             continue;
         }
         let (_, rz, vy, vz) = point_kinematics(st, s, c, pt.y, pt.z);
