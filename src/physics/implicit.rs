@@ -18,12 +18,14 @@
 //! where x ~ 1e-3), which at the knife edge of a soil trip moved the
 //! critical speed by 5 % when h was halved.
 //!
-//! M is block-diagonal here (chassis, each wheel's travel and spin): the
-//! system only predicts du; the forces at the predicted velocities then go
-//! through the full equations of motion, so an approximate M changes how
+//! M is block-diagonal in the coordinates the models use here: the chassis,
+//! and per wheel its velocity along its suspension guide (which a contact
+//! force's part along the guide moves alone; `travel` below) and its spin.
+//! The system only predicts du; the forces at the predicted velocities then
+//! go through the full equations of motion, so an approximate M changes how
 //! fast a stiff contact settles, never where it settles. Each wheel's own
-//! rates (travel, spin) are eliminated first (a 2x2 Schur complement), the
-//! chassis' six rates solved in 3x3 blocks.
+//! rates are eliminated first (a 2x2 Schur complement), the chassis' six
+//! rates solved in 3x3 blocks.
 //!
 //! `shaders/implicit.wgsl` mirrors this file function by function.
 
@@ -48,7 +50,8 @@ pub fn implicit_share<T: Real>(x: T) -> T {
 
 /// One stiff contact direction: the implicit share of its slope k [N s/m]
 /// and how its sliding velocity depends on the velocities: the chassis'
-/// (chassis-frame linear `lin`, angular `ang`), its wheel's travel rate and spin.
+/// (chassis-frame linear `lin`, angular `ang`), its wheel's velocity along
+/// its guide (`travel`) and spin.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StiffDirection<T> {
     pub k: T,
@@ -73,7 +76,7 @@ pub struct VelocityChange<T> {
 }
 
 /// The correction of a stiff direction's force for the predicted change:
-/// -k J du (`dz`, `dw`: its wheel's travel-rate and spin change).
+/// -k J du (`dz`, `dw`: its wheel's change of velocity along its guide and of spin).
 #[inline]
 pub fn stiff_correction<T: Real>(d: &StiffDirection<T>, du: &VelocityChange<T>, dz: T, dw: T) -> T {
     -d.k * (d.lin.dot(&du.lin) + d.ang.dot(&du.ang) + d.travel * dz + d.spin * dw)
@@ -124,7 +127,7 @@ pub fn add_stiff<T: Real>(sys: &mut ImplicitSystem<T>, d: &StiffDirection<T>, h:
     sys.aa += outer(&d.ang, &d.ang) * hk;
 }
 
-/// A wheel's own rates (travel, spin) in the system: their 2x2 block
+/// A wheel's own rates (velocity along its guide, spin) in the system: their 2x2 block
 /// (zz, zw, ww), their coupling to the chassis (columns cz, cw) and their
 /// right-hand side (bz, bw).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -140,8 +143,8 @@ pub struct WheelBlock<T: Real> {
     pub bw: T,
 }
 
-/// A wheel's block without stiffness: travel mass `m_travel` (per unit of
-/// travel), spin inertia, explicit travel and spin accelerations.
+/// A wheel's block without stiffness: its mass along the guide `m_travel`,
+/// spin inertia, explicit accelerations along the guide and of the spin.
 #[inline]
 pub fn wheel_block<T: Real>(m_travel: T, i_spin: T, z_ddot: T, spin_dot: T, h: T) -> WheelBlock<T> {
     WheelBlock {
@@ -208,7 +211,7 @@ pub fn solve_chassis<T: Real>(sys: &ImplicitSystem<T>) -> VelocityChange<T> {
     VelocityChange { lin, ang }
 }
 
-/// The wheel's travel-rate and spin change once the chassis' is known:
+/// The wheel's change of velocity along its guide and of spin once the chassis' is known:
 /// W^-1 (b_w - C^T du).
 #[inline]
 pub fn wheel_change<T: Real>(wb: &WheelBlock<T>, du: &VelocityChange<T>) -> (T, T) {
