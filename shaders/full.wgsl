@@ -405,11 +405,17 @@ struct PredictedChange {
     dzw: array<vec2<f32>, 4>,
 }
 
+// How many chassis points the implicit update visits (all where one was stiff).
+fn stiff_point_count(r: FullRates) -> u32 {
+    if (r.stiff_points) {
+        return vehicle.n_points;
+    }
+    return 0u;
+}
+
 // A wheel's explicit acceleration along its guide (absolute).
-fn wheel_along_acc(st: FullState, wc: WheelContact, r: FullRates, z_ddot: f32, i: u32) -> f32 {
+fn wheel_along_acc(wc: WheelContact, r: FullRates, omega_g: vec3<f32>, alpha_g: vec3<f32>, z_ddot: f32, i: u32) -> f32 {
     let len = length(guide(i));
-    let omega_g = quat_rotate(st.q, st.omega);
-    let alpha_g = quat_rotate(st.q, r.alpha);
     let rg = wc.centre;
     let a_att = r.acc + cross(alpha_g, rg) + cross(omega_g, cross(omega_g, rg));
     return dot(a_att, wc.guide / len) + len * z_ddot;
@@ -432,10 +438,7 @@ fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2
     let mass = vec3<f32>(vehicle.mass, vehicle.mass, vehicle.mass_chassis);
     var sys = implicit_system(mass, inertia_matrix(), quat_rotate_inv(st.q, r.acc), r.alpha, h);
     let omega_g = quat_rotate(st.q, st.omega);
-    var n_points = 0u;
-    if (r.stiff_points) {
-        n_points = vehicle.n_points;
-    }
+    let n_points = stiff_point_count(r);
     for (var j = 0u; j < n_points; j++) {
         let point = vehicle.points[j].pos;
         let rp = quat_rotate(st.q, point);
@@ -445,10 +448,11 @@ fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2
             add_stiff(&sys, point_direction(st.q, point, pc.k, vec3<f32>(0.0, 1.0, 0.0)), h);
         }
     }
-    let b0 = wheel_stiff_block(&sys, c0, wheel_along_acc(st, c0, r, r.wz_ddot.x, 0u), r.spin_dot.x, h);
-    let b1 = wheel_stiff_block(&sys, c1, wheel_along_acc(st, c1, r, r.wz_ddot.y, 1u), r.spin_dot.y, h);
-    let b2 = wheel_stiff_block(&sys, c2, wheel_along_acc(st, c2, r, r.wz_ddot.z, 2u), r.spin_dot.z, h);
-    let b3 = wheel_stiff_block(&sys, c3, wheel_along_acc(st, c3, r, r.wz_ddot.w, 3u), r.spin_dot.w, h);
+    let alpha_g = quat_rotate(st.q, r.alpha);
+    let b0 = wheel_stiff_block(&sys, c0, wheel_along_acc(c0, r, omega_g, alpha_g, r.wz_ddot.x, 0u), r.spin_dot.x, h);
+    let b1 = wheel_stiff_block(&sys, c1, wheel_along_acc(c1, r, omega_g, alpha_g, r.wz_ddot.y, 1u), r.spin_dot.y, h);
+    let b2 = wheel_stiff_block(&sys, c2, wheel_along_acc(c2, r, omega_g, alpha_g, r.wz_ddot.z, 2u), r.spin_dot.z, h);
+    let b3 = wheel_stiff_block(&sys, c3, wheel_along_acc(c3, r, omega_g, alpha_g, r.wz_ddot.w, 3u), r.spin_dot.w, h);
     let du = solve_chassis(sys);
     return PredictedChange(du, array<vec2<f32>, 4>(wheel_change(b0, du), wheel_change(b1, du), wheel_change(b2, du), wheel_change(b3, du)));
 }
@@ -495,10 +499,7 @@ fn corrected_rates(st: FullState, r: FullRates, d0: WheelContact, d1: WheelConta
     var force = t0.force + t1.force + t2.force + t3.force;
     var moment = t0.moment + t1.moment + t2.moment + t3.moment;
     let omega_g = quat_rotate(st.q, st.omega);
-    var n_points = 0u;
-    if (r.stiff_points) {
-        n_points = vehicle.n_points;
-    }
+    let n_points = stiff_point_count(r);
     for (var j = 0u; j < n_points; j++) {
         let point = vehicle.points[j].pos;
         let rp = quat_rotate(st.q, point);

@@ -68,7 +68,13 @@ fn paper_cell_threshold_lies_between_20_and_24_kmh_and_halving_the_step_changes_
     };
     let (v1, v2) = (vc(&base), vc(&half));
     let change = (v1 - v2).abs() / v2;
-    println!("default cell: v_crit {v1:.4} m/s at h = {}, {v2:.4} m/s at h/2: change {:.2}%", base.dt_s, 100.0 * change);
+    // h/4 only for the order of convergence docs/physics-checks.md reports.
+    let v4 = vc(&Integration { dt_s: base.dt_s / 4.0, ..base });
+    println!(
+        "default cell: v_crit {v1:.4} m/s at h = {}, {v2:.4} m/s at h/2, {v4:.4} m/s at h/4: change {:.2}%",
+        base.dt_s,
+        100.0 * change
+    );
     assert!(v1 > kmh(20.0) && v1 <= kmh(24.0), "v_crit {v1} m/s not in (20, 24] km/h");
     assert!(change < 0.01, "step halving changed v_crit by {:.2}%", 100.0 * change);
 }

@@ -534,11 +534,29 @@ pub fn contact_rates<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &[Whe
     }
 }
 
+/// How many chassis points the implicit update visits: all where one of
+/// them was stiff in the explicit pass, none otherwise (the common case).
+#[inline]
+pub fn stiff_point_count<T: Real>(p: &VehicleParams<T>, r: &FullRates<T>) -> usize {
+    if r.stiff_points {
+        p.n_points
+    } else {
+        0
+    }
+}
+
 /// The explicit acceleration of a wheel along its guide (absolute: its
 /// attachment's plus its travel's), the rate the implicit system has for it.
-pub fn wheel_along_acc<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &WheelContact<T>, r: &FullRates<T>, i: usize) -> T {
+/// `omega_g`, `alpha_g`: the chassis' angular velocity and acceleration, ground frame.
+pub fn wheel_along_acc<T: Real>(
+    p: &VehicleParams<T>,
+    wc: &WheelContact<T>,
+    r: &FullRates<T>,
+    omega_g: &Vector3<T>,
+    alpha_g: &Vector3<T>,
+    i: usize,
+) -> T {
     let len = guide(&p.corners[i]).norm();
-    let (omega_g, alpha_g) = (quat_rotate(&st.q, &st.omega), quat_rotate(&st.q, &r.alpha));
     let rg = wc.centre;
     let a_att = r.acc + alpha_g.cross(&rg) + omega_g.cross(&omega_g.cross(&rg));
     a_att.dot(&(wc.guide / len)) + len * r.wz_ddot[i]
@@ -578,7 +596,7 @@ pub fn predict_velocity_change<T: Real>(
     let mass = Vector3::new(p.mass, p.mass, p.mass_chassis);
     let mut sys = implicit_system(&mass, &p.inertia.matrix(), &quat_rotate_inv(&st.q, &r.acc), &r.alpha, h);
     let omega_g = quat_rotate(&st.q, &st.omega);
-    for j in 0..if r.stiff_points { p.n_points } else { 0 } {
+    for j in 0..stiff_point_count(p, r) {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
         if pc.k > T::zero() {
@@ -586,8 +604,10 @@ pub fn predict_velocity_change<T: Real>(
             add_stiff(&mut sys, &point_direction(&st.q, &p.points[j], pc.k, &Vector3::y()), h);
         }
     }
-    let wb: [WheelBlock<T>; 4] =
-        std::array::from_fn(|i| wheel_stiff_block(p, &mut sys, &wc[i], wheel_along_acc(p, st, &wc[i], r, i), r.spin_dot[i], h));
+    let alpha_g = quat_rotate(&st.q, &r.alpha);
+    let wb: [WheelBlock<T>; 4] = std::array::from_fn(|i| {
+        wheel_stiff_block(p, &mut sys, &wc[i], wheel_along_acc(p, &wc[i], r, &omega_g, &alpha_g, i), r.spin_dot[i], h)
+    });
     let du = solve_chassis(&sys);
     (du, std::array::from_fn(|i| wheel_change(&wb[i], &du)))
 }
@@ -631,7 +651,7 @@ pub fn corrected_rates<T: Real>(
     let mut force = t[0].0 + t[1].0 + t[2].0 + t[3].0;
     let mut moment = t[0].1 + t[1].1 + t[2].1 + t[3].1;
     let omega_g = quat_rotate(&st.q, &st.omega);
-    for j in 0..if r.stiff_points { p.n_points } else { 0 } {
+    for j in 0..stiff_point_count(p, r) {
         let rp = quat_rotate(&st.q, &p.points[j]);
         let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
         // Friction at the predicted velocity (implicit.rs), ground X and Y.
