@@ -55,6 +55,16 @@ fn the_residual_kernel_gives_the_cpu_objective() {
         gpu_err <= 2.0 * precision + 1e-4,
         "GPU vs f64 {gpu_err:.1e} is well above what f32 alone explains ({precision:.1e}): a logic difference"
     );
+    // Run by run (held_out.rs reweights by a run's share): the GPU's split
+    // adds no error of its own, each share within the precision budget of
+    // the candidate's whole objective.
+    let (g_runs, c_runs) = (p.objectives_by_run(&cands, &g).unwrap(), p.objectives_by_run(&cands, &Backend::Cpu { f64: true }).unwrap());
+    for (k, (gr, cr)) in g_runs.iter().zip(&c_runs).enumerate() {
+        for (a, b) in gr.iter().zip(cr) {
+            let budget = (2.0 * precision + 1e-4) * cpu[k];
+            assert!((a - b).abs() <= budget, "candidate {k}: a run's share {a} on the GPU, {b} on the CPU (budget {budget:.1})");
+        }
+    }
     let at_truth = (gpu[0] - cpu[0]).abs();
     assert!(at_truth < 1.0, "at the truth the GPU objective is off by {at_truth} chi-square units");
     // The ranking of the candidates, which is all the search uses, is the same.

@@ -36,6 +36,32 @@ fn the_true_soil_fits_to_the_noise_level_and_the_noise_is_estimated_from_the_dat
     assert!(wrong.objective > 10.0 * f.objective, "a 30% wrong shear number must fit much worse");
 }
 
+/// Each run's share of the objective (what leaving it out takes away,
+/// calibrate::held_out): the run's own residuals about the biases of all
+/// runs, computed apart on the run alone; the shares add up to the objective.
+#[test]
+fn the_objective_splits_into_the_runs_shares() {
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0), ("v22y30".into(), 22.0 / 3.6, 30.0)];
+    write_series(&common::synth_spec("shares", soil.clone(), runs, 5), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: Default::default() };
+    let cands = [truth, Candidate { mu_sn: soil.mu_sn * 1.2, ..truth }];
+    let by_run = p.objectives_by_run(&cands, &rollmap::engine::Backend::Cpu { f64: true }).unwrap();
+    for (c, shares) in cands.iter().zip(&by_run) {
+        let fit = p.fit(c);
+        let total: f64 = shares.iter().sum();
+        assert!((total / fit.objective - 1.0).abs() < 1e-12, "shares add up to {total}, the objective is {}", fit.objective);
+        for (k, &run) in p.runs.iter().enumerate() {
+            let alone = p.subset(&[run]).fit_with_biases(c, &fit.biases).objective;
+            println!("candidate mu_sn {}: run {run} share {:.2}, alone {alone:.2}", c.mu_sn, shares[k]);
+            assert!((shares[k] / alone - 1.0).abs() < 1e-9, "run {run}: share {} vs its own residuals {alone}", shares[k]);
+        }
+    }
+}
+
 /// The model error's speed shift (calibrate::model_error) at the truth of a
 /// series with velocity shear, where both runs roll over (and the records
 /// end soon after): each run needs no shift beyond its own noise. A run

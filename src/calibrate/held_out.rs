@@ -5,20 +5,19 @@
 //! speed-equivalent error (model_error.rs).
 
 use super::objective::Problem;
-use super::search::nelder_mead;
 use super::space::{unit_of, Budget, Family};
 use super::{least_squares, model_error, posterior, predict, Calibration};
 use rayon::prelude::*;
 use serde::Serialize;
 
 /// Leave-one-run-out prediction error of a family: for each run, the family
-/// is recalibrated (Nelder-Mead from the all-runs optimum `x`) on the other
-/// runs and then predicts the held-out one with the IMU biases of the
-/// training runs (one sensor, one bias: solving them on the held-out run
+/// is recalibrated (Levenberg-Marquardt from the all-runs optimum `x`) on
+/// the other runs and then predicts the held-out one with the IMU biases of
+/// the training runs (one sensor, one bias: solving them on the held-out run
 /// itself would let its own data in, which favours the model with more
-/// parameters). The start point is still the all-runs optimum; Nelder-Mead
+/// parameters). The start point is still the all-runs optimum; the descent
 /// moves from it on the training runs alone.
-pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budget) -> Option<f64> {
+pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64]) -> Option<f64> {
     if problem.runs.len() < 2 {
         return None;
     }
@@ -26,7 +25,7 @@ pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budge
         .runs
         .par_iter()
         .map(|&k| {
-            let (pt, u) = fold_optimum(problem, fam, x, budget, k);
+            let (pt, u) = fold_optimum(problem, fam, x, k);
             let cand = fam.candidate(&fam.at_unit(&u));
             let train_biases = pt.fit(&cand).biases;
             problem.subset(&[k]).fit_with_biases(&cand, &train_biases).objective
@@ -36,24 +35,21 @@ pub fn cross_validate(problem: &Problem, fam: &Family, x: &[f64], budget: &Budge
 }
 
 /// The fold without run `k`: its problem and the family's optimum on it
-/// (unit coordinates; Nelder-Mead from the all-runs optimum `x`).
-pub fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], budget: &Budget, k: usize) -> (Problem<'a>, Vec<f64>) {
-    fold_optimum_without(problem, fam, x, budget, &[k])
+/// (unit coordinates; Levenberg-Marquardt from the all-runs optimum `x`).
+pub fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], k: usize) -> (Problem<'a>, Vec<f64>) {
+    fold_optimum_without(problem, fam, x, &[k])
 }
 
-/// The fold without the runs `held`: its problem and the family's optimum on it.
-pub fn fold_optimum_without<'a>(
-    problem: &Problem<'a>,
-    fam: &Family,
-    x: &[f64],
-    budget: &Budget,
-    held: &[usize],
-) -> (Problem<'a>, Vec<f64>) {
+/// The fold without the runs `held`: its problem and the family's optimum
+/// on it. Taking a run or a yaw out moves the optimum a little along the
+/// valley it lies in, which Gauss-Newton follows in a few iterations from
+/// the all-runs optimum (a Nelder-Mead walk first, as before, left the
+/// fold optima of the shipped examples where the descent alone takes them,
+/// at 160 more simulations a fold).
+pub fn fold_optimum_without<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], held: &[usize]) -> (Problem<'a>, Vec<f64>) {
     let train: Vec<usize> = problem.runs.iter().copied().filter(|i| !held.contains(i)).collect();
     let pt = problem.subset(&train);
-    let f = |u: &[f64]| pt.fit(&fam.candidate(&fam.at_unit(u))).objective;
-    let (u, _, _) = nelder_mead(&f, &unit_of(fam, x), 0.02, budget.polish_evals);
-    let u = least_squares::levenberg_marquardt(&pt, fam, &u).u;
+    let u = least_squares::levenberg_marquardt(&pt, fam, &unit_of(fam, x)).u;
     (pt, u)
 }
 
@@ -68,8 +64,11 @@ pub struct HeldOutOutcome {
     /// P(rollover) over the posterior of the other runs (the fold's own
     /// tempered posterior; None without a posterior).
     pub p_rollover: Option<f64>,
-    /// Posterior samples of the fold behind that P.
+    /// Posterior samples of the fold behind that P (effective, where reweighted).
     pub p_samples: Option<f64>,
+    /// How the fold's posterior was had: "reweighted" (the all-runs
+    /// posterior, [`leave_out_weights`]) or "fold chain" (its own chain).
+    pub p_from: Option<String>,
     /// The sled-speed shift [m/s] at which the fold's model reproduces what
     /// decides the held-out run's outcome (model_error.rs: its
     /// speed-equivalent error; 0 where not computed: without a posterior, or
@@ -81,13 +80,66 @@ pub struct HeldOutOutcome {
     pub shift_noise_mps: f64,
 }
 
-/// Leave-one-run-out outcome prediction of a family (`posterior`: of that
-/// family; with it and three runs or more, each held-out run's
-/// speed-equivalent error too).
+/// Each run's fold optimum (the family calibrated on the other runs, in the
+/// order of the problem's runs; [`fold_optimum`]).
+pub fn fold_optima(problem: &Problem, fam: &Family, x: &[f64]) -> Vec<Vec<f64>> {
+    problem.runs.par_iter().map(|&k| fold_optimum(problem, fam, x, k).1).collect()
+}
+
+/// Importance weights that turn the all-runs posterior into a fold's: the
+/// fold's tempered likelihood is the whole one less the held-out run's
+/// share, exp(-(chi2 - chi2_k) / 2s), so each sample counts exp(chi2_k / 2s)
+/// (leave-one-out importance sampling, as in Vehtari, Gelman & Gabry 2017,
+/// with the same tempering scale s for the fold). Normalised; with their
+/// effective sample size (sum w)^2 / sum w^2.
+pub fn leave_out_weights(post: &posterior::Posterior, run_index: usize) -> (Vec<f64>, f64) {
+    let s = post.tempering.scale.max(1e-12);
+    let lw: Vec<f64> = post.run_chi2.iter().map(|r| r.get(run_index).copied().unwrap_or(f64::NAN) / (2.0 * s)).collect();
+    let top = lw.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    if !top.is_finite() {
+        return (vec![], 0.0);
+    }
+    let w: Vec<f64> = lw.iter().zip(&post.weight).map(|(&l, &pw)| if l.is_finite() { pw * (l - top).exp() } else { 0.0 }).collect();
+    let sum: f64 = w.iter().sum();
+    let w: Vec<f64> = w.iter().map(|v| v / sum).collect();
+    let ess = 1.0 / w.iter().map(|v| v * v).sum::<f64>();
+    (w, ess)
+}
+
+/// Samples of a weighted set simulated on a held-out run.
+pub const HELD_OUT_SIMULATED: usize = 50;
+
+/// Systematic resampling: HELD_OUT_SIMULATED draws by weight, as (sample, count).
+fn resample(w: &[f64]) -> Vec<(usize, usize)> {
+    let n = HELD_OUT_SIMULATED;
+    let mut out: Vec<(usize, usize)> = vec![];
+    let (mut cum, mut i) = (0.0, 0usize);
+    for j in 0..n {
+        let target = (j as f64 + 0.5) / n as f64;
+        while i + 1 < w.len() && cum + w[i] < target {
+            cum += w[i];
+            i += 1;
+        }
+        match out.last_mut() {
+            Some((k, c)) if *k == i => *c += 1,
+            _ => out.push((i, 1)),
+        }
+    }
+    out
+}
+
+/// Leave-one-run-out outcome prediction of a family from its fold optima
+/// (`folds`, [`fold_optima`]; `posterior`: of that family on this problem;
+/// with it and three runs or more, each held-out run's speed-equivalent
+/// error too). P(rollover) of a held-out run is over the fold's posterior:
+/// the all-runs posterior reweighted by [`leave_out_weights`] where that
+/// leaves an effective sample of HELD_OUT_SIMULATED or more, else (one run
+/// of few carries much of the data, and the weights collapse) a chain of
+/// the fold's own.
 pub fn held_out_outcomes(
     problem: &Problem,
     fam: &Family,
-    x: &[f64],
+    folds: &[Vec<f64>],
     budget: &Budget,
     post: Option<&posterior::Posterior>,
     ev: &crate::engine::Backend,
@@ -98,10 +150,11 @@ pub fn held_out_outcomes(
     problem
         .runs
         .par_iter()
-        .map(|&k| {
-            let (pt, u) = fold_optimum(problem, fam, x, budget, k);
+        .zip(folds)
+        .enumerate()
+        .map(|(kk, (&k, u))| {
             let held = problem.subset(&[k]);
-            let cand = fam.candidate(&fam.at_unit(&u));
+            let cand = fam.candidate(&fam.at_unit(u));
             let fit = held.assess(&cand);
             let run = &problem.series.runs[k];
             let (shift, at_limit, shift_noise) = if post.is_some() && problem.runs.len() >= 3 {
@@ -109,24 +162,38 @@ pub fn held_out_outcomes(
             } else {
                 (0.0, false, 0.0)
             };
-            let (mut p, mut ess) = (None, None);
+            let (mut p, mut ess, mut p_from) = (None, None, None);
             if let Some(post) = post {
-                // The fold's own posterior (the training runs' tempered
-                // likelihood, a shorter chain from the fold's optimum), then
-                // the held-out run simulated for up to 50 of its samples.
-                let x_fold = fam.at_unit(&u);
-                let sigma = post.coordinate_sd();
-                let fold_budget = Budget { walkers: 16, mcmc_steps: 30, ..*budget };
-                if let Ok(fp) = posterior::sample(&pt, fam, &x_fold, &sigma, &fold_budget, k as u64, ev) {
-                    let stride = fp.x.len().div_ceil(50).max(1);
-                    let rolled: Vec<bool> = (0..fp.x.len())
-                        .step_by(stride)
-                        .filter_map(|i| held.assess(&fam.candidate(&fp.x[i])).runs.first()?.simulated_rolled_over)
-                        .collect();
-                    if !rolled.is_empty() {
-                        p = Some(rolled.iter().filter(|&&r| r).count() as f64 / rolled.len() as f64);
-                        ess = Some(rolled.len() as f64);
+                // The held-out run simulated for the fold posterior's samples:
+                // (sample, how many draws it stands for), and the effective size.
+                let (w, w_ess) = leave_out_weights(post, kk);
+                let (draws, size, from): (Vec<(Vec<f64>, usize)>, f64, &str) = if w_ess >= HELD_OUT_SIMULATED as f64 {
+                    let d = resample(&w).into_iter().map(|(i, c)| (post.x[i].clone(), c)).collect();
+                    (d, w_ess.min(HELD_OUT_SIMULATED as f64), "reweighted")
+                } else {
+                    // The fold's own chain (the training runs' tempered
+                    // likelihood, a shorter chain from the fold's optimum).
+                    let pt = problem.subset(&problem.runs.iter().copied().filter(|&i| i != k).collect::<Vec<_>>());
+                    let fold_budget = Budget { walkers: 16, mcmc_steps: 30, ..*budget };
+                    match posterior::sample(&pt, fam, &fam.at_unit(u), &post.coordinate_sd(), &fold_budget, k as u64, ev) {
+                        Ok(fp) => {
+                            let stride = fp.x.len().div_ceil(HELD_OUT_SIMULATED).max(1);
+                            let d: Vec<(Vec<f64>, usize)> = fp.x.iter().step_by(stride).map(|x| (x.clone(), 1)).collect();
+                            let n = d.len() as f64;
+                            (d, n, "fold chain")
+                        }
+                        Err(_) => (vec![], 0.0, "fold chain"),
                     }
+                };
+                let rolled: Vec<(bool, usize)> = draws
+                    .par_iter()
+                    .filter_map(|(x, c)| Some((held.assess(&fam.candidate(x)).runs.first()?.simulated_rolled_over?, *c)))
+                    .collect();
+                let n: usize = rolled.iter().map(|r| r.1).sum();
+                if n > 0 {
+                    p = Some(rolled.iter().filter(|r| r.0).map(|r| r.1).sum::<usize>() as f64 / n as f64);
+                    ess = Some(size);
+                    p_from = Some(from.to_string());
                 }
             }
             HeldOutOutcome {
@@ -135,6 +202,7 @@ pub fn held_out_outcomes(
                 predicted_rolled_over: fit.runs.first().and_then(|r| r.simulated_rolled_over),
                 p_rollover: p,
                 p_samples: ess,
+                p_from,
                 speed_shift_mps: shift,
                 shift_at_limit: at_limit,
                 shift_noise_mps: shift_noise,
@@ -151,7 +219,7 @@ pub fn held_out_outcomes(
 /// more, each yaw is also held out as a whole (the model calibrated on the
 /// other yaws predicts its runs), which measures the error of carrying the
 /// model to a yaw it was not calibrated at.
-pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: &Budget) -> model_error::ModelError {
+pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration) -> model_error::ModelError {
     let speed_error = |k: usize, shift_mps: f64, at_limit: bool, noise_mps: f64| {
         let e = &problem.series.runs[k].entry;
         model_error::RunSpeedError {
@@ -196,7 +264,7 @@ pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: 
             .par_iter()
             .map(|&yaw| {
                 let held: Vec<usize> = problem.runs.iter().copied().filter(|&k| (yaw_of(k) - yaw).abs() < predict::YAW_MATCH_DEG).collect();
-                let (pt, u) = fold_optimum_without(problem, fam, &fin.x, budget, &held);
+                let (pt, u) = fold_optimum_without(problem, fam, &fin.x, &held);
                 let cand = fam.candidate(&fam.at_unit(&u));
                 let nearest = pt.runs.iter().map(|&i| (yaw_of(i) - yaw).abs()).fold(f64::INFINITY, f64::min);
                 held.iter()
@@ -210,4 +278,63 @@ pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration, budget: 
         me = me.with_yaw_held_out(per_yaw.into_iter().flatten().collect());
     }
     me
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::posterior::{Mixing, Posterior, Tempering};
+
+    /// A Gaussian toy with six "runs" y_k (unit noise, flat prior): the
+    /// all-runs posterior is N(mean y, 1/6), the one without the last (the
+    /// outlying) run N(mean of the others, 1/5); reweighting draws of the
+    /// first by exp(chi2_6 / 2) gives the second. (Leaving one of two out,
+    /// N(., 1/2) to N(., 1), the weights are heavy-tailed and the estimate
+    /// biased towards the all-runs mean by 0.07 sd at 20000 draws: a fold
+    /// that takes out much of the data gets its own chain.)
+    #[test]
+    fn reweighting_the_all_runs_posterior_gives_the_leave_one_out_posterior() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let y = [0.0, 0.3, -0.2, 0.5, 0.1, 1.0];
+        let (all, loo) = (y.iter().sum::<f64>() / 6.0, y[..5].iter().sum::<f64>() / 5.0);
+        let n = 20000;
+        let xs: Vec<f64> = (0..n)
+            .map(|_| {
+                let u1: f64 = rng.random::<f64>().max(1e-300);
+                let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos();
+                all + g / 6.0f64.sqrt()
+            })
+            .collect();
+        let run_chi2: Vec<Vec<f64>> = xs.iter().map(|x| y.iter().map(|yk| (yk - x) * (yk - x)).collect()).collect();
+        let post = Posterior {
+            family: "toy".into(),
+            names: vec!["x".into()],
+            x: xs.iter().map(|&x| vec![x]).collect(),
+            weight: vec![1.0 / n as f64; n],
+            chi2: run_chi2.iter().map(|r| r.iter().sum()).collect(),
+            run_chi2,
+            tempering: Tempering { chi2_per_sample: 1.0, tau_samples: 1.0, scale: 1.0 },
+            walkers: 1,
+            steps: n,
+            burn_in: 0,
+            acceptance: 1.0,
+            mixing: Mixing { tau_steps: vec![1.0], ess: vec![n as f64], r_hat: vec![1.0], kept_steps: n, mixed: true },
+            backend: "none".into(),
+        };
+        let (w, ess) = leave_out_weights(&post, 5);
+        let mean: f64 = w.iter().zip(&xs).map(|(w, x)| w * x).sum();
+        let var: f64 = w.iter().zip(&xs).map(|(w, x)| w * (x - mean) * (x - mean)).sum();
+        println!("without run 6: mean {mean:.4} (want {loo:.4}; all runs {all:.4}), variance {var:.4} (want 0.2), ESS {ess:.0} of {n}");
+        assert!((mean - loo).abs() < 0.01, "reweighted mean {mean}, want {loo}");
+        assert!((var - 0.2).abs() < 0.01, "reweighted variance {var}");
+        assert!(ess > 0.3 * n as f64 && ess < n as f64, "ESS {ess}");
+    }
+
+    /// Systematic draws: each sample drawn in proportion to its weight.
+    #[test]
+    fn systematic_draws_follow_the_weights() {
+        assert_eq!(resample(&[0.1, 0.0, 0.6, 0.3]), vec![(0, 5), (2, 30), (3, 15)]);
+        assert_eq!(resample(&[1.0]), vec![(0, HELD_OUT_SIMULATED)]);
+    }
 }

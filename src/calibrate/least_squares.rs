@@ -12,13 +12,13 @@
 //! The residual vector is the objective's (src/calibrate/objective.rs
 //! `residual_vector`: the biases eliminated at every point, a variable
 //! projection), the coordinates are the search's unit cube (log parameters
-//! in log space), the Jacobian central differences evaluated in parallel.
+//! in log space), the Jacobian forward differences evaluated in parallel.
 
 use super::objective::Problem;
 use super::space::Family;
 use rayon::prelude::*;
 
-/// Half-width of the central differences in unit coordinates (a relative
+/// Step of the forward differences in unit coordinates (a relative
 /// change of about 7e-4 in a log-searched parameter over three decades).
 const STEP_UNIT: f64 = 1e-4;
 /// Iterations at most, and the decrease of chi2 that ends them (a hundredth
@@ -50,21 +50,21 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
     let mut evaluations = 1;
     let mut lambda = 1e-3;
     for _ in 0..MAX_ITERATIONS {
-        // Central differences (one-sided at a bound), the columns in parallel.
+        // Forward differences (backward at the upper bound), the columns in
+        // parallel: d simulations an iteration where central ones took 2d;
+        // Gauss-Newton needs the Jacobian only to a fraction, and the
+        // truncation error of a 1e-4 step is far below that.
         let cols: Vec<Option<Vec<f64>>> = (0..d)
             .into_par_iter()
             .map(|k| {
-                let (lo, hi) = ((u[k] - STEP_UNIT).max(0.0), (u[k] + STEP_UNIT).min(1.0));
-                let at = |v: f64| {
-                    let mut w = u.clone();
-                    w[k] = v;
-                    res(&w)
-                };
-                let (a, b) = (at(lo)?, at(hi)?);
-                (a.len() == r.len() && b.len() == r.len()).then(|| a.iter().zip(&b).map(|(p, q)| (q - p) / (hi - lo)).collect())
+                let step = if u[k] + STEP_UNIT <= 1.0 { STEP_UNIT } else { -STEP_UNIT };
+                let mut w = u.clone();
+                w[k] += step;
+                let b = res(&w)?;
+                (b.len() == r.len()).then(|| b.iter().zip(&r).map(|(q, p)| (q - p) / step).collect())
             })
             .collect();
-        evaluations += 2 * d;
+        evaluations += d;
         let Some(cols) = cols.into_iter().collect::<Option<Vec<Vec<f64>>>>() else { break };
         let jtj = nalgebra::DMatrix::from_fn(d, d, |i, j| cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum::<f64>());
         let jtr = nalgebra::DVector::from_fn(d, |i, _| cols[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>());

@@ -200,6 +200,9 @@ pub struct RunFit {
     /// RMS of the bias-corrected roll-rate residual [rad/s].
     pub rms_roll_rate_radps: f64,
     pub rms_acc_y_mps2: f64,
+    /// The run's share of the objective (with the biases of all runs: the
+    /// shares add up to it).
+    pub chi2: f64,
     /// RMS roll-rate residual over all that was simulated (the whole run up
     /// to the measured rollover, when assessed) [rad/s].
     pub rms_roll_rate_whole_radps: f64,
@@ -372,7 +375,10 @@ impl<'a> Problem<'a> {
 
     fn simulate_runs(&self, c: &Candidate, lens: &[usize], outcome: bool) -> Vec<Simulated> {
         let soil = SoilParams::<f64>::from_file(&c.soil(self.v_eps_mps));
-        self.runs.iter().map(|&i| simulate(&self.vp, &soil, &self.series.runs[i], lens[i], outcome, &self.integ)).collect()
+        // The runs in parallel too: a lone Nelder-Mead walk, a line-search
+        // trial or a fold's assessment then keeps both cores busy (rayon
+        // nests, so a population spread over candidates loses nothing).
+        self.runs.par_iter().map(|&i| simulate(&self.vp, &soil, &self.series.runs[i], lens[i], outcome, &self.integ)).collect()
     }
 
     /// The objective of a candidate simulated by the CPU reference in f32 (to
@@ -502,18 +508,20 @@ impl<'a> Problem<'a> {
                 }
                 (ss, nn)
             };
+            let mut chi2 = 0.0;
             for c in 0..6 {
-                objective += rms_over(c, n).0 / (self.sigma[c] * self.sigma[c]);
+                chi2 += rms_over(c, n).0 / (self.sigma[c] * self.sigma[c]);
             }
             if let (Some(sr), Some(meas)) = (self.sigma_roll, &run.roll_deg) {
                 for (k, m) in meas.iter().take(n).enumerate() {
                     if let Some(m) = m {
                         let r = (m - sim.roll_deg[k]) / sr;
-                        objective += r * r;
+                        chi2 += r * r;
                         roll_samples += 1;
                     }
                 }
             }
+            objective += chi2;
             let rms = |c: usize, n: usize| {
                 let (ss, nn) = rms_over(c, n);
                 (ss / nn.max(1) as f64).sqrt()
@@ -523,6 +531,7 @@ impl<'a> Problem<'a> {
                 id: run.entry.id.clone(),
                 rms_roll_rate_radps: rms(0, n),
                 rms_acc_y_mps2: rms(4, n),
+                chi2,
                 rms_roll_rate_whole_radps: rms(0, whole),
                 window_end_s: run.t_s[n - 1],
                 simulated_rolled_over: sim.rolled_over,
@@ -572,8 +581,26 @@ impl<'a> Problem<'a> {
     /// instance per candidate and run, only the sums come back). Both solve
     /// the biases in closed form the same way; a diverged candidate scores infinity.
     pub fn objectives(&self, cands: &[Candidate], backend: &Backend) -> anyhow::Result<Vec<f64>> {
+        Ok(self.objectives_by_run(cands, backend)?.iter().map(|r| r.iter().sum()).collect())
+    }
+
+    /// [`Problem::objectives`] per run (in the order of `runs`; each run's
+    /// share with the biases of all runs, so that the shares add up to the
+    /// objective): what leaving a run out takes away (held_out.rs).
+    pub fn objectives_by_run(&self, cands: &[Candidate], backend: &Backend) -> anyhow::Result<Vec<Vec<f64>>> {
+        let n_runs = self.runs.len();
         if !backend.is_gpu() {
-            return Ok(cands.par_iter().map(|c| self.fit(c).objective).collect());
+            return Ok(cands
+                .par_iter()
+                .map(|c| {
+                    let f = self.fit(c);
+                    if f.diverged {
+                        vec![f64::INFINITY; n_runs]
+                    } else {
+                        f.runs.iter().map(|r| r.chi2).collect()
+                    }
+                })
+                .collect());
         }
         let mut jobs = vec![];
         for c in cands {
@@ -593,18 +620,24 @@ impl<'a> Problem<'a> {
             .chunks(self.runs.len().max(1))
             .map(|per_run| {
                 if per_run.iter().any(|s| s.diverged) {
-                    return f64::INFINITY;
+                    return vec![f64::INFINITY; n_runs];
                 }
-                let mut obj = 0.0;
+                let mut obj = vec![0.0; per_run.len()];
                 for c in 0..6 {
-                    let (s, q, n) = per_run.iter().fold((0.0, 0.0, 0.0), |a, r| (a.0 + r.sum[c], a.1 + r.sq[c], a.2 + r.n[c]));
+                    let (s, n) = per_run.iter().fold((0.0, 0.0), |a, r| (a.0 + r.sum[c], a.1 + r.n[c]));
                     if n > 0.0 {
-                        // Sum of squares about the closed-form bias s / n.
-                        obj += (q - s * s / n).max(0.0) / (self.sigma[c] * self.sigma[c]);
+                        // Sums of squares about the closed-form bias b = s / n,
+                        // run by run: q - 2 b s_r + n_r b^2 (they add up to q - s^2 / n).
+                        let b = s / n;
+                        for (o, r) in obj.iter_mut().zip(per_run) {
+                            *o += (r.sq[c] - 2.0 * b * r.sum[c] + r.n[c] * b * b) / (self.sigma[c] * self.sigma[c]);
+                        }
                     }
                 }
                 if let Some(sr) = self.sigma_roll {
-                    obj += per_run.iter().map(|r| r.roll_sq).sum::<f64>() / (sr * sr);
+                    for (o, r) in obj.iter_mut().zip(per_run) {
+                        *o += r.roll_sq / (sr * sr);
+                    }
                 }
                 obj
             })

@@ -11,7 +11,7 @@
 //! on the new alignment and scores the chosen effect again), so the
 //! report's "before" and "after" describe the same data.
 
-use super::held_out::{cross_validate, held_out_outcomes, model_error_of};
+use super::held_out::{cross_validate, fold_optima, held_out_outcomes, model_error_of};
 use super::nuisance::{keep_nuisance, lm_only, mount_rounds, nuisances_again, trigger_rounds};
 use super::objective::Problem;
 use super::search::{calibrate, calibrate_or_stop, polish_from, Calibrated, StopRule};
@@ -164,7 +164,6 @@ fn effect_search(st: &mut State, progress: &dyn Fn(Stage), total: usize) -> anyh
 /// outcomes, and (when the rest passes) leave-one-run-out cross-validation.
 fn score(
     problem: &Problem,
-    budget: &Budget,
     base_fam: &Family,
     baseline: &Calibrated,
     base_cv: &mut Option<Option<f64>>,
@@ -188,8 +187,8 @@ fn score(
     // Only what passes goes on to the (costlier) cross-validation, which
     // must predict held-out runs better than the baseline does.
     let (cv, cv_base) = if passes {
-        let b = *base_cv.get_or_insert_with(|| cross_validate(problem, base_fam, &baseline.x, budget));
-        (cross_validate(problem, fam, &c.x, budget), b)
+        let b = *base_cv.get_or_insert_with(|| cross_validate(problem, base_fam, &baseline.x));
+        (cross_validate(problem, fam, &c.x), b)
     } else {
         (None, None)
     };
@@ -228,7 +227,7 @@ fn selection(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()> 
     let mut base_cv = None;
     let fitted = std::mem::take(&mut st.fitted);
     for (k, c) in fitted {
-        let s = score(&st.problem, st.budget, &base_fam, &st.cal.baseline, &mut base_cv, &st.families[k], c);
+        let s = score(&st.problem, &base_fam, &st.cal.baseline, &mut base_cv, &st.families[k], c);
         st.cal.candidates.push(s);
     }
     st.cal.chosen = best_accepted(&st.cal.candidates);
@@ -261,7 +260,7 @@ fn re_decision(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()
     let b = &st.cal.baseline;
     let here = Calibrated { fit: p.assess(&b.candidate), ..b.clone() };
     let baseline = polish_from(&p, &base_fam, here, &[unit_of(&base_fam, &b.x)], &lm_only(st.budget));
-    let rescored = score(&p, st.budget, &base_fam, &baseline, &mut None, &fam, c);
+    let rescored = score(&p, &base_fam, &baseline, &mut None, &fam, c);
     if rescored.accepted {
         st.cal.baseline = baseline;
         st.cal.candidates[k] = rescored;
@@ -297,16 +296,20 @@ fn predictive_checks(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Res
         return Ok(());
     }
     let fam = st.family(&st.cal.final_calibrated().family).clone();
-    st.cal.held_out_baseline = held_out_outcomes(&st.problem, &st.families[0], &st.cal.baseline.x, st.budget, None, st.backend);
-    st.cal.held_out_final =
-        held_out_outcomes(&st.problem, &fam, &st.cal.final_calibrated().x, st.budget, st.cal.posterior.as_ref(), st.backend);
+    let base_folds = fold_optima(&st.problem, &st.families[0], &st.cal.baseline.x);
+    st.cal.held_out_baseline = held_out_outcomes(&st.problem, &st.families[0], &base_folds, st.budget, None, st.backend);
+    // Without an effect the final model is the baseline: its folds are the same.
+    let fin = st.cal.final_calibrated();
+    let folds =
+        if fin.family == st.families[0].name && fin.x == st.cal.baseline.x { base_folds } else { fold_optima(&st.problem, &fam, &fin.x) };
+    st.cal.held_out_final = held_out_outcomes(&st.problem, &fam, &folds, st.budget, st.cal.posterior.as_ref(), st.backend);
     Ok(())
 }
 
 /// The final model's error in sled speed (model_error.rs).
 fn model_error(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()> {
     let fam = st.family(&st.cal.final_calibrated().family).clone();
-    st.cal.model_error = Some(model_error_of(&st.problem, &fam, &st.cal, st.budget));
+    st.cal.model_error = Some(model_error_of(&st.problem, &fam, &st.cal));
     Ok(())
 }
 

@@ -54,6 +54,10 @@ pub struct Posterior {
     /// chi2 of each sample.
     #[serde(skip)]
     pub chi2: Vec<f64>,
+    /// Each sample's chi2 run by run (the problem's `runs` order; they add
+    /// up to `chi2`): what leaving a run out takes away (held_out.rs).
+    #[serde(skip)]
+    pub run_chi2: Vec<Vec<f64>>,
     pub tempering: Tempering,
     pub walkers: usize,
     pub steps: usize,
@@ -211,14 +215,23 @@ pub fn sample(
     let burn_in = steps / 2;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_9051);
     let u0 = super::space::unit_of(family, x);
-    let log_post = |us: &[Vec<f64>]| -> anyhow::Result<Vec<(f64, f64)>> {
+    // (log posterior, chi2, chi2 run by run) of each point.
+    type Scored = (f64, f64, Vec<f64>);
+    let log_post = |us: &[Vec<f64>]| -> anyhow::Result<Vec<Scored>> {
         let inside: Vec<bool> = us.iter().map(|u| u.iter().all(|v| (0.0..=1.0).contains(v))).collect();
         let cands: Vec<_> = us.iter().map(|u| family.candidate(&family.at_unit(u))).collect();
-        let chi2 = problem.objectives(&cands, backend)?;
-        Ok(chi2
-            .iter()
+        let by_run = problem.objectives_by_run(&cands, backend)?;
+        Ok(by_run
+            .into_iter()
             .zip(&inside)
-            .map(|(&c, &ok)| if ok && c.is_finite() { (-c / (2.0 * t.scale), c) } else { (f64::NEG_INFINITY, c) })
+            .map(|(r, &ok)| {
+                let c: f64 = r.iter().sum();
+                if ok && c.is_finite() {
+                    (-c / (2.0 * t.scale), c, r)
+                } else {
+                    (f64::NEG_INFINITY, c, r)
+                }
+            })
             .collect())
     };
     // Start from the Gauss-Newton Gaussian, widened by sqrt(s); a small ball
@@ -259,7 +272,7 @@ pub fn sample(
         .collect();
     let mut lp = log_post(&pos)?;
     let (mut accepted, mut proposed) = (0usize, 0usize);
-    let (mut xs, mut chi2s) = (vec![], vec![]);
+    let (mut xs, mut chi2s, mut run_chi2) = (vec![], vec![], vec![]);
     let a = 2.0f64; // stretch scale
     for step in 0..steps {
         for half in 0..2 {
@@ -278,7 +291,7 @@ pub fn sample(
                 let log_accept = (d as f64 - 1.0) * zs[n].ln() + lq[n].0 - lp[k].0;
                 if lq[n].0.is_finite() && rng.random::<f64>().ln() < log_accept {
                     pos[k] = props[n].clone();
-                    lp[k] = lq[n];
+                    lp[k] = lq[n].clone();
                     accepted += 1;
                 }
             }
@@ -287,6 +300,7 @@ pub fn sample(
             for k in 0..walkers {
                 xs.push(family.at_unit(&pos[k]));
                 chi2s.push(lp[k].1);
+                run_chi2.push(lp[k].2.clone());
             }
         }
     }
@@ -300,6 +314,7 @@ pub fn sample(
         x: xs,
         weight: vec![1.0 / n.max(1) as f64; n],
         chi2: chi2s,
+        run_chi2,
         tempering: t,
         walkers,
         steps,

@@ -386,7 +386,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
     }
     if !o.held_out_final.is_empty() {
         writeln!(md, "\n## Predicting runs it has not seen\n")?;
-        writeln!(md, "Each run held out in turn: the model calibrated on the other runs predicts its rollover outcome (P over the posterior of the other runs).\n")?;
+        writeln!(md, "Each run held out in turn: the model calibrated on the other runs predicts its rollover outcome (P over the posterior of the other runs: the all-runs posterior reweighted without the run's likelihood where that leaves 50 effective samples or more, else a chain of the fold's own).\n")?;
         writeln!(md, "| run | measured | baseline predicts | final predicts | final P(rollover) |")?;
         writeln!(md, "| --- | --- | --- | --- | --- |")?;
         let yn = |b: Option<bool>| match b {
@@ -395,7 +395,10 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             None => "-",
         };
         for (b, f) in o.held_out_baseline.iter().zip(&o.held_out_final) {
-            let p = f.p_rollover.map(|p| format!("{p:.2} ({:.0} samples)", f.p_samples.unwrap_or(0.0))).unwrap_or_else(|| "-".into());
+            let p = f
+                .p_rollover
+                .map(|p| format!("{p:.2} ({:.0} samples, {})", f.p_samples.unwrap_or(0.0), f.p_from.as_deref().unwrap_or("-")))
+                .unwrap_or_else(|| "-".into());
             writeln!(
                 md,
                 "| {} | {} | {} | {} | {} |",

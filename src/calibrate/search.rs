@@ -69,6 +69,27 @@ pub fn nelder_mead(f: &(dyn Fn(&[f64]) -> f64 + Sync), u0: &[f64], step: f64, ma
     (simplex[b].clone(), vals[b], n)
 }
 
+/// Nelder-Mead's initial step in unit coordinates (its simplex's size).
+pub const SIMPLEX_STEP: f64 = 0.02;
+
+/// Up to `n` starting points, in the order given (best first), without those
+/// closer than SIMPLEX_STEP in every coordinate to one kept before them: a
+/// walk from there spans the same first simplex and ends where the earlier
+/// one does (the elite of the last cross-entropy round lies within about
+/// 1e-3 of its mean; six walks from it cost six times one).
+pub fn distinct_starts(points: impl Iterator<Item = Vec<f64>>, n: usize) -> Vec<Vec<f64>> {
+    let mut kept: Vec<Vec<f64>> = vec![];
+    for u in points {
+        if kept.len() >= n {
+            break;
+        }
+        if !kept.iter().any(|k| k.iter().zip(&u).all(|(a, b)| (a - b).abs() < SIMPLEX_STEP)) {
+            kept.push(u);
+        }
+    }
+    kept
+}
+
 /// The best candidate of a family and its fit.
 #[derive(Clone, Debug, Serialize)]
 pub struct Calibrated {
@@ -202,12 +223,12 @@ pub fn calibrate_or_stop(
         evaluations += pop.len();
     }
     let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
-    // Down the valley by Levenberg-Marquardt from the best two points.
+    // Down the valley by Levenberg-Marquardt from the best two distinct points.
     let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize| {
         let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
         idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
-        let lm: Vec<Minimum> =
-            idx.iter().take(2).collect::<Vec<_>>().par_iter().map(|&&i| levenberg_marquardt(&stages[full], family, &pop[i])).collect();
+        let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), 2);
+        let lm: Vec<Minimum> = starts.par_iter().map(|u| levenberg_marquardt(&stages[full], family, u)).collect();
         for m in lm {
             *evaluations += m.evaluations;
             pop.push(m.u);
@@ -233,11 +254,13 @@ pub fn calibrate_or_stop(
         };
     }
     if !stopped_early {
-        // Final polish on the whole window: Nelder-Mead from the best few, in parallel.
+        // Final polish on the whole window: Nelder-Mead from the best few
+        // distinct points, in parallel.
         let mut idx: Vec<usize> = (0..pop.len()).collect();
         idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
-        let starts: Vec<Vec<f64>> = idx.iter().take(budget.polish_starts).map(|&i| pop[i].clone()).collect();
-        let polished: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+        let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), budget.polish_starts);
+        let polished: Vec<(Vec<f64>, f64, usize)> =
+            starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect();
         for (u, sc, n) in polished {
             evaluations += n;
             pop.push(u);
@@ -316,7 +339,9 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
     let to_x = |u: &[f64]| family.at_unit(u);
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
-    let mut results: Vec<(Vec<f64>, f64, usize)> = starts.par_iter().map(|u0| nelder_mead(&f, u0, 0.02, budget.polish_evals)).collect();
+    let starts = distinct_starts(starts.iter().cloned(), starts.len());
+    let mut results: Vec<(Vec<f64>, f64, usize)> =
+        starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect();
     // Then Levenberg-Marquardt from the best of them.
     if let Some(b) = results.iter().filter(|r| r.1.is_finite()).min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal)) {
         let m = levenberg_marquardt(problem, family, &b.0);
@@ -335,4 +360,16 @@ pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, star
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn starts_closer_than_the_simplex_step_to_a_better_one_are_dropped() {
+        let pts = vec![vec![0.5, 0.5], vec![0.505, 0.49], vec![0.5, 0.53], vec![0.9, 0.1], vec![0.51, 0.52]];
+        assert_eq!(distinct_starts(pts.clone().into_iter(), 6), vec![vec![0.5, 0.5], vec![0.5, 0.53], vec![0.9, 0.1]]);
+        assert_eq!(distinct_starts(pts.into_iter(), 2), vec![vec![0.5, 0.5], vec![0.5, 0.53]]);
+    }
 }

@@ -194,8 +194,8 @@ pub struct CalibrateArgs {
     /// Only these effect candidates (comma separated; default: the whole effects library).
     #[arg(long, value_delimiter = ',', long_help = format!("Only these effect candidates (comma separated; default: the whole library: {})", rollmap::physics::effects::effect_names()))]
     pub effects: Vec<String>,
-    /// Candidates of the global stage.
-    #[arg(long, default_value_t = 2000)]
+    /// Candidates of the global stage (the library's default, which the tests validate).
+    #[arg(long, default_value_t = rollmap::calibrate::space::Budget::default().global)]
     pub global: usize,
     /// Rounds of the local refinement.
     #[arg(long, default_value_t = rollmap::calibrate::space::Budget::default().rounds)]
