@@ -128,3 +128,32 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
         }
     }
 }
+
+/// One GPU backend used from several threads at once (the held-out folds
+/// run in parallel, each fold's chain on the GPU): every call gets its own
+/// result. (Before the read-back waited on a channel, one of two concurrent
+/// chains failed with "mapping a result buffer failed" and its fold lost
+/// its P(rollover).)
+#[test]
+fn the_residual_kernel_serves_threads_at_once() {
+    let Some(g) = common::gpu() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0)];
+    write_series(&common::synth_spec("gpu-threads", soil.clone(), runs, 6), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap().windowed(0.2);
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: EffectsSpec::default() };
+    let cands: Vec<Candidate> = (0..8).map(|k| Candidate { mu_sn: truth.mu_sn * (0.9 + 0.025 * k as f64), ..truth }).collect();
+    let serial = p.objectives(&cands, &g).unwrap();
+    for round in 0..4 {
+        let results: Vec<anyhow::Result<Vec<f64>>> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..4).map(|_| sc.spawn(|| p.objectives(&cands, &g))).collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for r in results {
+            let r = r.unwrap_or_else(|e| panic!("round {round}: a concurrent call failed: {e:#}"));
+            assert_eq!(r, serial, "round {round}: a concurrent call got other sums");
+        }
+    }
+}

@@ -167,9 +167,9 @@ pub fn held_out_outcomes(
                 // The held-out run simulated for the fold posterior's samples:
                 // (sample, how many draws it stands for), and the effective size.
                 let (w, w_ess) = leave_out_weights(post, kk);
-                let (draws, size, from): (Vec<(Vec<f64>, usize)>, f64, &str) = if w_ess >= HELD_OUT_SIMULATED as f64 {
+                let (draws, size, from): (Vec<(Vec<f64>, usize)>, f64, String) = if w_ess >= HELD_OUT_SIMULATED as f64 {
                     let d = resample(&w).into_iter().map(|(i, c)| (post.x[i].clone(), c)).collect();
-                    (d, w_ess.min(HELD_OUT_SIMULATED as f64), "reweighted")
+                    (d, w_ess.min(HELD_OUT_SIMULATED as f64), "reweighted".to_string())
                 } else {
                     // The fold's own chain (the training runs' tempered
                     // likelihood, a shorter chain from the fold's optimum).
@@ -180,9 +180,13 @@ pub fn held_out_outcomes(
                             let stride = fp.x.len().div_ceil(HELD_OUT_SIMULATED).max(1);
                             let d: Vec<(Vec<f64>, usize)> = fp.x.iter().step_by(stride).map(|x| (x.clone(), 1)).collect();
                             let n = d.len() as f64;
-                            (d, n, "fold chain")
+                            (d, n, "fold chain".to_string())
                         }
-                        Err(_) => (vec![], 0.0, "fold chain"),
+                        Err(e) => {
+                            // Said, not dropped: the fold has no P then.
+                            eprintln!("held-out run {}: its fold's chain failed: {e:#}", problem.series.runs[k].entry.id);
+                            (vec![], 0.0, format!("fold chain failed: {e:#}"))
+                        }
                     }
                 };
                 let rolled: Vec<(bool, usize)> = draws
@@ -193,8 +197,8 @@ pub fn held_out_outcomes(
                 if n > 0 {
                     p = Some(rolled.iter().filter(|r| r.0).map(|r| r.1).sum::<usize>() as f64 / n as f64);
                     ess = Some(size);
-                    p_from = Some(from.to_string());
                 }
+                p_from = Some(from);
             }
             HeldOutOutcome {
                 id: run.entry.id.clone(),

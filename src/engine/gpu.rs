@@ -15,7 +15,6 @@ use crate::simulation::soil_trip::{EndReason, Outcome, TraceRow};
 use bytemuck::Zeroable;
 use std::collections::HashMap;
 use std::mem::size_of;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use wgpu::util::DeviceExt;
@@ -251,12 +250,18 @@ impl GpuEngine {
         let mut enc = self.device.create_command_encoder(&Default::default());
         enc.copy_buffer_to_buffer(src, 0, &staging, 0, bytes);
         self.queue.submit([enc.finish()]);
-        let ok = Arc::new(AtomicBool::new(false));
-        let ok2 = ok.clone();
-        staging.map_async(wgpu::MapMode::Read, .., move |r| ok2.store(r.is_ok(), Ordering::SeqCst));
+        // The mapping's result by channel, not a flag read after our poll:
+        // with two threads on one device (held-out folds in parallel) the
+        // other thread's poll may be the one that runs this callback, after
+        // our poll has returned; a flag then read false, and the fold lost
+        // its P(rollover) ("mapping a result buffer failed").
+        let (tx, rx) = std::sync::mpsc::channel();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r.is_ok());
+        });
         self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| self.err(format!("waiting for the GPU: {e}")))?;
         self.check_lost()?;
-        if !ok.load(Ordering::SeqCst) {
+        if !rx.recv().unwrap_or(false) {
             return Err(self.err("mapping a result buffer failed"));
         }
         let view = staging.get_mapped_range(..).map_err(|e| self.err(format!("reading a result buffer: {e:?}")))?;
