@@ -157,3 +157,53 @@ fn the_residual_kernel_serves_threads_at_once() {
         }
     }
 }
+
+/// How far the residual kernel's f32 chi2 scatters between soils close
+/// together, against how much the f64 chi2 changes over them (why the
+/// posterior stays on the CPU below posterior::GPU_MIN_SCALE). Prints only:
+/// `cargo test --release --test calibration_gpu -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn gpu_chi2_scatter_between_nearby_soils() {
+    let Some(g) = common::gpu() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let mut runs = vec![];
+    for yaw in [0.0, 10.0, 30.0] {
+        for v in [24.0, 20.0] {
+            runs.push((format!("v{v}-psi{yaw}"), v / 3.6, yaw));
+        }
+    }
+    write_series(&common::synth_spec("gpu-scatter", soil.clone(), runs, 1), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: EffectsSpec::default() };
+    for rel in [0.0005, 0.002] {
+        // 16 soils within +-rel/2 of the truth in each parameter.
+        let cands: Vec<Candidate> = (0..16)
+            .map(|k| {
+                let f = |m: usize, o: usize| ((k * m + o) % 16) as f64 / 15.0 - 0.5;
+                Candidate {
+                    c_s_npm: truth.c_s_npm * (1.0 + rel * f(7, 3)),
+                    d_s_nspm: truth.d_s_nspm * (1.0 + rel * f(5, 1)),
+                    mu_sn: truth.mu_sn * (1.0 + rel * f(11, 2)),
+                    ..truth
+                }
+            })
+            .collect();
+        let cpu = p.objectives(&cands, &Backend::Cpu { f64: true }).unwrap();
+        let gpu = p.objectives(&cands, &g).unwrap();
+        let sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        };
+        let diff: Vec<f64> = gpu.iter().zip(&cpu).map(|(a, b)| a - b).collect();
+        println!(
+            "soils within {:.2} %: f64 chi2 mean {:.0}, sd over the soils {:.1}; GPU minus CPU sd {:.1}",
+            100.0 * rel,
+            cpu.iter().sum::<f64>() / 16.0,
+            sd(&cpu),
+            sd(&diff)
+        );
+    }
+}

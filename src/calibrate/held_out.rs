@@ -43,9 +43,10 @@ pub fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], k: usize
 /// The fold without the runs `held`: its problem and the family's optimum
 /// on it. Taking a run or a yaw out moves the optimum a little along the
 /// valley it lies in, which Gauss-Newton follows in a few iterations from
-/// the all-runs optimum (a Nelder-Mead walk first, as before, left the
-/// fold optima of the shipped examples where the descent alone takes them,
-/// at 160 more simulations a fold).
+/// the all-runs optimum (a Nelder-Mead walk first, as before, gave the
+/// same held-out shifts to 0.001 km/h on the 6-run series of
+/// docs/calibration.md "How long a calibration takes", at 160 more
+/// simulations a fold).
 pub fn fold_optimum_without<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], held: &[usize]) -> (Problem<'a>, Vec<f64>) {
     let train: Vec<usize> = problem.runs.iter().copied().filter(|i| !held.contains(i)).collect();
     let pt = problem.subset(&train);

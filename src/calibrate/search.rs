@@ -75,8 +75,9 @@ pub const SIMPLEX_STEP: f64 = 0.02;
 /// Up to `n` starting points, in the order given (best first), without those
 /// closer than SIMPLEX_STEP in every coordinate to one kept before them: a
 /// walk from there spans the same first simplex and ends where the earlier
-/// one does (the elite of the last cross-entropy round lies within about
-/// 1e-3 of its mean; six walks from it cost six times one).
+/// one does (the last cross-entropy round samples with an sd floor of
+/// 0.02 x 0.7^11, about 4e-4, at the default 12 rounds, so its elite
+/// usually gives one start where six walks cost six times one).
 pub fn distinct_starts(points: impl Iterator<Item = Vec<f64>>, n: usize) -> Vec<Vec<f64>> {
     let mut kept: Vec<Vec<f64>> = vec![];
     for u in points {
