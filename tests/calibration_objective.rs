@@ -86,3 +86,44 @@ fn rollover_runs_the_model_reproduces_need_no_speed_shift() {
         assert!(!at_limit && shift.abs() <= (3.0 * noise).max(0.05), "run {k}: the truth needs a shift of {shift:.3} m/s");
     }
 }
+
+/// The effect search's descent with a chi2 to beat (least_squares.rs
+/// `levenberg_marquardt_towards`): from a start 10 % off in mu_SN it gives up
+/// on a target below anything reachable (half the minimum) after a few
+/// iterations, and does not give up on one near_target down from the start,
+/// which it reaches.
+#[test]
+fn the_descent_gives_up_only_on_a_target_out_of_reach() {
+    use rollmap::calibrate::least_squares::{levenberg_marquardt, levenberg_marquardt_towards};
+    use rollmap::calibrate::space::{families, unit_of};
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    write_series(&common::synth_spec("descent", soil.clone(), runs, 9), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let base = families().into_iter().find(|f| f.name == "baseline").unwrap();
+    let u0 = unit_of(&base, &[soil.c_s_npm, soil.d_s_nspm, soil.mu_sn * 1.1]);
+    let start = p.fit(&base.candidate(&base.at_unit(&u0))).objective;
+    let full = levenberg_marquardt(&p, &base, &u0);
+    let (far, gave_up_far) = levenberg_marquardt_towards(&p, &base, &u0, 0.5 * full.chi2);
+    let near_target = 1.5 * full.chi2;
+    let (near, gave_up_near) = levenberg_marquardt_towards(&p, &base, &u0, near_target);
+    println!(
+        "start chi2 {start:.1}; full descent {:.1} ({} simulations); target {:.1}: gave up {gave_up_far} after {} at {:.1}; target {near_target:.1}: gave up {gave_up_near}, {:.1} ({} simulations)",
+        full.chi2,
+        full.evaluations,
+        0.5 * full.chi2,
+        far.evaluations,
+        far.chi2,
+        near.chi2,
+        near.evaluations
+    );
+    assert!(start > 2.0 * full.chi2, "the start must be well above the minimum: {start} vs {}", full.chi2);
+    assert!(
+        gave_up_far && far.evaluations < full.evaluations,
+        "an unreachable target: gave up {gave_up_far}, {} simulations",
+        far.evaluations
+    );
+    assert!(!gave_up_near && near.chi2 <= near_target, "a reachable target: gave up {gave_up_near} at {}", near.chi2);
+}

@@ -139,6 +139,7 @@ fn intervals_cover_the_truth_with_an_effect_in_at_least_8_of_10_seeds() {
 fn posterior_z_scores_are_calibrated_on_three_seeds() {
     let z = |o: &Calibration, want: &[f64]| -> Vec<f64> {
         let post = o.posterior.as_ref().expect("a posterior");
+        println!("sampler {}, k-hat {:?}", post.method, post.pareto_k);
         let fam = rollmap::calibrate::space::families().into_iter().find(|f| f.name == post.family).unwrap();
         post.summaries(&fam).iter().zip(want).map(|(s, &w)| (w - s.mean) / s.sd).collect()
     };

@@ -6,7 +6,7 @@
 
 use super::objective::Problem;
 use super::space::{unit_of, Budget, Family};
-use super::{least_squares, model_error, posterior, predict, Calibration};
+use super::{least_squares, model_error, posterior, predict, psis, Calibration};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -70,6 +70,10 @@ pub struct HeldOutOutcome {
     /// How the fold's posterior was had: "reweighted" (the all-runs
     /// posterior, [`leave_out_weights`]) or "fold chain" (its own chain).
     pub p_from: Option<String>,
+    /// The Pareto shape of the fold's weights (psis.rs): above about 0.7
+    /// the all-runs posterior does not stand for the fold's, and its own
+    /// chain runs.
+    pub pareto_k: Option<f64>,
     /// The sled-speed shift [m/s] at which the fold's model reproduces what
     /// decides the held-out run's outcome (model_error.rs: its
     /// speed-equivalent error; 0 where not computed: without a posterior, or
@@ -91,20 +95,46 @@ pub fn fold_optima(problem: &Problem, fam: &Family, x: &[f64]) -> Vec<Vec<f64>> 
 /// fold's tempered likelihood is the whole one less the held-out run's
 /// share, exp(-(chi2 - chi2_k) / 2s), so each sample counts exp(chi2_k / 2s)
 /// (leave-one-out importance sampling, as in Vehtari, Gelman & Gabry 2017,
-/// with the same tempering scale s for the fold). Normalised; with their
-/// effective sample size (sum w)^2 / sum w^2.
-pub fn leave_out_weights(post: &posterior::Posterior, run_index: usize) -> (Vec<f64>, f64) {
+/// with the same tempering scale s for the fold), Pareto-smoothed (psis.rs;
+/// the draws' relative efficiency from the chains' effective sample size).
+pub fn leave_out_weights(post: &posterior::Posterior, run_index: usize) -> LeaveOut {
     let s = post.tempering.scale.max(1e-12);
-    let lw: Vec<f64> = post.run_chi2.iter().map(|r| r.get(run_index).copied().unwrap_or(f64::NAN) / (2.0 * s)).collect();
-    let top = lw.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
-    if !top.is_finite() {
-        return (vec![], 0.0);
+    let lw: Vec<f64> = post
+        .run_chi2
+        .iter()
+        .zip(&post.weight)
+        .map(|(r, &pw)| r.get(run_index).copied().unwrap_or(f64::NAN) / (2.0 * s) + pw.ln())
+        .collect();
+    let n = post.x.len().max(1) as f64;
+    let r_eff = post.mixing.ess.iter().copied().fold(f64::INFINITY, f64::min) / n;
+    let sm = psis::smooth(&lw, if r_eff.is_finite() && r_eff > 0.0 { r_eff.min(1.0) } else { 1.0 });
+    if !sm.log_weights.iter().any(|v| v.is_finite()) {
+        return LeaveOut { weights: vec![], ess: 0.0, k_hat: f64::INFINITY, k_threshold: psis::k_threshold(post.x.len()) };
     }
-    let w: Vec<f64> = lw.iter().zip(&post.weight).map(|(&l, &pw)| if l.is_finite() { pw * (l - top).exp() } else { 0.0 }).collect();
-    let sum: f64 = w.iter().sum();
-    let w: Vec<f64> = w.iter().map(|v| v / sum).collect();
+    let w = psis::normalised(&sm.log_weights);
     let ess = 1.0 / w.iter().map(|v| v * v).sum::<f64>();
-    (w, ess)
+    LeaveOut { weights: w, ess, k_hat: sm.k_hat, k_threshold: psis::k_threshold(post.x.len()) }
+}
+
+/// A fold's posterior as weights on the all-runs posterior's samples.
+#[derive(Clone, Debug)]
+pub struct LeaveOut {
+    /// Normalised, one per sample.
+    pub weights: Vec<f64>,
+    /// Effective sample size (sum w)^2 / sum w^2.
+    pub ess: f64,
+    /// The weights' Pareto shape (psis.rs): above `k_threshold` the
+    /// all-runs posterior does not cover the fold's, whatever the ESS says.
+    pub k_hat: f64,
+    pub k_threshold: f64,
+}
+
+impl LeaveOut {
+    /// Whether the weights stand for the fold's posterior: a tail the
+    /// smoothing can trust and HELD_OUT_SIMULATED effective samples.
+    pub fn usable(&self) -> bool {
+        self.k_hat <= self.k_threshold && self.ess >= HELD_OUT_SIMULATED as f64
+    }
 }
 
 /// Samples of a weighted set simulated on a held-out run.
@@ -112,15 +142,8 @@ pub const HELD_OUT_SIMULATED: usize = 50;
 
 /// Systematic resampling: HELD_OUT_SIMULATED draws by weight, as (sample, count).
 fn resample(w: &[f64]) -> Vec<(usize, usize)> {
-    let n = HELD_OUT_SIMULATED;
     let mut out: Vec<(usize, usize)> = vec![];
-    let (mut cum, mut i) = (0.0, 0usize);
-    for j in 0..n {
-        let target = (j as f64 + 0.5) / n as f64;
-        while i + 1 < w.len() && cum + w[i] < target {
-            cum += w[i];
-            i += 1;
-        }
+    for i in psis::systematic(w, HELD_OUT_SIMULATED) {
         match out.last_mut() {
             Some((k, c)) if *k == i => *c += 1,
             _ => out.push((i, 1)),
@@ -133,10 +156,10 @@ fn resample(w: &[f64]) -> Vec<(usize, usize)> {
 /// (`folds`, [`fold_optima`]; `posterior`: of that family on this problem;
 /// with it and three runs or more, each held-out run's speed-equivalent
 /// error too). P(rollover) of a held-out run is over the fold's posterior:
-/// the all-runs posterior reweighted by [`leave_out_weights`] where that
-/// leaves an effective sample of HELD_OUT_SIMULATED or more, else (one run
-/// of few carries much of the data, and the weights collapse) a chain of
-/// the fold's own.
+/// the all-runs posterior reweighted by [`leave_out_weights`] where their
+/// Pareto shape is below the threshold and they leave an effective sample
+/// of HELD_OUT_SIMULATED or more, else (one run of few carries much of the
+/// data: the weights are heavy-tailed or collapse) a chain of the fold's own.
 pub fn held_out_outcomes(
     problem: &Problem,
     fam: &Family,
@@ -163,14 +186,15 @@ pub fn held_out_outcomes(
             } else {
                 (0.0, false, 0.0)
             };
-            let (mut p, mut ess, mut p_from) = (None, None, None);
+            let (mut p, mut ess, mut p_from, mut k_hat) = (None, None, None, None);
             if let Some(post) = post {
                 // The held-out run simulated for the fold posterior's samples:
                 // (sample, how many draws it stands for), and the effective size.
-                let (w, w_ess) = leave_out_weights(post, kk);
-                let (draws, size, from): (Vec<(Vec<f64>, usize)>, f64, String) = if w_ess >= HELD_OUT_SIMULATED as f64 {
-                    let d = resample(&w).into_iter().map(|(i, c)| (post.x[i].clone(), c)).collect();
-                    (d, w_ess.min(HELD_OUT_SIMULATED as f64), "reweighted".to_string())
+                let lo = leave_out_weights(post, kk);
+                k_hat = Some(lo.k_hat).filter(|k| k.is_finite());
+                let (draws, size, from): (Vec<(Vec<f64>, usize)>, f64, String) = if lo.usable() {
+                    let d = resample(&lo.weights).into_iter().map(|(i, c)| (post.x[i].clone(), c)).collect();
+                    (d, lo.ess.min(HELD_OUT_SIMULATED as f64), "reweighted".to_string())
                 } else {
                     // The fold's own chain (the training runs' tempered
                     // likelihood, a shorter chain from the fold's optimum).
@@ -208,6 +232,7 @@ pub fn held_out_outcomes(
                 p_rollover: p,
                 p_samples: ess,
                 p_from,
+                pareto_k: k_hat,
                 speed_shift_mps: shift,
                 shift_at_limit: at_limit,
                 shift_noise_mps: shift_noise,
@@ -290,25 +315,18 @@ mod tests {
     use super::*;
     use crate::calibrate::posterior::{Mixing, Posterior, Tempering};
 
-    /// A Gaussian toy with six "runs" y_k (unit noise, flat prior): the
-    /// all-runs posterior is N(mean y, 1/6), the one without the last (the
-    /// outlying) run N(mean of the others, 1/5); reweighting draws of the
-    /// first by exp(chi2_6 / 2) gives the second. (Leaving one of two out,
-    /// N(., 1/2) to N(., 1), the weights are heavy-tailed and the estimate
-    /// biased towards the all-runs mean by 0.07 sd at 20000 draws: a fold
-    /// that takes out much of the data gets its own chain.)
-    #[test]
-    fn reweighting_the_all_runs_posterior_gives_the_leave_one_out_posterior() {
+    /// A Gaussian toy with "runs" y_k (unit noise, flat prior): `n` draws of
+    /// the all-runs posterior N(mean y, 1/K) with each draw's chi2 per run.
+    fn toy(y: &[f64], n: usize, seed: u64) -> (Posterior, Vec<f64>) {
         use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        let y = [0.0, 0.3, -0.2, 0.5, 0.1, 1.0];
-        let (all, loo) = (y.iter().sum::<f64>() / 6.0, y[..5].iter().sum::<f64>() / 5.0);
-        let n = 20000;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let k = y.len() as f64;
+        let all = y.iter().sum::<f64>() / k;
         let xs: Vec<f64> = (0..n)
             .map(|_| {
                 let u1: f64 = rng.random::<f64>().max(1e-300);
                 let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos();
-                all + g / 6.0f64.sqrt()
+                all + g / k.sqrt()
             })
             .collect();
         let run_chi2: Vec<Vec<f64>> = xs.iter().map(|x| y.iter().map(|yk| (yk - x) * (yk - x)).collect()).collect();
@@ -326,14 +344,66 @@ mod tests {
             acceptance: 1.0,
             mixing: Mixing { tau_steps: vec![1.0], ess: vec![n as f64], r_hat: vec![1.0], kept_steps: n, mixed: true },
             backend: "none".into(),
+            method: "chains".into(),
+            pareto_k: None,
         };
-        let (w, ess) = leave_out_weights(&post, 5);
-        let mean: f64 = w.iter().zip(&xs).map(|(w, x)| w * x).sum();
-        let var: f64 = w.iter().zip(&xs).map(|(w, x)| w * (x - mean) * (x - mean)).sum();
-        println!("without run 6: mean {mean:.4} (want {loo:.4}; all runs {all:.4}), variance {var:.4} (want 0.2), ESS {ess:.0} of {n}");
+        (post, xs)
+    }
+
+    fn weighted_mean_var(w: &[f64], xs: &[f64]) -> (f64, f64) {
+        let mean: f64 = w.iter().zip(xs).map(|(w, x)| w * x).sum();
+        (mean, w.iter().zip(xs).map(|(w, x)| w * (x - mean) * (x - mean)).sum())
+    }
+
+    /// Six runs: the all-runs posterior is N(mean y, 1/6), the one without
+    /// the last (the outlying) run N(mean of the others, 1/5); reweighting
+    /// draws of the first by exp(chi2_6 / 2) gives the second, with a small
+    /// Pareto shape.
+    #[test]
+    fn reweighting_the_all_runs_posterior_gives_the_leave_one_out_posterior() {
+        let y = [0.0, 0.3, -0.2, 0.5, 0.1, 1.0];
+        let n = 20000;
+        let (post, xs) = toy(&y, n, 7);
+        let (all, loo) = (y.iter().sum::<f64>() / 6.0, y[..5].iter().sum::<f64>() / 5.0);
+        let lo = leave_out_weights(&post, 5);
+        let (mean, var) = weighted_mean_var(&lo.weights, &xs);
+        println!(
+            "without run 6: mean {mean:.4} (want {loo:.4}; all runs {all:.4}), variance {var:.4} (want 0.2), ESS {:.0} of {n}, k-hat {:.3}",
+            lo.ess, lo.k_hat
+        );
         assert!((mean - loo).abs() < 0.01, "reweighted mean {mean}, want {loo}");
         assert!((var - 0.2).abs() < 0.01, "reweighted variance {var}");
-        assert!(ess > 0.3 * n as f64 && ess < n as f64, "ESS {ess}");
+        assert!(lo.ess > 0.3 * n as f64 && lo.ess < n as f64, "ESS {}", lo.ess);
+        assert!(lo.usable() && lo.k_hat < 0.5, "k-hat {} (threshold {})", lo.k_hat, lo.k_threshold);
+    }
+
+    /// Leaving one of two runs out, N(., 1/2) to N(y_1, 1): the weights are
+    /// heavy-tailed (shape 1/2): over 100 seeds of 2000 draws the smoothed
+    /// weights' mean has a mean square error about a third of plain
+    /// importance sampling's (0.015 against 0.061). Leaving out a run that
+    /// carries most of the data (one of two, with the other far off) the
+    /// shape passes the threshold: such a fold gets its own chain.
+    #[test]
+    fn smoothing_cuts_the_bias_of_heavy_tailed_weights_and_flags_collapse() {
+        let y = [0.0, 1.5];
+        let (mut plain_err, mut smooth_err) = (0.0f64, 0.0f64);
+        for seed in 0..100 {
+            let (post, xs) = toy(&y, 2000, 100 + seed);
+            let lw: Vec<f64> = post.run_chi2.iter().map(|r| r[1] / 2.0).collect();
+            let top = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let raw: Vec<f64> = lw.iter().map(|l| (l - top).exp()).collect();
+            let sum: f64 = raw.iter().sum();
+            let raw: Vec<f64> = raw.iter().map(|w| w / sum).collect();
+            plain_err += (weighted_mean_var(&raw, &xs).0 - y[0]).powi(2) / 100.0;
+            let lo = leave_out_weights(&post, 1);
+            smooth_err += (weighted_mean_var(&lo.weights, &xs).0 - y[0]).powi(2) / 100.0;
+        }
+        println!("fold without run 2: mean square error plain {plain_err:.4}, smoothed {smooth_err:.4} (fold sd 1)");
+        assert!(smooth_err < 0.6 * plain_err, "smoothed {smooth_err} against plain {plain_err}");
+        let (post, _) = toy(&[0.0, 6.0], 2000, 1);
+        let lo = leave_out_weights(&post, 1);
+        println!("a dominant run left out: k-hat {:.3}, ESS {:.1}", lo.k_hat, lo.ess);
+        assert!(!lo.usable() && lo.k_hat > lo.k_threshold, "k-hat {} ESS {}", lo.k_hat, lo.ess);
     }
 
     /// Systematic draws: each sample drawn in proportion to its weight.

@@ -25,6 +25,9 @@ const STEP_UNIT: f64 = 1e-4;
 /// of a unit: the posterior is some units wide).
 const MAX_ITERATIONS: usize = 25;
 const TOLERANCE_CHI2: f64 = 1e-2;
+/// A step that gains less than this share of the way to a target has
+/// stalled ([`levenberg_marquardt_towards`]).
+const STALLED_SHARE: f64 = 0.1;
 
 /// The result: the end point (unit coordinates), its chi2, and simulations spent.
 pub struct Minimum {
@@ -37,37 +40,83 @@ fn sum_sq(r: &[f64]) -> f64 {
     r.iter().map(|v| v * v).sum()
 }
 
+/// The residuals' Jacobian at `u` (columns, one per coordinate) by forward
+/// differences (backward at the upper bound), the columns in parallel: d
+/// simulations where central ones took 2d; Gauss-Newton needs the Jacobian
+/// only to a fraction, and the truncation error of a 1e-4 step is far below
+/// that. `r`: the residuals at `u`.
+fn jacobian(res: &(dyn Fn(&[f64]) -> Option<Vec<f64>> + Sync), u: &[f64], r: &[f64]) -> Option<Vec<Vec<f64>>> {
+    let cols: Vec<Option<Vec<f64>>> = (0..u.len())
+        .into_par_iter()
+        .map(|k| {
+            let step = if u[k] + STEP_UNIT <= 1.0 { STEP_UNIT } else { -STEP_UNIT };
+            let mut w = u.to_vec();
+            w[k] += step;
+            let b = res(&w)?;
+            (b.len() == r.len()).then(|| b.iter().zip(r).map(|(q, p)| (q - p) / step).collect())
+        })
+        .collect();
+    cols.into_iter().collect()
+}
+
+fn normal_matrix_of(cols: &[Vec<f64>]) -> nalgebra::DMatrix<f64> {
+    let d = cols.len();
+    nalgebra::DMatrix::from_fn(d, d, |i, j| cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum::<f64>())
+}
+
+/// Gauss-Newton's normal matrix J^T J of the objective of `family` at `u`
+/// (unit coordinates) and the chi2 there: chi2 near `u` is about
+/// chi2(u) + 2 r^T J du + du^T J^T J du. d + 1 simulations.
+pub fn normal_matrix(problem: &Problem, family: &Family, u: &[f64]) -> Option<(nalgebra::DMatrix<f64>, f64)> {
+    let res = |u: &[f64]| problem.residual_vector(&family.candidate(&family.at_unit(u)));
+    let r = res(u)?;
+    let cols = jacobian(&res, u, &r)?;
+    Some((normal_matrix_of(&cols), sum_sq(&r)))
+}
+
 /// Minimises the objective of `family` from `u0` (unit coordinates, kept
 /// within [0, 1]). Never ends worse than it started.
 pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Minimum {
+    levenberg_marquardt_towards(problem, family, u0, f64::NEG_INFINITY).0
+}
+
+/// [`levenberg_marquardt`] that gives up once it cannot get below `target`:
+/// when, for two iterations in a row, even the undamped Gauss-Newton model
+/// of the objective there (chi2 - J^T r (J^T J)^-1 J^T r, the least chi2 of
+/// the residuals' local linearisation, unbounded steps) stays above it and
+/// the last step gained less than STALLED_SHARE of the way to it. (The
+/// model alone is not enough: far from the minimum the linearisation does
+/// not see the valley, and a start at 80 times the minimum's chi2 reaches
+/// 1.5 times it although the model said no for its first two steps.)
+/// Returns whether it gave up.
+pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64], target: f64) -> (Minimum, bool) {
     let d = u0.len();
     let res = |u: &[f64]| problem.residual_vector(&family.candidate(&family.at_unit(u)));
     let mut u = u0.to_vec();
     let Some(mut r) = res(&u) else {
-        return Minimum { u, chi2: f64::INFINITY, evaluations: 1 };
+        return (Minimum { u, chi2: f64::INFINITY, evaluations: 1 }, false);
     };
+    let (mut out_of_reach, mut last_gain) = (0, f64::INFINITY);
     let mut chi2 = sum_sq(&r);
     let mut evaluations = 1;
     let mut lambda = 1e-3;
     for _ in 0..MAX_ITERATIONS {
-        // Forward differences (backward at the upper bound), the columns in
-        // parallel: d simulations an iteration where central ones took 2d;
-        // Gauss-Newton needs the Jacobian only to a fraction, and the
-        // truncation error of a 1e-4 step is far below that.
-        let cols: Vec<Option<Vec<f64>>> = (0..d)
-            .into_par_iter()
-            .map(|k| {
-                let step = if u[k] + STEP_UNIT <= 1.0 { STEP_UNIT } else { -STEP_UNIT };
-                let mut w = u.clone();
-                w[k] += step;
-                let b = res(&w)?;
-                (b.len() == r.len()).then(|| b.iter().zip(&r).map(|(q, p)| (q - p) / step).collect())
-            })
-            .collect();
         evaluations += d;
-        let Some(cols) = cols.into_iter().collect::<Option<Vec<Vec<f64>>>>() else { break };
-        let jtj = nalgebra::DMatrix::from_fn(d, d, |i, j| cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum::<f64>());
+        let Some(cols) = jacobian(&res, &u, &r) else { break };
+        let jtj = normal_matrix_of(&cols);
         let jtr = nalgebra::DVector::from_fn(d, |i, _| cols[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>());
+        if target.is_finite() {
+            let mut a = jtj.clone();
+            for i in 0..d {
+                a[(i, i)] += 1e-12 * jtj[(i, i)].max(1e-12);
+            }
+            let reach = a.lu().solve(&jtr).map_or(f64::INFINITY, |s| jtr.dot(&s));
+            let stalled = last_gain < STALLED_SHARE * (chi2 - target);
+            out_of_reach = if chi2 - reach > target && stalled { out_of_reach + 1 } else { 0 };
+            if out_of_reach >= 2 {
+                return (Minimum { u, chi2, evaluations }, true);
+            }
+        }
         // Damped steps, the damping raised until chi2 falls.
         let mut improved = false;
         for _ in 0..8 {
@@ -85,6 +134,7 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
                 Some(rt) if rt.len() == r.len() && sum_sq(&rt) < chi2 => {
                     let c = sum_sq(&rt);
                     let gain = chi2 - c;
+                    last_gain = gain;
                     u = trial;
                     r = rt;
                     chi2 = c;
@@ -99,5 +149,5 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
             break;
         }
     }
-    Minimum { u, chi2, evaluations }
+    (Minimum { u, chi2, evaluations }, false)
 }

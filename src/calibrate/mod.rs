@@ -20,6 +20,7 @@ pub mod posterior;
 pub mod posterior_study;
 pub mod predict;
 pub mod predictive;
+pub mod psis;
 pub mod report;
 pub mod search;
 pub mod selection;

@@ -165,33 +165,111 @@ fn outcome_margin(
     measured: &[Option<f64>],
     rolled: bool,
 ) -> f64 {
+    outcome_margin_and_noise(problem, k, soil, v, measured, rolled).0
+}
+
+/// [`outcome_margin`] and the margin's measurement noise: for a peak, the
+/// spread of the smoothed peaks of the simulated roll angle under the
+/// recording's noise ([`noisy_peak`]); for a crossing time, one sample interval.
+fn outcome_margin_and_noise(
+    problem: &Problem,
+    k: usize,
+    soil: &crate::physics::soil::SoilParams<f64>,
+    v: f64,
+    measured: &[Option<f64>],
+    rolled: bool,
+) -> (f64, f64) {
     let mut run = problem.series.runs[k].clone();
     run.entry.sled_speed_mps = v;
     let n = run.t_s.len();
     let sim = super::objective::simulate(&problem.vp, soil, &run, n, false, &problem.integ);
     if sim.diverged {
-        return f64::NAN;
+        return (f64::NAN, f64::NAN);
     }
+    let dt = sample_interval(&run.t_s);
     if rolled {
         let cross = |r: &mut dyn Iterator<Item = Option<f64>>| {
             r.enumerate().find(|(_, x)| x.is_some_and(|x| x.abs() >= TIMING_ROLL_DEG)).map(|(i, _)| i)
         };
-        let Some(km) = cross(&mut measured.iter().copied()) else { return f64::NAN };
-        match cross(&mut sim.roll_deg.iter().map(|&x| Some(x))) {
+        let Some(km) = cross(&mut measured.iter().copied()) else { return (f64::NAN, dt) };
+        let m = match cross(&mut sim.roll_deg.iter().map(|&x| Some(x))) {
             Some(ks) => run.t_s[km] - run.t_s[ks.min(n - 1)],
             None => -1.0,
-        }
+        };
+        (m, dt)
     } else {
-        let sim: Vec<Option<f64>> = sim.roll_deg.iter().take(n).map(|&x| Some(x)).collect();
-        smoothed_peak(&run.t_s, &sim) - smoothed_peak(&run.t_s, measured)
+        let noise = match problem.sigma_roll {
+            Some(sd) => RollNoise::White { sd_deg: sd },
+            None => RollNoise::IntegratedGyro { sd_radps: problem.sigma[0] },
+        };
+        let (mean, sd) = noisy_peak(&run.t_s, &sim.roll_deg, measured, noise, k as u64);
+        (mean - smoothed_peak(&run.t_s, measured), sd)
     }
+}
+
+fn sample_interval(t: &[f64]) -> f64 {
+    if t.len() > 1 {
+        (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64
+    } else {
+        1e-3
+    }
+}
+
+/// The noise of a recorded roll angle: the video's (white), or, without a
+/// video channel, the integrated gyro's (a random walk).
+#[derive(Clone, Copy, Debug)]
+pub enum RollNoise {
+    White { sd_deg: f64 },
+    IntegratedGyro { sd_radps: f64 },
+}
+
+/// Noise draws behind [`noisy_peak`].
+pub const PEAK_NOISE_DRAWS: usize = 32;
+
+/// The smoothed peak the recording would show of the simulated roll angle
+/// `sim`: mean and sd over PEAK_NOISE_DRAWS draws of the recording's noise
+/// added to it (at the samples `measured` has). The largest of many noisy
+/// averages is biased up, the more the flatter the peak (a 0.5 s plateau
+/// of a run that did not roll over holds some 25 independent +-10 ms
+/// averages, whose largest is about 2 sds above the plateau); compared with
+/// the measured peak, which carries the same bias, the margin is unbiased.
+/// The draws are the same at every speed (`seed`), so that the margin stays
+/// a smooth function of the speed for the bisection.
+pub fn noisy_peak(t: &[f64], sim: &[f64], measured: &[Option<f64>], noise: RollNoise, seed: u64) -> (f64, f64) {
+    use rand::{Rng, SeedableRng};
+    let n = t.len().min(sim.len()).min(measured.len());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x9ea4_0000 ^ seed);
+    let dt = sample_interval(t);
+    let peaks: Vec<f64> = (0..PEAK_NOISE_DRAWS)
+        .map(|_| {
+            let mut walk = 0.0;
+            let x: Vec<Option<f64>> = (0..n)
+                .map(|i| {
+                    let u1: f64 = rng.random::<f64>().max(1e-300);
+                    let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos();
+                    let e = match noise {
+                        RollNoise::White { sd_deg } => sd_deg * g,
+                        RollNoise::IntegratedGyro { sd_radps } => {
+                            walk += (sd_radps * g * dt).to_degrees();
+                            walk
+                        }
+                    };
+                    measured[i].map(|_| sim[i] + e)
+                })
+                .collect();
+            smoothed_peak(&t[..n], &x)
+        })
+        .collect();
+    let mean = peaks.iter().sum::<f64>() / peaks.len() as f64;
+    let sd = (peaks.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / (peaks.len() - 1) as f64).sqrt();
+    (mean, sd)
 }
 
 /// Half-width of the moving average a peak roll angle is taken over [s]: the
 /// peak of a noisy signal is biased up by about three noise sds (which
-/// reads as the model needing a faster sled);
-/// averaged over +-10 ms at 1 kHz the bias is a seventh of that, and the
-/// simulated peak is taken the same way.
+/// reads as the model needing a faster sled); averaged over +-10 ms at
+/// 1 kHz the bias is a seventh of that, and what is left is matched by
+/// taking the simulated peak under the same noise ([`noisy_peak`]).
 pub const PEAK_SMOOTH_S: f64 = 0.01;
 
 /// The largest |moving average over +-PEAK_SMOOTH_S| of a signal (missing samples skipped).
@@ -221,22 +299,6 @@ fn smoothed_peak(t: &[f64], x: &[Option<f64>]) -> f64 {
     best
 }
 
-/// How well a margin is known from the measurement: the noise of a smoothed
-/// peak [deg] (the roll angle's noise over the samples averaged), or of a
-/// crossing time [s] (one sample interval).
-fn margin_noise(problem: &Problem, k: usize, rolled: bool) -> f64 {
-    let run = &problem.series.runs[k];
-    let dt = if run.t_s.len() > 1 { (run.t_s[run.t_s.len() - 1] - run.t_s[0]) / (run.t_s.len() - 1) as f64 } else { 1e-3 };
-    if rolled {
-        return dt;
-    }
-    let window = (2.0 * PEAK_SMOOTH_S / dt).max(1.0);
-    // Without a video channel the roll angle is the integrated gyro: its
-    // noise grows as sigma_gyro dt sqrt(samples); take it at half a second.
-    let sd = problem.sigma_roll.unwrap_or_else(|| (problem.sigma[0] * dt * (0.5 / dt).sqrt()).to_degrees());
-    sd / window.sqrt()
-}
-
 /// The speed shift [m/s] at which candidate `cand` reproduces what decides
 /// series run `k`'s outcome (its peak roll angle, or its time to
 /// TIMING_ROLL_DEG when it rolled over), and whether it ended at the
@@ -252,14 +314,14 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
     let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
     let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured, rolled);
-    let g0 = g(0.0);
+    let (g0, noise) = outcome_margin_and_noise(problem, k, &soil, v0, &measured, rolled);
     if !g0.is_finite() {
         return (0.0, false, f64::INFINITY);
     }
-    // The shift's own noise: the margin's measurement noise over the
-    // margin's slope in speed there (a run whose outcome hardly depends on
-    // the speed, far from its threshold, says little about it).
-    let noise = margin_noise(problem, k, rolled);
+    // The shift's own noise: the margin's measurement noise (the measured
+    // peak's spread, as that of the simulated one under the same noise)
+    // over the margin's slope in speed there (a run whose outcome hardly
+    // depends on the speed, far from its threshold, says little about it).
     // A crossing time moves in whole samples: where +-1 % of the speed does
     // not move it, the slope is taken over a wider step.
     let shift_noise = |dv: f64| {
@@ -400,6 +462,52 @@ fn ln_gamma(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run that did not roll over with a 0.5 s plateau of 12 deg, recorded
+    /// with 0.5 deg of white video noise at 1 kHz: the recorded smoothed
+    /// peak lies above the clean one by about 0.2 deg (the largest of some 25
+    /// independent averages), which the old margin read as the model
+    /// needing a faster sled; the simulated peak under the same noise has
+    /// that bias too, and its spread is the recorded peak's.
+    #[test]
+    fn a_noisy_peak_is_compared_with_the_simulated_peak_under_the_same_noise() {
+        use rand::{Rng, SeedableRng};
+        let t: Vec<f64> = (0..1500).map(|i| i as f64 * 1e-3).collect();
+        let sim: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                if t < 0.2 {
+                    60.0 * t
+                } else if t < 0.75 {
+                    12.0
+                } else {
+                    (12.0 - 40.0 * (t - 0.75)).max(0.0)
+                }
+            })
+            .collect();
+        let clean = smoothed_peak(&t, &sim.iter().map(|&x| Some(x)).collect::<Vec<_>>());
+        let all: Vec<Option<f64>> = sim.iter().map(|&x| Some(x)).collect();
+        let (mean, sd) = noisy_peak(&t, &sim, &all, RollNoise::White { sd_deg: 0.5 }, 1);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(99);
+        let recorded: Vec<f64> = (0..200)
+            .map(|_| {
+                let x: Vec<Option<f64>> = sim
+                    .iter()
+                    .map(|&s| {
+                        let u1: f64 = rng.random::<f64>().max(1e-300);
+                        Some(s + 0.5 * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos())
+                    })
+                    .collect();
+                smoothed_peak(&t, &x)
+            })
+            .collect();
+        let rm = recorded.iter().sum::<f64>() / 200.0;
+        let rsd = (recorded.iter().map(|p| (p - rm).powi(2)).sum::<f64>() / 199.0).sqrt();
+        println!("clean peak {clean:.3}, recorded peaks {rm:.3} sd {rsd:.3}, simulated under noise {mean:.3} sd {sd:.3}");
+        assert!(rm - clean > 0.15, "the recorded peak's bias {:.3} deg", rm - clean);
+        assert!((rm - mean).abs() < 0.05, "margin bias {:.3} deg", rm - mean);
+        assert!((sd / rsd - 1.0).abs() < 0.35, "noise {sd:.3} against {rsd:.3}");
+    }
 
     #[test]
     fn student_t_quantiles_match_the_tables() {

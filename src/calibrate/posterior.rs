@@ -21,9 +21,18 @@
 //! Goodman and Weare's stretch move (as emcee does), the walkers of each half
 //! evaluated as one population by the residual kernel or the CPU reference.
 //! A ridge is then seen as what it is: a long, correlated cloud.
+//!
+//! First, though, importance sampling from the Laplace approximation: where
+//! the tempered posterior is near-Gaussian (a well-identified soil), draws
+//! of a multivariate t around the optimum with the Gauss-Newton covariance
+//! times s, weighted by posterior over proposal and Pareto-smoothed
+//! (psis.rs), stand for it at a quarter of the chains' simulations; the
+//! smoothed weights' k-hat says where they do not (a curved ridge, a bound),
+//! and the chains run then.
 
 use super::objective::Problem;
 use super::space::{Budget, Family};
+use super::{least_squares, psis};
 use crate::engine::Backend;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -67,6 +76,13 @@ pub struct Posterior {
     pub mixing: Mixing,
     /// Where the walkers' chi2 were computed (GPU_MIN_SCALE).
     pub backend: String,
+    /// How the samples were had: "importance" (Laplace draws, resampled by
+    /// their smoothed weights) or "chains" (the ensemble sampler).
+    pub method: String,
+    /// The importance weights' Pareto shape (psis.rs), where tried: at most
+    /// `psis::k_threshold` when `method` is "importance", above it (or too
+    /// few effective draws) when the chains had to run.
+    pub pareto_k: Option<f64>,
 }
 
 /// Mixing diagnostics of an ensemble's kept steps, per parameter (search
@@ -234,6 +250,51 @@ pub fn sample(
             })
             .collect())
     };
+    // Importance sampling from the Laplace approximation, kept where the
+    // smoothed weights can be trusted (k-hat) and leave a quarter of the
+    // draws. A quarter of the draws first: where their k-hat is already
+    // beyond PROBE_MAX_K the rest are not simulated (near s = 1 the
+    // posterior is as narrow as the simulation's own roughness, a unit of
+    // chi2, and no Gaussian covers it: measured k-hat 0.85 to 1.3 there, on
+    // the 6-run `own` series of docs/calibration.md).
+    let draws = (walkers * steps / 4).max(8 * d);
+    let mut pareto_k = None;
+    if let Some(l) = laplace_draws(problem, family, &u0, t.scale, draws, &mut rng) {
+        let log_ratio = |sc: &[Scored], q: &[f64]| -> Vec<f64> { sc.iter().zip(q).map(|(s, q)| s.0 - q).collect() };
+        let probe = draws / 4;
+        let mut scored = log_post(&l.u[..probe])?;
+        let k_probe = psis::smooth(&log_ratio(&scored, &l.log_q[..probe]), 1.0).k_hat;
+        pareto_k = Some(k_probe).filter(|k| k.is_finite());
+        if k_probe <= PROBE_MAX_K {
+            scored.extend(log_post(&l.u[probe..])?);
+            let sm = psis::smooth(&log_ratio(&scored, &l.log_q), 1.0);
+            pareto_k = Some(sm.k_hat).filter(|k| k.is_finite());
+            let w = psis::normalised(&sm.log_weights);
+            let ess = 1.0 / w.iter().map(|v| v * v).sum::<f64>().max(1e-300);
+            if sm.k_hat <= psis::k_threshold(draws) && ess >= draws as f64 / 4.0 {
+                let picks = psis::systematic(&w, draws);
+                let n = picks.len();
+                let d_ess = vec![ess; d];
+                return Ok(Posterior {
+                    family: family.name.to_string(),
+                    names: family.params.iter().map(|p| p.name.to_string()).collect(),
+                    mixing: Mixing { tau_steps: vec![1.0; d], ess: d_ess, r_hat: vec![1.0; d], kept_steps: n, mixed: true },
+                    backend: backend.name(),
+                    method: "importance".into(),
+                    pareto_k,
+                    x: picks.iter().map(|&i| family.at_unit(&l.u[i])).collect(),
+                    weight: vec![1.0 / n.max(1) as f64; n],
+                    chi2: picks.iter().map(|&i| scored[i].1).collect(),
+                    run_chi2: picks.iter().map(|&i| scored[i].2.clone()).collect(),
+                    tempering: t,
+                    walkers: 0,
+                    steps: 0,
+                    burn_in: 0,
+                    acceptance: 1.0,
+                });
+            }
+        }
+    }
     // Start from the Gauss-Newton Gaussian, widened by sqrt(s); a small ball
     // where Gauss-Newton has no answer.
     let gaussian = |rng: &mut rand::rngs::StdRng| {
@@ -311,6 +372,8 @@ pub fn sample(
         names: family.params.iter().map(|p| p.name.to_string()).collect(),
         mixing,
         backend: backend.name(),
+        method: "chains".into(),
+        pareto_k,
         x: xs,
         weight: vec![1.0 / n.max(1) as f64; n],
         chi2: chi2s,
@@ -321,6 +384,58 @@ pub fn sample(
         burn_in,
         acceptance: accepted as f64 / proposed.max(1) as f64,
     })
+}
+
+/// Draws of the proposal of [`sample`]'s importance sampling (unit
+/// coordinates) with the log of its density there (up to a constant).
+struct LaplaceDraws {
+    u: Vec<Vec<f64>>,
+    log_q: Vec<f64>,
+}
+
+/// The k-hat of the first quarter of the importance draws beyond which the
+/// rest are not simulated: a tail that heavy is not brought below the
+/// threshold (0.63 for 480 draws) by more draws of the same proposal. (At
+/// 1.0 the `own` series' probe, k-hat 0.86, went on to all 480 draws, k-hat
+/// 0.86 again, and the chains after them.)
+const PROBE_MAX_K: f64 = 0.7;
+
+/// Degrees of freedom of the importance proposal: a t, heavier-tailed than
+/// the posterior's Gaussian approximation, so that the weights stay bounded
+/// where the posterior's tails are a little wider than Gauss-Newton says.
+const PROPOSAL_DOF: usize = 5;
+
+/// `n` draws of a multivariate t (PROPOSAL_DOF) centred on `u0` with the
+/// scale matrix s (J^T J)^-1 of the tempered Gauss-Newton approximation;
+/// None where J^T J is singular (a parameter the data do not see).
+fn laplace_draws(
+    problem: &Problem,
+    family: &Family,
+    u0: &[f64],
+    scale: f64,
+    n: usize,
+    rng: &mut rand::rngs::StdRng,
+) -> Option<LaplaceDraws> {
+    let (jtj, _) = least_squares::normal_matrix(problem, family, u0)?;
+    let d = u0.len();
+    let precision = jtj / scale;
+    let cov = precision.clone().cholesky()?.inverse();
+    let l = cov.cholesky()?.l();
+    let normal = |rng: &mut rand::rngs::StdRng| {
+        let u1: f64 = rng.random::<f64>().max(1e-300);
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos()
+    };
+    let nu = PROPOSAL_DOF as f64;
+    let (mut u, mut log_q) = (vec![], vec![]);
+    for _ in 0..n {
+        let z = nalgebra::DVector::from_fn(d, |_, _| normal(rng));
+        let chi2: f64 = (0..PROPOSAL_DOF).map(|_| normal(rng).powi(2)).sum();
+        let delta = &l * z * (nu / chi2.max(1e-300)).sqrt();
+        let m = (delta.transpose() * &precision * &delta)[(0, 0)];
+        log_q.push(-0.5 * (nu + d as f64) * (m / nu).ln_1p());
+        u.push((0..d).map(|i| u0[i] + delta[i]).collect());
+    }
+    Some(LaplaceDraws { u, log_q })
 }
 
 /// Summary statistics of one parameter (in parameter values, not coordinates).

@@ -135,7 +135,7 @@ fn posterior_json(o: &Calibration) -> Value {
     let Some(post) = &o.posterior else { return Value::Null };
     let fam = families().into_iter().find(|f| f.name == post.family).unwrap();
     json!({
-        "method": "tempered likelihood exp(-chi2 / (2 s)), s = max(1, chi2_min/N) * tau (reduced chi-square times the residuals' integrated autocorrelation time), uniform prior on the search coordinates within the bounds, sampled by the affine-invariant stretch move (Goodman and Weare; as emcee)",
+        "method": "tempered likelihood exp(-chi2 / (2 s)), s = max(1, chi2_min/N) * tau (reduced chi-square times the residuals' integrated autocorrelation time), uniform prior on the search coordinates within the bounds, sampled by importance sampling from the Laplace approximation (multivariate t, Pareto-smoothed weights) where its k-hat allows (`sampler` = importance), else by the affine-invariant stretch move (Goodman and Weare; as emcee; `sampler` = chains)",
         "family": post.family,
         "tempering": post.tempering,
         "walkers": post.walkers,
@@ -143,6 +143,8 @@ fn posterior_json(o: &Calibration) -> Value {
         "burn_in": post.burn_in,
         "acceptance": post.acceptance,
         "mixing": post.mixing,
+        "sampler": post.method,
+        "pareto_k": post.pareto_k,
         "samples": post.x.len(),
         "params": post.summaries(&fam),
         "correlations": {"names": post.names, "matrix": post.correlations()},
@@ -397,7 +399,10 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         for (b, f) in o.held_out_baseline.iter().zip(&o.held_out_final) {
             let p = f
                 .p_rollover
-                .map(|p| format!("{p:.2} ({:.0} samples, {})", f.p_samples.unwrap_or(0.0), f.p_from.as_deref().unwrap_or("-")))
+                .map(|p| {
+                    let k = f.pareto_k.map(|k| format!(", k-hat {k:.2}")).unwrap_or_default();
+                    format!("{p:.2} ({:.0} samples, {}{k})", f.p_samples.unwrap_or(0.0), f.p_from.as_deref().unwrap_or("-"))
+                })
                 .unwrap_or_else(|| "-".into());
             writeln!(
                 md,
@@ -416,16 +421,34 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
         writeln!(md, "\n## Uncertainty (posterior.csv)\n")?;
         writeln!(
             md,
-            "The likelihood is tempered for model error: chi2 is divided by s = max(1, chi2/N) x tau = {:.2} x {:.1} = {:.1} (the residual's variance in units of the sensor noise's, times its autocorrelation time in samples), so that the posterior is as wide as the misfit and the correlated residuals warrant; {} samples from {} walkers (acceptance {:.2}). A correct model with white noise would give s = 1.\n",
+            "The likelihood is tempered for model error: chi2 is divided by s = max(1, chi2/N) x tau = {:.2} x {:.1} = {:.1} (the residual's variance in units of the sensor noise's, times its autocorrelation time in samples), so that the posterior is as wide as the misfit and the correlated residuals warrant. A correct model with white noise would give s = 1.\n",
             t.chi2_per_sample.max(1.0),
             t.tau_samples,
             t.scale,
-            post.x.len(),
-            post.walkers,
-            post.acceptance
         )?;
         let m = &post.mixing;
-        if m.mixed {
+        let k_hat = post.pareto_k.map_or("-".to_string(), |k| format!("{k:.2}"));
+        if post.method == "importance" {
+            writeln!(
+                md,
+                "Sampled by importance sampling from the Laplace approximation: {} draws of a multivariate t around the optimum with the Gauss-Newton covariance times s, weighted by tempered posterior over proposal and Pareto-smoothed (k-hat {k_hat}, at most {:.2}: the draws stand for the posterior), {:.0} effective draws, resampled to {} equal-weight samples.\n",
+                post.x.len(),
+                super::psis::k_threshold(post.x.len()),
+                m.ess.first().copied().unwrap_or(0.0),
+                post.x.len()
+            )?;
+        } else {
+            writeln!(
+                md,
+                "Sampled by an ensemble of {} walkers (acceptance {:.2}), {} samples kept{}.\n",
+                post.walkers,
+                post.acceptance,
+                post.x.len(),
+                post.pareto_k.map_or(String::new(), |k| format!(" (importance sampling from the Laplace approximation was tried first: k-hat {k:.2}, or too few effective draws, said it does not stand for this posterior)"))
+            )?;
+        }
+        if post.method == "importance" {
+        } else if m.mixed {
             writeln!(
                 md,
                 "The chains have mixed: {} kept steps, at least {} autocorrelation times, R-hat below {}.\n",
@@ -437,14 +460,22 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
             let tau = m.tau_steps.iter().cloned().fold(0.0, f64::max);
             writeln!(md, "**The chains have not mixed**: {} kept steps are {:.1} autocorrelation times (tau up to {tau:.1} steps; {} are needed) or an R-hat is {} or more: the intervals are indicative, not converged (more `--mcmc-steps`).\n", m.kept_steps, m.kept_steps as f64 / tau.max(1e-9), super::posterior::MIXED_TAUS, super::posterior::MAX_R_HAT)?;
         }
-        writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % | tau [steps] | ESS | R-hat |")?;
-        writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |")?;
-        for (i, p) in post.summaries(&fam).iter().enumerate() {
-            writeln!(
-                md,
-                "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} | {:.1} | {:.0} | {:.3} |",
-                p.name, p.mean, p.sd, p.p05, p.median, p.p95, m.tau_steps[i], m.ess[i], m.r_hat[i]
-            )?;
+        if post.method == "importance" {
+            writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % |")?;
+            writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
+            for p in post.summaries(&fam) {
+                writeln!(md, "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} |", p.name, p.mean, p.sd, p.p05, p.median, p.p95)?;
+            }
+        } else {
+            writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % | tau [steps] | ESS | R-hat |")?;
+            writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |")?;
+            for (i, p) in post.summaries(&fam).iter().enumerate() {
+                writeln!(
+                    md,
+                    "| `{}` | {:.4e} | {:.2e} | {:.4e} | {:.4e} | {:.4e} | {:.1} | {:.0} | {:.3} |",
+                    p.name, p.mean, p.sd, p.p05, p.median, p.p95, m.tau_steps[i], m.ess[i], m.r_hat[i]
+                )?;
+            }
         }
         let ridges = post.ridges_in_words();
         if ridges.is_empty() {
@@ -476,6 +507,15 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
     writeln!(md, "| --- | --- |")?;
     for t in &o.stage_times {
         writeln!(md, "| {} | {:.1} |", t.stage, t.wall_s)?;
+        if t.stage == "effect search" {
+            // Each family's share, by the search's phases.
+            for c in &o.candidates {
+                let ph = &c.calibrated.phase_s;
+                let parts: Vec<String> = ph.iter().map(|(n, s)| format!("{n} {s:.1}")).collect();
+                let whole: f64 = ph.iter().map(|p| p.1).sum();
+                writeln!(md, "| - {} | {whole:.1} ({}) |", c.effect, parts.join(", "))?;
+            }
+        }
     }
     writeln!(md, "| whole calibration (up to the report) | {wall_s:.1} |")?;
     write_atomic(&dir.join("report.md"), md.as_bytes())?;

@@ -4,7 +4,7 @@
 //! (rayon over candidates), a Nelder-Mead and a Levenberg-Marquardt polish
 //! (least_squares.rs), then a Gauss-Newton covariance at the optimum.
 
-use super::least_squares::{levenberg_marquardt, Minimum};
+use super::least_squares::{levenberg_marquardt, levenberg_marquardt_towards, Minimum};
 use super::objective::{Candidate, Fit, Problem};
 use super::space::{Budget, Family};
 use crate::engine::Backend;
@@ -104,6 +104,9 @@ pub struct Calibrated {
     /// The search stopped before its polish: after the global and local
     /// stages the family was not below the chi2 it had to beat ([`calibrate_or_stop`]).
     pub stopped_early: bool,
+    /// Wall time [s] of the search's phases (populations, descent, polish,
+    /// outcome checks), for report.md's time per stage.
+    pub phase_s: Vec<(String, f64)>,
 }
 
 /// Calibrates one family. `start` (unit coordinates) seeds the populations,
@@ -154,6 +157,12 @@ pub fn calibrate_or_stop(
 ) -> anyhow::Result<Calibrated> {
     let d = family.params.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut phase_s: Vec<(String, f64)> = vec![];
+    let mut clock = std::time::Instant::now();
+    let mut lap = |name: &str, phase_s: &mut Vec<(String, f64)>| {
+        phase_s.push((name.to_string(), clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     let to_x = |u: &[f64]| family.at_unit(u);
     let stages: Vec<Problem> = WINDOWS_S.iter().map(|&w| problem.windowed(w)).collect();
     let stage_of = |round: usize| -> usize { (round * WINDOWS_S.len() / budget.rounds.max(1)).min(WINDOWS_S.len() - 1) };
@@ -223,13 +232,16 @@ pub fn calibrate_or_stop(
         scores = eval_in(full, &pop)?;
         evaluations += pop.len();
     }
+    lap("populations", &mut phase_s);
     let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
     // Down the valley by Levenberg-Marquardt from the best two distinct points.
-    let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize| {
+    // (With a target, each descent gives up once its Gauss-Newton model
+    // says the target is out of reach.)
+    let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize, target: f64| {
         let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
         idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
         let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), 2);
-        let lm: Vec<Minimum> = starts.par_iter().map(|u| levenberg_marquardt(&stages[full], family, u)).collect();
+        let lm: Vec<Minimum> = starts.par_iter().map(|u| levenberg_marquardt_towards(&stages[full], family, u, target).0).collect();
         for m in lm {
             *evaluations += m.evaluations;
             pop.push(m.u);
@@ -240,7 +252,7 @@ pub fn calibrate_or_stop(
     // evaluations): a family still not below it is not polished further.
     let mut stopped_early = false;
     if let Some(rule) = stop {
-        lm_from_best(&mut pop, &mut scores, &mut evaluations);
+        lm_from_best(&mut pop, &mut scores, &mut evaluations, rule.chi2_below);
         let bi = (0..pop.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b]));
         stopped_early = match bi {
             None => true,
@@ -253,6 +265,7 @@ pub fn calibrate_or_stop(
                 rms.is_nan() || rms >= rule.rms_roll_rate_below
             }
         };
+        lap("descent", &mut phase_s);
     }
     if !stopped_early {
         // Final polish on the whole window: Nelder-Mead from the best few
@@ -267,7 +280,8 @@ pub fn calibrate_or_stop(
             pop.push(u);
             scores.push(sc);
         }
-        lm_from_best(&mut pop, &mut scores, &mut evaluations);
+        lm_from_best(&mut pop, &mut scores, &mut evaluations, f64::NEG_INFINITY);
+        lap("polish", &mut phase_s);
     }
     // The seed (for an effect: the baseline optimum with the effect off) stays
     // a candidate, so that a family that contains the baseline never ends worse.
@@ -291,7 +305,8 @@ pub fn calibrate_or_stop(
     let x = to_x(&pop[bi]);
     let candidate = family.candidate(&x);
     let sigma = covariance(problem, family, &x, &fit);
-    Ok(Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1, stopped_early })
+    lap("outcome checks", &mut phase_s);
+    Ok(Calibrated { family: family.name.to_string(), x, candidate, fit, sigma, evaluations: evaluations + d + 1, stopped_early, phase_s })
 }
 
 /// Gauss-Newton standard deviations at the optimum: cov = s^2 (J^T J)^-1 of
@@ -356,8 +371,16 @@ pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, star
         let fit = problem.assess(&candidate);
         if (Problem::outcome_mismatches(&fit), score) < (Problem::outcome_mismatches(&best.fit), best.fit.objective) {
             let sigma = covariance(problem, family, &x, &fit);
-            best =
-                Calibrated { family: best.family.clone(), x, candidate, fit, sigma, evaluations: best.evaluations, stopped_early: false };
+            best = Calibrated {
+                family: best.family.clone(),
+                x,
+                candidate,
+                fit,
+                sigma,
+                evaluations: best.evaluations,
+                stopped_early: false,
+                phase_s: best.phase_s.clone(),
+            };
         }
     }
     best
