@@ -77,7 +77,7 @@ pub struct YawHeldOut {
 pub struct ModelError {
     pub runs: Vec<RunSpeedError>,
     /// Scale of the discrepancy on the critical speed at a measured yaw
-    /// [m/s]: the RMS of the runs' shifts.
+    /// [m/s]: the shifts' spread beyond their own noise ([`ModelError::from_runs`]).
     pub vcrit_sd_mps: f64,
     /// Its degrees of freedom (the number of runs that gave a shift).
     pub dof: usize,
@@ -104,8 +104,20 @@ impl ModelError {
     /// From the runs' shifts.
     pub fn from_runs(runs: Vec<RunSpeedError>, kind: &str) -> Self {
         let n = runs.len();
-        // Each shift's square less its own noise's (the part noise explains).
-        let sd = (runs.iter().map(|r| r.excess_sq()).sum::<f64>() / n.max(1) as f64).sqrt();
+        // The discrepancy's variance by the method of moments (DerSimonian
+        // and Laird's, for shifts centred on zero): each shift y ~ N(0, sd^2
+        // + v), v its own noise's square, weighted by 1 / v, so that a run
+        // whose outcome hardly depends on the speed (a large v) counts for
+        // little; floored at 0 as a whole. (Floored run by run, as this was
+        // until the peaks' noise was estimated well, every run whose shift
+        // happened to exceed its own noise added to the model error: on the
+        // generator's own model, 4 runs, 1.9 km/h from the two runs at 30
+        // deg, -5.4 +- 3.8 and -7.2 +- 8.4 km/h.)
+        let used: Vec<(f64, f64)> =
+            runs.iter().filter(|r| r.noise_mps.is_finite()).map(|r| (r.shift_mps, r.noise_mps.max(1e-9).powi(2))).collect();
+        let sum_w: f64 = used.iter().map(|(_, v)| 1.0 / v).sum();
+        let q: f64 = used.iter().map(|(y, v)| y * y / v).sum();
+        let sd = if sum_w > 0.0 { ((q - used.len() as f64) / sum_w).max(0.0).sqrt() } else { 0.0 };
         ModelError {
             runs,
             vcrit_sd_mps: sd,
@@ -118,19 +130,20 @@ impl ModelError {
     }
 
     /// With the shifts of runs whose yaw was held out as a whole: the slope
-    /// is the RMS of shift / yaw distance over them (the part a measured yaw
-    /// already has taken out), and they add to the degrees of freedom.
+    /// is their spread beyond the scale at a measured yaw and their own
+    /// noise, per degree of distance to the nearest training yaw.
     pub fn with_yaw_held_out(mut self, held: Vec<YawHeldOut>) -> Self {
-        let used: Vec<f64> = held
+        // As the scale (from_runs), by the method of moments: each shift
+        // y ~ N(0, sd^2 + v + (slope d)^2), weighted by 1 / (sd^2 + v).
+        let used: Vec<(f64, f64, f64)> = held
             .iter()
-            .filter(|h| h.yaw_distance_deg > 0.0)
-            .map(|h| {
-                let excess = (h.run.excess_sq() - self.vcrit_sd_mps.powi(2)).max(0.0);
-                excess / h.yaw_distance_deg.powi(2)
-            })
+            .filter(|h| h.yaw_distance_deg > 0.0 && h.run.noise_mps.is_finite())
+            .map(|h| (h.run.shift_mps, (self.vcrit_sd_mps.powi(2) + h.run.noise_mps.powi(2)).max(1e-18), h.yaw_distance_deg))
             .collect();
         if !used.is_empty() {
-            self.yaw_slope_mps_per_deg = (used.iter().sum::<f64>() / used.len() as f64).sqrt();
+            let q: f64 = used.iter().map(|(y, v, _)| y * y / v).sum();
+            let sum_wd2: f64 = used.iter().map(|(_, v, d)| d * d / v).sum();
+            self.yaw_slope_mps_per_deg = ((q - used.len() as f64) / sum_wd2).max(0.0).sqrt();
             self.yaw_slope_kind = "held_out".into();
         }
         self.yaw_held_out = held;
@@ -534,7 +547,7 @@ mod tests {
     }
 
     #[test]
-    fn the_discrepancy_scale_is_the_rms_of_the_shifts() {
+    fn the_discrepancy_scale_is_the_shifts_spread_beyond_their_noise() {
         let r = |s: f64| RunSpeedError { id: "a".into(), sled_speed_mps: 6.0, yaw_deg: 0.0, shift_mps: s, at_limit: false, noise_mps: 0.0 };
         let m = ModelError::from_runs(vec![r(0.3), r(-0.4)], "held_out");
         assert!((m.vcrit_sd_mps - (0.125f64).sqrt()).abs() < 1e-12);
@@ -545,6 +558,18 @@ mod tests {
         let m = m.with_yaw_held_out(vec![YawHeldOut { run: r(1.0), yaw_distance_deg: 30.0 }]);
         assert_eq!(m.yaw_slope_kind, "held_out");
         assert!((m.sd_at_mps(30.0) - 1.0).abs() < 1e-12, "{}", m.sd_at_mps(30.0));
+        // A precise run off by 0.5 m/s beside a noisy one off by 1.4 of its
+        // own noise: the scale is the precise run's (a floor run by run
+        // made it sqrt((0.25 + 14.4) / 2) = 2.7).
+        let precise = RunSpeedError { noise_mps: 0.02, ..r(0.5) };
+        let m = ModelError::from_runs(vec![precise, RunSpeedError { noise_mps: 3.8, ..r(-5.4) }], "held_out");
+        assert!((m.vcrit_sd_mps - 0.5).abs() < 0.02, "{}", m.vcrit_sd_mps);
+        // Shifts within their noise: no model error.
+        let m = ModelError::from_runs(
+            vec![RunSpeedError { noise_mps: 1.0, ..r(0.9) }, RunSpeedError { noise_mps: 2.0, ..r(-1.5) }],
+            "held_out",
+        );
+        assert_eq!(m.vcrit_sd_mps, 0.0);
         // A shift no larger than its own noise adds nothing.
         let noisy = RunSpeedError { noise_mps: 0.5, ..r(0.4) };
         assert_eq!(noisy.excess_sq(), 0.0);

@@ -253,10 +253,9 @@ pub fn sample(
     // Importance sampling from the Laplace approximation, kept where the
     // smoothed weights can be trusted (k-hat) and leave a quarter of the
     // draws. A quarter of the draws first: where their k-hat is already
-    // beyond PROBE_MAX_K the rest are not simulated (near s = 1 the
-    // posterior is as narrow as the simulation's own roughness, a unit of
-    // chi2, and no Gaussian covers it: measured k-hat 0.85 to 1.3 there, on
-    // the 6-run `own` series of docs/calibration.md).
+    // beyond PROBE_MAX_K the rest are not simulated (on the 6-run `own`
+    // series of docs/calibration.md, s near 1, no Gaussian proposal covered
+    // the posterior: k-hat 0.77 to 1.3, also centred on the best draw).
     let draws = (walkers * steps / 4).max(8 * d);
     let mut pareto_k = None;
     if let Some(l) = laplace_draws(problem, family, &u0, t.scale, draws, &mut rng) {

@@ -388,7 +388,7 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
     }
     if !o.held_out_final.is_empty() {
         writeln!(md, "\n## Predicting runs it has not seen\n")?;
-        writeln!(md, "Each run held out in turn: the model calibrated on the other runs predicts its rollover outcome (P over the posterior of the other runs: the all-runs posterior reweighted without the run's likelihood where that leaves 50 effective samples or more, else a chain of the fold's own).\n")?;
+        writeln!(md, "Each run held out in turn: the model calibrated on the other runs predicts its rollover outcome (P over the posterior of the other runs: the all-runs posterior reweighted without the run's likelihood, the weights Pareto-smoothed, where their k-hat is below the threshold and they leave 50 effective samples or more, else a chain of the fold's own).\n")?;
         writeln!(md, "| run | measured | baseline predicts | final predicts | final P(rollover) |")?;
         writeln!(md, "| --- | --- | --- | --- | --- |")?;
         let yn = |b: Option<bool>| match b {

@@ -236,7 +236,7 @@ pub fn calibrate_or_stop(
     let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
     // Down the valley by Levenberg-Marquardt from the best two distinct points.
     // (With a target, each descent gives up once its Gauss-Newton model
-    // says the target is out of reach.)
+    // says the target is out of reach and its steps have stalled.)
     let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize, target: f64| {
         let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
         idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
