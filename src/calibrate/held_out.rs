@@ -112,7 +112,7 @@ pub fn leave_out_weights(post: &posterior::Posterior, run_index: usize) -> Leave
         return LeaveOut { weights: vec![], ess: 0.0, k_hat: f64::INFINITY, k_threshold: psis::k_threshold(post.x.len()) };
     }
     let w = psis::normalised(&sm.log_weights);
-    let ess = 1.0 / w.iter().map(|v| v * v).sum::<f64>();
+    let ess = psis::effective_size(&w);
     LeaveOut { weights: w, ess, k_hat: sm.k_hat, k_threshold: psis::k_threshold(post.x.len()) }
 }
 

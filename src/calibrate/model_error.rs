@@ -170,20 +170,9 @@ pub const TIMING_ROLL_DEG: f64 = 45.0;
 /// roll angle minus the measured one [deg]; for one that did, the measured
 /// time to TIMING_ROLL_DEG minus the simulated one [s] (-1 s when the
 /// simulation never gets there within the record).
-fn outcome_margin(
-    problem: &Problem,
-    k: usize,
-    soil: &crate::physics::soil::SoilParams<f64>,
-    v: f64,
-    measured: &[Option<f64>],
-    rolled: bool,
-) -> f64 {
-    outcome_margin_and_noise(problem, k, soil, v, measured, rolled).0
-}
-
-/// [`outcome_margin`] and the margin's measurement noise: for a peak, the
-/// spread of the smoothed peaks of the simulated roll angle under the
-/// recording's noise ([`noisy_peak`]); for a crossing time, one sample interval.
+/// With the margin's measurement noise: for a peak, the spread of the
+/// smoothed peaks of the simulated roll angle under the recording's noise
+/// ([`noisy_peak`]); for a crossing time, one sample interval.
 fn outcome_margin_and_noise(
     problem: &Problem,
     k: usize,
@@ -326,7 +315,7 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
     let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
     let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
-    let g = |dv: f64| outcome_margin(problem, k, &soil, v0 + dv, &measured, rolled);
+    let g = |dv: f64| outcome_margin_and_noise(problem, k, &soil, v0 + dv, &measured, rolled).0;
     let (g0, noise) = outcome_margin_and_noise(problem, k, &soil, v0, &measured, rolled);
     if !g0.is_finite() {
         return (0.0, false, f64::INFINITY);

@@ -254,8 +254,8 @@ pub fn sample(
     // smoothed weights can be trusted (k-hat) and leave a quarter of the
     // draws. A quarter of the draws first: where their k-hat is already
     // beyond PROBE_MAX_K the rest are not simulated (on the 6-run `own`
-    // series of docs/calibration.md, s near 1, no Gaussian proposal covered
-    // the posterior: k-hat 0.77 to 1.3, also centred on the best draw).
+    // series of docs/calibration.md, s near 1, no Gaussian proposal covers
+    // the posterior: report.md's k-hat 0.77 to 1.01 over four calibrations).
     let draws = (walkers * steps / 4).max(8 * d);
     let mut pareto_k = None;
     if let Some(l) = laplace_draws(problem, family, &u0, t.scale, draws, &mut rng) {
@@ -269,7 +269,7 @@ pub fn sample(
             let sm = psis::smooth(&log_ratio(&scored, &l.log_q), 1.0);
             pareto_k = Some(sm.k_hat).filter(|k| k.is_finite());
             let w = psis::normalised(&sm.log_weights);
-            let ess = 1.0 / w.iter().map(|v| v * v).sum::<f64>().max(1e-300);
+            let ess = psis::effective_size(&w);
             if sm.k_hat <= psis::k_threshold(draws) && ess >= draws as f64 / 4.0 {
                 let picks = psis::systematic(&w, draws);
                 let n = picks.len();
@@ -296,10 +296,7 @@ pub fn sample(
     }
     // Start from the Gauss-Newton Gaussian, widened by sqrt(s); a small ball
     // where Gauss-Newton has no answer.
-    let gaussian = |rng: &mut rand::rngs::StdRng| {
-        let u1: f64 = rng.random::<f64>().max(1e-300);
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos()
-    };
+    let gaussian = standard_normal;
     let mut pos: Vec<Vec<f64>> = (0..walkers)
         .map(|_| {
             let xs: Vec<f64> = (0..d)
@@ -385,6 +382,12 @@ pub fn sample(
     })
 }
 
+/// A standard normal draw (Box-Muller).
+fn standard_normal(rng: &mut rand::rngs::StdRng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos()
+}
+
 /// Draws of the proposal of [`sample`]'s importance sampling (unit
 /// coordinates) with the log of its density there (up to a constant).
 struct LaplaceDraws {
@@ -394,9 +397,7 @@ struct LaplaceDraws {
 
 /// The k-hat of the first quarter of the importance draws beyond which the
 /// rest are not simulated: a tail that heavy is not brought below the
-/// threshold (0.63 for 480 draws) by more draws of the same proposal. (At
-/// 1.0 the `own` series' probe, k-hat 0.86, went on to all 480 draws, k-hat
-/// 0.86 again, and the chains after them.)
+/// threshold (0.63 for 480 draws) by more draws of the same proposal.
 const PROBE_MAX_K: f64 = 0.7;
 
 /// Degrees of freedom of the importance proposal: a t, heavier-tailed than
@@ -420,10 +421,7 @@ fn laplace_draws(
     let precision = jtj / scale;
     let cov = precision.clone().cholesky()?.inverse();
     let l = cov.cholesky()?.l();
-    let normal = |rng: &mut rand::rngs::StdRng| {
-        let u1: f64 = rng.random::<f64>().max(1e-300);
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * rng.random::<f64>()).cos()
-    };
+    let normal = standard_normal;
     let nu = PROPOSAL_DOF as f64;
     let (mut u, mut log_q) = (vec![], vec![]);
     for _ in 0..n {

@@ -5,7 +5,8 @@
 //! of plain importance sampling where the weights are heavy-tailed, and
 //! whose shape k-hat says whether the estimate can be trusted at all
 //! (k-hat above [`k_threshold`]: the proposal does not cover the target).
-//! held_out.rs uses it to turn the all-runs posterior into a fold's.
+//! held_out.rs uses it to turn the all-runs posterior into a fold's,
+//! posterior.rs to weigh draws of the Laplace approximation.
 
 /// The generalized Pareto distribution fitted to exceedances `x` (ascending,
 /// all >= 0) by Zhang & Stephens (2009): the profile likelihood of
@@ -21,7 +22,13 @@ pub fn gpd_fit(x: &[f64]) -> (f64, f64) {
     let theta: Vec<f64> = (1..=m).map(|j| 1.0 / x_max + (1.0 - (m as f64 / (j as f64 - 0.5)).sqrt()) / prior / xstar).collect();
     // Profile log-likelihood of theta: n (ln(-theta / k) - k - 1), k = mean ln(1 - theta x).
     let k_of = |t: f64| x.iter().map(|&xi| (-t * xi).ln_1p()).sum::<f64>() / n as f64;
-    let l: Vec<f64> = theta.iter().map(|&t| n as f64 * ((-t / k_of(t)).ln() - k_of(t) - 1.0)).collect();
+    let l: Vec<f64> = theta
+        .iter()
+        .map(|&t| {
+            let k = k_of(t);
+            n as f64 * ((-t / k).ln() - k - 1.0)
+        })
+        .collect();
     let top = l.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
     let w: Vec<f64> = l.iter().map(|&v| if v.is_finite() { (v - top).exp() } else { 0.0 }).collect();
     let wsum: f64 = w.iter().sum();
@@ -95,6 +102,11 @@ pub fn normalised(log_weights: &[f64]) -> Vec<f64> {
     let w: Vec<f64> = log_weights.iter().map(|&l| if l.is_finite() { (l - top).exp() } else { 0.0 }).collect();
     let sum: f64 = w.iter().sum();
     w.iter().map(|v| v / sum).collect()
+}
+
+/// Effective sample size (sum w)^2 / sum w^2 of normalised weights.
+pub fn effective_size(w: &[f64]) -> f64 {
+    1.0 / w.iter().map(|v| v * v).sum::<f64>().max(1e-300)
 }
 
 /// Systematic resampling: `n` indices drawn in proportion to the

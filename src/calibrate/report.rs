@@ -446,19 +446,18 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
                 post.x.len(),
                 post.pareto_k.map_or(String::new(), |k| format!(" (importance sampling from the Laplace approximation was tried first: k-hat {k:.2}, or too few effective draws, said it does not stand for this posterior)"))
             )?;
-        }
-        if post.method == "importance" {
-        } else if m.mixed {
-            writeln!(
-                md,
-                "The chains have mixed: {} kept steps, at least {} autocorrelation times, R-hat below {}.\n",
-                m.kept_steps,
-                super::posterior::MIXED_TAUS,
-                super::posterior::MAX_R_HAT
-            )?;
-        } else {
-            let tau = m.tau_steps.iter().cloned().fold(0.0, f64::max);
-            writeln!(md, "**The chains have not mixed**: {} kept steps are {:.1} autocorrelation times (tau up to {tau:.1} steps; {} are needed) or an R-hat is {} or more: the intervals are indicative, not converged (more `--mcmc-steps`).\n", m.kept_steps, m.kept_steps as f64 / tau.max(1e-9), super::posterior::MIXED_TAUS, super::posterior::MAX_R_HAT)?;
+            if m.mixed {
+                writeln!(
+                    md,
+                    "The chains have mixed: {} kept steps, at least {} autocorrelation times, R-hat below {}.\n",
+                    m.kept_steps,
+                    super::posterior::MIXED_TAUS,
+                    super::posterior::MAX_R_HAT
+                )?;
+            } else {
+                let tau = m.tau_steps.iter().cloned().fold(0.0, f64::max);
+                writeln!(md, "**The chains have not mixed**: {} kept steps are {:.1} autocorrelation times (tau up to {tau:.1} steps; {} are needed) or an R-hat is {} or more: the intervals are indicative, not converged (more `--mcmc-steps`).\n", m.kept_steps, m.kept_steps as f64 / tau.max(1e-9), super::posterior::MIXED_TAUS, super::posterior::MAX_R_HAT)?;
+            }
         }
         if post.method == "importance" {
             writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % |")?;
