@@ -160,7 +160,8 @@ fn the_residual_kernel_serves_threads_at_once() {
 
 /// How far the residual kernel's f32 chi2 scatters between soils close
 /// together, against how much the f64 chi2 changes over them (why the
-/// posterior stays on the CPU below posterior::GPU_MIN_SCALE). Prints only:
+/// posterior measures the kernel's precision run by run before it uses
+/// it: posterior.rs `Precision`). Prints only:
 /// `cargo test --release --test calibration_gpu -- --ignored --nocapture`.
 #[test]
 #[ignore]
@@ -205,5 +206,60 @@ fn gpu_chi2_scatter_between_nearby_soils() {
             sd(&cpu),
             sd(&diff)
         );
+    }
+}
+
+/// The posterior from the GPU's f32 chi2 reweighted to the f64 one
+/// (posterior.rs `reweight_in_f64`): every kept sample carries the CPU
+/// reference's chi2, run by run, not the GPU's, and the weights are trusted
+/// (k-hat below the threshold) on runs far from the rollover threshold.
+#[test]
+fn the_gpu_posterior_reweighted_in_f64_carries_the_f64_chi2() {
+    let Some(g) = common::gpu() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let runs = vec![("v20".into(), 20.0 / 3.6, 0.0), ("v20y30".into(), 20.0 / 3.6, 30.0)];
+    write_series(&SynthSpec { t_end_s: 0.8, ..common::synth_spec("gpu-reweight", soil.clone(), runs, 9) }, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let fam = rollmap::calibrate::space::families().into_iter().next().unwrap();
+    // The baseline's coordinates are the soil's values (c_S, d_S, mu_SN).
+    let x = vec![soil.c_s_npm, soil.d_s_nspm, soil.mu_sn];
+    // Started close (the posterior is some 1e-3 wide here): a chain far in the tails meets f32 errors of tens of chi2 units.
+    let sigma: Vec<f64> = x.iter().map(|v| 1e-4 * v.abs()).collect();
+    let budget = rollmap::calibrate::space::Budget { walkers: 16, mcmc_steps: 16, ..Default::default() };
+    let post = rollmap::calibrate::posterior::sample_deciding(&p, &fam, &x, &sigma, &budget, 3, &g, |_| "f32, reweighted in f64").unwrap();
+    let pr = post.precision.as_ref().expect("a precision check");
+    println!("{pr:?}, {} samples", post.x.len());
+    assert_eq!(pr.decision, "f32, reweighted in f64", "the f64 reweighting was refused: {pr:?}");
+    assert!(post.x.len() >= 64);
+    let cands: Vec<Candidate> = post.x.iter().step_by(post.x.len() / 8).map(|x| fam.candidate(x)).collect();
+    let (cpu, gpu) = (p.objectives(&cands, &Backend::Cpu { f64: true }).unwrap(), p.objectives(&cands, &g).unwrap());
+    let mut off_gpu = 0;
+    for (k, i) in (0..post.x.len()).step_by(post.x.len() / 8).enumerate() {
+        assert!((post.chi2[i] - cpu[k]).abs() <= 1e-9 * cpu[k], "sample {i}: chi2 {} is not the f64 {}", post.chi2[i], cpu[k]);
+        let by_run: f64 = post.run_chi2[i].iter().sum();
+        assert!((by_run - cpu[k]).abs() <= 1e-9 * cpu[k], "sample {i}: the runs' chi2 add up to {by_run}, not {}", cpu[k]);
+        off_gpu += ((gpu[k] - cpu[k]).abs() > 1e-7 * cpu[k]) as usize;
+    }
+    assert!(off_gpu > 0, "the GPU's chi2 equal the f64 ones: this check shows nothing");
+    // A run split off to the CPU (objectives_by_run_split) gets the f64
+    // reference's share there (up to the biases, solved over both runs with
+    // the other run's sums from the GPU), the other run the GPU's; with
+    // every run split off, the residual kernel's CPU mirror in f64 gives the
+    // CPU reference's objective (to 1e-6: the batch carries the measured
+    // samples as f32, 2e-8 of the chi2 here).
+    let (split, f64_runs, gpu_runs, mirror) = (
+        p.objectives_by_run_split(&cands, &g, &[true, false]).unwrap(),
+        p.objectives_by_run(&cands, &Backend::Cpu { f64: true }).unwrap(),
+        p.objectives_by_run(&cands, &g).unwrap(),
+        p.objectives_by_run_split(&cands, &g, &[true, true]).unwrap(),
+    );
+    for (((s, c), gg), m) in split.iter().zip(&f64_runs).zip(&gpu_runs).zip(&mirror) {
+        for r in 0..2 {
+            assert!((m[r] - c[r]).abs() <= 1e-6 * c[r], "run {r}: the CPU mirror's share {} is not the reference's {}", m[r], c[r]);
+        }
+        assert!((s[0] - c[0]).abs() <= 1e-5 * c[0], "the CPU run's share {} is not the f64 {}", s[0], c[0]);
+        assert!((s[1] - gg[1]).abs() <= 2e-3 * gg[1].abs() + 1.0, "the GPU run's share {} is not the GPU's {}", s[1], gg[1]);
     }
 }

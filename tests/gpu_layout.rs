@@ -3,7 +3,7 @@
 //! offsets and size of its #[repr(C)] Rust twin.
 
 use rollmap::engine::layout::*;
-use rollmap::engine::shaders::{validate, Kernel};
+use rollmap::engine::shaders::{kernel_source, validate, Kernel};
 use std::mem::{offset_of, size_of};
 
 fn struct_layout(module: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
@@ -188,6 +188,21 @@ fn kernels_validate_and_shared_structs_match_their_rust_twins() {
 
 /// Each kernel's per-instance bindings hold the WGSL structs its row of the
 /// kernel table names (the Rust side sizes and labels its buffers from it).
+/// The engine builds its modules with the adapter's workgroup size (64 on a
+/// GPU, 8 on lavapipe): the prelude's constant is what sets it in every kernel.
+#[test]
+fn the_adapter_workgroup_size_reaches_every_kernel() {
+    assert_eq!(workgroup_size_for(wgpu::DeviceType::Cpu), CPU_WORKGROUP_SIZE);
+    assert_eq!(workgroup_size_for(wgpu::DeviceType::DiscreteGpu), WORKGROUP_SIZE);
+    for kernel in Kernel::ALL {
+        let src = with_workgroup_size(&kernel_source(kernel).0, CPU_WORKGROUP_SIZE).expect("the prelude declares WORKGROUP_SIZE");
+        let m = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {e}", kernel.name()));
+        let ep = m.entry_points.iter().find(|e| e.name == "main").unwrap();
+        assert_eq!(ep.workgroup_size, [CPU_WORKGROUP_SIZE, 1, 1], "{}", kernel.name());
+    }
+    assert_eq!(with_workgroup_size("fn main() {}", 8), None);
+}
+
 #[test]
 fn every_kernel_binds_the_structs_of_its_table_row() {
     use rollmap::engine::shaders::KERNELS;

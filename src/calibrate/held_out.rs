@@ -344,6 +344,7 @@ mod tests {
             acceptance: 1.0,
             mixing: Mixing { tau_steps: vec![1.0], ess: vec![n as f64], r_hat: vec![1.0], kept_steps: n, mixed: true },
             backend: "none".into(),
+            precision: None,
             method: "chains".into(),
             pareto_k: None,
         };

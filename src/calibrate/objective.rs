@@ -6,7 +6,7 @@
 
 use crate::engine::layout::GpuMeasuredSample;
 use crate::engine::Instance;
-use crate::engine::{Backend, ResidualBatch, ResidualJob};
+use crate::engine::{Backend, ResidualBatch, ResidualJob, ResidualSums};
 use crate::io::soil::EffectsSpec;
 use crate::io::{SoilFile, VehicleFile};
 use crate::measured::series::{Run, Series};
@@ -602,6 +602,16 @@ impl<'a> Problem<'a> {
                 })
                 .collect());
         }
+        self.objectives_by_run_split(cands, backend, &vec![false; n_runs])
+    }
+
+    /// As [`Problem::objectives_by_run`] with the runs at the positions of
+    /// `runs` where `on_cpu` is true simulated by the residual kernel's CPU
+    /// mirror in f64 and the others by `gpu`: the runs whose f32 chi2 err
+    /// too much for the posterior (posterior.rs `Precision`) leave the rest
+    /// on the GPU. The biases are solved over all runs from both sets of sums.
+    pub fn objectives_by_run_split(&self, cands: &[Candidate], gpu: &Backend, on_cpu: &[bool]) -> anyhow::Result<Vec<Vec<f64>>> {
+        let n_runs = self.runs.len();
         let mut jobs = vec![];
         for c in cands {
             let soil = c.soil(self.v_eps_mps);
@@ -614,8 +624,29 @@ impl<'a> Problem<'a> {
                 });
             }
         }
-        let batch = ResidualBatch { vehicle: self.vehicle.clone(), integ: self.integ, measured: self.measured_samples(), jobs };
-        let sums = backend.residuals(&batch)?;
+        let batch = |jobs: Vec<ResidualJob>| ResidualBatch {
+            vehicle: self.vehicle.clone(),
+            integ: self.integ,
+            measured: self.measured_samples(),
+            jobs,
+        };
+        let sums = if on_cpu.iter().any(|&c| c) {
+            type Numbered = Vec<(usize, ResidualJob)>;
+            let (cpu_jobs, gpu_jobs): (Numbered, Numbered) = jobs.into_iter().enumerate().partition(|(j, _)| on_cpu[j % n_runs.max(1)]);
+            let (ci, cj): (Vec<usize>, Vec<ResidualJob>) = cpu_jobs.into_iter().unzip();
+            let (gi, gj): (Vec<usize>, Vec<ResidualJob>) = gpu_jobs.into_iter().unzip();
+            let (c, g) = rayon::join(
+                || Backend::Cpu { f64: true }.residuals(&batch(cj)),
+                || if gj.is_empty() { Ok(vec![]) } else { gpu.residuals(&batch(gj)) },
+            );
+            let mut all: Vec<Option<ResidualSums>> = vec![None; ci.len() + gi.len()];
+            for (i, r) in ci.into_iter().zip(c?).chain(gi.into_iter().zip(g?)) {
+                all[i] = Some(r);
+            }
+            all.into_iter().map(|r| r.expect("every job evaluated once")).collect()
+        } else {
+            gpu.residuals(&batch(jobs))?
+        };
         Ok(sums
             .chunks(self.runs.len().max(1))
             .map(|per_run| {

@@ -74,8 +74,11 @@ pub struct Posterior {
     pub acceptance: f64,
     /// How well the chains mixed over the kept steps.
     pub mixing: Mixing,
-    /// Where the walkers' chi2 were computed (GPU_MIN_SCALE).
+    /// Where the walkers' chi2 were computed (see [`Precision`]).
     pub backend: String,
+    /// The f32 residual kernel against the f64 reference near the optimum,
+    /// and what was done about it (None: no GPU was offered).
+    pub precision: Option<Precision>,
     /// How the samples were had: "importance" (Laplace draws, resampled by
     /// their smoothed weights) or "chains" (the ensemble sampler).
     pub method: String,
@@ -201,18 +204,182 @@ pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
     Tempering { chi2_per_sample, tau_samples: tau, scale: chi2_per_sample.max(1.0) * tau }
 }
 
-/// Tempering scales from which the walkers' chi2 may come from the GPU
-/// residual kernel (f32): its chi2 is off by about 1e-3 of some thousands,
-/// a few units (tests/calibration_gpu.rs), which in the tempered
-/// log-likelihood -chi2 / (2 s) is below 0.1 at s >= 20, far inside the
-/// posterior's width. Below it the CPU reference in f64 computes them: at s
-/// near 1 the width is a few units of chi2, as much as the f32 error.
-pub const GPU_MIN_SCALE: f64 = 20.0;
+/// How far the GPU residual kernel's f32 chi2 may be trusted for the
+/// posterior, measured rather than assumed: its error is not a fixed share.
+/// On runs far from the rollover threshold it is below one unit of chi2 in
+/// some 47 000 (the nonlinear-soil example, 192 posterior samples: sd 0.66);
+/// on runs that tip over inside the window the f32 trajectory leaves the f64
+/// one at a slightly different time and the chi2 of nearby soils scatters
+/// by 50 units (`gpu_chi2_scatter_between_nearby_soils` in
+/// tests/calibration_gpu.rs). What matters is that scatter in the tempered
+/// log-likelihood, (chi2_f32 - chi2_f64) / (2 s), over points where the
+/// posterior lives: PRECISION_PROBE draws of the Laplace approximation are
+/// evaluated by both.
+#[derive(Clone, Debug, Serialize)]
+pub struct Precision {
+    /// Points evaluated by both backends.
+    pub points: usize,
+    /// The sd over them of the f32 error of the tempered log-likelihood with every run on the GPU.
+    pub all_gpu_sd: f64,
+    /// The same with the runs of `cpu_runs` on the CPU reference (what the sampler used).
+    pub log_lik_sd: f64,
+    /// The runs whose chi2 the CPU reference computed (each run's own f32
+    /// error ranked, the most precise kept on the GPU; all where "f64").
+    pub cpu_runs: Vec<String>,
+    /// "f32" (negligible error: the GPU's chi2 as they are), "f32, reweighted
+    /// in f64" (the GPU's samples, a thinned share re-evaluated in f64 and
+    /// importance-reweighted by exp(-(chi2_f64 - chi2_f32) / (2 s))), or
+    /// "f64" (the CPU reference throughout).
+    pub decision: String,
+    /// The reweighting's Pareto k-hat and effective size (where reweighted).
+    pub pareto_k: Option<f64>,
+    pub ess: Option<f64>,
+}
+
+/// Points of the precision probe.
+pub const PRECISION_PROBE: usize = 16;
+/// Below this sd of the log-likelihood's f32 error the GPU's chi2 serve as
+/// they are: weights exp(error) within about 10 % of one.
+pub const NEGLIGIBLE_LOG_LIK_SD: f64 = 0.1;
+/// Up to this sd the GPU's samples are reweighted in f64 (the weights'
+/// spread costs a factor exp(sd^2), under 3, of effective size); above it
+/// the CPU reference evaluates every walker.
+pub const CORRECTABLE_LOG_LIK_SD: f64 = 1.0;
+/// Samples re-evaluated in f64 for the reweighting (whole steps of the
+/// chains, thinned evenly; the distinct draws of importance sampling).
+pub const F64_CHECKED: usize = 256;
+
+/// The largest f64 reweighting weight, in units of the mean, accepted whatever k-hat says.
+pub const MAX_WEIGHT_RATIO: f64 = 4.0;
+
+/// What to do with the f32 chi2 whose tempered log-likelihood errs by `sd`.
+pub fn precision_decision(sd: f64) -> &'static str {
+    if sd <= NEGLIGIBLE_LOG_LIK_SD {
+        "f32"
+    } else if sd <= CORRECTABLE_LOG_LIK_SD {
+        "f32, reweighted in f64"
+    } else {
+        "f64"
+    }
+}
+
+/// The probe at `us` (unit coordinates): per point (those finite on both
+/// sides) and run, the f32 error of the run's share of the tempered
+/// log-likelihood, (chi2_f32 - chi2_f64) / (2 s); the points' candidates and
+/// f64 objectives.
+#[allow(clippy::type_complexity)]
+fn probe(
+    problem: &Problem,
+    family: &Family,
+    us: &[Vec<f64>],
+    scale: f64,
+    gpu: &Backend,
+) -> anyhow::Result<(Vec<Vec<f64>>, Vec<super::objective::Candidate>, Vec<f64>)> {
+    let cands: Vec<_> = us.iter().map(|u| family.candidate(&family.at_unit(&clamped(u)))).collect();
+    let a = problem.objectives_by_run(&cands, gpu)?;
+    let b = problem.objectives_by_run(&cands, &Backend::Cpu { f64: true })?;
+    let (mut err, mut kept, mut total) = (vec![], vec![], vec![]);
+    for ((ra, rb), c) in a.iter().zip(&b).zip(&cands) {
+        if ra.iter().chain(rb).all(|v| v.is_finite()) {
+            err.push(ra.iter().zip(rb).map(|(x, y)| (x - y) / (2.0 * scale)).collect());
+            kept.push(*c);
+            total.push(rb.iter().sum());
+        }
+    }
+    Ok((err, kept, total))
+}
+
+/// The sample standard deviation (infinite below two values).
+fn sd(v: &[f64]) -> f64 {
+    if v.len() < 2 {
+        return f64::INFINITY;
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+}
+
+/// Which runs go to the CPU reference (true) given the probe's errors
+/// (points x runs): the runs in order of their own error, the most precise
+/// first, kept on the GPU as long as the sum of their errors stays within
+/// CORRECTABLE_LOG_LIK_SD, the split chosen that costs the fewest CPU
+/// simulations: `evals` posterior evaluations of each CPU run, plus
+/// `checked` of every run where the GPU's share errs by more than
+/// NEGLIGIBLE_LOG_LIK_SD (the f64 reweighting).
+pub fn split_runs(errors: &[Vec<f64>], evals: usize, checked: usize) -> Vec<bool> {
+    let n = errors.first().map_or(0, |e| e.len());
+    if errors.len() < 2 {
+        return vec![true; n];
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    let col_sd = |r: usize| sd(&errors.iter().map(|e| e[r]).collect::<Vec<_>>());
+    order.sort_by(|&a, &b| col_sd(a).total_cmp(&col_sd(b)));
+    let mut best = (usize::MAX, 0usize);
+    for m in 0..=n {
+        let s = if m == 0 { 0.0 } else { sd(&errors.iter().map(|e| order[..m].iter().map(|&r| e[r]).sum()).collect::<Vec<f64>>()) };
+        if s <= CORRECTABLE_LOG_LIK_SD {
+            let cost = evals * (n - m) + if s > NEGLIGIBLE_LOG_LIK_SD { checked * n } else { 0 };
+            if cost <= best.0 {
+                best = (cost, m);
+            }
+        }
+    }
+    let mut on_cpu = vec![true; n];
+    for &r in &order[..best.1] {
+        on_cpu[r] = false;
+    }
+    on_cpu
+}
+
+fn clamped(u: &[f64]) -> Vec<f64> {
+    u.iter().map(|v| v.clamp(0.0, 1.0)).collect()
+}
+
+/// Where each run's chi2 come from: `gpu` (None: none offered) for the runs
+/// not `on_cpu`, the CPU reference in f64 for the others.
+struct Evaluator<'a> {
+    gpu: Option<&'a Backend>,
+    on_cpu: Vec<bool>,
+}
+
+impl Evaluator<'_> {
+    fn cpu(n_runs: usize) -> Self {
+        Evaluator { gpu: None, on_cpu: vec![true; n_runs] }
+    }
+
+    fn by_run(&self, problem: &Problem, cands: &[super::objective::Candidate]) -> anyhow::Result<Vec<Vec<f64>>> {
+        match self.gpu {
+            Some(g) if !self.on_cpu.iter().all(|&c| c) => problem.objectives_by_run_split(cands, g, &self.on_cpu),
+            _ => problem.objectives_by_run(cands, &Backend::Cpu { f64: true }),
+        }
+    }
+
+    fn name(&self, problem: &Problem) -> String {
+        let cpu = Backend::Cpu { f64: true }.name();
+        match self.gpu {
+            Some(g) if !self.on_cpu.iter().all(|&c| c) => {
+                let ids: Vec<&str> = problem
+                    .runs
+                    .iter()
+                    .zip(&self.on_cpu)
+                    .filter(|(_, &c)| c)
+                    .map(|(&i, _)| problem.series.runs[i].entry.id.as_str())
+                    .collect();
+                if ids.is_empty() {
+                    g.name()
+                } else {
+                    format!("{} (runs {} on {cpu})", g.name(), ids.join(", "))
+                }
+            }
+            _ => cpu,
+        }
+    }
+}
 
 /// Samples the tempered posterior of `family` around its optimum `x`, the
 /// walkers started from a Gaussian of the Gauss-Newton `sigma` widened by the
-/// tempering. The walkers' chi2 come from `ev` when it is a GPU and the
-/// tempering scale is at least GPU_MIN_SCALE, else from the CPU reference in f64.
+/// tempering. Where `ev` is a GPU, its f32 chi2 are first checked against the
+/// f64 reference ([`Precision`]): used as they are, reweighted in f64, or
+/// replaced by the CPU reference.
 pub fn sample(
     problem: &Problem,
     family: &Family,
@@ -222,9 +389,193 @@ pub fn sample(
     seed: u64,
     ev: &Backend,
 ) -> anyhow::Result<Posterior> {
+    sample_deciding(problem, family, x, sigma, budget, seed, ev, precision_decision)
+}
+
+/// As [`sample`], what to do with the GPU's f32 chi2 decided by `decide`
+/// from the probe's sd (tests force a path with it).
+#[allow(clippy::too_many_arguments)]
+pub fn sample_deciding(
+    problem: &Problem,
+    family: &Family,
+    x: &[f64],
+    sigma: &[f64],
+    budget: &Budget,
+    seed: u64,
+    ev: &Backend,
+    decide: fn(f64) -> &'static str,
+) -> anyhow::Result<Posterior> {
     let t = tempering(problem, family, x);
-    let cpu = Backend::Cpu { f64: true };
-    let backend = if ev.is_gpu() && t.scale >= GPU_MIN_SCALE { ev } else { &cpu };
+    let u0 = super::space::unit_of(family, x);
+    let laplace = Laplace::at(problem, family, &u0, t.scale);
+    let with = |mut p: Posterior, prec: Precision| {
+        p.precision = Some(prec);
+        p
+    };
+    let n_runs = problem.runs.len();
+    let all_cpu = Evaluator::cpu(n_runs);
+    if !ev.is_gpu() {
+        return sample_on(problem, family, x, sigma, budget, seed, &all_cpu, t, laplace.as_ref());
+    }
+    let every_run = || problem.runs.iter().map(|&i| problem.series.runs[i].entry.id.clone()).collect::<Vec<_>>();
+    // The probe: draws of the Laplace approximation (a stream of their own,
+    // so that the sampler's draws do not depend on it).
+    let probed = match &laplace {
+        Some(l) => {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x0f32_f064);
+            Some(probe(problem, family, &l.draws(PRECISION_PROBE, &mut rng).u, t.scale, ev)?)
+        }
+        None => None,
+    };
+    let Some((errors, cands, f64_total)) = probed.filter(|p| p.0.len() >= 2) else {
+        let inf = f64::INFINITY;
+        let prec = Precision {
+            points: 0,
+            all_gpu_sd: inf,
+            log_lik_sd: inf,
+            cpu_runs: every_run(),
+            decision: "f64".into(),
+            pareto_k: None,
+            ess: None,
+        };
+        return Ok(with(sample_on(problem, family, x, sigma, budget, seed, &all_cpu, t, laplace.as_ref())?, prec));
+    };
+    let walkers = budget.walkers.max(2 * family.params.len() + 2);
+    let on_cpu = split_runs(&errors, walkers * budget.mcmc_steps.max(2) * 5 / 4, F64_CHECKED);
+    let all_gpu_sd = sd(&errors.iter().map(|e| e.iter().sum()).collect::<Vec<f64>>());
+    let split = Evaluator { gpu: Some(ev), on_cpu };
+    // The split's own error, measured (the runs' shares interact through the biases).
+    let split_sd = if split.on_cpu.iter().all(|&c| c) {
+        0.0
+    } else if split.on_cpu.iter().all(|&c| !c) {
+        all_gpu_sd
+    } else {
+        let a = split.by_run(problem, &cands)?;
+        sd(&a.iter().zip(&f64_total).map(|(r, b)| (r.iter().sum::<f64>() - b) / (2.0 * t.scale)).collect::<Vec<_>>())
+    };
+    let cpu_runs =
+        problem.runs.iter().zip(&split.on_cpu).filter(|(_, &c)| c).map(|(&i, _)| problem.series.runs[i].entry.id.clone()).collect();
+    let decision = if split.on_cpu.iter().all(|&c| c) { "f64" } else { decide(split_sd) };
+    let mut prec = Precision {
+        points: errors.len(),
+        all_gpu_sd,
+        log_lik_sd: split_sd,
+        cpu_runs,
+        decision: decision.to_string(),
+        pareto_k: None,
+        ess: None,
+    };
+    match decision {
+        "f32" => Ok(with(sample_on(problem, family, x, sigma, budget, seed, &split, t, laplace.as_ref())?, prec)),
+        "f64" => {
+            prec.cpu_runs = every_run();
+            Ok(with(sample_on(problem, family, x, sigma, budget, seed, &all_cpu, t, laplace.as_ref())?, prec))
+        }
+        _ => {
+            let p = sample_on(problem, family, x, sigma, budget, seed, &split, t, laplace.as_ref())?;
+            match reweight_in_f64(problem, family, p, t.scale)? {
+                Ok((p, k, ess)) => {
+                    (prec.pareto_k, prec.ess) = (Some(k), Some(ess));
+                    Ok(with(p, prec))
+                }
+                Err((k, ess)) => {
+                    // The f32 samples do not stand for the f64 posterior: the CPU reference throughout.
+                    prec.decision = "f64".into();
+                    prec.cpu_runs = every_run();
+                    (prec.pareto_k, prec.ess) = (Some(k).filter(|k| k.is_finite()), Some(ess));
+                    Ok(with(sample_on(problem, family, x, sigma, budget, seed, &all_cpu, t, laplace.as_ref())?, prec))
+                }
+            }
+        }
+    }
+}
+
+/// The GPU's samples `p` reweighted to the f64 posterior: a thinned share
+/// (whole steps of the chains; every draw of importance sampling) is
+/// re-evaluated by the CPU reference, weighted by exp(-(chi2_f64 - chi2_f32)
+/// / (2 s)), Pareto-smoothed and resampled to equal weights, with the f64
+/// chi2. Err((k-hat, ESS)) where the weights cannot be trusted (k-hat above
+/// the threshold, or fewer than a quarter effective).
+#[allow(clippy::type_complexity)]
+fn reweight_in_f64(
+    problem: &Problem,
+    family: &Family,
+    p: Posterior,
+    scale: f64,
+) -> anyhow::Result<Result<(Posterior, f64, f64), (f64, f64)>> {
+    let n = p.x.len();
+    let kept: Vec<usize> = match n.checked_div(p.walkers) {
+        Some(steps) => {
+            let stride = steps.div_ceil((F64_CHECKED / p.walkers).max(1)).max(1);
+            (0..n).filter(|&i| (i / p.walkers).is_multiple_of(stride)).collect()
+        }
+        None => (0..n).collect(),
+    };
+    // Each distinct sample simulated once (a rejected move, a resampled draw repeat one).
+    let mut distinct: std::collections::HashMap<Vec<u64>, usize> = Default::default();
+    let mut which = vec![];
+    let mut firsts = vec![];
+    for &i in &kept {
+        let key: Vec<u64> = p.x[i].iter().map(|v| v.to_bits()).collect();
+        let next = distinct.len();
+        let j = *distinct.entry(key).or_insert_with(|| {
+            firsts.push(i);
+            next
+        });
+        which.push(j);
+    }
+    let cands: Vec<_> = firsts.iter().map(|&i| family.candidate(&p.x[i])).collect();
+    let by_run = problem.objectives_by_run(&cands, &Backend::Cpu { f64: true })?;
+    let chi2_64: Vec<f64> = by_run.iter().map(|r| r.iter().sum()).collect();
+    // One weight per distinct sample, smoothed over the distinct ones: a
+    // rejected move repeats a sample, and ties in the tail would bend the
+    // Pareto fit (k-hat 0.6 to 1.1 at 200 of 256 effective, on the default
+    // suite's series, before); each repeat then carries its sample's weight.
+    let log_w: Vec<f64> = firsts
+        .iter()
+        .zip(&chi2_64)
+        .map(|(&i, &c)| if c.is_finite() { -(c - p.chi2[i]) / (2.0 * scale) } else { f64::NEG_INFINITY })
+        .collect();
+    let sm = psis::smooth(&log_w, 1.0);
+    let w_distinct = psis::normalised(&sm.log_weights);
+    let w = psis::normalised(&which.iter().map(|&j| w_distinct[j].ln()).collect::<Vec<_>>());
+    let ess = psis::effective_size(&w);
+    let m = kept.len();
+    // Trusted where the Pareto tail is light enough, or where no weight
+    // exceeds MAX_WEIGHT_RATIO times the mean: weights that bounded keep the
+    // estimate's variance within that factor of as many direct draws, and
+    // k-hat, fitted to a tail of 10 to 20 weights on a fold chain's 50 to
+    // 80 distinct samples, is then noise (it refused weights within e^0.5
+    // of the median at k-hat 0.52).
+    let bounded = w.iter().copied().fold(0.0, f64::max) * m as f64 <= MAX_WEIGHT_RATIO;
+    if !((sm.k_hat <= psis::k_threshold(firsts.len()) || bounded) && ess >= m as f64 / 4.0) {
+        return Ok(Err((sm.k_hat, ess)));
+    }
+    let picks = psis::systematic(&w, m);
+    let pick = |k: usize| which[k];
+    let out = Posterior {
+        x: picks.iter().map(|&k| p.x[kept[k]].clone()).collect(),
+        weight: vec![1.0 / picks.len().max(1) as f64; picks.len()],
+        chi2: picks.iter().map(|&k| chi2_64[pick(k)]).collect(),
+        run_chi2: picks.iter().map(|&k| by_run[pick(k)].clone()).collect(),
+        ..p
+    };
+    Ok(Ok((out, sm.k_hat, ess)))
+}
+
+/// The sampler proper, its chi2 from `ev`.
+#[allow(clippy::too_many_arguments)]
+fn sample_on(
+    problem: &Problem,
+    family: &Family,
+    x: &[f64],
+    sigma: &[f64],
+    budget: &Budget,
+    seed: u64,
+    ev: &Evaluator,
+    t: Tempering,
+    laplace: Option<&Laplace>,
+) -> anyhow::Result<Posterior> {
     let d = family.params.len();
     let walkers = budget.walkers.max(2 * d + 2) & !1;
     let steps = budget.mcmc_steps.max(2);
@@ -236,7 +587,7 @@ pub fn sample(
     let log_post = |us: &[Vec<f64>]| -> anyhow::Result<Vec<Scored>> {
         let inside: Vec<bool> = us.iter().map(|u| u.iter().all(|v| (0.0..=1.0).contains(v))).collect();
         let cands: Vec<_> = us.iter().map(|u| family.candidate(&family.at_unit(u))).collect();
-        let by_run = problem.objectives_by_run(&cands, backend)?;
+        let by_run = ev.by_run(problem, &cands)?;
         Ok(by_run
             .into_iter()
             .zip(&inside)
@@ -258,7 +609,7 @@ pub fn sample(
     // the posterior: report.md's k-hat 0.77 to 1.01 over four calibrations).
     let draws = (walkers * steps / 4).max(8 * d);
     let mut pareto_k = None;
-    if let Some(l) = laplace_draws(problem, family, &u0, t.scale, draws, &mut rng) {
+    if let Some(l) = laplace.map(|l| l.draws(draws, &mut rng)) {
         let log_ratio = |sc: &[Scored], q: &[f64]| -> Vec<f64> { sc.iter().zip(q).map(|(s, q)| s.0 - q).collect() };
         let probe = draws / 4;
         let mut scored = log_post(&l.u[..probe])?;
@@ -278,7 +629,8 @@ pub fn sample(
                     family: family.name.to_string(),
                     names: family.params.iter().map(|p| p.name.to_string()).collect(),
                     mixing: Mixing { tau_steps: vec![1.0; d], ess: d_ess, r_hat: vec![1.0; d], kept_steps: n, mixed: true },
-                    backend: backend.name(),
+                    backend: ev.name(problem),
+                    precision: None,
                     method: "importance".into(),
                     pareto_k,
                     x: picks.iter().map(|&i| family.at_unit(&l.u[i])).collect(),
@@ -367,7 +719,8 @@ pub fn sample(
         family: family.name.to_string(),
         names: family.params.iter().map(|p| p.name.to_string()).collect(),
         mixing,
-        backend: backend.name(),
+        backend: ev.name(problem),
+        precision: None,
         method: "chains".into(),
         pareto_k,
         x: xs,
@@ -405,34 +758,41 @@ const PROBE_MAX_K: f64 = 0.7;
 /// where the posterior's tails are a little wider than Gauss-Newton says.
 const PROPOSAL_DOF: usize = 5;
 
-/// `n` draws of a multivariate t (PROPOSAL_DOF) centred on `u0` with the
-/// scale matrix s (J^T J)^-1 of the tempered Gauss-Newton approximation;
-/// None where J^T J is singular (a parameter the data do not see).
-fn laplace_draws(
-    problem: &Problem,
-    family: &Family,
-    u0: &[f64],
-    scale: f64,
-    n: usize,
-    rng: &mut rand::rngs::StdRng,
-) -> Option<LaplaceDraws> {
-    let (jtj, _) = least_squares::normal_matrix(problem, family, u0)?;
-    let d = u0.len();
-    let precision = jtj / scale;
-    let cov = precision.clone().cholesky()?.inverse();
-    let l = cov.cholesky()?.l();
-    let normal = standard_normal;
-    let nu = PROPOSAL_DOF as f64;
-    let (mut u, mut log_q) = (vec![], vec![]);
-    for _ in 0..n {
-        let z = nalgebra::DVector::from_fn(d, |_, _| normal(rng));
-        let chi2: f64 = (0..PROPOSAL_DOF).map(|_| normal(rng).powi(2)).sum();
-        let delta = &l * z * (nu / chi2.max(1e-300)).sqrt();
-        let m = (delta.transpose() * &precision * &delta)[(0, 0)];
-        log_q.push(-0.5 * (nu + d as f64) * (m / nu).ln_1p());
-        u.push((0..d).map(|i| u0[i] + delta[i]).collect());
+/// The tempered Gauss-Newton (Laplace) approximation at the optimum `u0`:
+/// the Cholesky factor of its covariance s (J^T J)^-1 and its precision.
+struct Laplace {
+    u0: Vec<f64>,
+    l: nalgebra::DMatrix<f64>,
+    precision: nalgebra::DMatrix<f64>,
+}
+
+impl Laplace {
+    /// None where J^T J is singular (a parameter the data do not see).
+    fn at(problem: &Problem, family: &Family, u0: &[f64], scale: f64) -> Option<Self> {
+        let (jtj, _) = least_squares::normal_matrix(problem, family, u0)?;
+        let precision = jtj / scale;
+        let cov = precision.clone().cholesky()?.inverse();
+        let l = cov.cholesky()?.l();
+        Some(Laplace { u0: u0.to_vec(), l, precision })
     }
-    Some(LaplaceDraws { u, log_q })
+
+    /// `n` draws of a multivariate t (PROPOSAL_DOF) centred on the optimum
+    /// with the approximation's scale matrix.
+    fn draws(&self, n: usize, rng: &mut rand::rngs::StdRng) -> LaplaceDraws {
+        let d = self.u0.len();
+        let normal = standard_normal;
+        let nu = PROPOSAL_DOF as f64;
+        let (mut u, mut log_q) = (vec![], vec![]);
+        for _ in 0..n {
+            let z = nalgebra::DVector::from_fn(d, |_, _| normal(rng));
+            let chi2: f64 = (0..PROPOSAL_DOF).map(|_| normal(rng).powi(2)).sum();
+            let delta = &self.l * z * (nu / chi2.max(1e-300)).sqrt();
+            let m = (delta.transpose() * &self.precision * &delta)[(0, 0)];
+            log_q.push(-0.5 * (nu + d as f64) * (m / nu).ln_1p());
+            u.push((0..d).map(|i| self.u0[i] + delta[i]).collect());
+        }
+        LaplaceDraws { u, log_q }
+    }
 }
 
 /// Summary statistics of one parameter (in parameter values, not coordinates).
@@ -519,6 +879,23 @@ impl Posterior {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The probe's errors (16 points x 3 runs) of a precise run, a fair one
+    /// and one that tips over on a rounding: the last goes to the CPU; all
+    /// precise, none; all imprecise, all.
+    #[test]
+    fn the_least_precise_runs_go_to_the_cpu() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let errors = |sds: [f64; 3], rng: &mut rand::rngs::StdRng| -> Vec<Vec<f64>> {
+            (0..16).map(|_| sds.iter().map(|s| s * standard_normal(rng)).collect()).collect()
+        };
+        let (evals, checked) = (2400, 256);
+        assert_eq!(split_runs(&errors([0.01, 0.3, 5.0], &mut rng), evals, checked), vec![false, false, true]);
+        assert_eq!(split_runs(&errors([0.01, 0.02, 0.01], &mut rng), evals, checked), vec![false, false, false]);
+        assert_eq!(split_runs(&errors([3.0, 4.0, 5.0], &mut rng), evals, checked), vec![true, true, true]);
+        // Where the reweighting costs more than keeping the fair run on the CPU, it stays there.
+        assert_eq!(split_runs(&errors([0.01, 0.3, 5.0], &mut rng), 100, checked), vec![false, true, true]);
+    }
 
     #[test]
     fn autocorrelation_time_of_white_and_of_smoothed_noise() {

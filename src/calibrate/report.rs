@@ -145,6 +145,8 @@ fn posterior_json(o: &Calibration) -> Value {
         "mixing": post.mixing,
         "sampler": post.method,
         "pareto_k": post.pareto_k,
+        "backend": post.backend,
+        "precision": post.precision,
         "samples": post.x.len(),
         "params": post.summaries(&fam),
         "correlations": {"names": post.names, "matrix": post.correlations()},
@@ -459,6 +461,9 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
                 writeln!(md, "**The chains have not mixed**: {} kept steps are {:.1} autocorrelation times (tau up to {tau:.1} steps; {} are needed) or an R-hat is {} or more: the intervals are indicative, not converged (more `--mcmc-steps`).\n", m.kept_steps, m.kept_steps as f64 / tau.max(1e-9), super::posterior::MIXED_TAUS, super::posterior::MAX_R_HAT)?;
             }
         }
+        if let Some(pr) = &post.precision {
+            writeln!(md, "{}\n", precision_in_words(pr))?;
+        }
         if post.method == "importance" {
             writeln!(md, "| parameter | mean | sd | 5 % | median | 95 % |")?;
             writeln!(md, "| --- | --- | --- | --- | --- | --- |")?;
@@ -599,4 +604,35 @@ fn fit_for_prediction(md: &mut String, o: &Calibration) -> std::fmt::Result {
         writeln!(md)?;
     }
     Ok(())
+}
+
+/// What the GPU's f32 chi2 were found worth for the posterior, in a sentence.
+fn precision_in_words(pr: &super::posterior::Precision) -> String {
+    use super::posterior::{CORRECTABLE_LOG_LIK_SD, NEGLIGIBLE_LOG_LIK_SD};
+    if pr.points == 0 {
+        return "Precision of the GPU residual kernel: no Laplace approximation to probe it with; the CPU reference in f64 evaluated every walker.".into();
+    }
+    let probe = format!(
+        "at {} draws near the optimum its f32 chi2 err by sd {:.2} in the tempered log-likelihood (at most {NEGLIGIBLE_LOG_LIK_SD} is negligible, up to {CORRECTABLE_LOG_LIK_SD} correctable by reweighting)",
+        pr.points, pr.all_gpu_sd
+    );
+    let split = if pr.cpu_runs.is_empty() || pr.decision == "f64" {
+        String::new()
+    } else {
+        format!("; with run(s) {} on the CPU reference in f64, the least precise, by {:.2}", pr.cpu_runs.join(", "), pr.log_lik_sd)
+    };
+    let what = match (pr.decision.as_str(), pr.pareto_k) {
+        ("f32", _) => "the walkers' chi2 are the GPU's as they are".to_string(),
+        ("f64", Some(k)) => format!(
+            "the f64 reweighting of the GPU's samples was refused (k-hat {k:.2}, {:.0} effective): the CPU reference in f64 evaluated every walker",
+            pr.ess.unwrap_or(0.0)
+        ),
+        ("f64", None) => "the CPU reference in f64 evaluated every walker".to_string(),
+        (_, k) => format!(
+            "the GPU's samples were reweighted to the f64 posterior (a thinned share re-evaluated in f64; k-hat {}, {:.0} effective), their chi2 the f64 ones",
+            k.map_or("-".to_string(), |k| format!("{k:.2}")),
+            pr.ess.unwrap_or(0.0)
+        ),
+    };
+    format!("Precision of the GPU residual kernel: {probe}{split}; {what}.")
 }

@@ -160,11 +160,11 @@ impl GpuEngine {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let mut workgroup_size = WORKGROUP_SIZE;
-        let mut module = |kernel: Kernel| -> Result<wgpu::ShaderModule, GpuError> {
-            let (_, wg) = validate(kernel).map_err(GpuError::Shader)?;
-            workgroup_size = wg[0];
-            let (src, _) = kernel_source(kernel);
+        let workgroup_size = workgroup_size_for(info.device_type);
+        let module = |kernel: Kernel| -> Result<wgpu::ShaderModule, GpuError> {
+            validate(kernel).map_err(GpuError::Shader)?;
+            let src = with_workgroup_size(&kernel_source(kernel).0, workgroup_size)
+                .ok_or_else(|| GpuError::Shader(format!("{} kernel: the prelude declares no WORKGROUP_SIZE", kernel.name())))?;
             let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
             let m = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(kernel.name()),

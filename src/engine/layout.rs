@@ -17,8 +17,32 @@ use crate::simulation::sensing_run::{MANEUVER_FISHHOOK, MANEUVER_SINE_WITH_DWELL
 use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
 
-/// Invocations per workgroup of every kernel.
+/// Invocations per workgroup of every kernel on a GPU (two warps, one wavefront).
 pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Invocations per workgroup on a CPU adapter (lavapipe): it runs each
+/// workgroup on one thread, its invocations as the SIMD lanes (8 f32 in
+/// 256 bits), so 64 put a calibration's population of 16 walkers x 4 runs
+/// on a single core. With 8, such populations ran 1.6x faster on this
+/// 2-core machine (2.13 -> 1.33 s for 192 candidates of a 4-run problem in
+/// batches of 16) and large ones as fast as before (1.07 -> 1.08 s).
+pub const CPU_WORKGROUP_SIZE: u32 = 8;
+
+/// The workgroup size of an adapter of type `t`.
+pub fn workgroup_size_for(t: wgpu::DeviceType) -> u32 {
+    if t == wgpu::DeviceType::Cpu {
+        CPU_WORKGROUP_SIZE
+    } else {
+        WORKGROUP_SIZE
+    }
+}
+
+/// A composed kernel source with the prelude's workgroup size set to `wg`
+/// (the prelude declares WORKGROUP_SIZE; None if it does not).
+pub fn with_workgroup_size(src: &str, wg: u32) -> Option<String> {
+    let line = format!("const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n");
+    src.contains(&line).then(|| src.replacen(&line, &format!("const WORKGROUP_SIZE: u32 = {wg}u;\n"), 1))
+}
 
 /// What a binding of the shared bind group holds (twin of shaders/bindings.wgsl).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
