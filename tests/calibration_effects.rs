@@ -6,9 +6,12 @@
 //! on a control series without an effect it must name none; and an effect
 //! made with a functional form the library does not have (a logarithmic rate
 //! law where the library's is linear) must still be traced to its family.
-//! To keep the default suite short, a test of one effect calibrates the
-//! baseline and that effect's family only (the control and the different-tire
-//! test, where nothing may be invented, calibrate the whole library); the
+//! Velocity shear, bulldozing and tire relaxation are each found against
+//! the whole library (six families, any of which could be named wrongly),
+//! as are the control and the different-tire test, where nothing may be
+//! invented. To keep the default suite short, nonlinear soil and soil
+//! plasticity (4-run series, the slowest) calibrate the baseline and their
+//! own family only, and the log law the library without its own law; the
 //! heavier versions (every family against the whole library, more runs) are
 //! ignored tests, run by the README's
 //! `cargo test --release --test calibration_effects -- --ignored`.
@@ -65,6 +68,7 @@ fn close_the_loop_with(
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
     let o = rollmap::calibrate::close_the_loop(&p, budget, seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
+    println!("  stages [s]: {:?}", o.stage_times.iter().map(|t| format!("{} {:.1}", t.stage, t.wall_s)).collect::<Vec<_>>());
     println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
     for c in &o.candidates {
         println!(
@@ -89,12 +93,12 @@ fn assert_traced(o: &Calibration, family: &str) {
 
 #[test]
 fn velocity_shear_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &["velocity_shear"]), "velocity_shear");
+    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &[]), "velocity_shear");
 }
 
 #[test]
 fn bulldozing_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &["bulldozing"]), "bulldozing");
+    assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &[]), "bulldozing");
 }
 
 #[test]
@@ -137,7 +141,7 @@ fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
 #[test]
 fn tire_relaxation_is_named_and_halves_the_error() {
     assert_traced(
-        &close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &["tire_relaxation"]),
+        &close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &[]),
         "tire_relaxation",
     );
 }
