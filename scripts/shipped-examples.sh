@@ -7,7 +7,8 @@
 #
 #   bash scripts/shipped-examples.sh --out DIR [--only synthetic-baseline,synthetic-bulldozing]
 #
-# Writes DIR/examples.md; needs python3 for the table. About 1-3 minutes per
+# Writes DIR/examples.md; needs python3 for the table (TABLE_ONLY=1 remakes
+# it from DIR without calibrating again). About 1-3 minutes per
 # example on 2 cores with the software adapter.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -31,6 +32,7 @@ for d in studies/measured/*/; do
   if [ -z "$ONLY" ] || [[ ",$ONLY," == *",$n,"* ]]; then names+=("$n"); fi
 done
 for n in "${names[@]}"; do
+  [ -n "${TABLE_ONLY:-}" ] && break
   echo "== $n" >&2
   rm -rf "$OUT/$n"
   "$R" calibrate "studies/measured/$n" --out "$OUT/$n" > "$OUT/$n.log" 2>&1
@@ -48,10 +50,12 @@ for n in names:
     sd = me.get("vcrit_sd_mps")
     iv = []
     for v in p["v_crit"]:
-        if v.get("p05_kmh") is None:
+        # An end outside the predicted grid (10-40 km/h) is None.
+        lo, hi = v.get("p05_kmh"), v.get("p95_kmh")
+        if lo is None and hi is None:
             iv.append("none in grid")
         else:
-            iv.append(f"{v['p05_kmh']:.2f}-{v['p95_kmh']:.2f}")
+            iv.append(f"{'<10' if lo is None else f'{lo:.2f}'}-{'>40' if hi is None else f'{hi:.2f}'}")
     ho = (r.get("held_out_outcomes") or {}).get("final") or []
     hits = sum(1 for h in ho if h.get("predicted_rolled_over") is not None and h["predicted_rolled_over"] == h.get("measured_rolled_over"))
     stages = ", ".join(f"{s['stage']} {s['wall_s']:.1f}" for s in r.get("stage_times", []))
