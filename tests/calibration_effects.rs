@@ -140,10 +140,7 @@ fn a_logarithmic_rate_law_is_traced_to_the_linear_velocity_shear_family() {
 
 #[test]
 fn tire_relaxation_is_named_and_halves_the_error() {
-    assert_traced(
-        &close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &[]),
-        "tire_relaxation",
-    );
+    assert_traced(&close_the_loop(Some("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20"), PAPER, 3, &[]), "tire_relaxation");
 }
 
 #[test]

@@ -241,10 +241,15 @@ pub const PRECISION_PROBE: usize = 16;
 /// Below this sd of the log-likelihood's f32 error the GPU's chi2 serve as
 /// they are: weights exp(error) within about 10 % of one.
 pub const NEGLIGIBLE_LOG_LIK_SD: f64 = 0.1;
-/// Up to this sd the GPU's samples are reweighted in f64 (the weights'
-/// spread costs a factor exp(sd^2), under 3, of effective size); above it
-/// the CPU reference evaluates every walker.
-pub const CORRECTABLE_LOG_LIK_SD: f64 = 1.0;
+/// Up to this sd (at the probe) the GPU's samples are reweighted in f64;
+/// above it the least precise runs go to the CPU. Log-normal weights of sd
+/// sigma keep exp(-sigma^2) of the samples effective, but the chains reach
+/// farther from the optimum than the probe's draws and their f32 error is
+/// larger there: over the calibrations of docs/calibration.md the
+/// reweighting held at probe sds of 0.42 to 0.65 (127 to 244 of 256
+/// effective) and failed at 0.77 (20 effective; its chain then spent for
+/// nothing).
+pub const CORRECTABLE_LOG_LIK_SD: f64 = 0.7;
 /// Samples re-evaluated in f64 for the reweighting (whole steps of the
 /// chains, thinned evenly; the distinct draws of importance sampling).
 pub const F64_CHECKED: usize = 256;
