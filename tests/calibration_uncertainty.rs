@@ -353,3 +353,24 @@ fn predictions_carry_the_model_error_and_cover_the_generator() {
     println!("own model: model error {own:.3} km/h");
     assert!(own < 0.25, "the generator's own model is off by {own:.2} km/h");
 }
+
+/// The shipped bulldozing example (the generator's own model with the
+/// effect, 4 runs, chi2/N 1): a held-out run's shift that the soil of the
+/// other three runs cannot pin down is not model error. Before the fold's
+/// own uncertainty entered the shifts' noise, v24-psi0's -1.27 m/s (against
+/// 0.13 m/s of recording noise) made a model error of +-2.81 km/h.
+#[test]
+fn a_correct_model_is_not_charged_the_folds_own_uncertainty() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/measured/synthetic-bulldozing");
+    let o = calibrate_with(&dir, &tmp.path().join("out"), 1, &["bulldozing"]);
+    assert_eq!(o.chosen.map(|k| o.candidates[k].effect.as_str()), Some("bulldozing"));
+    let me = o.model_error.as_ref().expect("a model error");
+    assert_eq!(me.kind, "held_out");
+    for r in &me.runs {
+        println!("{}: shift {:.3} +- {:.3} m/s", r.id, r.shift_mps, r.noise_mps);
+    }
+    let km_h = me.vcrit_sd_mps * 3.6;
+    println!("model error {km_h:.3} km/h");
+    assert!(km_h < 0.5, "a correct model carries a model error of {km_h:.2} km/h");
+}

@@ -182,7 +182,9 @@ pub fn held_out_outcomes(
             let fit = held.assess(&cand);
             let run = &problem.series.runs[k];
             let (shift, at_limit, shift_noise) = if post.is_some() && problem.runs.len() >= 3 {
-                model_error::best_speed_shift(problem, k, &cand)
+                let (s, l, noise) = model_error::best_speed_shift(problem, k, &cand);
+                // The shift's noise with the fold soil's own uncertainty in it.
+                (s, l, noise.hypot(fold_spread(problem, fam, &problem.runs.iter().copied().filter(|&i| i != k).collect::<Vec<_>>(), u, k)))
             } else {
                 (0.0, false, 0.0)
             };
@@ -241,6 +243,18 @@ pub fn held_out_outcomes(
         .collect()
 }
 
+/// The spread of run `k`'s speed shift from the uncertainty of the soil
+/// calibrated on the runs `train` at their optimum `u` (unit coordinates):
+/// model_error::shift_spread over PARAMETER_DRAWS draws of its tempered
+/// Laplace approximation; infinite where those runs do not identify it.
+fn fold_spread(problem: &Problem, fam: &Family, train: &[usize], u: &[f64], k: usize) -> f64 {
+    let pt = problem.subset(train);
+    match posterior::laplace_sample(&pt, fam, &fam.at_unit(u), model_error::PARAMETER_DRAWS, k as u64) {
+        Some(d) => model_error::shift_spread(problem, k, &d.iter().map(|x| fam.candidate(x)).collect::<Vec<_>>()),
+        None => f64::INFINITY,
+    }
+}
+
 /// The final model's speed-equivalent errors (model_error.rs). Per run:
 /// held out (the run predicted by the model calibrated on the others) with
 /// three runs or more; with one or two, in sample (the all-runs model and
@@ -297,9 +311,11 @@ pub fn model_error_of(problem: &Problem, fam: &Family, o: &Calibration) -> model
                 let (pt, u) = fold_optimum_without(problem, fam, &fin.x, &held);
                 let cand = fam.candidate(&fam.at_unit(&u));
                 let nearest = pt.runs.iter().map(|&i| (yaw_of(i) - yaw).abs()).fold(f64::INFINITY, f64::min);
+                let train: Vec<usize> = pt.runs.clone();
                 held.iter()
                     .map(|&k| {
                         let (s, l, e) = model_error::best_speed_shift(problem, k, &cand);
+                        let e = e.hypot(fold_spread(problem, fam, &train, &u, k));
                         model_error::YawHeldOut { run: speed_error(k, s, l, e), yaw_distance_deg: nearest }
                     })
                     .collect()

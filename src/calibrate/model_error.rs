@@ -363,6 +363,27 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     (dv, false, shift_noise(dv))
 }
 
+/// Draws of the predicting soil's uncertainty per held-out shift ([`shift_spread`]).
+pub const PARAMETER_DRAWS: usize = 8;
+
+/// The spread [m/s] a run's speed shift takes from the uncertainty of the
+/// soil that predicts it: the sd of [`best_speed_shift`] over `draws` of
+/// that soil (candidates). A held-out shift is the model's error plus the
+/// recording's noise plus this: on the 4-run bulldozing example (a correct
+/// model, chi2/N 1.0) the soil calibrated on three runs shifted the fourth
+/// by 1.27 m/s against a recording noise of 0.13, and counted as model error
+/// that made the critical speed's 90 % interval 11 km/h wide. Infinite with
+/// fewer than two draws that give a shift.
+pub fn shift_spread(problem: &Problem, k: usize, draws: &[Candidate]) -> f64 {
+    use rayon::prelude::*;
+    let shifts: Vec<f64> = draws.par_iter().map(|c| best_speed_shift(problem, k, c).0).filter(|s| s.is_finite()).collect();
+    if shifts.len() < 2 {
+        return f64::INFINITY;
+    }
+    let m = shifts.iter().sum::<f64>() / shifts.len() as f64;
+    (shifts.iter().map(|s| (s - m).powi(2)).sum::<f64>() / (shifts.len() - 1) as f64).sqrt()
+}
+
 /// Quantile of Student's t distribution with `nu` degrees of freedom (by
 /// bisection on its CDF, which is the regularised incomplete beta function).
 pub fn student_t_quantile(p: f64, nu: f64) -> f64 {

@@ -495,6 +495,17 @@ pub fn sample_deciding(
     }
 }
 
+/// `n` draws (search coordinates, clamped into the bounds) of the tempered
+/// Laplace approximation of `family` on `problem` at its optimum `x`: what
+/// the soil that `problem` calibrates is uncertain by, at d + 2 simulations.
+/// None where J^T J is singular (a parameter those runs do not see).
+pub fn laplace_sample(problem: &Problem, family: &Family, x: &[f64], n: usize, seed: u64) -> Option<Vec<Vec<f64>>> {
+    let t = tempering(problem, family, x);
+    let l = Laplace::at(problem, family, &super::space::unit_of(family, x), t.scale)?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x1a91_ace5);
+    Some(l.draws(n, &mut rng).u.iter().map(|u| family.at_unit(&clamped(u))).collect())
+}
+
 /// The GPU's samples `p` reweighted to the f64 posterior: a thinned share
 /// (whole steps of the chains; every draw of importance sampling) is
 /// re-evaluated by the CPU reference, weighted by exp(-(chi2_f64 - chi2_f32)

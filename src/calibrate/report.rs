@@ -573,7 +573,7 @@ fn fit_for_prediction(md: &mut String, o: &Calibration) -> std::fmt::Result {
                 r.noise_mps * 3.6
             )?;
         }
-        writeln!(md, "\n(A run's error counts less its own noise: the roll angle's measurement noise over how fast its peak roll, or its time to 45 deg, changes with the speed; a run far below its threshold, whose peak roll hardly depends on the speed, says little.)\n")?;
+        writeln!(md, "\n(A run's error counts less its own noise: the roll angle's measurement noise over how fast its peak roll, or its time to 45 deg, changes with the speed, and, for a held-out run, the spread of its error over the uncertainty of the soil calibrated on the other runs; a run far below its threshold, whose peak roll hardly depends on the speed, or one the other runs' soil cannot predict, says little.)\n")?;
     }
     if !o.held_out_final.is_empty() {
         let hit = o
