@@ -178,13 +178,15 @@ pub fn held_out_outcomes(
         .enumerate()
         .map(|(kk, (&k, u))| {
             let held = problem.subset(&[k]);
+            // The fold's training runs: all but the held-out one.
+            let train: Vec<usize> = problem.runs.iter().copied().filter(|&i| i != k).collect();
             let cand = fam.candidate(&fam.at_unit(u));
             let fit = held.assess(&cand);
             let run = &problem.series.runs[k];
             let (shift, at_limit, shift_noise) = if post.is_some() && problem.runs.len() >= 3 {
                 let (s, l, noise) = model_error::best_speed_shift(problem, k, &cand);
                 // The shift's noise with the fold soil's own uncertainty in it.
-                (s, l, noise.hypot(fold_spread(problem, fam, &problem.runs.iter().copied().filter(|&i| i != k).collect::<Vec<_>>(), u, k)))
+                (s, l, noise.hypot(fold_spread(problem, fam, &train, u, k)))
             } else {
                 (0.0, false, 0.0)
             };
@@ -200,7 +202,7 @@ pub fn held_out_outcomes(
                 } else {
                     // The fold's own chain (the training runs' tempered
                     // likelihood, a shorter chain from the fold's optimum).
-                    let pt = problem.subset(&problem.runs.iter().copied().filter(|&i| i != k).collect::<Vec<_>>());
+                    let pt = problem.subset(&train);
                     let fold_budget = Budget { walkers: 16, mcmc_steps: 30, ..*budget };
                     match posterior::sample(&pt, fam, &fam.at_unit(u), &post.coordinate_sd(), &fold_budget, k as u64, ev) {
                         Ok(fp) => {

@@ -377,11 +377,7 @@ pub const PARAMETER_DRAWS: usize = 8;
 pub fn shift_spread(problem: &Problem, k: usize, draws: &[Candidate]) -> f64 {
     use rayon::prelude::*;
     let shifts: Vec<f64> = draws.par_iter().map(|c| best_speed_shift(problem, k, c).0).filter(|s| s.is_finite()).collect();
-    if shifts.len() < 2 {
-        return f64::INFINITY;
-    }
-    let m = shifts.iter().sum::<f64>() / shifts.len() as f64;
-    (shifts.iter().map(|s| (s - m).powi(2)).sum::<f64>() / (shifts.len() - 1) as f64).sqrt()
+    super::posterior::sd(&shifts)
 }
 
 /// Quantile of Student's t distribution with `nu` degrees of freedom (by

@@ -206,9 +206,9 @@ pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
 
 /// How far the GPU residual kernel's f32 chi2 may be trusted for the
 /// posterior, measured rather than assumed: its error is not a fixed share.
-/// On runs far from the rollover threshold it is below one unit of chi2 in
-/// some 47 000 (the nonlinear-soil example, 192 posterior samples: sd 0.66);
-/// on runs that tip over inside the window the f32 trajectory leaves the f64
+/// On runs far from the rollover threshold it is negligible (the probe of
+/// the nonlinear-soil example's posterior: sd 0.05 in the tempered
+/// log-likelihood, its report.md); on runs that tip over inside the window the f32 trajectory leaves the f64
 /// one at a slightly different time and the chi2 of nearby soils scatters
 /// by 50 units (`gpu_chi2_scatter_between_nearby_soils` in
 /// tests/calibration_gpu.rs). What matters is that scatter in the tempered
@@ -295,7 +295,7 @@ fn probe(
 }
 
 /// The sample standard deviation (infinite below two values).
-fn sd(v: &[f64]) -> f64 {
+pub fn sd(v: &[f64]) -> f64 {
     if v.len() < 2 {
         return f64::INFINITY;
     }

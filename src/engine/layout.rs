@@ -23,9 +23,8 @@ pub const WORKGROUP_SIZE: u32 = 64;
 /// Invocations per workgroup on a CPU adapter (lavapipe): it runs each
 /// workgroup on one thread, its invocations as the SIMD lanes (8 f32 in
 /// 256 bits), so 64 put a calibration's population of 16 walkers x 4 runs
-/// on a single core. With 8, such populations ran 1.6x faster on this
-/// 2-core machine (2.13 -> 1.33 s for 192 candidates of a 4-run problem in
-/// batches of 16) and large ones as fast as before (1.07 -> 1.08 s).
+/// on a single core (docs/gpu-engine.md; the stage times of
+/// docs/calibration.md's timing table, commit 7df3ec4, show the effect).
 pub const CPU_WORKGROUP_SIZE: u32 = 8;
 
 /// The workgroup size of an adapter of type `t`.
