@@ -127,3 +127,69 @@ fn the_descent_gives_up_only_on_a_target_out_of_reach() {
     );
     assert!(!gave_up_near && near.chi2 <= near_target, "a reachable target: gave up {gave_up_near} at {}", near.chi2);
 }
+
+/// Broyden updates of the descent's Jacobian (least_squares.rs) end where
+/// differencing it at every iteration does, at fewer simulations: from a
+/// start 30 % off in c_S and 10 % in mu_SN on the paper pair.
+#[test]
+fn broyden_updates_reach_the_differenced_descents_minimum_for_fewer_simulations() {
+    use rollmap::calibrate::least_squares::{levenberg_marquardt, levenberg_marquardt_differenced};
+    use rollmap::calibrate::space::{families, unit_of};
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    write_series(&common::synth_spec("broyden", soil.clone(), runs, 5), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let base = families().into_iter().find(|f| f.name == "baseline").unwrap();
+    let u0 = unit_of(&base, &[1.3 * soil.c_s_npm, soil.d_s_nspm, soil.mu_sn * 1.1]);
+    let (updated, differenced) = (levenberg_marquardt(&p, &base, &u0), levenberg_marquardt_differenced(&p, &base, &u0));
+    println!(
+        "start chi2 {:.1}; Broyden {:.2} ({} simulations), differenced {:.2} ({} simulations)",
+        p.fit(&base.candidate(&base.at_unit(&u0))).objective,
+        updated.chi2,
+        updated.evaluations,
+        differenced.chi2,
+        differenced.evaluations
+    );
+    // The posterior is some units of chi2 wide: a tenth of one is the same minimum.
+    assert!(updated.chi2 <= differenced.chi2 + 0.1, "Broyden {} vs differenced {}", updated.chi2, differenced.chi2);
+    assert!(updated.evaluations < differenced.evaluations, "{} vs {} simulations", updated.evaluations, differenced.evaluations);
+}
+
+/// The trigger-offset profile reads every shift from one step trace
+/// (objective.rs `trace_steps`): its samples are exactly those of simulating
+/// the run with its time stamps shifted, for shifts on and off the step grid,
+/// early and late.
+#[test]
+fn a_step_trace_gives_the_shifted_runs_samples_exactly() {
+    use rollmap::calibrate::objective::{simulate, trace_steps};
+    use rollmap::physics::params::VehicleParams;
+    use rollmap::physics::soil::SoilParams;
+    use rollmap::simulation::soil_trip::Integration;
+    let tmp = tempfile::tempdir().unwrap();
+    let soil = common::sandbed();
+    write_series(&common::synth_spec("trace", soil.clone(), vec![("v22".into(), 22.0 / 3.6, 10.0)], 2), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let vp = VehicleParams::<f64>::from_file(&common::suv());
+    let sp = SoilParams::<f64>::from_file(&soil);
+    let integ = Integration::default();
+    let run = &s.runs[0];
+    let n = 400;
+    let trace = trace_steps(&vp, &sp, run, run.t_s[n - 1] + 0.02, &integ);
+    // (-0.45 h and 0.55 h put samples just inside and outside half a step.)
+    for shift in [-0.0123, -2.5e-4, -1.125e-4, 0.0, 1e-4, 1.375e-4, 5e-4, 0.0191] {
+        let mut shifted = run.clone();
+        shifted.t_s.iter_mut().for_each(|t| *t -= shift);
+        let sim = simulate(&vp, &sp, &shifted, n, false, &integ);
+        let read = trace.at(shifted.t_s.iter().take(n).copied()).expect("within the trace");
+        for (k, row) in read.iter().enumerate() {
+            for (c, channel) in sim.channels.iter().enumerate() {
+                assert_eq!(row[c], channel[k], "shift {shift}: sample {k}, channel {c}");
+            }
+            assert_eq!(row[6], sim.roll_deg[k], "shift {shift}: roll at sample {k}");
+        }
+    }
+    // Past its end the trace says so instead of inventing samples.
+    assert!(trace.at(run.t_s.iter().take(n).map(|t| t + 0.05)).is_none());
+}

@@ -12,7 +12,11 @@
 //! The residual vector is the objective's (src/calibrate/objective.rs
 //! `residual_vector`: the biases eliminated at every point, a variable
 //! projection), the coordinates are the search's unit cube (log parameters
-//! in log space), the Jacobian forward differences evaluated in parallel.
+//! in log space), the Jacobian forward differences evaluated in parallel
+//! and, between them, updated by Broyden's rank-one formula from each
+//! accepted step (one simulation where differencing takes d); a step that
+//! fails on an updated Jacobian differences it again, so the iteration ends
+//! where the differenced one would.
 
 use super::objective::Problem;
 use super::space::Family;
@@ -28,6 +32,10 @@ const TOLERANCE_CHI2: f64 = 1e-2;
 /// A step that gains less than this share of the way to a target has
 /// stalled ([`levenberg_marquardt_towards`]).
 const STALLED_SHARE: f64 = 0.1;
+/// Broyden updates (per coordinate) of the Jacobian before it is differenced
+/// again: an accepted step updates it at one simulation where differencing
+/// costs d; a step that fails on an updated Jacobian differences it at once.
+const BROYDEN_UPDATES_PER_DIM: usize = 1;
 
 /// The result: the end point (unit coordinates), its chi2, and simulations spent.
 pub struct Minimum {
@@ -90,6 +98,18 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
 /// 1.5 times it although the model said no for its first two steps.)
 /// Returns whether it gave up.
 pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64], target: f64) -> (Minimum, bool) {
+    descend(problem, family, u0, target, BROYDEN_UPDATES_PER_DIM)
+}
+
+/// [`levenberg_marquardt`] with the Jacobian differenced at every
+/// iteration (no Broyden updates): the reference the updates are tested against.
+pub fn levenberg_marquardt_differenced(problem: &Problem, family: &Family, u0: &[f64]) -> Minimum {
+    descend(problem, family, u0, f64::NEG_INFINITY, 0).0
+}
+
+/// The iteration, the Jacobian differenced again after `updates_per_dim`
+/// times d Broyden updates.
+fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_per_dim: usize) -> (Minimum, bool) {
     let d = u0.len();
     let res = |u: &[f64]| problem.residual_vector(&family.candidate(&family.at_unit(u)));
     let mut u = u0.to_vec();
@@ -100,12 +120,21 @@ pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64
     let mut chi2 = sum_sq(&r);
     let mut evaluations = 1;
     let mut lambda = 1e-3;
+    // The Jacobian and how many Broyden updates it has had since its
+    // forward differences (None: to be differenced).
+    let mut jac: Option<(Vec<Vec<f64>>, usize)> = None;
     for _ in 0..MAX_ITERATIONS {
-        evaluations += d;
-        let Some(cols) = jacobian(&res, &u, &r) else { break };
-        let jtj = normal_matrix_of(&cols);
+        if jac.as_ref().is_none_or(|j| j.1 >= updates_per_dim * d) {
+            evaluations += d;
+            let Some(cols) = jacobian(&res, &u, &r) else { break };
+            jac = Some((cols, 0));
+        }
+        let (cols, updates) = jac.as_ref().expect("a Jacobian");
+        let fresh = *updates == 0;
+        let jtj = normal_matrix_of(cols);
         let jtr = nalgebra::DVector::from_fn(d, |i, _| cols[i].iter().zip(&r).map(|(a, b)| a * b).sum::<f64>());
-        if target.is_finite() {
+        // Giving up is decided on differenced Jacobians only.
+        if target.is_finite() && fresh {
             let mut a = jtj.clone();
             for i in 0..d {
                 a[(i, i)] += 1e-12 * jtj[(i, i)].max(1e-12);
@@ -118,7 +147,8 @@ pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64
             }
         }
         // Damped steps, the damping raised until chi2 falls.
-        let mut improved = false;
+        let (mut improved, lambda_before) = (false, lambda);
+        let mut accepted: Option<(Vec<f64>, Vec<f64>)> = None;
         for _ in 0..8 {
             let mut a = jtj.clone();
             for i in 0..d {
@@ -135,6 +165,7 @@ pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64
                     let c = sum_sq(&rt);
                     let gain = chi2 - c;
                     last_gain = gain;
+                    accepted = Some((trial.iter().zip(&u).map(|(a, b)| a - b).collect(), rt.iter().zip(&r).map(|(a, b)| a - b).collect()));
                     u = trial;
                     r = rt;
                     chi2 = c;
@@ -146,8 +177,64 @@ pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64
             }
         }
         if !improved {
-            break;
+            if fresh {
+                break;
+            }
+            // An updated Jacobian may be what failed: difference it again
+            // (from the damping it had), so the end is decided as without updates.
+            jac = None;
+            lambda = lambda_before;
+            continue;
+        }
+        if let (Some((cols, updates)), Some((du, dr))) = (jac.as_mut(), accepted) {
+            broyden_update(cols, &du, &dr);
+            *updates += 1;
         }
     }
     (Minimum { u, chi2, evaluations }, false)
+}
+
+/// Broyden's rank-one update of the Jacobian (columns `cols`) after a step
+/// `du` changed the residuals by `dr`: J + (dr - J du) du^T / (du^T du),
+/// the least change that makes J du = dr (Madsen, Nielsen and Tingleff,
+/// "Methods for non-linear least squares problems", 2004, sec. 3.4).
+fn broyden_update(cols: &mut [Vec<f64>], du: &[f64], dr: &[f64]) {
+    let norm2: f64 = du.iter().map(|v| v * v).sum();
+    if norm2 <= 0.0 || !norm2.is_finite() {
+        return;
+    }
+    let mut miss = dr.to_vec();
+    for (c, &s) in cols.iter().zip(du) {
+        for (m, &j) in miss.iter_mut().zip(c) {
+            *m -= j * s;
+        }
+    }
+    for (c, &s) in cols.iter_mut().zip(du) {
+        for (j, &m) in c.iter_mut().zip(&miss) {
+            *j += m * s / norm2;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::broyden_update;
+
+    #[test]
+    fn a_broyden_update_maps_the_step_onto_the_residual_change_and_leaves_the_rest() {
+        // J = [[1, 2], [3, 4], [5, 6]] as columns; a step along (1, 0).
+        let mut cols = vec![vec![1.0, 3.0, 5.0], vec![2.0, 4.0, 6.0]];
+        let (du, dr) = ([0.5, 0.0], [1.0, 1.0, 1.0]);
+        broyden_update(&mut cols, &du, &dr);
+        for i in 0..3 {
+            let jdu = cols[0][i] * du[0] + cols[1][i] * du[1];
+            assert!((jdu - dr[i]).abs() < 1e-12, "row {i}: J du {jdu} vs dr {}", dr[i]);
+        }
+        // Orthogonal to the step the Jacobian is unchanged.
+        assert_eq!(cols[1], vec![2.0, 4.0, 6.0]);
+        // A zero step changes nothing.
+        let before = cols.clone();
+        broyden_update(&mut cols, &[0.0, 0.0], &dr);
+        assert_eq!(cols, before);
+    }
 }

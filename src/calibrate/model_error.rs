@@ -308,8 +308,23 @@ fn smoothed_peak(t: &[f64], x: &[Option<f64>]) -> f64 {
 /// the wheels slide the soil's shear is Coulomb-like, so the first 25 deg
 /// of roll hardly depend on the sled speed above the threshold; what does
 /// is how far the roll goes, or how soon. Bisection on the margin, which
-/// grows with the speed, within +-MAX_SHIFT_SHARE of the speed.
+/// grows with the speed, within +-MAX_SHIFT_SHARE of the speed, to
+/// SHIFT_TOLERANCE_SHARE of it; with the shift's noise (third).
 pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, bool, f64) {
+    speed_shift(problem, k, cand, SHIFT_TOLERANCE_SHARE, true)
+}
+
+/// Bracket the shift's bisection ends at, as a share of the speed.
+const SHIFT_TOLERANCE_SHARE: f64 = 2e-3;
+/// The same for [`shift_spread`]'s draws, whose sd is added to spreads of
+/// tenths of a m/s: a bracket of 1 % of the speed errs by at most half that
+/// (an sd of 0.29 % of the speed, 0.018 m/s at 22 km/h, which in quadrature
+/// changes a spread of 0.2 m/s by 0.001), for 2 or 3 fewer simulations per draw.
+const SPREAD_TOLERANCE_SHARE: f64 = 1e-2;
+
+/// [`best_speed_shift`] to `tolerance` (share of the speed), the noise
+/// computed only `with_noise` (else NaN: two simulations or more saved).
+fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, tolerance: f64, with_noise: bool) -> (f64, bool, f64) {
     let v0 = problem.series.runs[k].entry.sled_speed_mps;
     let limit = MAX_SHIFT_SHARE * v0;
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
@@ -327,6 +342,9 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     // A crossing time moves in whole samples: where +-1 % of the speed does
     // not move it, the slope is taken over a wider step.
     let shift_noise = |dv: f64| {
+        if !with_noise {
+            return f64::NAN;
+        }
         for share in [0.01, 0.05, 0.2] {
             let h = share * v0;
             let slope = (g(dv + h) - g(dv - h)) / (2.0 * h);
@@ -350,7 +368,7 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
         return (far, true, shift_noise(far));
     }
     let (mut a, mut b) = (0.0f64, far);
-    while (b - a).abs() > 2e-3 * v0 {
+    while (b - a).abs() > tolerance * v0 {
         let m = 0.5 * (a + b);
         let gm = g(m);
         if gm.is_finite() && gm.signum() == g0.signum() {
@@ -376,7 +394,8 @@ pub const PARAMETER_DRAWS: usize = 8;
 /// fewer than two draws that give a shift.
 pub fn shift_spread(problem: &Problem, k: usize, draws: &[Candidate]) -> f64 {
     use rayon::prelude::*;
-    let shifts: Vec<f64> = draws.par_iter().map(|c| best_speed_shift(problem, k, c).0).filter(|s| s.is_finite()).collect();
+    let shifts: Vec<f64> =
+        draws.par_iter().map(|c| speed_shift(problem, k, c, SPREAD_TOLERANCE_SHARE, false).0).filter(|s| s.is_finite()).collect();
     super::posterior::sd(&shifts)
 }
 

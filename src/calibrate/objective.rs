@@ -167,6 +167,66 @@ pub fn simulate<T: Real>(
     out
 }
 
+/// A run's observation after every integration step (index 0: the start,
+/// m: after m steps) up to a time: what [`simulate`] samples, kept at every
+/// step so that the run's samples can be read at any time stamps (the
+/// trigger-offset profile, trigger.rs) from one simulation.
+pub struct StepTrace {
+    /// Time after each step (accumulated as `simulate` does) [s].
+    pub t_s: Vec<f64>,
+    /// The six IMU channels and the roll angle [deg] at each.
+    pub obs: Vec<[f64; 7]>,
+    /// The step after the last one kept diverged.
+    pub diverged: bool,
+    h: f64,
+}
+
+/// [`StepTrace`] of `run` (its speed and yaw) until `t_last_s` is within half a step.
+pub fn trace_steps<T: Real>(vp: &VehicleParams<T>, soil: &SoilParams<T>, run: &Run, t_last_s: f64, integ: &Integration) -> StepTrace {
+    let h = integ.dt_s;
+    let hh = T::c(h);
+    let mut st = full_initial_state(vp, T::c(run.entry.sled_speed_mps), T::c(run.entry.yaw_deg.to_radians()));
+    let row = |o: &crate::physics::Observation<T>| {
+        let v = [o.gyro.x, o.gyro.y, o.gyro.z, o.acc.x, o.acc.y, o.acc.z].map(|x| x.f64());
+        [v[0], v[1], v[2], v[3], v[4], v[5], o.phi.f64().to_degrees()]
+    };
+    let first = full_observe(vp, &st, &crate::physics::full::full_rates(vp, soil, &st, &Driver::none(), hh));
+    let mut out = StepTrace { t_s: vec![0.0], obs: vec![row(&first)], diverged: false, h };
+    let mut t = 0.0;
+    while t + 0.5 * h < t_last_s {
+        let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
+        t += h;
+        let o = full_observe(vp, &st, &r);
+        if o.diverged {
+            out.diverged = true;
+            break;
+        }
+        out.t_s.push(t);
+        out.obs.push(row(&o));
+    }
+    out
+}
+
+impl StepTrace {
+    /// The observations [`simulate`] takes at the increasing sample times
+    /// `times` (the first step within half a step of each); None where one
+    /// needs a step beyond the trace (where simulate diverges, or past its end).
+    pub fn at(&self, times: impl Iterator<Item = f64>) -> Option<Vec<[f64; 7]>> {
+        let mut m = 0;
+        times
+            .map(|tk| {
+                while self.t_s[m] + 0.5 * self.h < tk {
+                    m += 1;
+                    if m == self.t_s.len() {
+                        return None;
+                    }
+                }
+                Some(self.obs[m])
+            })
+            .collect()
+    }
+}
+
 /// A candidate model: soil parameters and effects.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Candidate {

@@ -7,8 +7,9 @@
 //! baseline ended with mu_SN at a bound and no effect was named.
 //!
 //! What: each run's offset is a nuisance parameter. At the baseline
-//! optimum, its profile over the offset (the run simulated once per trial
-//! shift, its samples compared at t - offset, its biases its own) gives
+//! optimum, its profile over the offset (the run simulated once and kept at
+//! every integration step, its samples read at t - offset, its biases its
+//! own) gives
 //! the estimate on a grid of the integration step over +-`MAX_OFFSET_S`
 //! (coarse to fine);
 //! the baseline is then recalibrated on the shifted runs and the estimate
@@ -16,7 +17,7 @@
 //! chi2 they save beats the BIC penalty of one parameter per run, so a
 //! series without an offset is left as it is.
 
-use super::objective::{simulate, Candidate, Problem};
+use super::objective::{trace_steps, Candidate, Problem, StepTrace};
 use crate::physics::soil::SoilParams;
 use rayon::prelude::*;
 
@@ -30,25 +31,23 @@ pub const ROUNDS: usize = 6;
 pub const MIN_OFFSET_S: f64 = 0.001;
 
 /// Chi2 of series run `i` with its time stamps moved by `shift_s` (beyond
-/// the problem's own offsets), its biases solved on that run alone.
-fn shifted_chi2(problem: &Problem, soil: &SoilParams<f64>, i: usize, shift_s: f64) -> f64 {
-    let mut run = problem.series.runs[i].clone();
-    for t in run.t_s.iter_mut() {
-        *t -= shift_s;
-    }
+/// the problem's own offsets), its biases solved on that run alone: its
+/// samples read from the run's step trace (`trace`, one simulation for every
+/// shift, as simulating the shifted run would give them).
+fn shifted_chi2(problem: &Problem, trace: &StepTrace, i: usize, shift_s: f64) -> f64 {
+    let run = &problem.series.runs[i];
     let n = problem.lens[i];
-    let sim = simulate(&problem.vp, soil, &run, n, false, &problem.integ);
-    if sim.diverged {
+    let Some(sim) = trace.at(run.t_s.iter().take(n).map(|t| t - shift_s)) else {
         return f64::INFINITY;
-    }
+    };
     let mut chi2 = 0.0;
-    for c in 0..6 {
-        let r: Vec<f64> = run.channels[c].iter().take(n).enumerate().filter_map(|(k, m)| m.map(|m| m - sim.channels[c][k])).collect();
+    for (c, (channel, sigma)) in run.channels.iter().zip(&problem.sigma).enumerate() {
+        let r: Vec<f64> = channel.iter().take(n).enumerate().filter_map(|(k, m)| m.map(|m| m - sim[k][c])).collect();
         let mean = r.iter().sum::<f64>() / r.len().max(1) as f64;
-        chi2 += r.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (problem.sigma[c] * problem.sigma[c]);
+        chi2 += r.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (sigma * sigma);
     }
     if let (Some(sr), Some(meas)) = (problem.sigma_roll, &run.roll_deg) {
-        chi2 += meas.iter().take(n).enumerate().filter_map(|(k, m)| m.map(|m| ((m - sim.roll_deg[k]) / sr).powi(2))).sum::<f64>();
+        chi2 += meas.iter().take(n).enumerate().filter_map(|(k, m)| m.map(|m| ((m - sim[k][6]) / sr).powi(2))).sum::<f64>();
     }
     chi2
 }
@@ -59,18 +58,28 @@ pub fn estimate_offsets(problem: &Problem, c: &Candidate) -> Vec<f64> {
     let soil = SoilParams::<f64>::from_file(&c.soil(problem.v_eps_mps));
     let h = problem.integ.dt_s;
     let k_max = (MAX_OFFSET_S / h).round() as i64;
+    let found: Vec<(usize, f64)> = problem
+        .runs
+        .par_iter()
+        .map(|&i| {
+            let (run, offset) = (&problem.series.runs[i], problem.time_offsets_s[i]);
+            // Simulated once, as far as the largest shift reads it (a step to spare).
+            let t_last = run.t_s[problem.lens[i].max(1) - 1] + (k_max + 1) as f64 * h + offset;
+            let trace = trace_steps(&problem.vp, &soil, run, t_last, &problem.integ);
+            // Total offsets on the step's grid within the bounds: first every
+            // `COARSE` steps, then every step around the best of those.
+            let best_of = |ks: Vec<i64>| -> i64 {
+                let chi2 = ks.into_iter().map(|k| (k, shifted_chi2(problem, &trace, i, k as f64 * h - offset)));
+                chi2.min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal)).map_or(0, |p| p.0)
+            };
+            let coarse = best_of((-k_max..=k_max).step_by(COARSE as usize).collect());
+            let fine = best_of(((coarse - COARSE + 1).max(-k_max)..=(coarse + COARSE - 1).min(k_max)).collect());
+            (i, fine as f64 * h)
+        })
+        .collect();
     let mut out = problem.time_offsets_s.clone();
-    for &i in &problem.runs {
-        // Total offsets on the step's grid within the bounds: first every
-        // `COARSE` steps, then every step around the best of those.
-        let best_of = |ks: Vec<i64>| -> i64 {
-            let chi2: Vec<(i64, f64)> =
-                ks.par_iter().map(|&k| (k, shifted_chi2(problem, &soil, i, k as f64 * h - problem.time_offsets_s[i]))).collect();
-            chi2.into_iter().min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal)).map_or(0, |p| p.0)
-        };
-        let coarse = best_of((-k_max..=k_max).step_by(COARSE as usize).collect());
-        let fine = best_of(((coarse - COARSE + 1).max(-k_max)..=(coarse + COARSE - 1).min(k_max)).collect());
-        out[i] = fine as f64 * h;
+    for (i, o) in found {
+        out[i] = o;
     }
     out
 }
