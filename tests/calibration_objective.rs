@@ -87,6 +87,36 @@ fn rollover_runs_the_model_reproduces_need_no_speed_shift() {
     }
 }
 
+/// The speed shift's noise is the shift's spread: at the generator's own
+/// soil, runs that do not roll over (the peak-roll margin) need shifts of
+/// about their noise, over six seeds of the tire-relaxation pair (12 runs):
+/// mean (shift / noise)^2 within the 95 % range of chi2 with 12 degrees of
+/// freedom over 12. (Seed 7 makes the shipped example: its two runs need
+/// -2.0 and +1.6 times their noise, which a 2-run series reads as model error.)
+#[test]
+fn the_shifts_noise_is_their_spread_at_the_generators_soil() {
+    let mut soil = common::sandbed();
+    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
+    let mut z = vec![];
+    for seed in 7..13 {
+        let tmp = tempfile::tempdir().unwrap();
+        let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+        write_series(&common::synth_spec("margin-noise", soil.clone(), runs, seed), tmp.path()).unwrap();
+        let s = Series::load(tmp.path()).unwrap();
+        let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+        for k in 0..2 {
+            assert_eq!(s.runs[k].entry.rolled_over, Some(false), "seed {seed}, run {k}: a peak-roll margin is wanted");
+            let (shift, at_limit, noise) = rollmap::calibrate::model_error::best_speed_shift(&p, k, &truth);
+            assert!(!at_limit && noise.is_finite() && noise > 0.0, "seed {seed}, run {k}: shift {shift} noise {noise}");
+            z.push(shift / noise);
+        }
+    }
+    let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
+    println!("shift / noise at the generator's soil: {z:.2?}; mean square {mean_z2:.2}");
+    assert!((0.37..=1.95).contains(&mean_z2), "mean (shift / noise)^2 = {mean_z2:.2}: the noise is not the shifts' spread");
+}
+
 /// The effect search's descent with a chi2 to beat (least_squares.rs
 /// `levenberg_marquardt_towards`): from a start 10 % off in mu_SN it gives up
 /// on a target below anything reachable (half the minimum) after a few

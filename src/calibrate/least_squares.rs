@@ -97,8 +97,13 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
 /// not see the valley, and a start at 80 times the minimum's chi2 reaches
 /// 1.5 times it although the model said no for its first two steps.)
 /// Returns whether it gave up.
+///
+/// With a target the Jacobian is differenced at every iteration: giving up
+/// is decided on differenced Jacobians only, and with Broyden updates in
+/// between, the effect search's descents gave up later and cost more
+/// simulations than they saved (on the `own` series of docs/calibration.md).
 pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64], target: f64) -> (Minimum, bool) {
-    descend(problem, family, u0, target, BROYDEN_UPDATES_PER_DIM)
+    descend(problem, family, u0, target, if target.is_finite() { 0 } else { BROYDEN_UPDATES_PER_DIM })
 }
 
 /// [`levenberg_marquardt`] with the Jacobian differenced at every
