@@ -117,6 +117,45 @@ fn the_shifts_noise_is_their_spread_at_the_generators_soil() {
     assert!((0.37..=1.95).contains(&mean_z2), "mean (shift / noise)^2 = {mean_z2:.2}: the noise is not the shifts' spread");
 }
 
+/// Without a video channel the measured roll angle is the integrated gyro,
+/// whose bias is a ramp: the shifts at the generator's own soil must not
+/// read it as a speed error (model_error.rs `roll_rate_bias`). The same six
+/// seeds as above with the video column dropped: with the bias in the
+/// integral the shifts were up to 11 noise sds (mean square 29); with it
+/// taken out, within chi2's 95 % range at most. (The integrated gyro's
+/// noise is then overstated: mean square about 0.3, printed.)
+#[test]
+fn imu_only_shifts_need_the_gyro_bias_out() {
+    let mut soil = common::sandbed();
+    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
+    let mut z = vec![];
+    for seed in 7..13 {
+        let tmp = tempfile::tempdir().unwrap();
+        let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+        let bias = write_series(&common::synth_spec("imu-only", soil.clone(), runs, seed), tmp.path()).unwrap();
+        for f in ["v24.csv", "v20.csv"] {
+            // The last column is the video's roll_deg.
+            let path = tmp.path().join(f);
+            let text = std::fs::read_to_string(&path).unwrap();
+            let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
+            std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+        }
+        let s = Series::load(tmp.path()).unwrap();
+        assert!(s.runs.iter().all(|r| r.roll_deg.is_none()), "the video column is gone");
+        let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+        for k in 0..2 {
+            let (shift, at_limit, noise) = rollmap::calibrate::model_error::best_speed_shift(&p, k, &truth);
+            println!("seed {seed}, run {k}, gyro bias {:+.4} rad/s: shift {shift:+.3} m/s, noise {noise:.3}", bias[0]);
+            assert!(!at_limit && noise.is_finite() && noise > 0.0, "seed {seed}, run {k}: shift {shift} noise {noise}");
+            z.push(shift / noise);
+        }
+    }
+    let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
+    println!("shift / noise, IMU only: {z:.2?}; mean square {mean_z2:.2}");
+    assert!(mean_z2 <= 1.95, "mean (shift / noise)^2 = {mean_z2:.2}: the gyro bias reads as a speed error");
+}
+
 /// The effect search's descent with a chi2 to beat (least_squares.rs
 /// `levenberg_marquardt_towards`): from a start 10 % off in mu_SN it gives up
 /// on a target below anything reachable (half the minimum) after a few

@@ -314,6 +314,32 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
     speed_shift(problem, k, cand, SHIFT_TOLERANCE_SHARE, true)
 }
 
+/// The roll rate's bias in run `k` at `soil` where the run has no video
+/// channel (0 where it has): the mean of measured - simulated roll rate over
+/// the compared window, as the fit solves it (objective.rs). The
+/// integrated gyro carries the bias as a ramp: at the 0.01 rad/s the
+/// synthetic series draw it moves a peak 0.6 s after contact by 0.34 deg,
+/// several times the peak's noise, which read as a speed shift of up to
+/// 11 noise sds at the generator's own soil (`tests/calibration_objective.rs`
+/// `imu_only_shifts_need_the_gyro_bias_out`). One simulation.
+fn roll_rate_bias(problem: &Problem, k: usize, soil: &crate::physics::soil::SoilParams<f64>) -> f64 {
+    let run = &problem.series.runs[k];
+    if run.roll_deg.is_some() {
+        return 0.0;
+    }
+    let n = problem.lens[k];
+    let sim = super::objective::simulate(&problem.vp, soil, run, n, false, &problem.integ);
+    if sim.diverged {
+        return 0.0;
+    }
+    let r: Vec<f64> = run.channels[0].iter().take(n).zip(&sim.channels[0]).filter_map(|(m, s)| m.map(|m| m - s)).collect();
+    if r.is_empty() {
+        0.0
+    } else {
+        r.iter().sum::<f64>() / r.len() as f64
+    }
+}
+
 /// Bracket the shift's bisection ends at, as a share of the speed.
 const SHIFT_TOLERANCE_SHARE: f64 = 2e-3;
 /// The same for [`shift_spread`]'s draws, whose sd is added to spreads of
@@ -328,7 +354,7 @@ fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, tolerance: f64, wi
     let v0 = problem.series.runs[k].entry.sled_speed_mps;
     let limit = MAX_SHIFT_SHARE * v0;
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
-    let measured = super::objective::measured_roll_deg(&problem.series.runs[k]);
+    let measured = super::objective::measured_roll_deg_less(&problem.series.runs[k], roll_rate_bias(problem, k, &soil));
     let rolled = problem.series.runs[k].entry.rolled_over.unwrap_or_else(|| measured.iter().flatten().any(|r| r.abs() >= TIMING_ROLL_DEG));
     let g = |dv: f64| outcome_margin_and_noise(problem, k, &soil, v0 + dv, &measured, rolled).0;
     let (g0, noise) = outcome_margin_and_noise(problem, k, &soil, v0, &measured, rolled);

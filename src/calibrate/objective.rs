@@ -78,17 +78,23 @@ pub struct Simulated {
 /// none, the integrated roll rate (trapezoidal; a gyro bias of 0.01 rad/s
 /// adds 0.6 deg per second, small against the window angle).
 pub fn measured_roll_deg(run: &Run) -> Vec<Option<f64>> {
+    measured_roll_deg_less(run, 0.0)
+}
+
+/// [`measured_roll_deg`] with the roll rate's bias `bias_radps` taken out
+/// of the integral (no effect where the run has a video channel).
+pub fn measured_roll_deg_less(run: &Run, bias_radps: f64) -> Vec<Option<f64>> {
     if let Some(r) = &run.roll_deg {
         return r.clone();
     }
     let mut out = Vec::with_capacity(run.t_s.len());
     let (mut phi, mut last): (f64, Option<(f64, f64)>) = (0.0, None);
     for (t, w) in run.t_s.iter().zip(&run.channels[0]) {
-        if let Some(w) = w {
+        if let Some(w) = w.map(|w| w - bias_radps) {
             if let Some((t0, w0)) = last {
                 phi += 0.5 * (w + w0) * (t - t0);
             }
-            last = Some((*t, *w));
+            last = Some((*t, w));
         }
         out.push(Some(phi.to_degrees()));
     }
