@@ -122,8 +122,8 @@ fn the_shifts_noise_is_their_spread_at_the_generators_soil() {
 /// read it as a speed error (model_error.rs `roll_rate_bias`). The same six
 /// seeds as above with the video column dropped: with the bias in the
 /// integral the shifts were up to 11 noise sds (mean square 29); with it
-/// taken out, within chi2's 95 % range at most. (The integrated gyro's
-/// noise is then overstated: mean square about 0.3, printed.)
+/// taken out, within chi2's 95 % range at most (about 0.3 on these six
+/// seeds; over 30 others the margin's noise model holds, next test).
 #[test]
 fn imu_only_shifts_need_the_gyro_bias_out() {
     let mut soil = common::sandbed();
@@ -154,6 +154,56 @@ fn imu_only_shifts_need_the_gyro_bias_out() {
     let mean_z2 = z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
     println!("shift / noise, IMU only: {z:.2?}; mean square {mean_z2:.2}");
     assert!(mean_z2 <= 1.95, "mean (shift / noise)^2 = {mean_z2:.2}: the gyro bias reads as a speed error");
+}
+
+/// The outcome margin's noise model (model_error.rs `noisy_peak`, the
+/// video's white noise or the integrated gyro's random walk, the gyro's
+/// bias taken out) against the margin's spread over 30 seeds of the
+/// tire-relaxation pair at the generator's own soil: unbiased (mean within
+/// 3 standard errors of 0) and its modelled sd within 0.7 to 1.4 of the
+/// spread (30 draws give the spread to about 13 %).
+#[test]
+fn the_margins_noise_model_is_its_spread_over_seeds() {
+    use rollmap::calibrate::model_error::{outcome_margin_and_noise, roll_rate_bias};
+    use rollmap::calibrate::objective::measured_roll_deg_less;
+    let mut soil = common::sandbed();
+    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
+    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
+    let sp = rollmap::physics::soil::SoilParams::<f64>::from_file(&truth.soil(soil.v_eps_mps));
+    const SEEDS: u64 = 30;
+    for video in [true, false] {
+        let (mut margins, mut noises): ([Vec<f64>; 2], [Vec<f64>; 2]) = Default::default();
+        for seed in 100..100 + SEEDS {
+            let tmp = tempfile::tempdir().unwrap();
+            let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+            write_series(&common::synth_spec("margin-spread", soil.clone(), runs, seed), tmp.path()).unwrap();
+            if !video {
+                for f in ["v24.csv", "v20.csv"] {
+                    let path = tmp.path().join(f);
+                    let text = std::fs::read_to_string(&path).unwrap();
+                    let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
+                    std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+                }
+            }
+            let s = Series::load(tmp.path()).unwrap();
+            let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+            for k in 0..2 {
+                let measured = measured_roll_deg_less(&s.runs[k], roll_rate_bias(&p, k, &sp));
+                let (g, noise) = outcome_margin_and_noise(&p, k, &sp, s.runs[k].entry.sled_speed_mps, &measured, false);
+                margins[k].push(g);
+                noises[k].push(noise);
+            }
+        }
+        for k in 0..2 {
+            let n = SEEDS as f64;
+            let mean = margins[k].iter().sum::<f64>() / n;
+            let spread = rollmap::calibrate::posterior::sd(&margins[k]);
+            let modelled = noises[k].iter().sum::<f64>() / n;
+            println!("video {video}, run {k}: margin {mean:+.4} deg, spread {spread:.4}, modelled noise {modelled:.4}");
+            assert!(mean.abs() <= 3.0 * spread / n.sqrt(), "video {video}, run {k}: margin {mean:+.4} deg is biased");
+            assert!((0.7..=1.4).contains(&(modelled / spread)), "video {video}, run {k}: noise {modelled:.4} vs spread {spread:.4}");
+        }
+    }
 }
 
 /// The effect search's descent with a chi2 to beat (least_squares.rs

@@ -173,7 +173,7 @@ pub const TIMING_ROLL_DEG: f64 = 45.0;
 /// With the margin's measurement noise: for a peak, the spread of the
 /// smoothed peaks of the simulated roll angle under the recording's noise
 /// ([`noisy_peak`]); for a crossing time, one sample interval.
-fn outcome_margin_and_noise(
+pub fn outcome_margin_and_noise(
     problem: &Problem,
     k: usize,
     soil: &crate::physics::soil::SoilParams<f64>,
@@ -322,7 +322,7 @@ pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, 
 /// several times the peak's noise, which read as a speed shift of up to
 /// 11 noise sds at the generator's own soil (`tests/calibration_objective.rs`
 /// `imu_only_shifts_need_the_gyro_bias_out`). One simulation.
-fn roll_rate_bias(problem: &Problem, k: usize, soil: &crate::physics::soil::SoilParams<f64>) -> f64 {
+pub fn roll_rate_bias(problem: &Problem, k: usize, soil: &crate::physics::soil::SoilParams<f64>) -> f64 {
     let run = &problem.series.runs[k];
     if run.roll_deg.is_some() {
         return 0.0;
