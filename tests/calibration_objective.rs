@@ -4,6 +4,7 @@
 
 mod common;
 use rollmap::calibrate::objective::{Candidate, Problem, WINDOW_ROLL_DEG};
+use rollmap::io::SoilFile;
 use rollmap::measured::series::Series;
 use rollmap::measured::synth::write_series;
 
@@ -87,6 +88,32 @@ fn rollover_runs_the_model_reproduces_need_no_speed_shift() {
     }
 }
 
+/// The tire-relaxation pair (24 and 20 km/h at yaw 0; neither rolls over)
+/// of noise seed `seed`, its video roll column (the last) dropped unless
+/// `video`: the series, the generator's soil and the biases drawn.
+fn tire_relaxation_pair(seed: u64, video: bool) -> (tempfile::TempDir, Series, SoilFile, [f64; 6]) {
+    let mut soil = common::sandbed();
+    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    let bias = write_series(&common::synth_spec("tire-relaxation-pair", soil.clone(), runs, seed), tmp.path()).unwrap();
+    if !video {
+        for f in ["v24.csv", "v20.csv"] {
+            let path = tmp.path().join(f);
+            let text = std::fs::read_to_string(&path).unwrap();
+            let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
+            std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+        }
+    }
+    let s = Series::load(tmp.path()).unwrap();
+    assert_eq!(s.runs.iter().all(|r| r.roll_deg.is_some()), video, "the video column as asked");
+    (tmp, s, soil, bias)
+}
+
+fn truth_of(soil: &SoilFile) -> Candidate {
+    Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects }
+}
+
 /// The speed shift's noise is the shift's spread: at the generator's own
 /// soil, runs that do not roll over (the peak-roll margin) need shifts of
 /// about their noise, over six seeds of the tire-relaxation pair (12 runs):
@@ -95,15 +122,10 @@ fn rollover_runs_the_model_reproduces_need_no_speed_shift() {
 /// -2.0 and +1.6 times their noise, which a 2-run series reads as model error.)
 #[test]
 fn the_shifts_noise_is_their_spread_at_the_generators_soil() {
-    let mut soil = common::sandbed();
-    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
-    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
     let mut z = vec![];
     for seed in 7..13 {
-        let tmp = tempfile::tempdir().unwrap();
-        let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
-        write_series(&common::synth_spec("margin-noise", soil.clone(), runs, seed), tmp.path()).unwrap();
-        let s = Series::load(tmp.path()).unwrap();
+        let (_tmp, s, soil, _) = tire_relaxation_pair(seed, true);
+        let truth = truth_of(&soil);
         let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
         for k in 0..2 {
             assert_eq!(s.runs[k].entry.rolled_over, Some(false), "seed {seed}, run {k}: a peak-roll margin is wanted");
@@ -126,23 +148,10 @@ fn the_shifts_noise_is_their_spread_at_the_generators_soil() {
 /// seeds; over 30 others the margin's noise model holds, next test).
 #[test]
 fn imu_only_shifts_need_the_gyro_bias_out() {
-    let mut soil = common::sandbed();
-    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
-    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
     let mut z = vec![];
     for seed in 7..13 {
-        let tmp = tempfile::tempdir().unwrap();
-        let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
-        let bias = write_series(&common::synth_spec("imu-only", soil.clone(), runs, seed), tmp.path()).unwrap();
-        for f in ["v24.csv", "v20.csv"] {
-            // The last column is the video's roll_deg.
-            let path = tmp.path().join(f);
-            let text = std::fs::read_to_string(&path).unwrap();
-            let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
-            std::fs::write(&path, kept.join("\n") + "\n").unwrap();
-        }
-        let s = Series::load(tmp.path()).unwrap();
-        assert!(s.runs.iter().all(|r| r.roll_deg.is_none()), "the video column is gone");
+        let (_tmp, s, soil, bias) = tire_relaxation_pair(seed, false);
+        let truth = truth_of(&soil);
         let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
         for k in 0..2 {
             let (shift, at_limit, noise) = rollmap::calibrate::model_error::best_speed_shift(&p, k, &truth);
@@ -166,26 +175,12 @@ fn imu_only_shifts_need_the_gyro_bias_out() {
 fn the_margins_noise_model_is_its_spread_over_seeds() {
     use rollmap::calibrate::model_error::{outcome_margin_and_noise, roll_rate_bias};
     use rollmap::calibrate::objective::measured_roll_deg_less;
-    let mut soil = common::sandbed();
-    soil.effects.apply("tire_relaxation:c_patch_npm=3000,d_patch_nspm=20").unwrap();
-    let truth = Candidate { c_s_npm: soil.c_s_npm, d_s_nspm: soil.d_s_nspm, mu_sn: soil.mu_sn, effects: soil.effects };
-    let sp = rollmap::physics::soil::SoilParams::<f64>::from_file(&truth.soil(soil.v_eps_mps));
     const SEEDS: u64 = 30;
     for video in [true, false] {
         let (mut margins, mut noises): ([Vec<f64>; 2], [Vec<f64>; 2]) = Default::default();
         for seed in 100..100 + SEEDS {
-            let tmp = tempfile::tempdir().unwrap();
-            let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
-            write_series(&common::synth_spec("margin-spread", soil.clone(), runs, seed), tmp.path()).unwrap();
-            if !video {
-                for f in ["v24.csv", "v20.csv"] {
-                    let path = tmp.path().join(f);
-                    let text = std::fs::read_to_string(&path).unwrap();
-                    let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
-                    std::fs::write(&path, kept.join("\n") + "\n").unwrap();
-                }
-            }
-            let s = Series::load(tmp.path()).unwrap();
+            let (_tmp, s, soil, _) = tire_relaxation_pair(seed, video);
+            let sp = rollmap::physics::soil::SoilParams::<f64>::from_file(&truth_of(&soil).soil(soil.v_eps_mps));
             let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
             for k in 0..2 {
                 let measured = measured_roll_deg_less(&s.runs[k], roll_rate_bias(&p, k, &sp));
