@@ -342,11 +342,13 @@ pub fn roll_rate_bias(problem: &Problem, k: usize, soil: &crate::physics::soil::
 
 /// Bracket the shift's bisection ends at, as a share of the speed.
 const SHIFT_TOLERANCE_SHARE: f64 = 2e-3;
-/// The same for [`shift_spread`]'s draws, whose sd is added to spreads of
-/// tenths of a m/s: a bracket of 1 % of the speed errs by at most half that
-/// (an sd of 0.29 % of the speed, 0.018 m/s at 22 km/h, which in quadrature
-/// changes a spread of 0.2 m/s by 0.001), for 2 or 3 fewer simulations per draw.
-const SPREAD_TOLERANCE_SHARE: f64 = 1e-2;
+/// The same for [`shift_spread`]'s draws. Not coarser: every draw bisects
+/// on the same grid, so draws whose shifts share a final bracket get the
+/// same midpoint, and a bracket of 1 % of the speed (0.06 m/s) collapsed
+/// spreads of a few hundredths of a m/s to 0, which doubled the 4-run
+/// `own` series' model error (`scripts/predictive-coverage.sh --kinds own
+/// --seeds 11`: 0.143 km/h and intervals 0.61 km/h wide, 0.068 and 0.29 at 2e-3).
+const SPREAD_TOLERANCE_SHARE: f64 = SHIFT_TOLERANCE_SHARE;
 
 /// [`best_speed_shift`] to `tolerance` (share of the speed), the noise
 /// computed only `with_noise` (else NaN: two simulations or more saved).
