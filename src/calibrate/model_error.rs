@@ -311,7 +311,7 @@ fn smoothed_peak(t: &[f64], x: &[Option<f64>]) -> f64 {
 /// grows with the speed, within +-MAX_SHIFT_SHARE of the speed, to
 /// SHIFT_TOLERANCE_SHARE of it; with the shift's noise (third).
 pub fn best_speed_shift(problem: &Problem, k: usize, cand: &Candidate) -> (f64, bool, f64) {
-    speed_shift(problem, k, cand, SHIFT_TOLERANCE_SHARE, true)
+    speed_shift(problem, k, cand, true)
 }
 
 /// The roll rate's bias in run `k` at `soil` where the run has no video
@@ -340,19 +340,18 @@ pub fn roll_rate_bias(problem: &Problem, k: usize, soil: &crate::physics::soil::
     }
 }
 
-/// Bracket the shift's bisection ends at, as a share of the speed.
-const SHIFT_TOLERANCE_SHARE: f64 = 2e-3;
-/// The same for [`shift_spread`]'s draws. Not coarser: every draw bisects
-/// on the same grid, so draws whose shifts share a final bracket get the
-/// same midpoint, and a bracket of 1 % of the speed (0.06 m/s) collapsed
-/// spreads of a few hundredths of a m/s to 0, which doubled the 4-run
-/// `own` series' model error (`scripts/predictive-coverage.sh --kinds own
+/// Bracket the shift's bisection ends at, as a share of the speed; also for
+/// [`shift_spread`]'s draws, and not coarser there: every draw bisects on
+/// the same grid, so draws whose shifts share a final bracket get the same
+/// midpoint, and a bracket of 1 % of the speed (0.06 m/s) collapsed spreads
+/// of a few hundredths of a m/s to 0, which doubled the 4-run `own`
+/// series' model error (`scripts/predictive-coverage.sh --kinds own
 /// --seeds 11`: 0.143 km/h and intervals 0.61 km/h wide, 0.068 and 0.29 at 2e-3).
-const SPREAD_TOLERANCE_SHARE: f64 = SHIFT_TOLERANCE_SHARE;
+const SHIFT_TOLERANCE_SHARE: f64 = 2e-3;
 
-/// [`best_speed_shift`] to `tolerance` (share of the speed), the noise
-/// computed only `with_noise` (else NaN: two simulations or more saved).
-fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, tolerance: f64, with_noise: bool) -> (f64, bool, f64) {
+/// [`best_speed_shift`], the noise computed only `with_noise` (else NaN:
+/// two simulations or more saved).
+fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, with_noise: bool) -> (f64, bool, f64) {
     let v0 = problem.series.runs[k].entry.sled_speed_mps;
     let limit = MAX_SHIFT_SHARE * v0;
     let soil = crate::physics::soil::SoilParams::<f64>::from_file(&cand.soil(problem.v_eps_mps));
@@ -396,7 +395,7 @@ fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, tolerance: f64, wi
         return (far, true, shift_noise(far));
     }
     let (mut a, mut b) = (0.0f64, far);
-    while (b - a).abs() > tolerance * v0 {
+    while (b - a).abs() > SHIFT_TOLERANCE_SHARE * v0 {
         let m = 0.5 * (a + b);
         let gm = g(m);
         if gm.is_finite() && gm.signum() == g0.signum() {
@@ -422,8 +421,7 @@ pub const PARAMETER_DRAWS: usize = 8;
 /// fewer than two draws that give a shift.
 pub fn shift_spread(problem: &Problem, k: usize, draws: &[Candidate]) -> f64 {
     use rayon::prelude::*;
-    let shifts: Vec<f64> =
-        draws.par_iter().map(|c| speed_shift(problem, k, c, SPREAD_TOLERANCE_SHARE, false).0).filter(|s| s.is_finite()).collect();
+    let shifts: Vec<f64> = draws.par_iter().map(|c| speed_shift(problem, k, c, false).0).filter(|s| s.is_finite()).collect();
     super::posterior::sd(&shifts)
 }
 

@@ -180,10 +180,9 @@ pub fn simulate<T: Real>(
 pub struct StepTrace {
     /// Time after each step (accumulated as `simulate` does) [s].
     pub t_s: Vec<f64>,
-    /// The six IMU channels and the roll angle [deg] at each.
+    /// The six IMU channels and the roll angle [deg] at each (the trace
+    /// stops before a step that diverged: `at` then answers None there).
     pub obs: Vec<[f64; 7]>,
-    /// The step after the last one kept diverged.
-    pub diverged: bool,
     h: f64,
 }
 
@@ -197,14 +196,13 @@ pub fn trace_steps<T: Real>(vp: &VehicleParams<T>, soil: &SoilParams<T>, run: &R
         [v[0], v[1], v[2], v[3], v[4], v[5], o.phi.f64().to_degrees()]
     };
     let first = full_observe(vp, &st, &crate::physics::full::full_rates(vp, soil, &st, &Driver::none(), hh));
-    let mut out = StepTrace { t_s: vec![0.0], obs: vec![row(&first)], diverged: false, h };
+    let mut out = StepTrace { t_s: vec![0.0], obs: vec![row(&first)], h };
     let mut t = 0.0;
     while t + 0.5 * h < t_last_s {
         let r = full_step(vp, soil, &mut st, &Driver::none(), hh);
         t += h;
         let o = full_observe(vp, &st, &r);
         if o.diverged {
-            out.diverged = true;
             break;
         }
         out.t_s.push(t);
