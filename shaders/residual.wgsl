@@ -9,6 +9,37 @@
 #import rollmap::full
 #import rollmap::scenario
 
+// A measured sample for the residual kernel: time, IMU channels, video roll
+// angle, and which of them are present (the others are written as 0).
+struct MeasuredSample {
+    t: f32,
+    roll_deg: f32,
+    mask: u32,          // bit c: channel c present (0-2 gyro xyz, 3-5 acc xyz), bit 6: roll
+    pad: u32,
+    gyro: vec4<f32>,    // rad/s, w unused
+    acc: vec4<f32>,     // m/s^2, w unused
+}
+
+// One (candidate, run) instance of the residual kernel: where its samples
+// are and the residual sums (measured minus simulated) it accumulates.
+struct ResidualOutcome {
+    status: u32,
+    step: u32,
+    first: u32,         // its first sample in the measured buffer
+    count: u32,         // samples compared
+    next: u32,          // samples accumulated so far
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    sum_gyro: vec4<f32>,  // sum of residuals per channel
+    sum_acc: vec4<f32>,
+    sq_gyro: vec4<f32>,   // sum of squared residuals per channel
+    sq_acc: vec4<f32>,
+    n_gyro: vec4<f32>,    // samples present per channel
+    n_acc: vec4<f32>,
+    roll: vec4<f32>,      // sum of squared roll residuals [deg^2], samples, -, -
+}
+
 alias KernelParams = InstanceParams;
 alias KernelOutcome = ResidualOutcome;
 alias KernelSample = MeasuredSample;

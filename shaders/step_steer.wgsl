@@ -5,6 +5,34 @@
 #import rollmap::driver
 #import rollmap::trace
 
+// Per-instance inputs of a step steer (src/simulation/step_steer.rs StepSteer).
+struct SteerParams {
+    speed: f32,
+    steer_input: f32,   // [rad]
+    steer_start: f32,
+    steer_end: f32,
+    window_start: f32,
+    trace_slot: i32,    // -1: no trace
+    pad1: f32,
+    pad2: f32,
+}
+
+// Per-instance outcome of a step steer, accumulated while running.
+struct SteerOutcome {
+    status: u32,
+    step: u32,
+    sum_yaw_rate: f32,
+    sum_ay: f32,
+    sum_ay_ground: f32,
+    sum_speed: f32,
+    n_window: u32,
+    spun_out: u32,
+    max_sideslip: f32,  // [rad]
+    phi_max: f32,       // [rad], signed
+    pad0: f32,
+    pad1: f32,
+}
+
 alias KernelParams = SteerParams;
 alias KernelOutcome = SteerOutcome;
 alias KernelSample = TraceSample;

@@ -77,7 +77,7 @@ fn the_residual_kernel_gives_the_cpu_objective() {
 }
 
 /// The residual sums themselves: the GPU kernel against its CPU mirror
-/// (engine::cpu::residuals) in f32 and f64, job by job. A run that pivots
+/// (engine/kernels/residual.rs) in f32 and f64, job by job. A run that pivots
 /// on its wheels meets contact events whose timing a rounding error can
 /// shift by a step (a speed 1e-6 higher moves a sample's lateral
 /// acceleration by 0.3 m/s^2 there), so the floor of what precision alone
@@ -109,11 +109,11 @@ fn the_residual_kernel_matches_its_cpu_mirror() {
         rollmap::engine::ResidualBatch { vehicle: p.vehicle.clone(), integ: p.integ, measured: p.measured_samples(), jobs }
     };
     let batch = batch_at(1.0);
-    let gpu = g.residuals(&batch).unwrap();
+    let gpu = g.run(&batch).unwrap();
     let f32_cpu = Backend::Cpu { f64: false };
-    let c32 = f32_cpu.residuals(&batch).unwrap();
-    let c64 = Backend::Cpu { f64: true }.residuals(&batch).unwrap();
-    let (up, down) = (f32_cpu.residuals(&batch_at(1.0 + 1e-6)).unwrap(), f32_cpu.residuals(&batch_at(1.0 - 1e-6)).unwrap());
+    let c32 = f32_cpu.run(&batch).unwrap();
+    let c64 = Backend::Cpu { f64: true }.run(&batch).unwrap();
+    let (up, down) = (f32_cpu.run(&batch_at(1.0 + 1e-6)).unwrap(), f32_cpu.run(&batch_at(1.0 - 1e-6)).unwrap());
     for (j, ((a, b), c)) in gpu.iter().zip(&c32).zip(&c64).enumerate() {
         assert_eq!(a.n, b.n, "job {j}: samples per channel");
         assert!(!a.diverged && !b.diverged && !c.diverged);

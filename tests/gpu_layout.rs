@@ -3,187 +3,48 @@
 //! offsets and size of its #[repr(C)] Rust twin.
 
 use rollmap::engine::layout::*;
-use rollmap::engine::shaders::{kernel_source, validate, Kernel};
-use std::mem::{offset_of, size_of};
+use rollmap::engine::shaders::{kernel_source, validate, validate_files, Kernel, FILES, KERNELS};
 
-fn struct_layout(module: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
-    for (_, ty) in module.types.iter() {
-        if ty.name.as_deref() == Some(name) {
-            if let naga::TypeInner::Struct { members, span } = &ty.inner {
-                return (members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset)).collect(), *span);
-            }
-        }
-    }
-    panic!("struct {name} not in the shader");
-}
-
-macro_rules! check_struct {
-    ($module:expr, $wgsl:literal, $rust:ty, [$($field:ident),* $(,)?]) => {{
-        let (members, span) = struct_layout($module, $wgsl);
-        let rust: Vec<(String, u32)> = vec![$((stringify!($field).to_string(), offset_of!($rust, $field) as u32)),*];
-        assert_eq!(members, rust, "{} member offsets differ from {}", $wgsl, stringify!($rust));
-        assert_eq!(span as usize, size_of::<$rust>(), "{} size differs from {}", $wgsl, stringify!($rust));
-    }};
-}
-
+/// Every shared struct (types.wgsl) in every kernel, and each kernel's own
+/// structs (its row of the kernel table) in that kernel, against their Rust
+/// twins, whose member lists `gpu_twin!` derives from the Rust structs.
 #[test]
 fn kernels_validate_and_shared_structs_match_their_rust_twins() {
-    for kernel in Kernel::ALL {
-        let (m, wg) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
+    for spec in KERNELS {
+        let (m, wg) = validate(spec.kernel).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(wg, [WORKGROUP_SIZE, 1, 1]);
-        check_struct!(&m, "PlanePoint", GpuPlanePoint, [y, z, weight, pad]);
-        check_struct!(&m, "ChassisPoint", GpuChassisPoint, [pos, pad]);
-        check_struct!(&m, "Corner", GpuCorner, [x, y, z0, preload, load0, dz0, arb, inv_m_x, inv_m_y, guide_tan, pad0, pad1]);
-        check_struct!(
-            &m,
-            "TireCurve",
-            GpuTireCurve,
-            [df0_nom, df0_2nom, fm_nom, fm_2nom, sm_nom, sm_2nom, fs_nom, fs_2nom, ss_nom, ss_2nom, pad0, pad1]
-        );
-        check_struct!(
-            &m,
-            "Vehicle",
-            GpuVehicle,
-            [
-                plane,
-                points,
-                corners,
-                curves,
-                mass,
-                mass_chassis,
-                gravity,
-                n_points,
-                inertia_xx,
-                inertia_yy,
-                inertia_zz,
-                inertia_xz,
-                cog_height,
-                chassis_cog_height,
-                track,
-                wheel_base,
-                wheel_mass,
-                wheel_spin_inertia,
-                contact_inv_m,
-                lateral_field,
-                spring,
-                damper,
-                bump_travel,
-                rebound_travel,
-                stop_stiffness,
-                fz_nom,
-                r0,
-                a1,
-                a2,
-                tire_damping,
-                v_n,
-                trail0,
-                f_r,
-                contact_stiffness,
-                contact_damping,
-                contact_friction,
-                contact_v_eps,
-                sensor_x,
-                sensor_y,
-                sensor_z,
-                dt,
-                phi_roll,
-                rest_speed,
-                rest_omega,
-                rest_time,
-                settle_slide,
-                settle_roll,
-                settle_roll_rate,
-                steering_ratio,
-                drive_max_torque,
-                drive_kp,
-                drive_ki,
-                pad0,
-                pad1,
-                pad2,
-                pad3
-            ]
-        );
-        check_struct!(&m, "GpuEffects", GpuEffects, [lanes]);
-        check_struct!(&m, "Control", GpuControl, [n_instances, steps_this_dispatch, total_steps, trace_every]);
-        check_struct!(
-            &m,
-            "InstanceParams",
-            GpuInstanceParams,
-            [c_s, d_s, mu_sn, v_eps, speed, yaw, rigid, trace_slot, shear_on_slip, pad0, pad1, pad2, effects]
-        );
-        check_struct!(&m, "InstanceState", GpuInstanceState, [pos, vel, q, omega, wz, wz_dot, spin, z_s, z_max, x_e, y_e]);
-        check_struct!(
-            &m,
-            "InstanceOutcome",
-            GpuInstanceOutcome,
-            [status, step, phi_max, t_phi_max, t_rollover, peak_roll_rate, lateral, final_speed, rest_since, settled_since, pad1, pad2]
-        );
-        check_struct!(&m, "TraceSample", GpuTraceSample, [t, roll, gyro_x, gyro_y, gyro_z, acc_x, acc_y, acc_z, speed, lateral]);
-        check_struct!(
-            &m,
-            "SteerParams",
-            GpuSteerParams,
-            [speed, steer_input, steer_start, steer_end, window_start, trace_slot, pad1, pad2]
-        );
-        check_struct!(
-            &m,
-            "SteerOutcome",
-            GpuSteerOutcome,
-            [status, step, sum_yaw_rate, sum_ay, sum_ay_ground, sum_speed, n_window, spun_out, max_sideslip, phi_max, pad0, pad1]
-        );
-        check_struct!(&m, "MeasuredSample", GpuMeasuredSample, [t, roll_deg, mask, pad, gyro, acc]);
-        check_struct!(
-            &m,
-            "ResidualOutcome",
-            GpuResidualOutcome,
-            [status, step, first, count, next, pad0, pad1, pad2, sum_gyro, sum_acc, sq_gyro, sq_acc, n_gyro, n_acc, roll]
-        );
-        check_struct!(
-            &m,
-            "SensingParams",
-            GpuSensingParams,
-            [
-                instance,
-                maneuver,
-                steer_input,
-                steer_start,
-                steer_ramp,
-                sine_frequency,
-                steer_dwell,
-                end_step,
-                seed,
-                sample_every,
-                n_settings,
-                gyro_bias,
-                bias_hat,
-                gyro_sigma,
-                gyro_range,
-                alpha,
-                deadline,
-                v_y_hat,
-                acc_sigma,
-                acc_bias_y,
-                acc_bias_z,
-                observer_window,
-                pad0,
-                pad1,
-                pad2,
-                v_crit_lat
-            ]
-        );
-        check_struct!(
-            &m,
-            "DetectorSetting",
-            GpuDetectorSetting,
-            [kind, slot, a, b, obs_sink, obs_shear, fallback_p0, fallback_phi0, soil_p0, soil_phi0, sink_lo, sink_hi]
-        );
-        check_struct!(
-            &m,
-            "SensingOutcome",
-            GpuSensingOutcome,
-            [run, t_deadline, phi_hat, rate_f, acc_f, sink, shear, observed, pad0, fire]
-        );
+        for twin in SHARED_TWINS.iter().chain(spec.twins) {
+            check_twin(&m, &twin()).unwrap_or_else(|e| panic!("{} kernel: {e}", spec.name));
+        }
+        // What its bindings hold is among the structs checked.
+        let checked: Vec<&str> = SHARED_TWINS.iter().chain(spec.twins).map(|t| t().wgsl).collect();
+        for name in [spec.params, spec.outcome, spec.sample] {
+            assert!(checked.contains(&name), "{} kernel: {name} has no Rust twin in SHARED_TWINS or its table row", spec.name);
+        }
     }
+}
+
+/// The layout check fails on a mislabelled field (two members of the same
+/// type swapped in the WGSL, offsets unchanged) and on a member added.
+#[test]
+fn a_mislabelled_or_added_wgsl_member_fails_the_layout_check() {
+    use rollmap::engine::kernels::step_steer::{GpuSteerOutcome, GpuSteerParams};
+    use rollmap::engine::layout::GpuTwin;
+    let broken = |find: &str, replace: &str, twin: fn() -> Twin| {
+        assert!(FILES.iter().any(|(n, t)| *n == "step_steer.wgsl" && t.contains(find)), "{find} not in step_steer.wgsl");
+        let files: Vec<(&str, String)> =
+            FILES.iter().map(|(n, t)| (*n, if *n == "step_steer.wgsl" { t.replacen(find, replace, 1) } else { t.to_string() })).collect();
+        let refs: Vec<(&str, &str)> = files.iter().map(|(n, t)| (*n, t.as_str())).collect();
+        let (m, _) = validate_files("step_steer", "step_steer.wgsl", &refs).unwrap_or_else(|e| panic!("{e}"));
+        check_twin(&m, &twin())
+    };
+    let swap = ("sum_ay: f32,\n    sum_ay_ground: f32,", "sum_ay_ground: f32,\n    sum_ay: f32,");
+    assert_eq!(broken(swap.0, swap.0, GpuSteerOutcome::twin), Ok(()));
+    let e = broken(swap.0, swap.1, GpuSteerOutcome::twin).unwrap_err();
+    assert!(e.contains("SteerOutcome") && e.contains("GpuSteerOutcome"), "{e}");
+    // SteerParams: the kernel only reads it, so one more member still validates.
+    let e = broken("pad2: f32,\n}", "pad2: f32,\n    pad3: f32,\n}", GpuSteerParams::twin).unwrap_err();
+    assert!(e.contains("SteerParams") && e.contains("pad3"), "{e}");
 }
 
 /// Each kernel's per-instance bindings hold the WGSL structs its row of the
@@ -205,7 +66,6 @@ fn the_adapter_workgroup_size_reaches_every_kernel() {
 
 #[test]
 fn every_kernel_binds_the_structs_of_its_table_row() {
-    use rollmap::engine::shaders::KERNELS;
     for (row, kernel) in KERNELS.iter().zip(Kernel::ALL) {
         assert_eq!(row.kernel, kernel, "KERNELS is in the order of Kernel");
         let (m, _) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
@@ -253,7 +113,6 @@ fn every_kernel_binds_what_the_rust_table_says() {
 /// into one module of a copy of the shipped sources.
 #[test]
 fn a_broken_shader_is_reported_with_its_file_and_line() {
-    use rollmap::engine::shaders::{validate_files, FILES};
     let break_file = |file: &str, find: &str, replace: &str, marker: &str| {
         let files: Vec<(&str, String)> =
             FILES.iter().map(|(n, t)| (*n, if *n == file { t.replacen(find, replace, 1) } else { t.to_string() })).collect();

@@ -90,7 +90,7 @@ fn gpu_and_cpu_agree_on_the_step_steer() {
     let maneuvers: Vec<StepSteer> =
         [(2.63, 25.0), (3.75, -19.0), (1.0, 10.0), (5.0, 30.0)].iter().map(|&(s, d)| StepSteer::new(s, d)).collect();
     let integ = Integration::default();
-    let r = g.step_steers(&rollmap::engine::SteerBatch { vehicle: v.clone(), integ, maneuvers: maneuvers.clone(), trace: true }).unwrap();
+    let r = g.run(&rollmap::engine::SteerBatch { vehicle: v.clone(), integ, maneuvers: maneuvers.clone(), trace: true }).unwrap();
     let (gpu, traces) = (r.outcomes, r.traces);
     let p32 = VehicleParams::<f32>::from_file(&v);
     for (k, (m, o)) in maneuvers.iter().zip(&gpu).enumerate() {

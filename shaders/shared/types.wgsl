@@ -181,34 +181,6 @@ struct TraceSample {
     lateral: f32,
 }
 
-// Per-instance inputs of a step steer (src/simulation/step_steer.rs StepSteer).
-struct SteerParams {
-    speed: f32,
-    steer_input: f32,   // [rad]
-    steer_start: f32,
-    steer_end: f32,
-    window_start: f32,
-    trace_slot: i32,    // -1: no trace
-    pad1: f32,
-    pad2: f32,
-}
-
-// Per-instance outcome of a step steer, accumulated while running.
-struct SteerOutcome {
-    status: u32,
-    step: u32,
-    sum_yaw_rate: f32,
-    sum_ay: f32,
-    sum_ay_ground: f32,
-    sum_speed: f32,
-    n_window: u32,
-    spun_out: u32,
-    max_sideslip: f32,  // [rad]
-    phi_max: f32,       // [rad], signed
-    pad0: f32,
-    pad1: f32,
-}
-
 // What the scenario reads off a model after each step (physics/mod.rs Observation).
 struct Observation {
     phi: f32,
@@ -218,37 +190,6 @@ struct Observation {
     lateral: f32,
     slide: f32,
     diverged: bool,
-}
-
-// A measured sample for the residual kernel: time, IMU channels, video roll
-// angle, and which of them are present (the others are written as 0).
-struct MeasuredSample {
-    t: f32,
-    roll_deg: f32,
-    mask: u32,          // bit c: channel c present (0-2 gyro xyz, 3-5 acc xyz), bit 6: roll
-    pad: u32,
-    gyro: vec4<f32>,    // rad/s, w unused
-    acc: vec4<f32>,     // m/s^2, w unused
-}
-
-// One (candidate, run) instance of the residual kernel: where its samples
-// are and the residual sums (measured minus simulated) it accumulates.
-struct ResidualOutcome {
-    status: u32,
-    step: u32,
-    first: u32,         // its first sample in the measured buffer
-    count: u32,         // samples compared
-    next: u32,          // samples accumulated so far
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
-    sum_gyro: vec4<f32>,  // sum of residuals per channel
-    sum_acc: vec4<f32>,
-    sq_gyro: vec4<f32>,   // sum of squared residuals per channel
-    sq_acc: vec4<f32>,
-    n_gyro: vec4<f32>,    // samples present per channel
-    n_acc: vec4<f32>,
-    roll: vec4<f32>,      // sum of squared roll residuals [deg^2], samples, -, -
 }
 
 // Per-instance inputs of a sensing run (src/simulation/sensing_run.rs

@@ -249,8 +249,8 @@ pub fn crosscheck_step_steer(gpu: &Backend, vehicle: &VehicleFile, n: usize, see
         .collect();
     let integ = Integration { t_end_s: maneuvers[0].t_end_s, ..Integration::default() };
     let batch = SteerBatch { vehicle: vehicle.clone(), integ, maneuvers, trace: false };
-    let g = gpu.step_steers(&batch)?.outcomes;
-    let c = Backend::Cpu { f64: false }.step_steers(&batch)?.outcomes;
+    let g = gpu.run(&batch)?.outcomes;
+    let c = Backend::Cpu { f64: false }.run(&batch)?.outcomes;
     let same = g.iter().zip(&c).filter(|(a, b)| a.spun_out == b.spun_out && a.rolled_over == b.rolled_over).count();
     let both = g.iter().zip(&c).filter(|(a, b)| !a.spun_out && !b.spun_out && !a.rolled_over && !b.rolled_over);
     let (mut dy, mut da) = (0.0f64, 0.0f64);

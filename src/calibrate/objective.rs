@@ -4,7 +4,7 @@
 //! of the series), channels weighted by their noise level estimated from the
 //! data itself.
 
-use crate::engine::layout::GpuMeasuredSample;
+use crate::engine::kernels::residual::GpuMeasuredSample;
 use crate::engine::Instance;
 use crate::engine::{Backend, ResidualBatch, ResidualJob, ResidualSums};
 use crate::io::soil::EffectsSpec;
@@ -699,17 +699,15 @@ impl<'a> Problem<'a> {
             let (cpu_jobs, gpu_jobs): (Numbered, Numbered) = jobs.into_iter().enumerate().partition(|(j, _)| on_cpu[j % n_runs.max(1)]);
             let (ci, cj): (Vec<usize>, Vec<ResidualJob>) = cpu_jobs.into_iter().unzip();
             let (gi, gj): (Vec<usize>, Vec<ResidualJob>) = gpu_jobs.into_iter().unzip();
-            let (c, g) = rayon::join(
-                || Backend::Cpu { f64: true }.residuals(&batch(cj)),
-                || if gj.is_empty() { Ok(vec![]) } else { gpu.residuals(&batch(gj)) },
-            );
+            let (c, g) =
+                rayon::join(|| Backend::Cpu { f64: true }.run(&batch(cj)), || if gj.is_empty() { Ok(vec![]) } else { gpu.run(&batch(gj)) });
             let mut all: Vec<Option<ResidualSums>> = vec![None; ci.len() + gi.len()];
             for (i, r) in ci.into_iter().zip(c?).chain(gi.into_iter().zip(g?)) {
                 all[i] = Some(r);
             }
             all.into_iter().map(|r| r.expect("every job evaluated once")).collect()
         } else {
-            gpu.residuals(&batch(jobs))?
+            gpu.run(&batch(jobs))?
         };
         Ok(sums
             .chunks(self.runs.len().max(1))

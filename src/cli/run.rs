@@ -302,7 +302,7 @@ fn run_step_steer_cli(a: RunArgs) -> Result<()> {
     integ.t_end_s = m.t_end_s;
     let trace = a.out.is_some();
     let backend = open_backend(a.backend, a.cell.f32)?;
-    let r = backend.step_steers(&SteerBatch { vehicle: cell.vehicle.clone(), integ, maneuvers: vec![m], trace })?;
+    let r = backend.run(&SteerBatch { vehicle: cell.vehicle.clone(), integ, maneuvers: vec![m], trace })?;
     let (o, rows) = (r.outcomes[0], r.traces.into_iter().next().unwrap_or_default());
     let kin = v * o.wheel_steer_rad / cell.vehicle.geometry.wheel_base_m;
     if let Some(dir) = &a.out {
@@ -365,8 +365,7 @@ pub fn steady_state(a: SteadyArgs) -> Result<()> {
     let integ = Integration { t_end_s: f.maneuver.t_end_s, ..Default::default() };
     let t0 = std::time::Instant::now();
     let backend = open_backend(a.backend, false)?;
-    let outcomes =
-        backend.step_steers(&SteerBatch { vehicle: vehicle.clone(), integ, maneuvers: maneuvers.clone(), trace: false })?.outcomes;
+    let outcomes = backend.run(&SteerBatch { vehicle: vehicle.clone(), integ, maneuvers: maneuvers.clone(), trace: false })?.outcomes;
     let rows = steady_rows(&maneuvers, &outcomes, vehicle.geometry.wheel_base_m);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     rollmap::io::output::write_csv(&a.out.join("steady_state.csv"), &rows)?;

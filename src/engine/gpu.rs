@@ -4,10 +4,11 @@
 //! every running instance up to `steps_this_dispatch` steps with the state in
 //! registers, and only outcome summaries (and requested traces) come back.
 
+use super::job::KernelJob;
 use super::layout::*;
 use super::shaders::{kernel_source, validate, Kernel};
 use super::specialization::Specialization;
-use super::{Batch, BatchResult, Progress, ProgressFn, ResidualBatch, ResidualSums, SensingBatch, SensingResult, SteerBatch, SteerResult};
+use super::{Batch, BatchResult, Progress, ProgressFn, SensingBatch, SensingResult};
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::SoilParams;
 use crate::simulation::sensing_run::{Label, Maneuver, SensingOutcome};
@@ -358,126 +359,23 @@ impl GpuEngine {
         })
     }
 
-    /// Runs step-steer maneuvers (full model, dry pavement); with `trace`, every
-    /// maneuver's trace comes back too.
-    pub fn step_steers(&self, batch: &SteerBatch) -> Result<SteerResult, GpuError> {
-        let (vehicle_file, maneuvers, trace) = (&batch.vehicle, &batch.maneuvers[..], batch.trace);
-        if maneuvers.is_empty() {
-            return Ok(SteerResult { outcomes: vec![], traces: vec![] });
-        }
-        let vp = VehicleParams::<f32>::from_file(vehicle_file);
-        let t_end = maneuvers.iter().map(|m| m.t_end_s).fold(0.0, f64::max);
-        let integ = crate::simulation::soil_trip::Integration { t_end_s: t_end, ..batch.integ };
-        let vehicle = GpuVehicle::new(&vp, &integ);
-        let total_steps = integ.steps();
-        let trace_every = integ.trace_every();
-        let params: Vec<GpuSteerParams> = maneuvers
-            .iter()
-            .enumerate()
-            .map(|(i, m)| GpuSteerParams {
-                speed: m.speed_mps as f32,
-                steer_input: m.steer_deg.to_radians() as f32,
-                steer_start: m.steer_start_s as f32,
-                steer_end: (m.steer_start_s + m.steer_ramp_s) as f32,
-                window_start: (m.t_end_s - m.ss_window_s) as f32,
-                trace_slot: if trace { i as i32 } else { -1 },
-                pad1: 0.0,
-                pad2: 0.0,
-            })
-            .collect();
-        if maneuvers.iter().any(|m| (m.t_end_s - t_end).abs() > 1e-12) {
-            return Err(self.err("a GPU step-steer batch needs one t_end for all maneuvers"));
-        }
-        let n_traced = if trace { maneuvers.len() } else { 0 };
-        let (outs, raw): (Vec<GpuSteerOutcome>, _) = self.run_kernel(
-            Kernel::StepSteer,
+    /// Runs a kernel job (engine/job.rs) through the shared dispatch loop.
+    pub fn run_job<J: KernelJob>(&self, job: &J) -> Result<J::Output, GpuError> {
+        let l = job.launch().map_err(|e| self.err(format!("{} kernel: {e}", J::KERNEL.name())))?;
+        let init = KernelInit { outcomes: l.outcomes.as_deref(), binding5: l.binding5.as_deref() };
+        let (outs, raw) = self.run_kernel(
+            J::KERNEL,
             Specialization::generic(),
-            &vehicle,
-            &params,
-            total_steps,
-            trace_every,
-            n_traced,
+            &l.vehicle,
+            &l.params,
+            l.total_steps,
+            l.trace_every,
+            l.n_traced,
             None,
-            |o: &GpuSteerOutcome| (o.status, o.step),
-            KernelInit::default(),
+            J::status,
+            init,
         )?;
-        let outcomes = outs
-            .iter()
-            .zip(maneuvers)
-            .map(|(o, m)| {
-                let n = o.n_window.max(1) as f64;
-                crate::simulation::step_steer::SteerOutcome {
-                    yaw_rate_ss_radps: o.sum_yaw_rate as f64 / n,
-                    ay_ss_mps2: o.sum_ay as f64 / n,
-                    ay_ground_ss_mps2: o.sum_ay_ground as f64 / n,
-                    speed_ss_mps: o.sum_speed as f64 / n,
-                    wheel_steer_rad: (m.steer_deg.to_radians() as f32 * vp.steering_ratio) as f64,
-                    rolled_over: o.status == STATUS_ROLLED_OVER,
-                    spun_out: o.spun_out != 0,
-                    max_sideslip_deg: (o.max_sideslip as f64).to_degrees(),
-                    phi_max_deg: (o.phi_max as f64).to_degrees(),
-                    yaw_rate_ripple_radps: None,
-                    diverged: o.status == STATUS_DIVERGED,
-                }
-            })
-            .collect();
-        let traces = slice_traces(&raw, outs[..n_traced].iter().map(|o| o.step), total_steps, trace_every);
-        Ok(SteerResult { outcomes, traces })
-    }
-
-    /// The calibration residual (kernel `residual`): every job is one candidate
-    /// soil on one measured run, simulated by the full model up to its first
-    /// `samples` samples of `measured[run]`; what comes back are the residual
-    /// sums per channel, never traces.
-    pub fn residuals(&self, batch: &ResidualBatch) -> Result<Vec<ResidualSums>, GpuError> {
-        let vp = VehicleParams::<f32>::from_file(&batch.vehicle);
-        let h = batch.integ.dt_s;
-        let mut offsets = vec![];
-        let mut all: Vec<GpuMeasuredSample> = vec![];
-        for m in &batch.measured {
-            offsets.push(all.len() as u32);
-            all.extend_from_slice(m);
-        }
-        if all.is_empty() {
-            all.push(GpuMeasuredSample::zeroed());
-        }
-        let t_last = batch.t_last();
-        let params: Vec<GpuInstanceParams> = batch.jobs.iter().map(|j| GpuInstanceParams::of(&j.instance, -1)).collect();
-        let init: Vec<GpuResidualOutcome> = batch
-            .jobs
-            .iter()
-            .map(|j| GpuResidualOutcome { first: offsets[j.run], count: j.samples as u32, ..GpuResidualOutcome::zeroed() })
-            .collect();
-        let integ = &batch.integ;
-        let integ = crate::simulation::soil_trip::Integration { t_end_s: t_last + 2.0 * h, ..*integ };
-        let vehicle = GpuVehicle::new(&vp, &integ);
-        let total_steps = (integ.t_end_s / h).ceil() as u32 + 1;
-        let (outs, _): (Vec<GpuResidualOutcome>, _) = self.run_kernel(
-            Kernel::Residual,
-            Specialization::generic(),
-            &vehicle,
-            &params,
-            total_steps,
-            total_steps,
-            0,
-            None,
-            |o: &GpuResidualOutcome| (o.status, o.step),
-            KernelInit { outcomes: Some(&init), binding5: Some(bytemuck::cast_slice(&all)) },
-        )?;
-        Ok(outs
-            .iter()
-            .map(|o| {
-                let v3 = |a: [f32; 4], b: [f32; 4]| [a[0], a[1], a[2], b[0], b[1], b[2]].map(|x| x as f64);
-                ResidualSums {
-                    sum: v3(o.sum_gyro, o.sum_acc),
-                    sq: v3(o.sq_gyro, o.sq_acc),
-                    n: v3(o.n_gyro, o.n_acc),
-                    roll_sq: o.roll[0] as f64,
-                    roll_n: o.roll[1] as f64,
-                    diverged: o.status == STATUS_DIVERGED,
-                }
-            })
-            .collect())
+        Ok(job.finish(&l, outs, raw))
     }
 
     /// Sensing runs (kernel `sensing`): the detector settings go to binding 5;
@@ -765,7 +663,7 @@ impl<O> Default for KernelInit<'_, O> {
 
 /// Cuts the trace buffer into one trace per slot, each as long as its
 /// instance ran (`steps` per slot, in slot order).
-fn slice_traces(raw: &[GpuTraceSample], steps: impl Iterator<Item = u32>, total_steps: u32, trace_every: u32) -> Vec<Vec<TraceRow>> {
+pub fn slice_traces(raw: &[GpuTraceSample], steps: impl Iterator<Item = u32>, total_steps: u32, trace_every: u32) -> Vec<Vec<TraceRow>> {
     let per_slot = (total_steps / trace_every) as usize;
     steps
         .enumerate()

@@ -17,6 +17,91 @@ use crate::simulation::sensing_run::{MANEUVER_FISHHOOK, MANEUVER_SINE_WITH_DWELL
 use crate::simulation::soil_trip::Integration;
 use bytemuck::{Pod, Zeroable};
 
+/// The layout of a WGSL struct's Rust twin: member names and offsets in
+/// declaration order, and the size. The layout test compares it with naga's
+/// reflection of every kernel that declares the struct ([`check_twin`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Twin {
+    pub wgsl: &'static str,
+    pub rust: &'static str,
+    pub members: Vec<(&'static str, u32)>,
+    pub size: u32,
+}
+
+/// A `#[repr(C)]` Pod struct with a WGSL twin of the name `WGSL`. Declare it
+/// with [`gpu_twin!`], which derives the member list from the struct itself.
+pub trait GpuTwin: Pod {
+    const WGSL: &'static str;
+    fn members() -> Vec<(&'static str, u32)>;
+    fn twin() -> Twin {
+        Twin { wgsl: Self::WGSL, rust: std::any::type_name::<Self>(), members: Self::members(), size: std::mem::size_of::<Self>() as u32 }
+    }
+}
+
+/// Declares a Rust twin of a WGSL struct: `gpu_twin! { #[repr(C)] #[derive(..)]
+/// pub struct GpuName as "WgslName" { pub field: type, .. } }` defines the
+/// struct as written and implements [`GpuTwin`] with its members in order.
+macro_rules! gpu_twin {
+    ($(#[$m:meta])* pub struct $name:ident as $wgsl:literal { $($(#[$fm:meta])* pub $f:ident : $t:ty),* $(,)? }) => {
+        $(#[$m])*
+        pub struct $name {
+            $($(#[$fm])* pub $f: $t),*
+        }
+        impl $crate::engine::layout::GpuTwin for $name {
+            const WGSL: &'static str = $wgsl;
+            fn members() -> Vec<(&'static str, u32)> {
+                vec![$((stringify!($f), std::mem::offset_of!($name, $f) as u32)),*]
+            }
+        }
+    };
+}
+pub(crate) use gpu_twin;
+
+// The effects block is declared in physics (layer 0), below this module.
+impl GpuTwin for GpuEffects {
+    const WGSL: &'static str = "GpuEffects";
+    fn members() -> Vec<(&'static str, u32)> {
+        vec![("lanes", std::mem::offset_of!(GpuEffects, lanes) as u32)]
+    }
+}
+
+/// The twins of the structs of shaders/shared/types.wgsl, which every kernel
+/// declares (each kernel's own structs are in its row of the kernel table).
+pub const SHARED_TWINS: &[fn() -> Twin] = &[
+    GpuPlanePoint::twin,
+    GpuChassisPoint::twin,
+    GpuCorner::twin,
+    GpuTireCurve::twin,
+    GpuVehicle::twin,
+    GpuEffects::twin,
+    GpuControl::twin,
+    GpuInstanceParams::twin,
+    GpuInstanceState::twin,
+    GpuInstanceOutcome::twin,
+    GpuTraceSample::twin,
+    GpuSensingParams::twin,
+    GpuDetectorSetting::twin,
+    GpuSensingOutcome::twin,
+];
+
+/// Compares a twin with the struct of its WGSL name in a naga module: the
+/// member names and offsets in order, and the size.
+pub fn check_twin(module: &naga::Module, twin: &Twin) -> Result<(), String> {
+    let found = module.types.iter().find_map(|(_, ty)| match &ty.inner {
+        naga::TypeInner::Struct { members, span } if ty.name.as_deref() == Some(twin.wgsl) => Some((members, *span)),
+        _ => None,
+    });
+    let (members, span) = found.ok_or_else(|| format!("struct {} (twin of {}) is not in the module", twin.wgsl, twin.rust))?;
+    let wgsl: Vec<(&str, u32)> = members.iter().map(|m| (m.name.as_deref().unwrap_or(""), m.offset)).collect();
+    if wgsl != twin.members {
+        return Err(format!("{} members (name, offset) {:?} differ from {}'s {:?}", twin.wgsl, wgsl, twin.rust, twin.members));
+    }
+    if span != twin.size {
+        return Err(format!("{} is {} bytes, {} is {}", twin.wgsl, span, twin.rust, twin.size));
+    }
+    Ok(())
+}
+
 /// Invocations per workgroup of every kernel on a GPU (two warps, one wavefront).
 pub const WORKGROUP_SIZE: u32 = 64;
 
@@ -110,151 +195,165 @@ pub fn wgsl_constants() -> String {
     )
 }
 
-/// Twin of WGSL `PlanePoint`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuPlanePoint {
-    pub y: f32,
-    pub z: f32,
-    pub weight: f32,
-    pub pad: f32,
+gpu_twin! {
+    /// Twin of WGSL `PlanePoint`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuPlanePoint as "PlanePoint" {
+        pub y: f32,
+        pub z: f32,
+        pub weight: f32,
+        pub pad: f32,
+    }
 }
 
-/// Twin of WGSL `ChassisPoint`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuChassisPoint {
-    pub pos: [f32; 3],
-    pub pad: f32,
+gpu_twin! {
+    /// Twin of WGSL `ChassisPoint`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuChassisPoint as "ChassisPoint" {
+        pub pos: [f32; 3],
+        pub pad: f32,
+    }
 }
 
-/// Twin of WGSL `Corner` (physics::params::Corner).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuCorner {
-    pub x: f32,
-    pub y: f32,
-    pub z0: f32,
-    pub preload: f32,
-    pub load0: f32,
-    pub dz0: f32,
-    pub arb: f32,
-    pub inv_m_x: f32,
-    pub inv_m_y: f32,
-    pub guide_tan: f32,
-    pub pad0: f32,
-    pub pad1: f32,
+gpu_twin! {
+    /// Twin of WGSL `Corner` (physics::params::Corner).
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuCorner as "Corner" {
+        pub x: f32,
+        pub y: f32,
+        pub z0: f32,
+        pub preload: f32,
+        pub load0: f32,
+        pub dz0: f32,
+        pub arb: f32,
+        pub inv_m_x: f32,
+        pub inv_m_y: f32,
+        pub guide_tan: f32,
+        pub pad0: f32,
+        pub pad1: f32,
+    }
 }
 
-/// Twin of WGSL `TireCurve`: one direction's TMeasy curve at F_zN and 2 F_zN.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuTireCurve {
-    pub df0_nom: f32,
-    pub df0_2nom: f32,
-    pub fm_nom: f32,
-    pub fm_2nom: f32,
-    pub sm_nom: f32,
-    pub sm_2nom: f32,
-    pub fs_nom: f32,
-    pub fs_2nom: f32,
-    pub ss_nom: f32,
-    pub ss_2nom: f32,
-    pub pad0: f32,
-    pub pad1: f32,
+gpu_twin! {
+    /// Twin of WGSL `TireCurve`: one direction's TMeasy curve at F_zN and 2 F_zN.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuTireCurve as "TireCurve" {
+        pub df0_nom: f32,
+        pub df0_2nom: f32,
+        pub fm_nom: f32,
+        pub fm_2nom: f32,
+        pub sm_nom: f32,
+        pub sm_2nom: f32,
+        pub fs_nom: f32,
+        pub fs_2nom: f32,
+        pub ss_nom: f32,
+        pub ss_2nom: f32,
+        pub pad0: f32,
+        pub pad1: f32,
+    }
 }
 
-/// Twin of WGSL `Vehicle` (uniform): VehicleParams' fields by their names,
-/// plus the integration settings the kernels read.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuVehicle {
-    pub plane: [GpuPlanePoint; MAX_PLANE_POINTS],
-    pub points: [GpuChassisPoint; MAX_CHASSIS_POINTS],
-    pub corners: [GpuCorner; 4],
-    pub curves: [GpuTireCurve; 2],
-    pub mass: f32,
-    pub mass_chassis: f32,
-    pub gravity: f32,
-    pub n_points: u32,
-    pub inertia_xx: f32,
-    pub inertia_yy: f32,
-    pub inertia_zz: f32,
-    pub inertia_xz: f32,
-    pub cog_height: f32,
-    pub chassis_cog_height: f32,
-    pub track: f32,
-    pub wheel_base: f32,
-    pub wheel_mass: f32,
-    pub wheel_spin_inertia: f32,
-    pub contact_inv_m: f32,
-    pub lateral_field: f32,
-    pub spring: f32,
-    pub damper: f32,
-    pub bump_travel: f32,
-    pub rebound_travel: f32,
-    pub stop_stiffness: f32,
-    pub fz_nom: f32,
-    pub r0: f32,
-    pub a1: f32,
-    pub a2: f32,
-    pub tire_damping: f32,
-    pub v_n: f32,
-    pub trail0: f32,
-    pub f_r: f32,
-    pub contact_stiffness: f32,
-    pub contact_damping: f32,
-    pub contact_friction: f32,
-    pub contact_v_eps: f32,
-    pub sensor_x: f32,
-    pub sensor_y: f32,
-    pub sensor_z: f32,
-    pub dt: f32,
-    pub phi_roll: f32,
-    pub rest_speed: f32,
-    pub rest_omega: f32,
-    pub rest_time: f32,
-    pub settle_slide: f32,
-    pub settle_roll: f32,
-    pub settle_roll_rate: f32,
-    pub steering_ratio: f32,
-    pub drive_max_torque: f32,
-    pub drive_kp: f32,
-    pub drive_ki: f32,
-    pub pad0: f32,
-    pub pad1: f32,
-    pub pad2: f32,
-    pub pad3: f32,
+gpu_twin! {
+    /// Twin of WGSL `Vehicle` (uniform): VehicleParams' fields by their names,
+    /// plus the integration settings the kernels read.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuVehicle as "Vehicle" {
+        pub plane: [GpuPlanePoint; MAX_PLANE_POINTS],
+        pub points: [GpuChassisPoint; MAX_CHASSIS_POINTS],
+        pub corners: [GpuCorner; 4],
+        pub curves: [GpuTireCurve; 2],
+        pub mass: f32,
+        pub mass_chassis: f32,
+        pub gravity: f32,
+        pub n_points: u32,
+        pub inertia_xx: f32,
+        pub inertia_yy: f32,
+        pub inertia_zz: f32,
+        pub inertia_xz: f32,
+        pub cog_height: f32,
+        pub chassis_cog_height: f32,
+        pub track: f32,
+        pub wheel_base: f32,
+        pub wheel_mass: f32,
+        pub wheel_spin_inertia: f32,
+        pub contact_inv_m: f32,
+        pub lateral_field: f32,
+        pub spring: f32,
+        pub damper: f32,
+        pub bump_travel: f32,
+        pub rebound_travel: f32,
+        pub stop_stiffness: f32,
+        pub fz_nom: f32,
+        pub r0: f32,
+        pub a1: f32,
+        pub a2: f32,
+        pub tire_damping: f32,
+        pub v_n: f32,
+        pub trail0: f32,
+        pub f_r: f32,
+        pub contact_stiffness: f32,
+        pub contact_damping: f32,
+        pub contact_friction: f32,
+        pub contact_v_eps: f32,
+        pub sensor_x: f32,
+        pub sensor_y: f32,
+        pub sensor_z: f32,
+        pub dt: f32,
+        pub phi_roll: f32,
+        pub rest_speed: f32,
+        pub rest_omega: f32,
+        pub rest_time: f32,
+        pub settle_slide: f32,
+        pub settle_roll: f32,
+        pub settle_roll_rate: f32,
+        pub steering_ratio: f32,
+        pub drive_max_torque: f32,
+        pub drive_kp: f32,
+        pub drive_ki: f32,
+        pub pad0: f32,
+        pub pad1: f32,
+        pub pad2: f32,
+        pub pad3: f32,
+    }
 }
 
-/// Twin of WGSL `Control`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuControl {
-    pub n_instances: u32,
-    pub steps_this_dispatch: u32,
-    pub total_steps: u32,
-    pub trace_every: u32,
+gpu_twin! {
+    /// Twin of WGSL `Control`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuControl as "Control" {
+        pub n_instances: u32,
+        pub steps_this_dispatch: u32,
+        pub total_steps: u32,
+        pub trace_every: u32,
+    }
 }
 
-/// Twin of WGSL `InstanceParams`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuInstanceParams {
-    pub c_s: f32,
-    pub d_s: f32,
-    pub mu_sn: f32,
-    pub v_eps: f32,
-    pub speed: f32,
-    pub yaw: f32,
-    pub rigid: u32,
-    pub trace_slot: i32,
-    pub shear_on_slip: u32,
-    pub pad0: u32,
-    pub pad1: u32,
-    pub pad2: u32,
-    /// The effects library's parameters in table order (src/physics/effects.rs).
-    pub effects: GpuEffects,
+gpu_twin! {
+    /// Twin of WGSL `InstanceParams`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuInstanceParams as "InstanceParams" {
+        pub c_s: f32,
+        pub d_s: f32,
+        pub mu_sn: f32,
+        pub v_eps: f32,
+        pub speed: f32,
+        pub yaw: f32,
+        pub rigid: u32,
+        pub trace_slot: i32,
+        pub shear_on_slip: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+        pub pad2: u32,
+        /// The effects library's parameters in table order (src/physics/effects.rs).
+        pub effects: GpuEffects,
+    }
 }
 
 impl GpuInstanceParams {
@@ -278,188 +377,134 @@ impl GpuInstanceParams {
     }
 }
 
-/// Twin of WGSL `InstanceState`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuInstanceState {
-    pub pos: [f32; 4],
-    pub vel: [f32; 4],
-    pub q: [f32; 4],
-    pub omega: [f32; 4],
-    pub wz: [f32; 4],
-    pub wz_dot: [f32; 4],
-    pub spin: [f32; 4],
-    pub z_s: [f32; 4],
-    pub z_max: [f32; 4],
-    pub x_e: [f32; 4],
-    pub y_e: [f32; 4],
+gpu_twin! {
+    /// Twin of WGSL `InstanceState`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable)]
+    pub struct GpuInstanceState as "InstanceState" {
+        pub pos: [f32; 4],
+        pub vel: [f32; 4],
+        pub q: [f32; 4],
+        pub omega: [f32; 4],
+        pub wz: [f32; 4],
+        pub wz_dot: [f32; 4],
+        pub spin: [f32; 4],
+        pub z_s: [f32; 4],
+        pub z_max: [f32; 4],
+        pub x_e: [f32; 4],
+        pub y_e: [f32; 4],
+    }
 }
 
-/// Twin of WGSL `InstanceOutcome`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuInstanceOutcome {
-    pub status: u32,
-    pub step: u32,
-    pub phi_max: f32,
-    pub t_phi_max: f32,
-    pub t_rollover: f32,
-    pub peak_roll_rate: f32,
-    pub lateral: f32,
-    pub final_speed: f32,
-    pub rest_since: f32,
-    pub settled_since: f32,
-    pub pad1: f32,
-    pub pad2: f32,
+gpu_twin! {
+    /// Twin of WGSL `InstanceOutcome`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuInstanceOutcome as "InstanceOutcome" {
+        pub status: u32,
+        pub step: u32,
+        pub phi_max: f32,
+        pub t_phi_max: f32,
+        pub t_rollover: f32,
+        pub peak_roll_rate: f32,
+        pub lateral: f32,
+        pub final_speed: f32,
+        pub rest_since: f32,
+        pub settled_since: f32,
+        pub pad1: f32,
+        pub pad2: f32,
+    }
 }
 
-/// Twin of WGSL `TraceSample`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuTraceSample {
-    pub t: f32,
-    pub roll: f32,
-    pub gyro_x: f32,
-    pub gyro_y: f32,
-    pub gyro_z: f32,
-    pub acc_x: f32,
-    pub acc_y: f32,
-    pub acc_z: f32,
-    pub speed: f32,
-    pub lateral: f32,
+gpu_twin! {
+    /// Twin of WGSL `TraceSample`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuTraceSample as "TraceSample" {
+        pub t: f32,
+        pub roll: f32,
+        pub gyro_x: f32,
+        pub gyro_y: f32,
+        pub gyro_z: f32,
+        pub acc_x: f32,
+        pub acc_y: f32,
+        pub acc_z: f32,
+        pub speed: f32,
+        pub lateral: f32,
+    }
 }
 
-/// Twin of WGSL `SteerParams`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuSteerParams {
-    pub speed: f32,
-    pub steer_input: f32,
-    pub steer_start: f32,
-    pub steer_end: f32,
-    pub window_start: f32,
-    /// -1: no trace.
-    pub trace_slot: i32,
-    pub pad1: f32,
-    pub pad2: f32,
+gpu_twin! {
+    /// Twin of WGSL `SensingParams`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuSensingParams as "SensingParams" {
+        /// Soil (the rigid road for a road maneuver), speed and yaw.
+        pub instance: GpuInstanceParams,
+        pub maneuver: u32,
+        pub steer_input: f32,
+        pub steer_start: f32,
+        pub steer_ramp: f32,
+        pub sine_frequency: f32,
+        pub steer_dwell: f32,
+        pub end_step: u32,
+        pub seed: u32,
+        pub sample_every: u32,
+        pub n_settings: u32,
+        pub gyro_bias: f32,
+        pub bias_hat: f32,
+        pub gyro_sigma: f32,
+        pub gyro_range: f32,
+        pub alpha: f32,
+        pub deadline: f32,
+        pub v_y_hat: f32,
+        pub acc_sigma: f32,
+        pub acc_bias_y: f32,
+        pub acc_bias_z: f32,
+        pub observer_window: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+        pub pad2: u32,
+        pub v_crit_lat: [[f32; 4]; 2],
+    }
 }
 
-/// Twin of WGSL `SteerOutcome`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuSteerOutcome {
-    pub status: u32,
-    pub step: u32,
-    pub sum_yaw_rate: f32,
-    pub sum_ay: f32,
-    pub sum_ay_ground: f32,
-    pub sum_speed: f32,
-    pub n_window: u32,
-    pub spun_out: u32,
-    pub max_sideslip: f32,
-    pub phi_max: f32,
-    pub pad0: f32,
-    pub pad1: f32,
+gpu_twin! {
+    /// Twin of WGSL `DetectorSetting`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuDetectorSetting as "DetectorSetting" {
+        pub kind: u32,
+        pub slot: u32,
+        pub a: f32,
+        pub b: f32,
+        pub obs_sink: f32,
+        pub obs_shear: f32,
+        pub fallback_p0: f32,
+        pub fallback_phi0: f32,
+        pub soil_p0: f32,
+        pub soil_phi0: f32,
+        pub sink_lo: f32,
+        pub sink_hi: f32,
+    }
 }
 
-/// Twin of WGSL `MeasuredSample`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuMeasuredSample {
-    pub t: f32,
-    pub roll_deg: f32,
-    pub mask: u32,
-    pub pad: u32,
-    pub gyro: [f32; 4],
-    pub acc: [f32; 4],
-}
-
-/// Twin of WGSL `ResidualOutcome`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuResidualOutcome {
-    pub status: u32,
-    pub step: u32,
-    pub first: u32,
-    pub count: u32,
-    pub next: u32,
-    pub pad0: u32,
-    pub pad1: u32,
-    pub pad2: u32,
-    pub sum_gyro: [f32; 4],
-    pub sum_acc: [f32; 4],
-    pub sq_gyro: [f32; 4],
-    pub sq_acc: [f32; 4],
-    pub n_gyro: [f32; 4],
-    pub n_acc: [f32; 4],
-    pub roll: [f32; 4],
-}
-
-/// Twin of WGSL `SensingParams`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuSensingParams {
-    /// Soil (the rigid road for a road maneuver), speed and yaw.
-    pub instance: GpuInstanceParams,
-    pub maneuver: u32,
-    pub steer_input: f32,
-    pub steer_start: f32,
-    pub steer_ramp: f32,
-    pub sine_frequency: f32,
-    pub steer_dwell: f32,
-    pub end_step: u32,
-    pub seed: u32,
-    pub sample_every: u32,
-    pub n_settings: u32,
-    pub gyro_bias: f32,
-    pub bias_hat: f32,
-    pub gyro_sigma: f32,
-    pub gyro_range: f32,
-    pub alpha: f32,
-    pub deadline: f32,
-    pub v_y_hat: f32,
-    pub acc_sigma: f32,
-    pub acc_bias_y: f32,
-    pub acc_bias_z: f32,
-    pub observer_window: u32,
-    pub pad0: u32,
-    pub pad1: u32,
-    pub pad2: u32,
-    pub v_crit_lat: [[f32; 4]; 2],
-}
-
-/// Twin of WGSL `DetectorSetting`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuDetectorSetting {
-    pub kind: u32,
-    pub slot: u32,
-    pub a: f32,
-    pub b: f32,
-    pub obs_sink: f32,
-    pub obs_shear: f32,
-    pub fallback_p0: f32,
-    pub fallback_phi0: f32,
-    pub soil_p0: f32,
-    pub soil_phi0: f32,
-    pub sink_lo: f32,
-    pub sink_hi: f32,
-}
-
-/// Twin of WGSL `SensingOutcome`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
-pub struct GpuSensingOutcome {
-    pub run: GpuInstanceOutcome,
-    pub t_deadline: f32,
-    pub phi_hat: f32,
-    pub rate_f: f32,
-    pub acc_f: f32,
-    pub sink: f32,
-    pub shear: f32,
-    pub observed: f32,
-    pub pad0: f32,
-    pub fire: [[f32; 4]; MAX_FIRES / 4],
+gpu_twin! {
+    /// Twin of WGSL `SensingOutcome`.
+    #[repr(C)]
+    #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
+    pub struct GpuSensingOutcome as "SensingOutcome" {
+        pub run: GpuInstanceOutcome,
+        pub t_deadline: f32,
+        pub phi_hat: f32,
+        pub rate_f: f32,
+        pub acc_f: f32,
+        pub sink: f32,
+        pub shear: f32,
+        pub observed: f32,
+        pub pad0: f32,
+        pub fire: [[f32; 4]; MAX_FIRES / 4],
+    }
 }
 
 /// Device memory per instance [bytes]: parameters, state and outcome (traces extra).

@@ -4,16 +4,21 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod job;
+pub mod kernels;
 pub mod layout;
 pub mod shaders;
 pub mod specialization;
+
+pub use job::KernelJob;
+pub use kernels::residual::{ResidualBatch, ResidualJob, ResidualSums};
+pub use kernels::step_steer::{SteerBatch, SteerResult};
 
 use crate::io::{SoilFile, VehicleFile};
 use crate::physics::detectors::{Setting, MAX_DETECTORS, MAX_FIRES};
 use crate::physics::soil::SoilParams;
 use crate::simulation::sensing_run::{SensingInstance, SensingOutcome, UnitSpec};
 use crate::simulation::soil_trip::{bisect_critical, Critical, Integration, ModelKind, Outcome, TraceRow};
-use crate::simulation::step_steer::{SteerOutcome, StepSteer};
 
 /// One instance: a soil bed and a sled run (a cell of a study grid at one speed).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -80,34 +85,6 @@ pub struct Progress {
 
 /// A progress observer (the CLI draws an indicatif bar with it).
 pub type ProgressFn<'a> = &'a (dyn Fn(Progress) + Sync);
-
-/// Step-steer maneuvers of the full model on dry pavement (one t_end for all).
-#[derive(Clone, Debug)]
-pub struct SteerBatch {
-    pub vehicle: VehicleFile,
-    pub integ: Integration,
-    pub maneuvers: Vec<StepSteer>,
-    /// Return every maneuver's sampled trace too.
-    pub trace: bool,
-}
-
-/// Outcomes of a step-steer batch, in maneuver order, and their traces (when asked).
-#[derive(Clone, Debug)]
-pub struct SteerResult {
-    pub outcomes: Vec<SteerOutcome>,
-    pub traces: Vec<Vec<TraceRow>>,
-}
-
-/// Calibration residual jobs: candidate soils on measured runs. `vehicle`
-/// carries the series' sensor position; `measured` holds each run's samples
-/// as the residual kernel reads them.
-#[derive(Clone, Debug)]
-pub struct ResidualBatch {
-    pub vehicle: VehicleFile,
-    pub integ: Integration,
-    pub measured: Vec<Vec<layout::GpuMeasuredSample>>,
-    pub jobs: Vec<ResidualJob>,
-}
 
 /// Sensing runs of the full model (soil trips and road maneuvers) with the
 /// simulated unit evaluating every setting at every IMU sample.
@@ -213,25 +190,14 @@ impl Backend {
         })
     }
 
-    /// Runs step-steer maneuvers.
-    pub fn step_steers(&self, batch: &SteerBatch) -> anyhow::Result<SteerResult> {
-        for m in &batch.maneuvers {
-            m.validate().map_err(|e| anyhow::anyhow!("step steer: {e}"))?;
-        }
+    /// Runs a kernel job (step steers, calibration residuals, ...;
+    /// engine/job.rs): its check, then its kernel or its CPU mirror.
+    pub fn run<J: KernelJob>(&self, job: &J) -> anyhow::Result<J::Output> {
+        job.check()?;
         match self {
-            Backend::Cpu { f64: true } => Ok(cpu::step_steers::<f64>(batch)),
-            Backend::Cpu { f64: false } => Ok(cpu::step_steers::<f32>(batch)),
-            Backend::Gpu(g) => Ok(g.step_steers(batch)?),
-        }
-    }
-
-    /// The residual sums of every job of a calibration batch.
-    pub fn residuals(&self, batch: &ResidualBatch) -> anyhow::Result<Vec<ResidualSums>> {
-        check_residual_jobs(batch)?;
-        match self {
-            Backend::Cpu { f64: true } => Ok(cpu::residuals::<f64>(batch)),
-            Backend::Cpu { f64: false } => Ok(cpu::residuals::<f32>(batch)),
-            Backend::Gpu(g) => Ok(g.residuals(batch)?),
+            Backend::Cpu { f64: true } => Ok(job.cpu::<f64>()),
+            Backend::Cpu { f64: false } => Ok(job.cpu::<f32>()),
+            Backend::Gpu(g) => Ok(g.run_job(job)?),
         }
     }
 
@@ -263,41 +229,5 @@ impl Backend {
             Backend::Cpu { f64 } => format!("cpu {} ({} threads)", if *f64 { "f64" } else { "f32" }, rayon::current_num_threads()),
             Backend::Gpu(g) => format!("gpu: {}", g.adapter_label()),
         }
-    }
-}
-
-/// One job of the residual kernel: a candidate (its soil, speed and yaw) on
-/// the first `samples` samples of measured run `run`.
-#[derive(Clone, Copy, Debug)]
-pub struct ResidualJob {
-    pub instance: Instance,
-    pub run: usize,
-    pub samples: usize,
-}
-
-/// Residual sums (measured - simulated) of one job, per channel (gyro xyz, acc xyz).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ResidualSums {
-    pub sum: [f64; 6],
-    pub sq: [f64; 6],
-    pub n: [f64; 6],
-    /// Sum of squared video-roll residuals [deg^2] and their count.
-    pub roll_sq: f64,
-    pub roll_n: f64,
-    pub diverged: bool,
-}
-
-fn check_residual_jobs(b: &ResidualBatch) -> anyhow::Result<()> {
-    for (i, j) in b.jobs.iter().enumerate() {
-        let samples = b.measured.get(j.run).ok_or_else(|| anyhow::anyhow!("residual job {i}: no measured run {}", j.run))?;
-        anyhow::ensure!(j.samples <= samples.len(), "residual job {i}: {} samples asked of a run with {}", j.samples, samples.len());
-    }
-    Ok(())
-}
-
-impl ResidualBatch {
-    /// Time of the last sample any job compares [s].
-    pub fn t_last(&self) -> f64 {
-        self.jobs.iter().filter_map(|j| self.measured[j.run][..j.samples].last()).map(|s| s.t as f64).fold(0.0, f64::max)
     }
 }

@@ -7,144 +7,8 @@
 //! in as comments, so a line of the composed source maps back to a file and
 //! line of `shaders/` for parse and validation errors alike.
 
+pub use super::kernels::{Kernel, KernelSpec, FILES, KERNELS};
 use super::layout::wgsl_constants;
-use crate::simulation::soil_trip::ModelKind;
-
-/// Every WGSL file of `shaders/` (file name, text). The order here does not
-/// matter: imports decide the composition.
-pub const FILES: [(&str, &str); 20] = [
-    ("shared/types.wgsl", include_str!("../../shaders/shared/types.wgsl")),
-    ("bindings.wgsl", include_str!("../../shaders/bindings.wgsl")),
-    ("tmeasy.wgsl", include_str!("../../shaders/tmeasy.wgsl")),
-    ("soil.wgsl", include_str!("../../shaders/soil.wgsl")),
-    ("implicit.wgsl", include_str!("../../shaders/implicit.wgsl")),
-    ("rigid_body.wgsl", include_str!("../../shaders/rigid_body.wgsl")),
-    ("chassis_contact.wgsl", include_str!("../../shaders/chassis_contact.wgsl")),
-    ("driver.wgsl", include_str!("../../shaders/driver.wgsl")),
-    ("scenario.wgsl", include_str!("../../shaders/scenario.wgsl")),
-    ("trace.wgsl", include_str!("../../shaders/trace.wgsl")),
-    ("full.wgsl", include_str!("../../shaders/full.wgsl")),
-    ("simplified.wgsl", include_str!("../../shaders/simplified.wgsl")),
-    ("soil_trip.wgsl", include_str!("../../shaders/soil_trip.wgsl")),
-    ("full_trip.wgsl", include_str!("../../shaders/full_trip.wgsl")),
-    ("simplified_trip.wgsl", include_str!("../../shaders/simplified_trip.wgsl")),
-    ("step_steer.wgsl", include_str!("../../shaders/step_steer.wgsl")),
-    ("residual.wgsl", include_str!("../../shaders/residual.wgsl")),
-    ("noise.wgsl", include_str!("../../shaders/noise.wgsl")),
-    ("detectors.wgsl", include_str!("../../shaders/detectors.wgsl")),
-    ("sensing_run.wgsl", include_str!("../../shaders/sensing_run.wgsl")),
-];
-
-/// The kernels: the soil trip of each model, the full model's step steer,
-/// the calibration residual and the sensing runs. What each is lives in
-/// [`KERNELS`], in this order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Kernel {
-    Full,
-    Simplified,
-    StepSteer,
-    /// The calibration residual of the full model against measured runs.
-    Residual,
-    /// Sensing runs: soil trips and road maneuvers with the detectors online.
-    Sensing,
-}
-
-/// One kernel: the root file whose `main` is its entry point, the WGSL
-/// struct each per-instance binding holds (bindings 2, 4 and 5 of
-/// shaders/bindings.wgsl, which the root names with the aliases
-/// KernelParams, KernelOutcome, KernelSample; tests/gpu_layout.rs checks
-/// each against the module), what binding 5 carries, and whether its
-/// pipelines are specialized per batch (engine/specialization.rs).
-#[derive(Clone, Copy, Debug)]
-pub struct KernelSpec {
-    pub kernel: Kernel,
-    pub name: &'static str,
-    pub root: &'static str,
-    pub params: &'static str,
-    pub outcome: &'static str,
-    pub sample: &'static str,
-    /// The label of binding 5's buffer: what it carries for this kernel.
-    pub samples_label: &'static str,
-    pub specialized: bool,
-}
-
-/// The kernel table, in the order of [`Kernel`].
-pub const KERNELS: [KernelSpec; 5] = [
-    KernelSpec {
-        kernel: Kernel::Full,
-        name: "full",
-        root: "full_trip.wgsl",
-        params: "InstanceParams",
-        outcome: "InstanceOutcome",
-        sample: "TraceSample",
-        samples_label: "trace samples (written)",
-        specialized: true,
-    },
-    KernelSpec {
-        kernel: Kernel::Simplified,
-        name: "simplified",
-        root: "simplified_trip.wgsl",
-        params: "InstanceParams",
-        outcome: "InstanceOutcome",
-        sample: "TraceSample",
-        samples_label: "trace samples (written)",
-        specialized: true,
-    },
-    KernelSpec {
-        kernel: Kernel::StepSteer,
-        name: "step_steer",
-        root: "step_steer.wgsl",
-        params: "SteerParams",
-        outcome: "SteerOutcome",
-        sample: "TraceSample",
-        samples_label: "trace samples (written)",
-        specialized: false,
-    },
-    KernelSpec {
-        kernel: Kernel::Residual,
-        name: "residual",
-        root: "residual.wgsl",
-        params: "InstanceParams",
-        outcome: "ResidualOutcome",
-        sample: "MeasuredSample",
-        samples_label: "measured samples (read)",
-        specialized: false,
-    },
-    KernelSpec {
-        kernel: Kernel::Sensing,
-        name: "sensing",
-        root: "sensing_run.wgsl",
-        params: "SensingParams",
-        outcome: "SensingOutcome",
-        sample: "DetectorSetting",
-        samples_label: "detector settings (read)",
-        specialized: false,
-    },
-];
-
-impl Kernel {
-    pub const ALL: [Kernel; 5] = [Kernel::Full, Kernel::Simplified, Kernel::StepSteer, Kernel::Residual, Kernel::Sensing];
-    /// Its row of [`KERNELS`].
-    pub fn spec(self) -> &'static KernelSpec {
-        &KERNELS[self as usize]
-    }
-    pub fn name(self) -> &'static str {
-        self.spec().name
-    }
-    /// Its root file.
-    pub fn root(self) -> &'static str {
-        self.spec().root
-    }
-}
-
-impl From<ModelKind> for Kernel {
-    fn from(m: ModelKind) -> Self {
-        match m {
-            ModelKind::Full => Kernel::Full,
-            ModelKind::Simplified => Kernel::Simplified,
-        }
-    }
-}
 
 /// Where a file's lines start in a composed source: (file, first line), in order.
 pub type SourceMap = Vec<(String, usize)>;
@@ -205,7 +69,7 @@ pub fn compose(root: &str, files: &[(&str, &str)]) -> Result<(String, SourceMap)
 
 /// The composed source of a kernel and its source map.
 pub fn kernel_source(kernel: impl Into<Kernel>) -> (String, SourceMap) {
-    compose(kernel.into().root(), &FILES).expect("the shipped shaders compose (tests/gpu_layout.rs)")
+    compose(kernel.into().root(), FILES).expect("the shipped shaders compose (tests/gpu_layout.rs)")
 }
 
 /// Which file and line of `shaders/` a line of the composed source is.
@@ -219,7 +83,7 @@ pub fn locate(map: &SourceMap, line: usize) -> String {
 /// Parses and validates a kernel with naga; returns the module and its workgroup size.
 pub fn validate(kernel: impl Into<Kernel>) -> Result<(naga::Module, [u32; 3]), String> {
     let k: Kernel = kernel.into();
-    validate_files(k.name(), k.root(), &FILES)
+    validate_files(k.name(), k.root(), FILES)
 }
 
 /// Parses and validates the kernel of root file `root` composed from `files`;

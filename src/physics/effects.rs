@@ -358,7 +358,8 @@ impl<'de> serde::Deserialize<'de> for Effects<f64> {
 pub const EFFECT_VEC4S: usize = N_EFFECT_PARAMS.div_ceil(4);
 
 /// The effects as the kernels read them: the table's parameters in order,
-/// packed into vec4 lanes. Twin of WGSL `GpuEffects` (tests/gpu_layout.rs).
+/// packed into vec4 lanes. Twin of WGSL `GpuEffects` (its `GpuTwin` impl is
+/// in engine/layout.rs, a layer above).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable, PartialEq)]
 pub struct GpuEffects {
