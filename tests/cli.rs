@@ -108,6 +108,7 @@ fn bad_cli_values_give_a_clear_error_and_non_zero_exit() {
     fails_with(&["run"], "--speed-kmh");
     fails_with(&["tire", "--load-n", "0"], "--load-n");
     fails_with(&["critical", "--from-mps", "5", "--to-mps", "2"], "--from-mps");
+    fails_with(&["bench", "--sensing", "studies/sensing-paper.toml", "--trips", "0"], "--trips");
 }
 
 #[test]

@@ -218,6 +218,10 @@ pub struct BenchArgs {
     /// trips of this sensing study (the same trips, side by side, best of --repeat).
     #[arg(long)]
     pub sensing: Option<std::path::PathBuf>,
+    /// With --sensing: at most this many of the study's soil trips, evenly
+    /// spread over its ensemble (every k-th); all of them when not given.
+    #[arg(long)]
+    pub trips: Option<usize>,
     /// Vehicle of the soil-trip benchmark: a name known to rollmap or a vehicle file.
     #[arg(long, default_value = "scaled-suv")]
     pub vehicle: String,
@@ -255,7 +259,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     if let Some(file) = &a.sensing {
         let study = rollmap::sensing::spec::SensingStudy::load(file)?;
         let gpu = open_gpu()?;
-        let r = rollmap::sensing::bench::sensing_bench(&study, &gpu, a.repeat)?;
+        let r = rollmap::sensing::bench::sensing_bench(&study, &gpu, a.repeat, a.trips)?;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
             return Ok(());

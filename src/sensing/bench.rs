@@ -29,10 +29,17 @@ pub struct SensingBench {
     pub ratio: f64,
 }
 
-/// Runs the comparison on `backend`.
-pub fn sensing_bench(study: &SensingStudy, backend: &Backend, repeat: usize) -> Result<SensingBench> {
+/// Runs the comparison on `backend`, on every soil trip of the ensemble or
+/// on at most `max_trips` of them, evenly spread over it (every k-th).
+pub fn sensing_bench(study: &SensingStudy, backend: &Backend, repeat: usize, max_trips: Option<usize>) -> Result<SensingBench> {
+    anyhow::ensure!(max_trips != Some(0), "--trips: at least one soil trip");
     let fitted = study.with_observers(&fit_observers(study, backend)?);
-    let members: Vec<Member> = shard_members(&fitted, Shard::whole()).into_iter().filter(|m| m.condition.maneuver == "soil_trip").collect();
+    let mut members: Vec<Member> =
+        shard_members(&fitted, Shard::whole()).into_iter().filter(|m| m.condition.maneuver == "soil_trip").collect();
+    if let Some(max) = max_trips {
+        let every = members.len().div_ceil(max).max(1);
+        members = members.into_iter().step_by(every).collect();
+    }
     let refs: Vec<&Member> = members.iter().collect();
     let sensing = batch_of(&fitted, &refs);
     let trips = Batch {
