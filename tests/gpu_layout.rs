@@ -66,8 +66,11 @@ fn the_adapter_workgroup_size_reaches_every_kernel() {
 
 #[test]
 fn every_kernel_binds_the_structs_of_its_table_row() {
-    for (row, kernel) in KERNELS.iter().zip(Kernel::ALL) {
-        assert_eq!(row.kernel, kernel, "KERNELS is in the order of Kernel");
+    for (i, row) in KERNELS.iter().enumerate() {
+        // Kernel::spec indexes the table by the enum's discriminant.
+        let kernel = row.kernel;
+        assert_eq!(kernel as usize, i, "KERNELS is in the order of Kernel");
+        assert_eq!(kernel.spec().name, row.name);
         let (m, _) = validate(kernel).unwrap_or_else(|e| panic!("{e}"));
         for (binding, want) in [(2u32, row.params), (4, row.outcome), (5, row.sample)] {
             let (_, var) = m
