@@ -5,6 +5,17 @@
 use rollmap::engine::layout::*;
 use rollmap::engine::shaders::{kernel_source, validate, validate_files, Kernel, FILES, KERNELS};
 
+/// The shipped shader files with `find` replaced by `replace` in `file`
+/// (which must contain it).
+fn files_with(file: &str, find: &str, replace: &str) -> Vec<(&'static str, String)> {
+    assert!(FILES.iter().any(|(n, t)| *n == file && t.contains(find)), "{find} not in {file}");
+    FILES.iter().map(|(n, t)| (*n, if *n == file { t.replacen(find, replace, 1) } else { t.to_string() })).collect()
+}
+
+fn as_refs<'a>(files: &'a [(&'static str, String)]) -> Vec<(&'static str, &'a str)> {
+    files.iter().map(|(n, t)| (*n, t.as_str())).collect()
+}
+
 /// Every shared struct (types.wgsl) in every kernel, and each kernel's own
 /// structs (its row of the kernel table) in that kernel, against their Rust
 /// twins, whose member lists `gpu_twin!` derives from the Rust structs.
@@ -31,11 +42,8 @@ fn a_mislabelled_or_added_wgsl_member_fails_the_layout_check() {
     use rollmap::engine::kernels::step_steer::{GpuSteerOutcome, GpuSteerParams};
     use rollmap::engine::layout::GpuTwin;
     let broken = |find: &str, replace: &str, twin: fn() -> Twin| {
-        assert!(FILES.iter().any(|(n, t)| *n == "step_steer.wgsl" && t.contains(find)), "{find} not in step_steer.wgsl");
-        let files: Vec<(&str, String)> =
-            FILES.iter().map(|(n, t)| (*n, if *n == "step_steer.wgsl" { t.replacen(find, replace, 1) } else { t.to_string() })).collect();
-        let refs: Vec<(&str, &str)> = files.iter().map(|(n, t)| (*n, t.as_str())).collect();
-        let (m, _) = validate_files("step_steer", "step_steer.wgsl", &refs).unwrap_or_else(|e| panic!("{e}"));
+        let files = files_with("step_steer.wgsl", find, replace);
+        let (m, _) = validate_files("step_steer", "step_steer.wgsl", &as_refs(&files)).unwrap_or_else(|e| panic!("{e}"));
         check_twin(&m, &twin())
     };
     let swap = ("sum_ay: f32,\n    sum_ay_ground: f32,", "sum_ay_ground: f32,\n    sum_ay: f32,");
@@ -47,8 +55,6 @@ fn a_mislabelled_or_added_wgsl_member_fails_the_layout_check() {
     assert!(e.contains("SteerParams") && e.contains("pad3"), "{e}");
 }
 
-/// Each kernel's per-instance bindings hold the WGSL structs its row of the
-/// kernel table names (the Rust side sizes and labels its buffers from it).
 /// The engine builds its modules with the adapter's workgroup size (64 on a
 /// GPU, 8 on lavapipe): the prelude's constant is what sets it in every kernel.
 #[test]
@@ -64,6 +70,8 @@ fn the_adapter_workgroup_size_reaches_every_kernel() {
     assert_eq!(with_workgroup_size("fn main() {}", 8), None);
 }
 
+/// Each kernel's per-instance bindings hold the WGSL structs its row of the
+/// kernel table names (the Rust side sizes and labels its buffers from it).
 #[test]
 fn every_kernel_binds_the_structs_of_its_table_row() {
     for (i, row) in KERNELS.iter().enumerate() {
@@ -117,11 +125,9 @@ fn every_kernel_binds_what_the_rust_table_says() {
 #[test]
 fn a_broken_shader_is_reported_with_its_file_and_line() {
     let break_file = |file: &str, find: &str, replace: &str, marker: &str| {
-        let files: Vec<(&str, String)> =
-            FILES.iter().map(|(n, t)| (*n, if *n == file { t.replacen(find, replace, 1) } else { t.to_string() })).collect();
+        let files = files_with(file, find, replace);
         let line = files.iter().find(|(n, _)| *n == file).unwrap().1.lines().position(|l| l.contains(marker)).unwrap() + 1;
-        let refs: Vec<(&str, &str)> = files.iter().map(|(n, t)| (*n, t.as_str())).collect();
-        (validate_files("full", "full_trip.wgsl", &refs).map(|_| ()).unwrap_err(), line)
+        (validate_files("full", "full_trip.wgsl", &as_refs(&files)).map(|_| ()).unwrap_err(), line)
     };
     // Parse error: a missing semicolon in the soil model.
     let (e, line) = break_file("soil.wgsl", "let dz = dz_geo - z_s;", "let dz = dz_geo - z_s", "let dz = dz_geo - z_s");

@@ -113,14 +113,16 @@ impl KernelJob for ResidualBatch {
     fn launch(&self) -> Result<Launch<GpuInstanceParams, GpuResidualOutcome>, String> {
         let vp = VehicleParams::<f32>::from_file(&self.vehicle);
         let h = self.integ.dt_s;
-        let mut offsets = vec![];
-        let mut all: Vec<GpuMeasuredSample> = vec![];
+        // Every run's samples one after the other, as binding 5's bytes.
+        let (mut offsets, mut first) = (vec![], 0u32);
+        let mut samples: Vec<u8> = vec![];
         for m in &self.measured {
-            offsets.push(all.len() as u32);
-            all.extend_from_slice(m);
+            offsets.push(first);
+            first += m.len() as u32;
+            samples.extend_from_slice(bytemuck::cast_slice(m));
         }
-        if all.is_empty() {
-            all.push(GpuMeasuredSample::zeroed());
+        if samples.is_empty() {
+            samples.extend_from_slice(bytemuck::bytes_of(&GpuMeasuredSample::zeroed()));
         }
         let params = self.jobs.iter().map(|j| GpuInstanceParams::of(&j.instance, -1)).collect();
         let init = self
@@ -137,7 +139,7 @@ impl KernelJob for ResidualBatch {
             trace_every: total_steps,
             n_traced: 0,
             outcomes: Some(init),
-            binding5: Some(bytemuck::cast_slice(&all).to_vec()),
+            binding5: Some(samples),
         })
     }
 
