@@ -22,6 +22,15 @@ struct FullState {
     x_e: vec4<f32>,
     y_e: vec4<f32>,
     drive_int: f32,
+    // The compensations of the integrated states (compensated_add3/4).
+    c_pos: vec3<f32>,
+    c_vel: vec3<f32>,
+    c_q: vec4<f32>,
+    c_omega: vec3<f32>,
+    c_wz: vec4<f32>,
+    c_wz_dot: vec4<f32>,
+    c_spin: vec4<f32>,
+    c_z_s: vec4<f32>,
 }
 
 struct FullRates {
@@ -65,11 +74,13 @@ struct WheelContact {
 
 // The full state in the shared per-instance buffer (the controller integral in pos.w).
 fn load_full(s: InstanceState) -> FullState {
-    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.z_max, s.x_e, s.y_e, s.pos.w);
+    return FullState(s.pos.xyz, s.vel.xyz, s.q, s.omega.xyz, s.wz, s.wz_dot, s.spin, s.z_s, s.z_max, s.x_e, s.y_e, s.pos.w,
+        s.c_pos.xyz, s.c_vel.xyz, s.c_q, s.c_omega.xyz, s.c_wz, s.c_wz_dot, s.c_spin, s.c_z_s);
 }
 
 fn store_full(st: FullState) -> InstanceState {
-    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s, st.z_max, st.x_e, st.y_e);
+    return InstanceState(vec4<f32>(st.pos, st.drive_int), vec4<f32>(st.vel, 0.0), st.q, vec4<f32>(st.omega, 0.0), st.wz, st.wz_dot, st.spin, st.z_s, st.z_max, st.x_e, st.y_e,
+        vec4<f32>(st.c_pos, 0.0), vec4<f32>(st.c_vel, 0.0), st.c_q, vec4<f32>(st.c_omega, 0.0), st.c_wz, st.c_wz_dot, st.c_spin, st.c_z_s);
 }
 
 fn full_initial_state(speed: f32, yaw: f32) -> FullState {
@@ -88,6 +99,14 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     st.x_e = vec4<f32>(0.0);
     st.y_e = vec4<f32>(0.0);
     st.drive_int = 0.0;
+    st.c_pos = vec3<f32>(0.0);
+    st.c_vel = vec3<f32>(0.0);
+    st.c_q = vec4<f32>(0.0);
+    st.c_omega = vec3<f32>(0.0);
+    st.c_wz = vec4<f32>(0.0);
+    st.c_wz_dot = vec4<f32>(0.0);
+    st.c_spin = vec4<f32>(0.0);
+    st.c_z_s = vec4<f32>(0.0);
     return st;
 }
 
@@ -529,22 +548,7 @@ fn corrected_rates(st: FullState, r: FullRates, d0: WheelContact, d1: WheelConta
 
 fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32) -> FullRates {
     let r = full_rates(soil, *st, drv, h);
-    (*st).vel += r.acc * h;
-    (*st).omega += r.alpha * h;
-    (*st).wz_dot += r.wz_ddot * h;
-    (*st).spin += r.spin_dot * h;
-    (*st).pos += (*st).vel * h;
-    (*st).q = quat_integrate((*st).q, (*st).omega, h);
-    (*st).wz += (*st).wz_dot * h;
-    // Corner by corner as the CPU loop, written out: a loop index into the
-    // rates' arrays would put them in per-lane scratch memory on llvmpipe.
-    let zs = (*st).z_s;
-    (*st).z_s = vec4<f32>(
-        advance_deformation(zs.x, r.soil[0], h),
-        advance_deformation(zs.y, r.soil[1], h),
-        advance_deformation(zs.z, r.soil[2], h),
-        advance_deformation(zs.w, r.soil[3], h),
-    );
+    integrate_compensated(st, r, h);
     let zm = (*st).z_max;
     let zn = (*st).z_s;
     (*st).z_max = vec4<f32>(track_max_sinkage(zm.x, zn.x), track_max_sinkage(zm.y, zn.y), track_max_sinkage(zm.z, zn.z), track_max_sinkage(zm.w, zn.w));
@@ -565,6 +569,44 @@ fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32
         );
     }
     return r;
+}
+
+// full_step's updates of the bodies and of z_S as compensated sums (f32:
+// always; the CPU reference in f64 keeps the plain sums).
+fn integrate_compensated(st: ptr<function, FullState>, r: FullRates, h: f32) {
+    let v = compensated_add3((*st).vel, (*st).c_vel, r.acc * h);
+    (*st).vel = v.x;
+    (*st).c_vel = v.c;
+    let w = compensated_add3((*st).omega, (*st).c_omega, r.alpha * h);
+    (*st).omega = w.x;
+    (*st).c_omega = w.c;
+    let wd = compensated_add4((*st).wz_dot, (*st).c_wz_dot, r.wz_ddot * h);
+    (*st).wz_dot = wd.x;
+    (*st).c_wz_dot = wd.c;
+    let sp = compensated_add4((*st).spin, (*st).c_spin, r.spin_dot * h);
+    (*st).spin = sp.x;
+    (*st).c_spin = sp.c;
+    let p = compensated_add3((*st).pos, (*st).c_pos, (*st).vel * h);
+    (*st).pos = p.x;
+    (*st).c_pos = p.c;
+    let q = quat_integrate_compensated((*st).q, (*st).c_q, (*st).omega, h);
+    (*st).q = q.x;
+    (*st).c_q = q.c;
+    let wz = compensated_add4((*st).wz, (*st).c_wz, (*st).wz_dot * h);
+    (*st).wz = wz.x;
+    (*st).c_wz = wz.c;
+    // Corner by corner, written out: a loop index into the rates' arrays
+    // would put them in per-lane scratch memory on llvmpipe.
+    let dz = vec4<f32>(
+        deformation_increment(r.soil[0], h),
+        deformation_increment(r.soil[1], h),
+        deformation_increment(r.soil[2], h),
+        deformation_increment(r.soil[3], h),
+    );
+    let z = compensated_add4((*st).z_s, (*st).c_z_s, dz);
+    let on = z.x > vec4<f32>(0.0);
+    (*st).z_s = select(vec4<f32>(0.0), z.x, on);
+    (*st).c_z_s = select(vec4<f32>(0.0), z.c, on);
 }
 
 fn all_finite4(v: vec4<f32>) -> bool {

@@ -38,6 +38,48 @@ fn quat_integrate(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
     return r / length(r);
 }
 
+// Compensated (Kahan) summation x += d (rigid_body.rs `compensated_add`),
+// component by component: (x, c) after the update.
+struct Compensated3 {
+    x: vec3<f32>,
+    c: vec3<f32>,
+}
+
+struct Compensated4 {
+    x: vec4<f32>,
+    c: vec4<f32>,
+}
+
+fn compensated_add3(x: vec3<f32>, c: vec3<f32>, d: vec3<f32>) -> Compensated3 {
+    let y = d - c;
+    let t = x + y;
+    return Compensated3(t, (t - x) - y);
+}
+
+fn compensated_add4(x: vec4<f32>, c: vec4<f32>, d: vec4<f32>) -> Compensated4 {
+    let y = d - c;
+    let t = x + y;
+    return Compensated4(t, (t - x) - y);
+}
+
+// quat_integrate as a compensated update: q + q * (exp(omega h / 2) - 1),
+// cos a - 1 as -2 sin^2(a / 2), then the renormalisation -q (|q - c|^2 - 1) / 2.
+fn quat_integrate_compensated(q: vec4<f32>, c: vec4<f32>, omega: vec3<f32>, h: f32) -> Compensated4 {
+    let half = omega * (h * 0.5);
+    let a = length(half);
+    var s = 1.0;
+    var cm1 = 0.0;
+    if (a > 1e-12) {
+        let sh = sin(a * 0.5);
+        s = sin(a) / a;
+        cm1 = -2.0 * sh * sh;
+    }
+    let inc = quat_mul(q, vec4<f32>(half * s, cm1));
+    let r = compensated_add4(q, c, inc);
+    let e = (dot(r.x, r.x) - 2.0 * dot(r.x, r.c) - 1.0) * 0.5;
+    return compensated_add4(r.x, r.c, -r.x * e);
+}
+
 fn roll_angle(q: vec4<f32>) -> f32 {
     let ey = quat_rotate(q, vec3<f32>(0.0, 1.0, 0.0));
     let ez = quat_rotate(q, vec3<f32>(0.0, 0.0, 1.0));

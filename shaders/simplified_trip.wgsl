@@ -19,7 +19,7 @@ fn trip_load(s: InstanceState) -> TripState {
 
 fn trip_store(st: TripState) -> InstanceState {
     let zero = vec4<f32>(0.0);
-    return InstanceState(vec4<f32>(st.y, st.z, st.phi, 0.0), vec4<f32>(st.vy, st.vz, st.wx, st.u), zero, zero, vec4<f32>(st.wz, 0.0, 0.0), vec4<f32>(st.wz_dot, 0.0, 0.0), zero, vec4<f32>(st.z_s, st.z_max), zero, zero, zero);
+    return InstanceState(vec4<f32>(st.y, st.z, st.phi, 0.0), vec4<f32>(st.vy, st.vz, st.wx, st.u), zero, zero, vec4<f32>(st.wz, 0.0, 0.0), vec4<f32>(st.wz_dot, 0.0, 0.0), zero, vec4<f32>(st.z_s, st.z_max), zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero);
 }
 
 fn trip_step(soil: SoilParams, st: ptr<function, TripState>, h: f32) -> Observation {

@@ -78,12 +78,17 @@ fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, z_max: f
 
 // Exact step of the linear z_S mode for frozen inputs.
 fn advance_deformation(z_s: f32, c: SoilContact, h: f32) -> f32 {
+    return max(z_s + deformation_increment(c, h), 0.0);
+}
+
+// The z_S increment of one step (for the compensated update).
+fn deformation_increment(c: SoilContact, h: f32) -> f32 {
     let x = h * c.lambda;
     var gain = h;
     if (x > 1e-6) {
         gain = (1.0 - exp(-x)) / c.lambda;
     }
-    return max(z_s + c.zs_rate * gain, 0.0);
+    return c.zs_rate * gain;
 }
 
 // soil_plasticity's memory: the largest sinkage so far.

@@ -144,7 +144,8 @@ fn a_batch_above_the_binding_limit_is_split_or_refused_by_name() {
     // The error of a batch too large for its buffers (here: outcomes of 320 bytes).
     let e = rollmap::engine::gpu::check_buffer_sizes(32 * state, 90, &[("states", 90 * state, state), ("outcomes", 90 * 320, 320)])
         .unwrap_err();
-    assert!(e.contains("outcomes buffer: a batch of 90 instances") && e.contains("the largest batch that fits is 17 instances"), "{e}");
+    let fits = format!("the largest batch that fits is {} instances", 32 * state / 320);
+    assert!(e.contains("outcomes buffer: a batch of 90 instances") && e.contains(&fits), "{e}");
 }
 
 #[test]

@@ -41,3 +41,54 @@ fn quaternion_rotation_matches_its_inverse_and_stays_unit() {
     let back = rollmap::physics::rigid_body::quat_rotate_inv(&q, &quat_rotate(&q, &v));
     assert!((back - v).norm() < 1e-12);
 }
+
+/// The compensated updates of full_step in f32 (Real::COMPENSATED): a
+/// tumbling orientation integrated over 2 s stays with the f64 one where the
+/// plain f32 update drifts away from it (the GPU's state updates are these).
+#[test]
+fn compensated_f32_orientation_tracks_f64_where_the_plain_f32_update_drifts() {
+    use rollmap::physics::rigid_body::quat_integrate_compensated;
+    let h = 2.5e-4;
+    let omega64 = Vector3::new(4.0, 1.0, 2.0);
+    let omega32 = omega64.cast::<f32>();
+    let (mut q64, mut q32, mut qc) = (quat_identity::<f64>(), quat_identity::<f32>(), quat_identity::<f32>());
+    let mut c = nalgebra::Vector4::<f32>::zeros();
+    for _ in 0..(2.0 / h) as usize {
+        q64 = quat_integrate(&q64, &omega64, h);
+        q32 = quat_integrate(&q32, &omega32, h as f32);
+        quat_integrate_compensated(&mut qc, &mut c, &omega32, h as f32);
+    }
+    let err = |q: &nalgebra::Vector4<f32>| (q.cast::<f64>() - q64).norm();
+    let (plain, comp) = (err(&q32), err(&(qc - c)));
+    println!("orientation after 8000 steps, |q - q_f64|: plain f32 {plain:.2e}, compensated f32 {comp:.2e}");
+    assert!(comp < 1e-6, "compensated f32 orientation off by {comp}");
+    assert!(plain > 20.0 * comp, "plain {plain} vs compensated {comp}: the compensation is not what keeps f32 on track");
+}
+
+/// The full model's soil trip in f32 on the CPU (the GPU kernel's mirror)
+/// against f64: with the compensated state updates its roll-rate trace stays
+/// within BOUND_GYRO_RADPS of f64 up to 60 deg of roll (measured: 1.5e-3
+/// rad/s at 20 km/h, 3.7e-4 at 24 km/h; the plain f32 update, f32's
+/// COMPENSATED set false once: 5.7e-3 and 1.1e-3, and this test failed).
+/// The calibration's residual chi2 is built from such traces, at a gyro
+/// noise of 0.02 rad/s.
+#[test]
+fn full_model_soil_trip_in_f32_stays_on_the_f64_trace() {
+    use rollmap::simulation::soil_trip::{run_soil_trip, Integration, ModelKind};
+    let v = common::suv();
+    let s = common::sandbed();
+    let integ = Integration { t_end_s: 1.5, ..Integration::default() };
+    for kmh in [20.0, 24.0] {
+        let speed = kmh / 3.6;
+        let (_, a) = run_soil_trip(ModelKind::Full, &common::params::<f64>(&v), &common::soil::<f64>(&s), speed, 0.0, &integ, true);
+        let (_, b) = run_soil_trip(ModelKind::Full, &common::params::<f32>(&v), &common::soil::<f32>(&s), speed, 0.0, &integ, true);
+        // Up to 60 deg of roll (beyond it a rollover's timing, not the trip, differs).
+        let n = a.iter().take_while(|r| r.roll_deg.abs() < 60.0).count().min(b.len());
+        let d = (0..n).map(|k| (a[k].gyro_x_radps - b[k].gyro_x_radps).abs()).fold(0.0, f64::max);
+        let dphi = (0..n).map(|k| (a[k].roll_deg - b[k].roll_deg).abs()).fold(0.0, f64::max);
+        println!("{kmh} km/h, {n} samples: f32 vs f64 max |d gyro x| {d:.2e} rad/s, max |d roll| {dphi:.2e} deg");
+        assert!(d < BOUND_GYRO_RADPS, "{kmh} km/h: f32 roll rate off f64 by {d} rad/s");
+    }
+}
+
+const BOUND_GYRO_RADPS: f64 = 2.5e-3;

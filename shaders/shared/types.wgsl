@@ -149,6 +149,14 @@ struct InstanceState {
     z_max: vec4<f32>,   // largest z_S so far (soil_plasticity)
     x_e: vec4<f32>,     // contact-patch deflections (tire_relaxation)
     y_e: vec4<f32>,
+    c_pos: vec4<f32>,   // the compensations of the full model's integrated states (full.wgsl)
+    c_vel: vec4<f32>,
+    c_q: vec4<f32>,
+    c_omega: vec4<f32>,
+    c_wz: vec4<f32>,
+    c_wz_dot: vec4<f32>,
+    c_spin: vec4<f32>,
+    c_z_s: vec4<f32>,
 }
 
 // Per-instance outcome (src/simulation/soil_trip.rs Outcome), accumulated while running.

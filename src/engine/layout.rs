@@ -393,6 +393,14 @@ gpu_twin! {
         pub z_max: [f32; 4],
         pub x_e: [f32; 4],
         pub y_e: [f32; 4],
+        pub c_pos: [f32; 4],
+        pub c_vel: [f32; 4],
+        pub c_q: [f32; 4],
+        pub c_omega: [f32; 4],
+        pub c_wz: [f32; 4],
+        pub c_wz_dot: [f32; 4],
+        pub c_spin: [f32; 4],
+        pub c_z_s: [f32; 4],
     }
 }
 

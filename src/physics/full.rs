@@ -21,10 +21,13 @@ use super::implicit::{
     wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
 };
 use super::params::{Corner, VehicleParams};
-use super::rigid_body::{angular_acceleration, quat_identity, quat_integrate, quat_rotate, quat_rotate_inv, roll_angle, Quat};
+use super::rigid_body::{
+    angular_acceleration, compensated_add, compensated_add3, quat_identity, quat_integrate, quat_integrate_compensated, quat_rotate,
+    quat_rotate_inv, roll_angle, Quat,
+};
 use super::soil::{
-    advance_deformation, bulldozing_force, shear_depths, shear_force, shear_velocity_x, soil_contact, track_max_sinkage, SoilContact,
-    SoilParams,
+    advance_deformation, bulldozing_force, deformation_increment, shear_depths, shear_force, shear_velocity_x, soil_contact,
+    track_max_sinkage, SoilContact, SoilParams,
 };
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
@@ -58,6 +61,18 @@ pub struct FullState<T> {
     pub y_e: [T; 4],
     /// Integral of the speed controller's error [m] (on-road maneuvers).
     pub drive_int: T,
+    /// The compensations of the integrated states (rigid_body.rs
+    /// `compensated_add`; zero unless Real::COMPENSATED): what the rounded
+    /// sums of pos, vel, q, omega, the wheel travel, its rate, the spin and
+    /// z_S added in excess.
+    pub c_pos: Vector3<T>,
+    pub c_vel: Vector3<T>,
+    pub c_q: Quat<T>,
+    pub c_omega: Vector3<T>,
+    pub c_wz: [T; 4],
+    pub c_wz_dot: [T; 4],
+    pub c_spin: [T; 4],
+    pub c_z_s: [T; 4],
 }
 
 /// Accelerations and first-order rates of one evaluation.
@@ -188,6 +203,14 @@ pub fn full_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T) -> Fu
         x_e: [T::zero(); 4],
         y_e: [T::zero(); 4],
         drive_int: T::zero(),
+        c_pos: Vector3::zeros(),
+        c_vel: Vector3::zeros(),
+        c_q: Quat::zeros(),
+        c_omega: Vector3::zeros(),
+        c_wz: [T::zero(); 4],
+        c_wz_dot: [T::zero(); 4],
+        c_spin: [T::zero(); 4],
+        c_z_s: [T::zero(); 4],
     }
 }
 
@@ -692,20 +715,27 @@ pub fn travel_correction<T: Real>(
 
 /// One step of the integrator (docs/model.md "Integration"): semi-implicit Euler
 /// for the bodies (velocities first, then positions; the quaternion by the
-/// exponential map), linearly-implicit Euler for the soil deformation.
+/// exponential map), linearly-implicit Euler for the soil deformation. In f32
+/// (the GPU and its CPU mirror) the integrated states are compensated sums.
 pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     let r = full_rates(p, soil, st, drv, h);
-    st.vel += r.acc * h;
-    st.omega += r.alpha * h;
-    for i in 0..4 {
-        st.wz_dot[i] += r.wz_ddot[i] * h;
-        st.spin[i] += r.spin_dot[i] * h;
+    if T::COMPENSATED {
+        integrate_compensated(st, &r, h);
+    } else {
+        st.vel += r.acc * h;
+        st.omega += r.alpha * h;
+        for i in 0..4 {
+            st.wz_dot[i] += r.wz_ddot[i] * h;
+            st.spin[i] += r.spin_dot[i] * h;
+        }
+        st.pos += st.vel * h;
+        st.q = quat_integrate(&st.q, &st.omega, h);
+        for i in 0..4 {
+            st.wz[i] += st.wz_dot[i] * h;
+            st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
+        }
     }
-    st.pos += st.vel * h;
-    st.q = quat_integrate(&st.q, &st.omega, h);
     for i in 0..4 {
-        st.wz[i] += st.wz_dot[i] * h;
-        st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
         st.z_max[i] = track_max_sinkage(st.z_max[i], st.z_s[i]);
         if soil.effects.c_patch_npm != T::zero() {
             let rx = &r.relax[i];
@@ -714,6 +744,27 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
         }
     }
     r
+}
+
+/// full_step's updates of the bodies and of z_S as compensated sums (the
+/// same updates in the same order; z_S kept non-negative, its compensation
+/// cleared where it is clamped).
+pub fn integrate_compensated<T: Real>(st: &mut FullState<T>, r: &FullRates<T>, h: T) {
+    compensated_add3(&mut st.vel, &mut st.c_vel, &(r.acc * h));
+    compensated_add3(&mut st.omega, &mut st.c_omega, &(r.alpha * h));
+    for i in 0..4 {
+        (st.wz_dot[i], st.c_wz_dot[i]) = compensated_add(st.wz_dot[i], st.c_wz_dot[i], r.wz_ddot[i] * h);
+        (st.spin[i], st.c_spin[i]) = compensated_add(st.spin[i], st.c_spin[i], r.spin_dot[i] * h);
+    }
+    let dp = st.vel * h;
+    compensated_add3(&mut st.pos, &mut st.c_pos, &dp);
+    let omega = st.omega;
+    quat_integrate_compensated(&mut st.q, &mut st.c_q, &omega, h);
+    for i in 0..4 {
+        (st.wz[i], st.c_wz[i]) = compensated_add(st.wz[i], st.c_wz[i], st.wz_dot[i] * h);
+        let (z, c) = compensated_add(st.z_s[i], st.c_z_s[i], deformation_increment(&r.soil[i], h));
+        (st.z_s[i], st.c_z_s[i]) = if z > T::zero() { (z, c) } else { (T::zero(), T::zero()) };
+    }
 }
 
 /// Outputs of the state: roll angle, sensors (docs/model.md "Sensors"), bounds check.

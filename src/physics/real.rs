@@ -11,9 +11,17 @@ pub trait Real: RealField + Copy + Default + std::fmt::Debug {
     fn f64(self) -> f64;
     /// Whether the value is finite (neither NaN nor infinite).
     fn finite(self) -> bool;
+    /// Whether the integrator's state updates carry a compensation term
+    /// (rigid_body.rs `compensated_add`): in f32, a state of order 1 plus an
+    /// increment of order 1e-3 loses the increment's low bits at every step,
+    /// and over 10^4 steps that, not the forces, is what set the GPU's
+    /// residual chi2 apart from f64 (docs/gpu-engine.md "Precision"). In f64
+    /// the plain update is kept, so its results stay what they were.
+    const COMPENSATED: bool;
 }
 
 impl Real for f32 {
+    const COMPENSATED: bool = true;
     #[inline(always)]
     fn c(x: f64) -> Self {
         x as f32
@@ -29,6 +37,7 @@ impl Real for f32 {
 }
 
 impl Real for f64 {
+    const COMPENSATED: bool = false;
     #[inline(always)]
     fn c(x: f64) -> Self {
         x

@@ -50,6 +50,52 @@ pub fn quat_integrate<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T>
     r / r.norm()
 }
 
+/// Compensated (Kahan) summation of one state update x += d: the running
+/// compensation `c` holds what the last rounded sums added in excess, and is
+/// taken off the next increment, so that over many steps the state keeps
+/// the increments' low bits instead of losing them step by step. Returns
+/// (x, c) after the update.
+#[inline]
+pub fn compensated_add<T: Real>(x: T, c: T, d: T) -> (T, T) {
+    let y = d - c;
+    let t = x + y;
+    (t, (t - x) - y)
+}
+
+/// [`compensated_add`] component by component.
+#[inline]
+pub fn compensated_add3<T: Real>(x: &mut Vector3<T>, c: &mut Vector3<T>, d: &Vector3<T>) {
+    for k in 0..3 {
+        (x[k], c[k]) = compensated_add(x[k], c[k], d[k]);
+    }
+}
+
+/// [`quat_integrate`] as a compensated update: q * exp(omega h / 2) written
+/// as q + q * (exp(omega h / 2) - 1) (the scalar part's cos a - 1 as
+/// -2 sin^2(a / 2), without cancellation), added to q with its compensation
+/// `c`; the renormalisation too, as the increment -q (|q|^2 - 1) / 2.
+#[inline]
+pub fn quat_integrate_compensated<T: Real>(q: &mut Quat<T>, c: &mut Quat<T>, omega: &Vector3<T>, h: T) {
+    let half = omega * (h * T::c(0.5));
+    let a = half.norm();
+    let (s, cm1) = if a > T::c(1e-12) {
+        let sh = (a * T::c(0.5)).sin();
+        (a.sin() / a, -T::c(2.0) * sh * sh)
+    } else {
+        (T::one(), T::zero())
+    };
+    let inc = quat_mul(q, &Vector4::new(half.x * s, half.y * s, half.z * s, cm1));
+    for k in 0..4 {
+        (q[k], c[k]) = compensated_add(q[k], c[k], inc[k]);
+    }
+    // |q|^2 of the compensated value q - c, to first order in c.
+    let e = (q.norm_squared() - T::c(2.0) * q.dot(c) - T::one()) * T::c(0.5);
+    let qq = *q;
+    for k in 0..4 {
+        (q[k], c[k]) = compensated_add(q[k], c[k], -qq[k] * e);
+    }
+}
+
 /// Rotation about the ground Z axis by psi (the yaw orientation).
 pub fn quat_from_yaw<T: Real>(psi: T) -> Quat<T> {
     let h = psi * T::c(0.5);

@@ -140,9 +140,16 @@ pub fn soil_contact<T: Real>(soil: &SoilParams<T>, a1: T, a2: T, d_z: T, z_s: T,
 /// h f / (1 + h lambda) of docs/model.md to first order, without its O(h) lag).
 #[inline]
 pub fn advance_deformation<T: Real>(z_s: T, c: &SoilContact<T>, h: T) -> T {
+    (z_s + deformation_increment(c, h)).max(T::zero())
+}
+
+/// The z_S increment of one step, f (1 - exp(-h lambda)) / lambda
+/// (advance_deformation's, for the compensated update).
+#[inline]
+pub fn deformation_increment<T: Real>(c: &SoilContact<T>, h: T) -> T {
     let x = h * c.lambda;
     let gain = if x > T::c(1e-6) { (T::one() - (-x).exp()) / c.lambda } else { h };
-    (z_s + c.zs_rate * gain).max(T::zero())
+    c.zs_rate * gain
 }
 
 /// soil_plasticity's memory: the largest sinkage so far.
