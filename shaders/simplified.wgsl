@@ -20,6 +20,12 @@ struct SimplifiedState {
     z_max: vec2<f32>,
     wz: vec2<f32>,
     wz_dot: vec2<f32>,
+    // The compensations of the integrated states (compensated_add3/4):
+    // of (y, z, phi), (vy, vz, wx, u), and (wz, wz_dot) and (z_S, -).
+    c_pos: vec3<f32>,
+    c_vel: vec4<f32>,
+    c_w: vec4<f32>,
+    c_z_s: vec2<f32>,
 }
 
 struct SimplifiedRates {
@@ -58,7 +64,7 @@ fn side_centre(st: SimplifiedState, j: u32) -> vec2<f32> {
 }
 
 fn simplified_initial_state(speed: f32, yaw: f32) -> SimplifiedState {
-    return SimplifiedState(0.0, vehicle.chassis_cog_height, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0));
+    return SimplifiedState(0.0, vehicle.chassis_cog_height, 0.0, -speed * cos(yaw), 0.0, 0.0, speed * sin(yaw), vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(side_z0(0u), side_z0(1u)), vec2<f32>(0.0), vec3<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec2<f32>(0.0));
 }
 
 fn side_suspension_force(st: SimplifiedState, j: u32) -> f32 {
@@ -319,18 +325,34 @@ fn predict_plane_change(st: SimplifiedState, left: SideContact, right: SideConta
 
 fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32) -> SimplifiedRates {
     let r = simplified_rates(soil, *st, h);
-    (*st).u += r.ax * h;
-    (*st).vy += r.ay * h;
-    (*st).vz += r.az * h;
-    (*st).wx += r.alpha * h;
-    (*st).wz_dot += r.wz_ddot * h;
-    (*st).y += (*st).vy * h;
-    (*st).z += (*st).vz * h;
-    (*st).phi += (*st).wx * h;
-    (*st).wz += (*st).wz_dot * h;
-    (*st).z_s = vec2<f32>(advance_deformation((*st).z_s.x, r.soil[0], h), advance_deformation((*st).z_s.y, r.soil[1], h));
+    simplified_integrate_compensated(st, r, h);
     (*st).z_max = vec2<f32>(track_max_sinkage((*st).z_max.x, (*st).z_s.x), track_max_sinkage((*st).z_max.y, (*st).z_s.y));
     return r;
+}
+
+// simplified_step's updates as compensated sums (f32: always).
+fn simplified_integrate_compensated(st: ptr<function, SimplifiedState>, r: SimplifiedRates, h: f32) {
+    let v = compensated_add4(vec4<f32>((*st).vy, (*st).vz, (*st).wx, (*st).u), (*st).c_vel, vec4<f32>(r.ay, r.az, r.alpha, r.ax) * h);
+    (*st).vy = v.x.x;
+    (*st).vz = v.x.y;
+    (*st).wx = v.x.z;
+    (*st).u = v.x.w;
+    (*st).c_vel = v.c;
+    let wd = compensated_add4(vec4<f32>((*st).wz_dot, 0.0, 0.0), vec4<f32>((*st).c_w.zw, 0.0, 0.0), vec4<f32>(r.wz_ddot * h, 0.0, 0.0));
+    (*st).wz_dot = wd.x.xy;
+    let p = compensated_add3(vec3<f32>((*st).y, (*st).z, (*st).phi), (*st).c_pos, vec3<f32>((*st).vy, (*st).vz, (*st).wx) * h);
+    (*st).y = p.x.x;
+    (*st).z = p.x.y;
+    (*st).phi = p.x.z;
+    (*st).c_pos = p.c;
+    let w = compensated_add4(vec4<f32>((*st).wz, 0.0, 0.0), vec4<f32>((*st).c_w.xy, 0.0, 0.0), vec4<f32>((*st).wz_dot * h, 0.0, 0.0));
+    (*st).wz = w.x.xy;
+    (*st).c_w = vec4<f32>(w.c.xy, wd.c.xy);
+    let dz = vec4<f32>(deformation_increment(r.soil[0], h), deformation_increment(r.soil[1], h), 0.0, 0.0);
+    let z = compensated_add4(vec4<f32>((*st).z_s, 0.0, 0.0), vec4<f32>((*st).c_z_s, 0.0, 0.0), dz);
+    let on = z.x.xy > vec2<f32>(0.0);
+    (*st).z_s = select(vec2<f32>(0.0), z.x.xy, on);
+    (*st).c_z_s = select(vec2<f32>(0.0), z.c.xy, on);
 }
 
 fn simplified_observe(st: SimplifiedState, r: SimplifiedRates) -> Observation {

@@ -65,29 +65,30 @@ fn compensated_f32_orientation_tracks_f64_where_the_plain_f32_update_drifts() {
     assert!(plain > 20.0 * comp, "plain {plain} vs compensated {comp}: the compensation is not what keeps f32 on track");
 }
 
-/// The full model's soil trip in f32 on the CPU (the GPU kernel's mirror)
-/// against f64: with the compensated state updates its roll-rate trace stays
-/// within BOUND_GYRO_RADPS of f64 up to 60 deg of roll (measured: 1.5e-3
-/// rad/s at 20 km/h, 3.7e-4 at 24 km/h; the plain f32 update, f32's
-/// COMPENSATED set false once: 5.7e-3 and 1.1e-3, and this test failed).
+/// Both models' soil trip in f32 on the CPU (the GPU kernels' mirror)
+/// against f64: with the compensated state updates the roll-rate trace
+/// stays within BOUND_GYRO_RADPS of f64 up to 60 deg of roll (measured: full
+/// 1.5e-3 rad/s at 20 km/h, 3.7e-4 at 24 km/h, simplified 1.7e-3 and
+/// 4.2e-4; the plain f32 update, f32's COMPENSATED set false once: full
+/// 5.7e-3 and 1.1e-3, simplified 6.6e-3 and 1.7e-3, and this test failed).
 /// The calibration's residual chi2 is built from such traces, at a gyro
 /// noise of 0.02 rad/s.
 #[test]
-fn full_model_soil_trip_in_f32_stays_on_the_f64_trace() {
+fn soil_trips_in_f32_stay_on_the_f64_trace() {
     use rollmap::simulation::soil_trip::{run_soil_trip, Integration, ModelKind};
     let v = common::suv();
     let s = common::sandbed();
     let integ = Integration { t_end_s: 1.5, ..Integration::default() };
-    for kmh in [20.0, 24.0] {
+    for (model, kmh) in [(ModelKind::Full, 20.0), (ModelKind::Full, 24.0), (ModelKind::Simplified, 20.0), (ModelKind::Simplified, 24.0)] {
         let speed = kmh / 3.6;
-        let (_, a) = run_soil_trip(ModelKind::Full, &common::params::<f64>(&v), &common::soil::<f64>(&s), speed, 0.0, &integ, true);
-        let (_, b) = run_soil_trip(ModelKind::Full, &common::params::<f32>(&v), &common::soil::<f32>(&s), speed, 0.0, &integ, true);
+        let (_, a) = run_soil_trip(model, &common::params::<f64>(&v), &common::soil::<f64>(&s), speed, 0.0, &integ, true);
+        let (_, b) = run_soil_trip(model, &common::params::<f32>(&v), &common::soil::<f32>(&s), speed, 0.0, &integ, true);
         // Up to 60 deg of roll (beyond it a rollover's timing, not the trip, differs).
         let n = a.iter().take_while(|r| r.roll_deg.abs() < 60.0).count().min(b.len());
         let d = (0..n).map(|k| (a[k].gyro_x_radps - b[k].gyro_x_radps).abs()).fold(0.0, f64::max);
         let dphi = (0..n).map(|k| (a[k].roll_deg - b[k].roll_deg).abs()).fold(0.0, f64::max);
-        println!("{kmh} km/h, {n} samples: f32 vs f64 max |d gyro x| {d:.2e} rad/s, max |d roll| {dphi:.2e} deg");
-        assert!(d < BOUND_GYRO_RADPS, "{kmh} km/h: f32 roll rate off f64 by {d} rad/s");
+        println!("{model:?} {kmh} km/h, {n} samples: f32 vs f64 max |d gyro x| {d:.2e} rad/s, max |d roll| {dphi:.2e} deg");
+        assert!(d < BOUND_GYRO_RADPS, "{model:?} {kmh} km/h: f32 roll rate off f64 by {d} rad/s");
     }
 }
 

@@ -20,9 +20,10 @@ use super::implicit::{
     wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
 };
 use super::params::VehicleParams;
+use super::rigid_body::compensated_add;
 use super::soil::{
-    advance_deformation, bulldozing_force, shear_depths, shear_force, shear_velocity_x, soil_contact, track_max_sinkage, SoilContact,
-    SoilParams,
+    advance_deformation, bulldozing_force, deformation_increment, shear_depths, shear_force, shear_velocity_x, soil_contact,
+    track_max_sinkage, SoilContact, SoilParams,
 };
 use super::tmeasy::{curve_at_load, lateral_force, rolling_resistance};
 use super::Observation;
@@ -50,6 +51,14 @@ pub struct SimplifiedState<T> {
     /// Wheel-pair centre z in the chassis frame [m] and its rate, per side.
     pub wz: [T; 2],
     pub wz_dot: [T; 2],
+    /// The compensations of the integrated states (rigid_body.rs
+    /// `compensated_add`; zero unless Real::COMPENSATED): of (y, z, phi), of
+    /// (vy, vz, wx, u), of the travel, its rate and z_S.
+    pub c_pos: [T; 3],
+    pub c_vel: [T; 4],
+    pub c_wz: [T; 2],
+    pub c_wz_dot: [T; 2],
+    pub c_z_s: [T; 2],
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -115,6 +124,11 @@ pub fn simplified_initial_state<T: Real>(p: &VehicleParams<T>, speed: T, yaw: T)
         z_max: [T::zero(); 2],
         wz: [side_z0(p, 0), side_z0(p, 1)],
         wz_dot: [T::zero(); 2],
+        c_pos: [T::zero(); 3],
+        c_vel: [T::zero(); 4],
+        c_wz: [T::zero(); 2],
+        c_wz_dot: [T::zero(); 2],
+        c_z_s: [T::zero(); 2],
     }
 }
 
@@ -481,22 +495,48 @@ pub fn predict_plane_change<T: Real>(
 /// The same integrator as the full model: semi-implicit Euler, linearly-implicit soil.
 pub fn simplified_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
     let r = simplified_rates(p, soil, st, h);
-    st.u += r.ax * h;
-    st.vy += r.ay * h;
-    st.vz += r.az * h;
-    st.wx += r.alpha * h;
-    for j in 0..2 {
-        st.wz_dot[j] += r.wz_ddot[j] * h;
+    if T::COMPENSATED {
+        simplified_integrate_compensated(st, &r, h);
+    } else {
+        st.u += r.ax * h;
+        st.vy += r.ay * h;
+        st.vz += r.az * h;
+        st.wx += r.alpha * h;
+        for j in 0..2 {
+            st.wz_dot[j] += r.wz_ddot[j] * h;
+        }
+        st.y += st.vy * h;
+        st.z += st.vz * h;
+        st.phi += st.wx * h;
+        for j in 0..2 {
+            st.wz[j] += st.wz_dot[j] * h;
+            st.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], h);
+        }
     }
-    st.y += st.vy * h;
-    st.z += st.vz * h;
-    st.phi += st.wx * h;
     for j in 0..2 {
-        st.wz[j] += st.wz_dot[j] * h;
-        st.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], h);
         st.z_max[j] = track_max_sinkage(st.z_max[j], st.z_s[j]);
     }
     r
+}
+
+/// simplified_step's updates as compensated sums (full.rs
+/// `integrate_compensated`; the same updates in the same order).
+pub fn simplified_integrate_compensated<T: Real>(st: &mut SimplifiedState<T>, r: &SimplifiedRates<T>, h: T) {
+    (st.vy, st.c_vel[0]) = compensated_add(st.vy, st.c_vel[0], r.ay * h);
+    (st.vz, st.c_vel[1]) = compensated_add(st.vz, st.c_vel[1], r.az * h);
+    (st.wx, st.c_vel[2]) = compensated_add(st.wx, st.c_vel[2], r.alpha * h);
+    (st.u, st.c_vel[3]) = compensated_add(st.u, st.c_vel[3], r.ax * h);
+    for j in 0..2 {
+        (st.wz_dot[j], st.c_wz_dot[j]) = compensated_add(st.wz_dot[j], st.c_wz_dot[j], r.wz_ddot[j] * h);
+    }
+    (st.y, st.c_pos[0]) = compensated_add(st.y, st.c_pos[0], st.vy * h);
+    (st.z, st.c_pos[1]) = compensated_add(st.z, st.c_pos[1], st.vz * h);
+    (st.phi, st.c_pos[2]) = compensated_add(st.phi, st.c_pos[2], st.wx * h);
+    for j in 0..2 {
+        (st.wz[j], st.c_wz[j]) = compensated_add(st.wz[j], st.c_wz[j], st.wz_dot[j] * h);
+        let (z, c) = compensated_add(st.z_s[j], st.c_z_s[j], deformation_increment(&r.soil[j], h));
+        (st.z_s[j], st.c_z_s[j]) = if z > T::zero() { (z, c) } else { (T::zero(), T::zero()) };
+    }
 }
 
 pub fn simplified_observe<T: Real>(p: &VehicleParams<T>, st: &SimplifiedState<T>, r: &SimplifiedRates<T>) -> Observation<T> {
