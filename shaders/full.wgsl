@@ -99,14 +99,7 @@ fn full_initial_state(speed: f32, yaw: f32) -> FullState {
     st.x_e = vec4<f32>(0.0);
     st.y_e = vec4<f32>(0.0);
     st.drive_int = 0.0;
-    st.c_pos = vec3<f32>(0.0);
-    st.c_vel = vec3<f32>(0.0);
-    st.c_q = vec4<f32>(0.0);
-    st.c_omega = vec3<f32>(0.0);
-    st.c_wz = vec4<f32>(0.0);
-    st.c_wz_dot = vec4<f32>(0.0);
-    st.c_spin = vec4<f32>(0.0);
-    st.c_z_s = vec4<f32>(0.0);
+    // The compensations start at zero: `var st` is zero-initialised.
     return st;
 }
 

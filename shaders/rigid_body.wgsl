@@ -25,19 +25,6 @@ fn quat_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
     );
 }
 
-fn quat_integrate(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
-    let half = omega * (h * 0.5);
-    let a = length(half);
-    var s = 1.0;
-    var c = 1.0;
-    if (a > 1e-12) {
-        s = sin(a) / a;
-        c = cos(a);
-    }
-    let r = quat_mul(q, vec4<f32>(half * s, c));
-    return r / length(r);
-}
-
 // Compensated (Kahan) summation x += d (rigid_body.rs `compensated_add`),
 // component by component: (x, c) after the update.
 struct Compensated3 {

@@ -76,12 +76,9 @@ fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, z_max: f
     return SoilContact(fz, dz, zs_rate, (sp.y + c_z) / (soil.d_s + d_z));
 }
 
-// Exact step of the linear z_S mode for frozen inputs.
-fn advance_deformation(z_s: f32, c: SoilContact, h: f32) -> f32 {
-    return max(z_s + deformation_increment(c, h), 0.0);
-}
-
-// The z_S increment of one step (for the compensated update).
+// The z_S increment of one step: the exact step of the linear z_S mode for
+// frozen inputs (soil.rs; its advance_deformation is the f64 reference's
+// plain update and has no twin here).
 fn deformation_increment(c: SoilContact, h: f32) -> f32 {
     let x = h * c.lambda;
     var gain = h;

@@ -15,7 +15,7 @@ pub trait Real: RealField + Copy + Default + std::fmt::Debug {
     /// (rigid_body.rs `compensated_add`): in f32, a state of order 1 plus an
     /// increment of order 1e-3 loses the increment's low bits at every step,
     /// and over 10^4 steps that, not the forces, is what set the GPU's
-    /// residual chi2 apart from f64 (docs/gpu-engine.md "Precision"). In f64
+    /// residual chi2 apart from f64 (docs/model.md "Integration"). In f64
     /// the plain update is kept, so its results stay what they were.
     const COMPENSATED: bool;
 }

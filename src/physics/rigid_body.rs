@@ -39,7 +39,8 @@ pub fn quat_mul<T: Real>(a: &Quat<T>, b: &Quat<T>) -> Quat<T> {
 }
 
 /// Orientation update by the exponential map of a chassis-frame angular
-/// velocity over one step: q <- q * exp(omega h / 2), renormalised.
+/// velocity over one step: q <- q * exp(omega h / 2), renormalised (the
+/// f64 reference's plain update; the WGSL has only the compensated one).
 #[inline]
 pub fn quat_integrate<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
     let half = omega * (h * T::c(0.5));
