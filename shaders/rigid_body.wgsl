@@ -26,7 +26,12 @@ fn quat_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
 }
 
 // Compensated (Kahan) summation x += d (rigid_body.rs `compensated_add`),
-// component by component: (x, c) after the update.
+// component by component: (x, c) after the update. The sum t passes through
+// `opaque3/4` (bit-or with control.exact_zero, 0 at run time): a shader
+// compiler that sees t = x + y folds (t - x) - y to 0 (Mesa's does, so the
+// compensation was lost on lavapipe; tests/gpu_crosscheck.rs
+// `gpu_soil_trips_stay_on_the_f64_trace` fails then), and WGSL cannot mark
+// an operation exact.
 struct Compensated3 {
     x: vec3<f32>,
     c: vec3<f32>,
@@ -37,15 +42,23 @@ struct Compensated4 {
     c: vec4<f32>,
 }
 
+fn opaque3(v: vec3<f32>) -> vec3<f32> {
+    return bitcast<vec3<f32>>(bitcast<vec3<u32>>(v) | vec3<u32>(control.exact_zero));
+}
+
+fn opaque4(v: vec4<f32>) -> vec4<f32> {
+    return bitcast<vec4<f32>>(bitcast<vec4<u32>>(v) | vec4<u32>(control.exact_zero));
+}
+
 fn compensated_add3(x: vec3<f32>, c: vec3<f32>, d: vec3<f32>) -> Compensated3 {
     let y = d - c;
-    let t = x + y;
+    let t = opaque3(x + y);
     return Compensated3(t, (t - x) - y);
 }
 
 fn compensated_add4(x: vec4<f32>, c: vec4<f32>, d: vec4<f32>) -> Compensated4 {
     let y = d - c;
-    let t = x + y;
+    let t = opaque4(x + y);
     return Compensated4(t, (t - x) - y);
 }
 

@@ -116,6 +116,12 @@ struct Control {
     steps_this_dispatch: u32,
     total_steps: u32,
     trace_every: u32,
+    // Always 0, read at run time so that the compiler cannot fold the
+    // compensated sums (rigid_body.wgsl `opaque3/4`).
+    exact_zero: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 // Per-instance inputs (a cell of the study grid).

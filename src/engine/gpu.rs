@@ -581,7 +581,16 @@ impl GpuEngine {
         let mut outcomes: Vec<O>;
         loop {
             let steps = chunk.min(total_steps - done_steps);
-            let control = GpuControl { n_instances: n as u32, steps_this_dispatch: steps, total_steps, trace_every };
+            let control = GpuControl {
+                n_instances: n as u32,
+                steps_this_dispatch: steps,
+                total_steps,
+                trace_every,
+                exact_zero: 0,
+                pad0: 0,
+                pad1: 0,
+                pad2: 0,
+            };
             self.queue.write_buffer(&control_buf, 0, bytemuck::bytes_of(&control));
             let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
             let mut enc = d.create_command_encoder(&Default::default());

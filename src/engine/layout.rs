@@ -331,6 +331,12 @@ gpu_twin! {
         pub steps_this_dispatch: u32,
         pub total_steps: u32,
         pub trace_every: u32,
+        /// Always 0: ORed into the WGSL compensated sums so that the shader
+        /// compiler cannot fold them (shaders/rigid_body.wgsl `opaque3/4`).
+        pub exact_zero: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+        pub pad2: u32,
     }
 }
 
