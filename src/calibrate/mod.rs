@@ -151,6 +151,12 @@ impl Calibration {
     }
 }
 
+/// The systematic part of an RMS roll-rate error `rms` [rad/s]: what is
+/// above the gyro noise `sigma`, sqrt(rms^2 - sigma^2) (0 where below it).
+pub fn systematic(rms: f64, sigma: f64) -> f64 {
+    (rms * rms - sigma * sigma).max(0.0).sqrt()
+}
+
 pub fn rms_roll_rate(c: &Calibrated) -> f64 {
     let runs = &c.fit.runs;
     (runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / runs.len().max(1) as f64).sqrt()

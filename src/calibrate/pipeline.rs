@@ -16,19 +16,26 @@ use super::nuisance::{keep_nuisance, lm_only, mount_rounds, nuisances_again, tri
 use super::objective::Problem;
 use super::search::{calibrate, calibrate_or_stop, polish_from, Calibrated, StopRule};
 use super::space::{families, unit_of, Budget, Family};
-use super::{adequacy, posterior, rms_roll_rate, selection, Calibration, CandidateScore, Stage};
+use super::{adequacy, posterior, rms_roll_rate, selection, systematic, Calibration, CandidateScore, Stage};
 use super::{MIN_ROLL_RATE_IMPROVEMENT, MIN_SYSTEMATIC_EXPLAINED};
 use crate::engine::Backend;
 use serde::{Deserialize, Serialize};
 
 /// An effect family whose global and local stages and a Levenberg-Marquardt
-/// descent did not cut the baseline's chi2 by this share, or its RMS
-/// roll-rate error by EARLY_STOP_IMPROVEMENT, is not polished (when the
-/// baseline matches every outcome): acceptance asks for 20 % less RMS
-/// roll-rate error (MIN_ROLL_RATE_IMPROVEMENT).
+/// descent did not cut the baseline's chi2 by this share, its RMS
+/// roll-rate error by EARLY_STOP_IMPROVEMENT, or its systematic roll-rate
+/// error (the part above the gyro noise) by EARLY_STOP_EXPLAINED, is not
+/// polished (when the baseline matches every outcome): acceptance asks for
+/// 20 % less RMS roll-rate error (MIN_ROLL_RATE_IMPROVEMENT) and half of
+/// the systematic error removed (MIN_SYSTEMATIC_EXPLAINED).
 pub const EARLY_STOP_SHARE: f64 = 0.05;
 /// Half of what acceptance asks.
 pub const EARLY_STOP_IMPROVEMENT: f64 = 0.5 * MIN_ROLL_RATE_IMPROVEMENT;
+/// Half of what acceptance asks. On the effect series of
+/// tests/calibration_effects.rs the family of the effect in the data had
+/// removed 55-100 % of the systematic error by then, the wrong families that
+/// went on to the polish 10-16 % (and none passed acceptance after it).
+pub const EARLY_STOP_EXPLAINED: f64 = 0.5 * MIN_SYSTEMATIC_EXPLAINED;
 
 /// How long a stage took.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -141,12 +148,15 @@ fn nuisance(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()> {
 /// baseline optimum (effect off), so that a nested family never does worse.
 fn effect_search(st: &mut State, progress: &dyn Fn(Stage), total: usize) -> anyhow::Result<()> {
     // With every outcome matched, an effect must cut the error; one that has
-    // not cut the chi2 by EARLY_STOP_SHARE and the RMS roll-rate error by
-    // EARLY_STOP_IMPROVEMENT after the global and local stages and a descent
-    // is not polished (it could not pass the acceptance rule).
+    // not cut the chi2 by EARLY_STOP_SHARE, the RMS roll-rate error by
+    // EARLY_STOP_IMPROVEMENT and its systematic part by EARLY_STOP_EXPLAINED
+    // after the global and local stages and a descent is not polished (it
+    // could not pass the acceptance rule).
+    let base_rms = rms_roll_rate(&st.cal.baseline);
     let stop = (Problem::outcome_mismatches(&st.cal.baseline.fit) == 0).then_some(StopRule {
         chi2_below: st.cal.baseline.fit.objective * (1.0 - EARLY_STOP_SHARE),
-        rms_roll_rate_below: rms_roll_rate(&st.cal.baseline) * (1.0 - EARLY_STOP_IMPROVEMENT),
+        rms_roll_rate_below: base_rms * (1.0 - EARLY_STOP_IMPROVEMENT),
+        systematic_below: systematic(base_rms, st.problem.sigma[0]) * (1.0 - EARLY_STOP_EXPLAINED),
     });
     for (n, &k) in st.library.iter().enumerate() {
         let fam = &st.families[k];
@@ -176,7 +186,7 @@ fn score(
     let extra = fam.params.len() - base_fam.params.len();
     let gain = selection::tempered_gain(baseline.fit.objective, c.fit.objective, extra, baseline.fit.samples, &t);
     let improvement = 1.0 - rms / base_rms.max(1e-12);
-    let excess = |r: f64| (r * r - problem.sigma[0] * problem.sigma[0]).max(0.0).sqrt();
+    let excess = |r: f64| systematic(r, problem.sigma[0]);
     let explained = if excess(base_rms) > 0.0 { 1.0 - excess(rms) / excess(base_rms) } else { 0.0 };
     // Fixing a rollover outcome the baseline gets wrong is evidence in
     // itself (the paper's case: the no-rollover run); otherwise the error must fall.

@@ -133,12 +133,15 @@ pub fn calibrate(
 
 /// When a family is not worth polishing: after the global and local stages
 /// and a Levenberg-Marquardt descent from their best two points, its best
-/// point's chi2 is not below `chi2_below`, or its RMS roll-rate error (over
-/// the compared window, all runs) not below `rms_roll_rate_below` [rad/s].
+/// point's chi2 is not below `chi2_below`, its RMS roll-rate error (over
+/// the compared window, all runs) not below `rms_roll_rate_below` [rad/s],
+/// or that error's systematic part (above the gyro noise,
+/// calibrate/mod.rs `systematic`) not below `systematic_below` [rad/s].
 #[derive(Clone, Copy, Debug)]
 pub struct StopRule {
     pub chi2_below: f64,
     pub rms_roll_rate_below: f64,
+    pub systematic_below: f64,
 }
 
 /// [`calibrate`], stopped before the Nelder-Mead polish (the costly CPU
@@ -262,7 +265,7 @@ pub fn calibrate_or_stop(
                 evaluations += 1;
                 let n = fit.runs.len().max(1) as f64;
                 let rms = (fit.runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / n).sqrt();
-                rms.is_nan() || rms >= rule.rms_roll_rate_below
+                rms.is_nan() || rms >= rule.rms_roll_rate_below || super::systematic(rms, problem.sigma[0]) >= rule.systematic_below
             }
         };
         lap("descent", &mut phase_s);
