@@ -96,6 +96,7 @@ pub struct ModelReport {
     pub gpu_vs_cpu_f32: Agreement,
     pub cpu_f32_vs_cpu_f64: Agreement,
     pub trace: TraceCheck,
+    pub precision: PrecisionCheck,
     pub gpu_instance_steps_per_s: f64,
     pub cpu_f64_instance_steps_per_s: f64,
 }
@@ -114,6 +115,43 @@ pub struct TraceCheck {
     pub tol_acc_y_mps2: f64,
     /// Trace comparison window [s]: until the first of the two ends.
     pub passed: bool,
+}
+
+/// The f32 error of the roll rate of the paper's runs (the default soil,
+/// 20 and 24 km/h, yaw 0: the soil trips where f32 errs most), the GPU and
+/// the CPU reference in f32 each against the CPU reference in f64, up to
+/// PRECISION_ROLL_DEG of roll: the GPU's f32 should err about as much as its
+/// CPU mirror does. Where a shader compiler folds the compensated sums away
+/// (docs/model.md "Integration"), `gpu_vs_f64` grows beyond
+/// `cpu_f32_vs_f64`: on lavapipe before the sums were made opaque, 8.2e-3
+/// against 1.5e-3 rad/s in the full model (ratio 5.4), 2.3e-3 against
+/// 1.7e-3 in the simplified (1.35); with them 1.19 and 1.02.
+#[derive(Clone, Debug, Serialize)]
+pub struct PrecisionCheck {
+    pub samples: usize,
+    pub gpu_vs_f64_max_gyro_x_radps: f64,
+    pub cpu_f32_vs_f64_max_gyro_x_radps: f64,
+    /// gpu_vs_f64 / cpu_f32_vs_f64.
+    pub ratio: f64,
+}
+
+/// Roll angle up to which [`PrecisionCheck`] compares the traces [deg]
+/// (beyond, a contact event's timing rather than the rounding decides).
+pub const PRECISION_ROLL_DEG: f64 = 45.0;
+/// The sled speeds of [`PrecisionCheck`] [km/h].
+pub const PRECISION_KMH: [f64; 2] = [20.0, 24.0];
+
+fn precision_check(gpu: &[Vec<TraceRow>], cpu32: &[Vec<TraceRow>], cpu64: &[Vec<TraceRow>]) -> PrecisionCheck {
+    let (mut g, mut c, mut samples) = (0.0f64, 0.0f64, 0);
+    for ((a, b), r) in gpu.iter().zip(cpu32).zip(cpu64) {
+        let n = r.iter().take_while(|x| x.roll_deg.abs() < PRECISION_ROLL_DEG).count().min(a.len()).min(b.len());
+        for k in 0..n {
+            g = g.max((a[k].gyro_x_radps - r[k].gyro_x_radps).abs());
+            c = c.max((b[k].gyro_x_radps - r[k].gyro_x_radps).abs());
+        }
+        samples += n;
+    }
+    PrecisionCheck { samples, gpu_vs_f64_max_gyro_x_radps: g, cpu_f32_vs_f64_max_gyro_x_radps: c, ratio: g / c }
 }
 
 /// Tolerances of the trace-level check, GPU vs CPU f32 over the first 0.5 s of
@@ -208,6 +246,10 @@ pub fn crosscheck_model(
     let tb = batch(traced.iter().map(|&i| instances[i]).collect(), (0..traced.len()).collect());
     let gt = gpu.soil_trips(&tb, None)?;
     let ct = cpu32.soil_trips(&tb, None)?;
+    // The paper's runs, traced on all three.
+    let soil = crate::io::soil::default_soil()?;
+    let pb = batch(PRECISION_KMH.iter().map(|k| Instance::new(&soil, k / 3.6, 0.0)).collect(), (0..PRECISION_KMH.len()).collect());
+    let (pg, p32, p64) = (gpu.soil_trips(&pb, None)?, cpu32.soil_trips(&pb, None)?, cpu64.soil_trips(&pb, None)?);
     Ok(ModelReport {
         model: model.name(),
         n: instances.len(),
@@ -220,6 +262,7 @@ pub fn crosscheck_model(
         gpu_vs_cpu_f32: compare(&g.outcomes, &c32.outcomes, &near),
         cpu_f32_vs_cpu_f64: compare(&c32.outcomes, &c64.outcomes, &near),
         trace: trace_check(&gt.traces, &ct.traces, traced),
+        precision: precision_check(&pg.traces, &p32.traces, &p64.traces),
         gpu_instance_steps_per_s: g.instance_steps_per_s(),
         cpu_f64_instance_steps_per_s: c64.instance_steps_per_s(),
     })

@@ -176,6 +176,11 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
                 t.instances.len(), t.samples, t.max_roll_err_deg, t.tol_roll_deg, t.max_gyro_x_err_radps, t.tol_gyro_x_radps, t.max_acc_y_err_mps2, t.tol_acc_y_mps2,
                 if t.passed { "pass" } else { "FAIL" }
             );
+            let pr = &r.precision;
+            println!(
+                "  f32 precision, the paper's runs against CPU f64 up to {} deg ({} samples): max |d gyro x| GPU {:.2e}, CPU f32 {:.2e} rad/s (ratio {:.2}; about 1 where the GPU's compensated sums hold as the CPU's do: lavapipe with them folded gave 5.4 full, 1.35 simplified)",
+                rollmap::analysis::crosscheck::PRECISION_ROLL_DEG, pr.samples, pr.gpu_vs_f64_max_gyro_x_radps, pr.cpu_f32_vs_f64_max_gyro_x_radps, pr.ratio
+            );
         }
         if let Some(s) = &steer {
             println!(
