@@ -3,7 +3,7 @@
 //! Skipped with a printed reason only where no adapter exists, and never in CI.
 
 mod common;
-use rollmap::analysis::crosscheck::{crosscheck_model, sample_instances, with_random_effects, Space};
+use rollmap::analysis::crosscheck::{crosscheck_model, max_gyro_x_diff, sample_instances, with_random_effects, Space};
 use rollmap::engine::{Backend, Batch, Instance};
 use rollmap::physics::soil::SoilParams;
 use rollmap::simulation::soil_trip::{Integration, ModelKind, Outcome};
@@ -204,9 +204,10 @@ fn specialized_kernels_give_the_generic_kernels_results_bit_for_bit() {
 
 /// The WGSL kernels' f32 state updates are compensated sums like the CPU's
 /// f32 mirror (tests/rigid_body.rs `soil_trips_in_f32_stay_on_the_f64_trace`):
-/// the GPU's roll-rate trace stays within BOUND_GYRO_RADPS of f64 up to
-/// 45 deg of roll (beyond, the simplified model's chassis touches down near
-/// 58 deg and a 4 us shift of that event alone moves the rate by 4e-3 rad/s).
+/// the GPU's roll-rate trace stays within common::F32_GYRO_BOUND_RADPS of
+/// f64 up to 45 deg of roll (beyond, the timing of a contact event decides:
+/// the simplified model's chassis touches down near 58 deg at 24 km/h, and
+/// up to 60 deg that run's GPU rate differs by 4.0e-3 rad/s).
 /// Measured on lavapipe: full model 1.8e-3 rad/s at 20 km/h, 4.5e-4 at
 /// 24 km/h, simplified 1.7e-3 and 4.2e-4; with the compensation folded away
 /// by the shader compiler (control.exact_zero not ORed in, as before
@@ -231,15 +232,10 @@ fn gpu_soil_trips_stay_on_the_f64_trace() {
         let r = gpu.soil_trips(&batch, None).unwrap();
         for (slot, kmh) in kmhs.iter().enumerate() {
             let (_, a) = run_soil_trip(model, &common::params::<f64>(&v), &common::soil::<f64>(&s), kmh / 3.6, 0.0, &integ, true);
-            let b = &r.traces[slot];
-            let n = a.iter().take_while(|r| r.roll_deg.abs() < 45.0).count().min(b.len());
+            let (n, d) = max_gyro_x_diff(&r.traces[slot], &a, 45.0);
             assert!(n > 700, "{model:?} {kmh} km/h: only {n} samples compared");
-            let d = (0..n).map(|k| (a[k].gyro_x_radps - b[k].gyro_x_radps).abs()).fold(0.0, f64::max);
             println!("GPU {model:?} {kmh} km/h, {n} samples: vs f64 max |d gyro x| {d:.2e} rad/s");
-            assert!(d < BOUND_GYRO_RADPS, "{model:?} {kmh} km/h: the GPU's roll rate off f64 by {d} rad/s");
+            assert!(d < common::F32_GYRO_BOUND_RADPS, "{model:?} {kmh} km/h: the GPU's roll rate off f64 by {d} rad/s");
         }
     }
 }
-
-/// As tests/rigid_body.rs: the CPU f32 mirror's bound.
-const BOUND_GYRO_RADPS: f64 = 2.5e-3;

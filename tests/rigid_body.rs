@@ -67,7 +67,7 @@ fn compensated_f32_orientation_tracks_f64_where_the_plain_f32_update_drifts() {
 
 /// Both models' soil trip in f32 on the CPU (the GPU kernels' mirror)
 /// against f64: with the compensated state updates the roll-rate trace
-/// stays within BOUND_GYRO_RADPS of f64 up to 60 deg of roll (measured: full
+/// stays within common::F32_GYRO_BOUND_RADPS of f64 up to 60 deg of roll (measured: full
 /// 1.5e-3 rad/s at 20 km/h, 3.7e-4 at 24 km/h, simplified 1.7e-3 and
 /// 4.2e-4; the plain f32 update, f32's COMPENSATED set false once: full
 /// 5.7e-3 and 1.1e-3, simplified 6.6e-3 and 1.7e-3, and this test failed).
@@ -84,12 +84,9 @@ fn soil_trips_in_f32_stay_on_the_f64_trace() {
         let (_, a) = run_soil_trip(model, &common::params::<f64>(&v), &common::soil::<f64>(&s), speed, 0.0, &integ, true);
         let (_, b) = run_soil_trip(model, &common::params::<f32>(&v), &common::soil::<f32>(&s), speed, 0.0, &integ, true);
         // Up to 60 deg of roll (beyond it a rollover's timing, not the trip, differs).
-        let n = a.iter().take_while(|r| r.roll_deg.abs() < 60.0).count().min(b.len());
-        let d = (0..n).map(|k| (a[k].gyro_x_radps - b[k].gyro_x_radps).abs()).fold(0.0, f64::max);
+        let (n, d) = rollmap::analysis::crosscheck::max_gyro_x_diff(&b, &a, 60.0);
         let dphi = (0..n).map(|k| (a[k].roll_deg - b[k].roll_deg).abs()).fold(0.0, f64::max);
         println!("{model:?} {kmh} km/h, {n} samples: f32 vs f64 max |d gyro x| {d:.2e} rad/s, max |d roll| {dphi:.2e} deg");
-        assert!(d < BOUND_GYRO_RADPS, "{model:?} {kmh} km/h: f32 roll rate off f64 by {d} rad/s");
+        assert!(d < common::F32_GYRO_BOUND_RADPS, "{model:?} {kmh} km/h: f32 roll rate off f64 by {d} rad/s");
     }
 }
-
-const BOUND_GYRO_RADPS: f64 = 2.5e-3;

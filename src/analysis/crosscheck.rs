@@ -123,9 +123,8 @@ pub struct TraceCheck {
 /// PRECISION_ROLL_DEG of roll: the GPU's f32 should err about as much as its
 /// CPU mirror does. Where a shader compiler folds the compensated sums away
 /// (docs/model.md "Integration"), `gpu_vs_f64` grows beyond
-/// `cpu_f32_vs_f64`: on lavapipe before the sums were made opaque, 8.2e-3
-/// against 1.5e-3 rad/s in the full model (ratio 5.4), 2.3e-3 against
-/// 1.7e-3 in the simplified (1.35); with them 1.19 and 1.02.
+/// `cpu_f32_vs_f64` (on lavapipe with the opaque bit-or removed once: ratio
+/// 5.4 in the full model, 1.35 in the simplified; with it 1.19 and 1.02).
 #[derive(Clone, Debug, Serialize)]
 pub struct PrecisionCheck {
     pub samples: usize,
@@ -141,15 +140,20 @@ pub const PRECISION_ROLL_DEG: f64 = 45.0;
 /// The sled speeds of [`PrecisionCheck`] [km/h].
 pub const PRECISION_KMH: [f64; 2] = [20.0, 24.0];
 
+/// The largest roll-rate difference [rad/s] of `trace` from `reference`
+/// while the reference's roll stays below `roll_deg`, and the samples
+/// compared.
+pub fn max_gyro_x_diff(trace: &[TraceRow], reference: &[TraceRow], roll_deg: f64) -> (usize, f64) {
+    let n = reference.iter().take_while(|r| r.roll_deg.abs() < roll_deg).count().min(trace.len());
+    (n, (0..n).map(|k| (trace[k].gyro_x_radps - reference[k].gyro_x_radps).abs()).fold(0.0, f64::max))
+}
+
 fn precision_check(gpu: &[Vec<TraceRow>], cpu32: &[Vec<TraceRow>], cpu64: &[Vec<TraceRow>]) -> PrecisionCheck {
     let (mut g, mut c, mut samples) = (0.0f64, 0.0f64, 0);
     for ((a, b), r) in gpu.iter().zip(cpu32).zip(cpu64) {
-        let n = r.iter().take_while(|x| x.roll_deg.abs() < PRECISION_ROLL_DEG).count().min(a.len()).min(b.len());
-        for k in 0..n {
-            g = g.max((a[k].gyro_x_radps - r[k].gyro_x_radps).abs());
-            c = c.max((b[k].gyro_x_radps - r[k].gyro_x_radps).abs());
-        }
-        samples += n;
+        let (n, dg) = max_gyro_x_diff(a, r, PRECISION_ROLL_DEG);
+        let (_, dc) = max_gyro_x_diff(b, r, PRECISION_ROLL_DEG);
+        (g, c, samples) = (g.max(dg), c.max(dc), samples + n);
     }
     PrecisionCheck { samples, gpu_vs_f64_max_gyro_x_radps: g, cpu_f32_vs_f64_max_gyro_x_radps: c, ratio: g / c }
 }

@@ -31,10 +31,7 @@ use serde::{Deserialize, Serialize};
 pub const EARLY_STOP_SHARE: f64 = 0.05;
 /// Half of what acceptance asks.
 pub const EARLY_STOP_IMPROVEMENT: f64 = 0.5 * MIN_ROLL_RATE_IMPROVEMENT;
-/// Half of what acceptance asks. On the effect series of
-/// tests/calibration_effects.rs the family of the effect in the data had
-/// removed 55-100 % of the systematic error by then, the wrong families that
-/// went on to the polish 10-16 % (and none passed acceptance after it).
+/// Half of what acceptance asks.
 pub const EARLY_STOP_EXPLAINED: f64 = 0.5 * MIN_SYSTEMATIC_EXPLAINED;
 
 /// How long a stage took.

@@ -178,7 +178,7 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
             );
             let pr = &r.precision;
             println!(
-                "  f32 precision, the paper's runs against CPU f64 up to {} deg ({} samples): max |d gyro x| GPU {:.2e}, CPU f32 {:.2e} rad/s (ratio {:.2}; about 1 where the GPU's compensated sums hold as the CPU's do: lavapipe with them folded gave 5.4 full, 1.35 simplified)",
+                "  f32 precision, the paper's runs against CPU f64 up to {} deg ({} samples): max |d gyro x| GPU {:.2e}, CPU f32 {:.2e} rad/s (ratio {:.2}; about 1 where the GPU's compensated sums hold as the CPU's do)",
                 rollmap::analysis::crosscheck::PRECISION_ROLL_DEG, pr.samples, pr.gpu_vs_f64_max_gyro_x_radps, pr.cpu_f32_vs_f64_max_gyro_x_radps, pr.ratio
             );
         }

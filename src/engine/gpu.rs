@@ -587,9 +587,7 @@ impl GpuEngine {
                 total_steps,
                 trace_every,
                 exact_zero: 0,
-                pad0: 0,
-                pad1: 0,
-                pad2: 0,
+                ..Zeroable::zeroed()
             };
             self.queue.write_buffer(&control_buf, 0, bytemuck::bytes_of(&control));
             let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
