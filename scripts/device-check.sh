@@ -87,12 +87,13 @@ json.dump(res, open(os.path.join(out, "device-check.json"), "w"), indent=2)
 md = [f"# Device check", "", f"Adapter: {chosen}", ""]
 md += ["## Cross-check (GPU f32 vs CPU f64)", "", f"{cc['n']} random instances, outcome agreement {cc['outcome_agreement']:.4f} (worst model), "
        f"{cc['near_threshold']} near their threshold, max |d phi_max| {cc['max_phi_max_err_deg']:.3f} deg", ""]
-# The f32 precision of the paper's runs: the GPU against f64 beside its CPU f32 mirror (ratio about 1
-# where the WGSL compensated sums hold; a shader compiler that folds them shows as a larger ratio).
+# The f32 precision of the paper's runs: the GPU against f64 (within the bound where the WGSL
+# compensated sums hold; a shader compiler that folds them goes beyond it), beside its CPU f32 mirror.
 for m in cc["models"]:
     p = m["precision"]
-    md.append(f"- {m['model']}: paper runs' roll rate vs f64, GPU {p['gpu_vs_f64_max_gyro_x_radps']:.2e} rad/s, "
-              f"CPU f32 {p['cpu_f32_vs_f64_max_gyro_x_radps']:.2e} rad/s (ratio {p['ratio']:.2f})")
+    verdict = "within" if p["within_bound"] else "BEYOND"
+    md.append(f"- {m['model']}: paper runs' roll rate vs f64, GPU {p['gpu_vs_f64_max_gyro_x_radps']:.2e} rad/s "
+              f"({verdict} {p['bound_radps']:.1e}), CPU f32 {p['cpu_f32_vs_f64_max_gyro_x_radps']:.2e} rad/s (ratio {p['ratio']:.2f})")
 md.append("")
 md += ["## Throughput", "", "| model | path | instances | steps | instance-steps/s | wall s |", "|---|---|---|---|---|---|"]
 for b in bench:

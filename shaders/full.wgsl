@@ -539,9 +539,62 @@ fn corrected_rates(st: FullState, r: FullRates, d0: WheelContact, d1: WheelConta
     return out;
 }
 
+// One step: the explicit midpoint rule (full.rs `full_step`; the stage's
+// stiff contacts predicted over STAGE_IMPLICIT_STEPS h).
 fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32) -> FullRates {
-    let r = full_rates(soil, *st, drv, h);
-    integrate_compensated(st, r, h);
+    // The two evaluations as one call in a loop: written out, the kernel
+    // holds two copies of full_rates (slower on llvmpipe).
+    var at = *st;
+    var tau = STAGE_IMPLICIT_STEPS * h;
+    var r: FullRates;
+    for (var stage = 0u; stage < 2u; stage++) {
+        r = full_rates(soil, at, drv, tau);
+        if (stage == 0u) {
+            at = full_half_step(soil, *st, r, 0.5 * h);
+            tau = h;
+        }
+    }
+    full_advance(soil, st, at, r, h);
+    return r;
+}
+
+// The state half a step on at the step start's rates: explicit Euler, plain sums.
+fn full_half_step(soil: SoilParams, st: FullState, r: FullRates, half: f32) -> FullState {
+    var m = st;
+    m.vel = st.vel + r.acc * half;
+    m.omega = st.omega + r.alpha * half;
+    m.pos = st.pos + st.vel * half;
+    m.q = quat_stage(st.q, st.omega, half);
+    m.wz_dot = st.wz_dot + r.wz_ddot * half;
+    m.spin = st.spin + r.spin_dot * half;
+    m.wz = st.wz + st.wz_dot * half;
+    m.z_s = vec4<f32>(
+        advance_deformation(st.z_s.x, r.soil[0], half),
+        advance_deformation(st.z_s.y, r.soil[1], half),
+        advance_deformation(st.z_s.z, r.soil[2], half),
+        advance_deformation(st.z_s.w, r.soil[3], half),
+    );
+    m.z_max = max(st.z_max, m.z_s);
+    if (soil.effects.c_patch_npm != 0.0) {
+        m.x_e = vec4<f32>(
+            advance_lag(st.x_e.x, r.relax[0].x_ss, r.relax[0].lambda_x, half),
+            advance_lag(st.x_e.y, r.relax[1].x_ss, r.relax[1].lambda_x, half),
+            advance_lag(st.x_e.z, r.relax[2].x_ss, r.relax[2].lambda_x, half),
+            advance_lag(st.x_e.w, r.relax[3].x_ss, r.relax[3].lambda_x, half),
+        );
+        m.y_e = vec4<f32>(
+            advance_lag(st.y_e.x, r.relax[0].y_ss, r.relax[0].lambda_y, half),
+            advance_lag(st.y_e.y, r.relax[1].y_ss, r.relax[1].lambda_y, half),
+            advance_lag(st.y_e.z, r.relax[2].y_ss, r.relax[2].lambda_y, half),
+            advance_lag(st.y_e.w, r.relax[3].y_ss, r.relax[3].lambda_y, half),
+        );
+    }
+    return m;
+}
+
+// The whole step from the midpoint's rates and velocities (full.rs `full_advance`).
+fn full_advance(soil: SoilParams, st: ptr<function, FullState>, mid: FullState, r: FullRates, h: f32) {
+    integrate_compensated(st, mid, r, h);
     let zm = (*st).z_max;
     let zn = (*st).z_s;
     (*st).z_max = vec4<f32>(track_max_sinkage(zm.x, zn.x), track_max_sinkage(zm.y, zn.y), track_max_sinkage(zm.z, zn.z), track_max_sinkage(zm.w, zn.w));
@@ -561,40 +614,40 @@ fn full_step(soil: SoilParams, st: ptr<function, FullState>, drv: Driver, h: f32
             advance_lag(ye.w, r.relax[3].y_ss, r.relax[3].lambda_y, h),
         );
     }
-    return r;
 }
 
-// full_step's updates of the bodies and of z_S as compensated sums (f32:
+// full_advance's updates of the bodies and of z_S as compensated sums (f32:
 // always; the CPU reference in f64 keeps the plain sums).
-fn integrate_compensated(st: ptr<function, FullState>, r: FullRates, h: f32) {
+fn integrate_compensated(st: ptr<function, FullState>, mid: FullState, r: FullRates, h: f32) {
     let v = compensated_add3((*st).vel, (*st).c_vel, r.acc * h);
     (*st).vel = v.x;
     (*st).c_vel = v.c;
     let w = compensated_add3((*st).omega, (*st).c_omega, r.alpha * h);
     (*st).omega = w.x;
     (*st).c_omega = w.c;
+    let p = compensated_add3((*st).pos, (*st).c_pos, mid.vel * h);
+    (*st).pos = p.x;
+    (*st).c_pos = p.c;
+    let q = quat_integrate_compensated((*st).q, (*st).c_q, mid.omega, h);
+    (*st).q = q.x;
+    (*st).c_q = q.c;
     let wd = compensated_add4((*st).wz_dot, (*st).c_wz_dot, r.wz_ddot * h);
     (*st).wz_dot = wd.x;
     (*st).c_wz_dot = wd.c;
     let sp = compensated_add4((*st).spin, (*st).c_spin, r.spin_dot * h);
     (*st).spin = sp.x;
     (*st).c_spin = sp.c;
-    let p = compensated_add3((*st).pos, (*st).c_pos, (*st).vel * h);
-    (*st).pos = p.x;
-    (*st).c_pos = p.c;
-    let q = quat_integrate_compensated((*st).q, (*st).c_q, (*st).omega, h);
-    (*st).q = q.x;
-    (*st).c_q = q.c;
-    let wz = compensated_add4((*st).wz, (*st).c_wz, (*st).wz_dot * h);
+    let wz = compensated_add4((*st).wz, (*st).c_wz, mid.wz_dot * h);
     (*st).wz = wz.x;
     (*st).c_wz = wz.c;
     // Corner by corner, written out: a loop index into the rates' arrays
     // would put them in per-lane scratch memory on llvmpipe.
+    let ahead = mid.z_s - (*st).z_s;
     let dz = vec4<f32>(
-        deformation_increment(r.soil[0], h),
-        deformation_increment(r.soil[1], h),
-        deformation_increment(r.soil[2], h),
-        deformation_increment(r.soil[3], h),
+        deformation_increment(deformation_from_midpoint(r.soil[0], ahead.x), h),
+        deformation_increment(deformation_from_midpoint(r.soil[1], ahead.y), h),
+        deformation_increment(deformation_from_midpoint(r.soil[2], ahead.z), h),
+        deformation_increment(deformation_from_midpoint(r.soil[3], ahead.w), h),
     );
     let z = compensated_add4((*st).z_s, (*st).c_z_s, dz);
     let on = z.x > vec4<f32>(0.0);

@@ -323,32 +323,63 @@ fn predict_plane_change(st: SimplifiedState, left: SideContact, right: SideConta
     return PlaneChange(du, vec2<f32>(wheel_change(bl, du).x, wheel_change(br, du).x), d_u);
 }
 
+// One step: the explicit midpoint rule (simplified.rs `simplified_step`).
 fn simplified_step(soil: SoilParams, st: ptr<function, SimplifiedState>, h: f32) -> SimplifiedRates {
-    let r = simplified_rates(soil, *st, h);
-    simplified_integrate_compensated(st, r, h);
-    (*st).z_max = vec2<f32>(track_max_sinkage((*st).z_max.x, (*st).z_s.x), track_max_sinkage((*st).z_max.y, (*st).z_s.y));
+    let r0 = simplified_rates(soil, *st, STAGE_IMPLICIT_STEPS * h);
+    let mid = simplified_half_step(*st, r0, 0.5 * h);
+    let r = simplified_rates(soil, mid, h);
+    simplified_advance(st, mid, r, h);
     return r;
 }
 
-// simplified_step's updates as compensated sums (f32: always).
-fn simplified_integrate_compensated(st: ptr<function, SimplifiedState>, r: SimplifiedRates, h: f32) {
+// The state half a step on at the step start's rates (full.wgsl `full_half_step`).
+fn simplified_half_step(st: SimplifiedState, r: SimplifiedRates, half: f32) -> SimplifiedState {
+    var m = st;
+    m.u = st.u + r.ax * half;
+    m.vy = st.vy + r.ay * half;
+    m.vz = st.vz + r.az * half;
+    m.wx = st.wx + r.alpha * half;
+    m.y = st.y + st.vy * half;
+    m.z = st.z + st.vz * half;
+    m.phi = st.phi + st.wx * half;
+    m.wz_dot = st.wz_dot + r.wz_ddot * half;
+    m.wz = st.wz + st.wz_dot * half;
+    m.z_s = vec2<f32>(advance_deformation(st.z_s.x, r.soil[0], half), advance_deformation(st.z_s.y, r.soil[1], half));
+    m.z_max = max(st.z_max, m.z_s);
+    return m;
+}
+
+// The whole step from the midpoint's rates and velocities (simplified.rs `simplified_advance`).
+fn simplified_advance(st: ptr<function, SimplifiedState>, mid: SimplifiedState, r: SimplifiedRates, h: f32) {
+    simplified_integrate_compensated(st, mid, r, h);
+    (*st).z_max = vec2<f32>(track_max_sinkage((*st).z_max.x, (*st).z_s.x), track_max_sinkage((*st).z_max.y, (*st).z_s.y));
+}
+
+// simplified_advance's updates as compensated sums (f32: always).
+fn simplified_integrate_compensated(st: ptr<function, SimplifiedState>, mid: SimplifiedState, r: SimplifiedRates, h: f32) {
     let v = compensated_add4(vec4<f32>((*st).vy, (*st).vz, (*st).wx, (*st).u), (*st).c_vel, vec4<f32>(r.ay, r.az, r.alpha, r.ax) * h);
     (*st).vy = v.x.x;
     (*st).vz = v.x.y;
     (*st).wx = v.x.z;
     (*st).u = v.x.w;
     (*st).c_vel = v.c;
-    let wd = compensated_add4(vec4<f32>((*st).wz_dot, 0.0, 0.0), vec4<f32>((*st).c_w.zw, 0.0, 0.0), vec4<f32>(r.wz_ddot * h, 0.0, 0.0));
-    (*st).wz_dot = wd.x.xy;
-    let p = compensated_add3(vec3<f32>((*st).y, (*st).z, (*st).phi), (*st).c_pos, vec3<f32>((*st).vy, (*st).vz, (*st).wx) * h);
+    let p = compensated_add3(vec3<f32>((*st).y, (*st).z, (*st).phi), (*st).c_pos, vec3<f32>(mid.vy, mid.vz, mid.wx) * h);
     (*st).y = p.x.x;
     (*st).z = p.x.y;
     (*st).phi = p.x.z;
     (*st).c_pos = p.c;
-    let w = compensated_add4(vec4<f32>((*st).wz, 0.0, 0.0), vec4<f32>((*st).c_w.xy, 0.0, 0.0), vec4<f32>((*st).wz_dot * h, 0.0, 0.0));
+    let wd = compensated_add4(vec4<f32>((*st).wz_dot, 0.0, 0.0), vec4<f32>((*st).c_w.zw, 0.0, 0.0), vec4<f32>(r.wz_ddot * h, 0.0, 0.0));
+    (*st).wz_dot = wd.x.xy;
+    let w = compensated_add4(vec4<f32>((*st).wz, 0.0, 0.0), vec4<f32>((*st).c_w.xy, 0.0, 0.0), vec4<f32>(mid.wz_dot * h, 0.0, 0.0));
     (*st).wz = w.x.xy;
     (*st).c_w = vec4<f32>(w.c.xy, wd.c.xy);
-    let dz = vec4<f32>(deformation_increment(r.soil[0], h), deformation_increment(r.soil[1], h), 0.0, 0.0);
+    let ahead = mid.z_s - (*st).z_s;
+    let dz = vec4<f32>(
+        deformation_increment(deformation_from_midpoint(r.soil[0], ahead.x), h),
+        deformation_increment(deformation_from_midpoint(r.soil[1], ahead.y), h),
+        0.0,
+        0.0,
+    );
     let z = compensated_add4(vec4<f32>((*st).z_s, 0.0, 0.0), vec4<f32>((*st).c_z_s, 0.0, 0.0), dz);
     let on = z.x.xy > vec2<f32>(0.0);
     (*st).z_s = select(vec2<f32>(0.0), z.x.xy, on);

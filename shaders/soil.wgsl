@@ -76,16 +76,35 @@ fn soil_contact(soil: SoilParams, a1: f32, a2: f32, d_z: f32, z_s: f32, z_max: f
     return SoilContact(fz, dz, zs_rate, (sp.y + c_z) / (soil.d_s + d_z));
 }
 
+// Step of the stiff z_S mode, kept non-negative (a plain sum: the
+// midpoint stage of full_half_step; the step itself is compensated).
+fn advance_deformation(z_s: f32, c: SoilContact, h: f32) -> f32 {
+    return max(z_s + deformation_increment(c, h), 0.0);
+}
+
+// (1 - exp(-x)) / x by its series (soil.rs `exp_gain_series`: 1 - exp(-x)
+// by a GPU's exp cancels to a bias of 4e-6 at x = 0.014).
+fn exp_gain_series(x: f32) -> f32 {
+    return 1.0 - x * 0.5 * (1.0 - x * (1.0 / 3.0) * (1.0 - x * 0.25 * (1.0 - x * 0.2 * (1.0 - x * (1.0 / 6.0) * (1.0 - x * (1.0 / 7.0))))));
+}
+
 // The z_S increment of one step: the exact step of the linear z_S mode for
-// frozen inputs (soil.rs; its advance_deformation is the f64 reference's
-// plain update and has no twin here).
+// frozen inputs (soil.rs).
 fn deformation_increment(c: SoilContact, h: f32) -> f32 {
     let x = h * c.lambda;
-    var gain = h;
-    if (x > 1e-6) {
+    var gain = h * exp_gain_series(x);
+    if (x > 0.1) {
         gain = (1.0 - exp(-x)) / c.lambda;
     }
     return c.zs_rate * gain;
+}
+
+// The z_S mode at the step's start with the inputs of its midpoint, which
+// lies `ahead` further (soil.rs: counting the mode's own relaxation once).
+fn deformation_from_midpoint(c: SoilContact, ahead: f32) -> SoilContact {
+    var out = c;
+    out.zs_rate = c.zs_rate + c.lambda * ahead;
+    return out;
 }
 
 // soil_plasticity's memory: the largest sinkage so far.

@@ -208,11 +208,12 @@ fn specialized_kernels_give_the_generic_kernels_results_bit_for_bit() {
 /// f64 up to 45 deg of roll (beyond, the timing of a contact event decides:
 /// the simplified model's chassis touches down near 58 deg at 24 km/h, and
 /// up to 60 deg that run's GPU rate differs by 4.0e-3 rad/s).
-/// Measured on lavapipe: full model 1.8e-3 rad/s at 20 km/h, 4.5e-4 at
-/// 24 km/h, simplified 1.7e-3 and 4.2e-4; with the compensation folded away
-/// by the shader compiler (control.exact_zero not ORed in, as before
-/// shaders/rigid_body.wgsl `opaque3/4`) the full model's 20 km/h trip was
-/// off by 8.2e-3 rad/s and this test failed.
+/// Measured on lavapipe: full model 2.0e-4 rad/s at 20 km/h, 2.2e-5 at
+/// 24 km/h, simplified 1.5e-4 and 2.3e-5. It failed with the compensation
+/// folded away by the shader compiler (control.exact_zero not ORed in, as
+/// before shaders/rigid_body.wgsl `opaque3/4`: the full model's 20 km/h trip
+/// off by 6.7e-3 rad/s), and with z_S's gain written 1 - exp(-x) (1.9e-3:
+/// in the simplified model 2.3e-3: soil.rs `exp_gain_series`).
 #[test]
 fn gpu_soil_trips_stay_on_the_f64_trace() {
     let Some(gpu) = common::gpu() else { return };

@@ -57,7 +57,7 @@ fn simplified_model_on_the_same_runs_rolls_at_24_not_at_20_and_stays_close_to_th
 }
 
 #[test]
-fn paper_cell_threshold_lies_between_20_and_24_kmh_and_halving_the_step_changes_it_by_under_1_percent() {
+fn paper_cell_threshold_lies_between_20_and_24_kmh_and_halving_the_step_changes_it_by_under_half_a_percent() {
     let p = common::params::<f64>(&common::suv());
     let s = common::soil::<f64>(&common::sandbed());
     let base = Integration::default();
@@ -76,7 +76,7 @@ fn paper_cell_threshold_lies_between_20_and_24_kmh_and_halving_the_step_changes_
         100.0 * change
     );
     assert!(v1 > kmh(20.0) && v1 <= kmh(24.0), "v_crit {v1} m/s not in (20, 24] km/h");
-    assert!(change < 0.01, "step halving changed v_crit by {:.2}%", 100.0 * change);
+    assert!(change < 0.005, "step halving changed v_crit by {:.2}%", 100.0 * change);
 }
 
 #[test]
@@ -91,5 +91,35 @@ fn f32_and_f64_agree_on_the_paper_runs() {
         let (b, _) = run_soil_trip(ModelKind::Full, &p64, &s64, kmh(v), 0.0, &integ, false);
         assert_eq!(a.rolled_over, b.rolled_over, "{v} km/h: f32 {a:?} vs f64 {b:?}");
         assert!((a.phi_max_deg - b.phi_max_deg).abs() < 2.0, "{v} km/h: phi_max f32 {} f64 {}", a.phi_max_deg, b.phi_max_deg);
+    }
+}
+
+/// The integrator is second order (docs/model.md "Integration"): over the
+/// first 0.4 s of the 20 km/h run (smooth: every wheel on the soil, no
+/// contact opens or closes) halving the step cuts the roll-angle change
+/// about fourfold in both models. Semi-implicit Euler, or the midpoint
+/// rule with z_S stepped from the midpoint's own rate, halve it (first
+/// order).
+#[test]
+fn halving_the_step_quarters_the_trajectory_change() {
+    let s = common::soil::<f64>(&common::sandbed());
+    let p = common::params::<f64>(&common::suv());
+    for model in [ModelKind::Full, ModelKind::Simplified] {
+        let roll = |h: f64| -> Vec<f64> {
+            let integ = Integration { dt_s: h, t_end_s: 0.4, ..Integration::default() };
+            run_soil_trip(model, &p, &s, kmh(20.0), 0.0, &integ, true).1.iter().map(|r| r.roll_deg).collect()
+        };
+        let (a, b, c) = (roll(1e-3), roll(5e-4), roll(2.5e-4));
+        let diff = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max);
+        let (d1, d2) = (diff(&a, &b), diff(&b, &c));
+        println!("{model:?}: max |d roll| h = 1e-3 vs 5e-4 {d1:.2e} deg, 5e-4 vs 2.5e-4 {d2:.2e} deg: ratio {:.2}", d1 / d2);
+        assert!(
+            a.len() >= 399 && b.len() == a.len() && c.len() == a.len(),
+            "{model:?}: traces of {} {} {} samples",
+            a.len(),
+            b.len(),
+            c.len()
+        );
+        assert!(d1 / d2 > 3.0, "{model:?}: halving the step cut the change only {:.2}-fold (second order: 4)", d1 / d2);
     }
 }

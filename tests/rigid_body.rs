@@ -68,9 +68,9 @@ fn compensated_f32_orientation_tracks_f64_where_the_plain_f32_update_drifts() {
 /// Both models' soil trip in f32 on the CPU (the GPU kernels' mirror)
 /// against f64: with the compensated state updates the roll-rate trace
 /// stays within common::F32_GYRO_BOUND_RADPS of f64 up to 60 deg of roll (measured: full
-/// 1.5e-3 rad/s at 20 km/h, 3.7e-4 at 24 km/h, simplified 1.7e-3 and
-/// 4.2e-4; the plain f32 update, f32's COMPENSATED set false once: full
-/// 5.7e-3 and 1.1e-3, simplified 6.6e-3 and 1.7e-3, and this test failed).
+/// 4.6e-4 rad/s at 20 km/h, 1.1e-4 at 24 km/h, simplified 1.8e-4 and
+/// 2.7e-5; the plain f32 update, f32's COMPENSATED set false once: full
+/// 8.8e-3 at 20 km/h, and this test failed).
 /// The calibration's residual chi2 is built from such traces, at a gyro
 /// noise of 0.02 rad/s.
 #[test]

@@ -120,11 +120,11 @@ pub struct TraceCheck {
 /// The f32 error of the roll rate of the paper's runs (the default soil,
 /// 20 and 24 km/h, yaw 0: the soil trips where f32 errs most), the GPU and
 /// the CPU reference in f32 each against the CPU reference in f64, up to
-/// PRECISION_ROLL_DEG of roll: the GPU's f32 should err about as much as its
-/// CPU mirror does. Where a shader compiler folds the compensated sums away
-/// (docs/model.md "Integration"), `gpu_vs_f64` grows beyond
-/// `cpu_f32_vs_f64` (on lavapipe with the opaque bit-or removed once: ratio
-/// 5.4 in the full model, 1.35 in the simplified; with it 1.19 and 1.02).
+/// PRECISION_ROLL_DEG of roll. The GPU should stay within
+/// F32_GYRO_BOUND_RADPS, about as close as its CPU mirror (ratio near 1 or
+/// below). Where a shader compiler folds the compensated sums away
+/// (docs/model.md "Integration"), or where a GPU's less accurate math
+/// functions meet a cancelling formula, it does not.
 #[derive(Clone, Debug, Serialize)]
 pub struct PrecisionCheck {
     pub samples: usize,
@@ -132,7 +132,18 @@ pub struct PrecisionCheck {
     pub cpu_f32_vs_f64_max_gyro_x_radps: f64,
     /// gpu_vs_f64 / cpu_f32_vs_f64.
     pub ratio: f64,
+    /// F32_GYRO_BOUND_RADPS, and whether gpu_vs_f64 stays within it.
+    pub bound_radps: f64,
+    pub within_bound: bool,
 }
+
+/// How far an f32 soil trip's roll rate may stray from f64 on the paper's
+/// runs [rad/s]: a twentieth of the gyro noise of the shipped series (0.02
+/// rad/s); tests/rigid_body.rs (CPU mirror) and tests/gpu_crosscheck.rs
+/// (GPU). On lavapipe the GPU errs by 2.0e-4, the CPU mirror by 4.6e-4; the
+/// compensated sums folded away (tried once) 6.7e-3, z_S's gain as 1 - exp(-x)
+/// (soil.rs `exp_gain_series`) 1.9e-3.
+pub const F32_GYRO_BOUND_RADPS: f64 = 1e-3;
 
 /// Roll angle up to which [`PrecisionCheck`] compares the traces [deg]
 /// (beyond, a contact event's timing rather than the rounding decides).
@@ -155,7 +166,14 @@ fn precision_check(gpu: &[Vec<TraceRow>], cpu32: &[Vec<TraceRow>], cpu64: &[Vec<
         let (_, dc) = max_gyro_x_diff(b, r, PRECISION_ROLL_DEG);
         (g, c, samples) = (g.max(dg), c.max(dc), samples + n);
     }
-    PrecisionCheck { samples, gpu_vs_f64_max_gyro_x_radps: g, cpu_f32_vs_f64_max_gyro_x_radps: c, ratio: g / c }
+    PrecisionCheck {
+        samples,
+        gpu_vs_f64_max_gyro_x_radps: g,
+        cpu_f32_vs_f64_max_gyro_x_radps: c,
+        ratio: g / c,
+        bound_radps: F32_GYRO_BOUND_RADPS,
+        within_bound: g < F32_GYRO_BOUND_RADPS,
+    }
 }
 
 /// Tolerances of the trace-level check, GPU vs CPU f32 over the first 0.5 s of

@@ -178,8 +178,15 @@ pub fn crosscheck(a: CrosscheckArgs) -> Result<()> {
             );
             let pr = &r.precision;
             println!(
-                "  f32 precision, the paper's runs against CPU f64 up to {} deg ({} samples): max |d gyro x| GPU {:.2e}, CPU f32 {:.2e} rad/s (ratio {:.2}; about 1 where the GPU's compensated sums hold as the CPU's do)",
-                rollmap::analysis::crosscheck::PRECISION_ROLL_DEG, pr.samples, pr.gpu_vs_f64_max_gyro_x_radps, pr.cpu_f32_vs_f64_max_gyro_x_radps, pr.ratio
+                "  f32 precision, the paper's runs against CPU f64 up to {} deg ({} samples): max |d gyro x| GPU {:.2e} rad/s ({} {:.1e}: {}), CPU f32 {:.2e} (ratio {:.2})",
+                rollmap::analysis::crosscheck::PRECISION_ROLL_DEG,
+                pr.samples,
+                pr.gpu_vs_f64_max_gyro_x_radps,
+                if pr.within_bound { "within" } else { "BEYOND" },
+                pr.bound_radps,
+                if pr.within_bound { "the compensated sums hold" } else { "the shader compiler may have folded the compensated sums" },
+                pr.cpu_f32_vs_f64_max_gyro_x_radps,
+                pr.ratio
             );
         }
         if let Some(s) = &steer {

@@ -9,7 +9,7 @@ use crate::physics::detectors::{
 };
 pub use crate::physics::effects::GpuEffects;
 use crate::physics::full::MIN_WHEEL_COS;
-use crate::physics::implicit::X_EXPLICIT;
+use crate::physics::implicit::{STAGE_IMPLICIT_STEPS, X_EXPLICIT};
 use crate::physics::params::VehicleParams;
 use crate::physics::soil::DEFAULT_V_EPS_MPS;
 use crate::physics::{MAX_CHASSIS_POINTS, MAX_PLANE_POINTS};
@@ -165,6 +165,7 @@ pub fn wgsl_constants() -> String {
          const MAX_PLANE_POINTS: u32 = {MAX_PLANE_POINTS}u;\n\
          const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;\n\
          const X_EXPLICIT: f32 = {X_EXPLICIT:?};\n\
+         const STAGE_IMPLICIT_STEPS: f32 = {STAGE_IMPLICIT_STEPS:?};\n\
          const MIN_WHEEL_COS: f32 = {MIN_WHEEL_COS:?};\n\
          const AIRBORNE_SLIDE_MPS: f32 = {AIRBORNE_SLIDE_MPS:?};\n\
          const DEFAULT_V_EPS_MPS: f32 = {DEFAULT_V_EPS_MPS:?};\n\

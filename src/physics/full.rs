@@ -18,16 +18,16 @@ use super::chassis_contact::{chassis_point_contact, point_direction};
 use super::driver::Driver;
 use super::implicit::{
     add_stiff, add_wheel_stiff, eliminate_wheel, implicit_share, implicit_system, solve_chassis, stiff_correction, wheel_block,
-    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
+    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock, STAGE_IMPLICIT_STEPS,
 };
 use super::params::{Corner, VehicleParams};
 use super::rigid_body::{
     angular_acceleration, compensated_add, compensated_add3, quat_identity, quat_integrate, quat_integrate_compensated, quat_rotate,
-    quat_rotate_inv, roll_angle, Quat,
+    quat_rotate_inv, quat_stage, roll_angle, Quat,
 };
 use super::soil::{
-    advance_deformation, bulldozing_force, deformation_increment, shear_depths, shear_force, shear_velocity_x, soil_contact,
-    track_max_sinkage, SoilContact, SoilParams,
+    advance_deformation, bulldozing_force, deformation_from_midpoint, deformation_increment, shear_depths, shear_force, shear_velocity_x,
+    soil_contact, track_max_sinkage, SoilContact, SoilParams,
 };
 use super::tmeasy::{aligning_torque, combined_force, curve_at_load, dynamic_radius, rolling_resistance, slips};
 use super::Observation;
@@ -713,26 +713,62 @@ pub fn travel_correction<T: Real>(
     (along / p.wheel_mass - (d_acc + d_alpha_g.cross(&dc.centre)).dot(&e)) / len
 }
 
-/// One step of the integrator (docs/model.md "Integration"): semi-implicit Euler
-/// for the bodies (velocities first, then positions; the quaternion by the
-/// exponential map), linearly-implicit Euler for the soil deformation. In f32
-/// (the GPU and its CPU mirror) the integrated states are compensated sums.
+/// One step of the integrator (docs/model.md "Integration"): the explicit
+/// midpoint rule. The rates at the step's start carry the state half a step
+/// (full_half_step); the rates there carry it the whole step (full_advance):
+/// second order, where semi-implicit Euler was first order (the paper cell's
+/// v_crit 1.4 % off at h = 2.5e-4 s; at twice the step and two rate
+/// evaluations per step, the same cost, 0.05 %). Stiff contacts stay
+/// linearly implicit within each evaluation; the first one's over 2 h (see
+/// STAGE_IMPLICIT_STEPS). In f32 (the GPU and its CPU mirror) the
+/// integrated states are compensated sums.
 pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
-    let r = full_rates(p, soil, st, drv, h);
+    let r0 = full_rates(p, soil, st, drv, h * T::c(STAGE_IMPLICIT_STEPS));
+    let mid = full_half_step(soil, st, &r0, h * T::c(0.5));
+    let r = full_rates(p, soil, &mid, drv, h);
+    full_advance(soil, st, &mid, &r, h);
+    r
+}
+
+/// The state half a step on (`half` = h / 2) at the step start's rates `r`:
+/// explicit Euler, plain sums (a stage, not an integrated state).
+pub fn full_half_step<T: Real>(soil: &SoilParams<T>, st: &FullState<T>, r: &FullRates<T>, half: T) -> FullState<T> {
+    let mut m = *st;
+    m.vel = st.vel + r.acc * half;
+    m.omega = st.omega + r.alpha * half;
+    m.pos = st.pos + st.vel * half;
+    m.q = quat_stage(&st.q, &st.omega, half);
+    for i in 0..4 {
+        m.wz_dot[i] = st.wz_dot[i] + r.wz_ddot[i] * half;
+        m.spin[i] = st.spin[i] + r.spin_dot[i] * half;
+        m.wz[i] = st.wz[i] + st.wz_dot[i] * half;
+        m.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], half);
+        m.z_max[i] = track_max_sinkage(st.z_max[i], m.z_s[i]);
+        if soil.effects.c_patch_npm != T::zero() {
+            let rx = &r.relax[i];
+            m.x_e[i] = advance_lag(st.x_e[i], rx.x_ss, rx.lambda_x, half);
+            m.y_e[i] = advance_lag(st.y_e[i], rx.y_ss, rx.lambda_y, half);
+        }
+    }
+    m
+}
+
+/// The whole step from the midpoint `mid`'s rates `r` (velocities) and its
+/// velocities (positions, orientation, travel); z_S by its exact step with
+/// the midpoint's inputs (soil.rs `deformation_from_midpoint`).
+pub fn full_advance<T: Real>(soil: &SoilParams<T>, st: &mut FullState<T>, mid: &FullState<T>, r: &FullRates<T>, h: T) {
     if T::COMPENSATED {
-        integrate_compensated(st, &r, h);
+        integrate_compensated(st, mid, r, h);
     } else {
         st.vel += r.acc * h;
         st.omega += r.alpha * h;
+        st.pos += mid.vel * h;
+        st.q = quat_integrate(&st.q, &mid.omega, h);
         for i in 0..4 {
             st.wz_dot[i] += r.wz_ddot[i] * h;
             st.spin[i] += r.spin_dot[i] * h;
-        }
-        st.pos += st.vel * h;
-        st.q = quat_integrate(&st.q, &st.omega, h);
-        for i in 0..4 {
-            st.wz[i] += st.wz_dot[i] * h;
-            st.z_s[i] = advance_deformation(st.z_s[i], &r.soil[i], h);
+            st.wz[i] += mid.wz_dot[i] * h;
+            st.z_s[i] = advance_deformation(st.z_s[i], &deformation_from_midpoint(&r.soil[i], mid.z_s[i] - st.z_s[i]), h);
         }
     }
     for i in 0..4 {
@@ -743,27 +779,23 @@ pub fn full_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut F
             st.y_e[i] = advance_lag(st.y_e[i], rx.y_ss, rx.lambda_y, h);
         }
     }
-    r
 }
 
-/// full_step's updates of the bodies and of z_S as compensated sums (the
+/// full_advance's updates of the bodies and of z_S as compensated sums (the
 /// same updates in the same order; z_S kept non-negative, its compensation
 /// cleared where it is clamped).
-pub fn integrate_compensated<T: Real>(st: &mut FullState<T>, r: &FullRates<T>, h: T) {
+pub fn integrate_compensated<T: Real>(st: &mut FullState<T>, mid: &FullState<T>, r: &FullRates<T>, h: T) {
     compensated_add3(&mut st.vel, &mut st.c_vel, &(r.acc * h));
     compensated_add3(&mut st.omega, &mut st.c_omega, &(r.alpha * h));
+    compensated_add3(&mut st.pos, &mut st.c_pos, &(mid.vel * h));
+    quat_integrate_compensated(&mut st.q, &mut st.c_q, &mid.omega, h);
     for i in 0..4 {
         (st.wz_dot[i], st.c_wz_dot[i]) = compensated_add(st.wz_dot[i], st.c_wz_dot[i], r.wz_ddot[i] * h);
         (st.spin[i], st.c_spin[i]) = compensated_add(st.spin[i], st.c_spin[i], r.spin_dot[i] * h);
-    }
-    let dp = st.vel * h;
-    compensated_add3(&mut st.pos, &mut st.c_pos, &dp);
-    let omega = st.omega;
-    quat_integrate_compensated(&mut st.q, &mut st.c_q, &omega, h);
-    for i in 0..4 {
-        (st.wz[i], st.c_wz[i]) = compensated_add(st.wz[i], st.c_wz[i], st.wz_dot[i] * h);
-        let (z, c) = compensated_add(st.z_s[i], st.c_z_s[i], deformation_increment(&r.soil[i], h));
-        (st.z_s[i], st.c_z_s[i]) = if z > T::zero() { (z, c) } else { (T::zero(), T::zero()) };
+        (st.wz[i], st.c_wz[i]) = compensated_add(st.wz[i], st.c_wz[i], mid.wz_dot[i] * h);
+        let c = deformation_from_midpoint(&r.soil[i], mid.z_s[i] - st.z_s[i]);
+        let (z, cz) = compensated_add(st.z_s[i], st.c_z_s[i], deformation_increment(&c, h));
+        (st.z_s[i], st.c_z_s[i]) = if z > T::zero() { (z, cz) } else { (T::zero(), T::zero()) };
     }
 }
 

@@ -36,6 +36,16 @@ use nalgebra::{Matrix3, Vector3};
 /// is monotone below 1 and stable below 2; m_eff counts four contacts in parallel).
 pub const X_EXPLICIT: f64 = 0.5;
 
+/// Over how many steps h the stage of full.rs `full_step` (and simplified.rs') predicts its stiff
+/// contacts' velocities (implicit.rs): 2, so that the half step moves a
+/// stiff contact at most a quarter of the way to its equilibrium (with h:
+/// half). The implicit slope is a secant, below the tangent where the force
+/// saturates, and with h a half step could land on the equilibrium from a
+/// state that is not one, where the step then stood still: the vehicle at
+/// rest under 0.1 g held its tires' lateral forces 30 % off TMeasy's shares
+/// (tests/roll_gradient.rs). The midpoint's own evaluation keeps h.
+pub const STAGE_IMPLICIT_STEPS: f64 = 2.0;
+
 /// Share of a contact's slope k treated implicitly at stiffness ratio
 /// x = h k m_eff^-1 >= 0: none up to X_EXPLICIT, then the excess (x - X) / x.
 #[inline]

@@ -51,6 +51,25 @@ pub fn quat_integrate<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T>
     r / r.norm()
 }
 
+/// The midpoint stage's orientation (full.rs `full_half_step`): q * exp(omega
+/// h / 2) as q plus an increment (cos a - 1 as -2 sin^2(a / 2)),
+/// renormalised by the increment -q (|q|^2 - 1) / 2 as quat_integrate_compensated
+/// does, without a square root (a GPU's is not correctly rounded, and an
+/// orientation off unit length scales every contact arm).
+#[inline]
+pub fn quat_stage<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
+    let half = omega * (h * T::c(0.5));
+    let a = half.norm();
+    let (s, cm1) = if a > T::c(1e-12) {
+        let sh = (a * T::c(0.5)).sin();
+        (a.sin() / a, -T::c(2.0) * sh * sh)
+    } else {
+        (T::one(), T::zero())
+    };
+    let r = q + quat_mul(q, &Vector4::new(half.x * s, half.y * s, half.z * s, cm1));
+    r - r * ((r.norm_squared() - T::one()) * T::c(0.5))
+}
+
 /// Compensated (Kahan) summation of one state update x += d: the running
 /// compensation `c` holds what the last rounded sums added in excess, and is
 /// taken off the next increment, so that over many steps the state keeps

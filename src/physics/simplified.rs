@@ -17,13 +17,13 @@
 use super::chassis_contact::chassis_point_contact;
 use super::implicit::{
     add_stiff, add_wheel_stiff, eliminate_wheel, implicit_share, implicit_system, solve_chassis, stiff_correction, wheel_block,
-    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock,
+    wheel_change, ImplicitSystem, StiffDirection, VelocityChange, WheelBlock, STAGE_IMPLICIT_STEPS,
 };
 use super::params::VehicleParams;
 use super::rigid_body::compensated_add;
 use super::soil::{
-    advance_deformation, bulldozing_force, deformation_increment, shear_depths, shear_force, shear_velocity_x, soil_contact,
-    track_max_sinkage, SoilContact, SoilParams,
+    advance_deformation, bulldozing_force, deformation_from_midpoint, deformation_increment, shear_depths, shear_force, shear_velocity_x,
+    soil_contact, track_max_sinkage, SoilContact, SoilParams,
 };
 use super::tmeasy::{curve_at_load, lateral_force, rolling_resistance};
 use super::Observation;
@@ -492,50 +492,75 @@ pub fn predict_plane_change<T: Real>(
     (du, [wheel_change(&bl, &du).0, wheel_change(&br, &du).0], d_u)
 }
 
-/// The same integrator as the full model: semi-implicit Euler, linearly-implicit soil.
+/// The same integrator as the full model (full.rs `full_step`): the explicit
+/// midpoint rule, stiff contacts linearly implicit within each evaluation
+/// (the first over STAGE_IMPLICIT_STEPS h).
 pub fn simplified_step<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &mut SimplifiedState<T>, h: T) -> SimplifiedRates<T> {
-    let r = simplified_rates(p, soil, st, h);
+    let r0 = simplified_rates(p, soil, st, h * T::c(STAGE_IMPLICIT_STEPS));
+    let mid = simplified_half_step(st, &r0, h * T::c(0.5));
+    let r = simplified_rates(p, soil, &mid, h);
+    simplified_advance(st, &mid, &r, h);
+    r
+}
+
+/// The state half a step on at the step start's rates (full.rs `full_half_step`).
+pub fn simplified_half_step<T: Real>(st: &SimplifiedState<T>, r: &SimplifiedRates<T>, half: T) -> SimplifiedState<T> {
+    let mut m = *st;
+    m.u = st.u + r.ax * half;
+    m.vy = st.vy + r.ay * half;
+    m.vz = st.vz + r.az * half;
+    m.wx = st.wx + r.alpha * half;
+    m.y = st.y + st.vy * half;
+    m.z = st.z + st.vz * half;
+    m.phi = st.phi + st.wx * half;
+    for j in 0..2 {
+        m.wz_dot[j] = st.wz_dot[j] + r.wz_ddot[j] * half;
+        m.wz[j] = st.wz[j] + st.wz_dot[j] * half;
+        m.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], half);
+        m.z_max[j] = track_max_sinkage(st.z_max[j], m.z_s[j]);
+    }
+    m
+}
+
+/// The whole step from the midpoint's rates and velocities (full.rs `full_advance`).
+pub fn simplified_advance<T: Real>(st: &mut SimplifiedState<T>, mid: &SimplifiedState<T>, r: &SimplifiedRates<T>, h: T) {
     if T::COMPENSATED {
-        simplified_integrate_compensated(st, &r, h);
+        simplified_integrate_compensated(st, mid, r, h);
     } else {
         st.u += r.ax * h;
         st.vy += r.ay * h;
         st.vz += r.az * h;
         st.wx += r.alpha * h;
+        st.y += mid.vy * h;
+        st.z += mid.vz * h;
+        st.phi += mid.wx * h;
         for j in 0..2 {
             st.wz_dot[j] += r.wz_ddot[j] * h;
-        }
-        st.y += st.vy * h;
-        st.z += st.vz * h;
-        st.phi += st.wx * h;
-        for j in 0..2 {
-            st.wz[j] += st.wz_dot[j] * h;
-            st.z_s[j] = advance_deformation(st.z_s[j], &r.soil[j], h);
+            st.wz[j] += mid.wz_dot[j] * h;
+            st.z_s[j] = advance_deformation(st.z_s[j], &deformation_from_midpoint(&r.soil[j], mid.z_s[j] - st.z_s[j]), h);
         }
     }
     for j in 0..2 {
         st.z_max[j] = track_max_sinkage(st.z_max[j], st.z_s[j]);
     }
-    r
 }
 
-/// simplified_step's updates as compensated sums (full.rs
+/// simplified_advance's updates as compensated sums (full.rs
 /// `integrate_compensated`; the same updates in the same order).
-pub fn simplified_integrate_compensated<T: Real>(st: &mut SimplifiedState<T>, r: &SimplifiedRates<T>, h: T) {
+pub fn simplified_integrate_compensated<T: Real>(st: &mut SimplifiedState<T>, mid: &SimplifiedState<T>, r: &SimplifiedRates<T>, h: T) {
     (st.vy, st.c_vel[0]) = compensated_add(st.vy, st.c_vel[0], r.ay * h);
     (st.vz, st.c_vel[1]) = compensated_add(st.vz, st.c_vel[1], r.az * h);
     (st.wx, st.c_vel[2]) = compensated_add(st.wx, st.c_vel[2], r.alpha * h);
     (st.u, st.c_vel[3]) = compensated_add(st.u, st.c_vel[3], r.ax * h);
+    (st.y, st.c_pos[0]) = compensated_add(st.y, st.c_pos[0], mid.vy * h);
+    (st.z, st.c_pos[1]) = compensated_add(st.z, st.c_pos[1], mid.vz * h);
+    (st.phi, st.c_pos[2]) = compensated_add(st.phi, st.c_pos[2], mid.wx * h);
     for j in 0..2 {
         (st.wz_dot[j], st.c_wz_dot[j]) = compensated_add(st.wz_dot[j], st.c_wz_dot[j], r.wz_ddot[j] * h);
-    }
-    (st.y, st.c_pos[0]) = compensated_add(st.y, st.c_pos[0], st.vy * h);
-    (st.z, st.c_pos[1]) = compensated_add(st.z, st.c_pos[1], st.vz * h);
-    (st.phi, st.c_pos[2]) = compensated_add(st.phi, st.c_pos[2], st.wx * h);
-    for j in 0..2 {
-        (st.wz[j], st.c_wz[j]) = compensated_add(st.wz[j], st.c_wz[j], st.wz_dot[j] * h);
-        let (z, c) = compensated_add(st.z_s[j], st.c_z_s[j], deformation_increment(&r.soil[j], h));
-        (st.z_s[j], st.c_z_s[j]) = if z > T::zero() { (z, c) } else { (T::zero(), T::zero()) };
+        (st.wz[j], st.c_wz[j]) = compensated_add(st.wz[j], st.c_wz[j], mid.wz_dot[j] * h);
+        let c = deformation_from_midpoint(&r.soil[j], mid.z_s[j] - st.z_s[j]);
+        let (z, cz) = compensated_add(st.z_s[j], st.c_z_s[j], deformation_increment(&c, h));
+        (st.z_s[j], st.c_z_s[j]) = if z > T::zero() { (z, cz) } else { (T::zero(), T::zero()) };
     }
 }
 

@@ -148,8 +148,34 @@ pub fn advance_deformation<T: Real>(z_s: T, c: &SoilContact<T>, h: T) -> T {
 #[inline]
 pub fn deformation_increment<T: Real>(c: &SoilContact<T>, h: T) -> T {
     let x = h * c.lambda;
-    let gain = if x > T::c(1e-6) { (T::one() - (-x).exp()) / c.lambda } else { h };
+    let gain = if x > T::c(0.1) { (T::one() - (-x).exp()) / c.lambda } else { h * exp_gain_series(x) };
     c.zs_rate * gain
+}
+
+/// (1 - exp(-x)) / x for 0 <= x <= 0.1 by its series to x^6 (error below
+/// x^7 / 40320, 2.5e-12). Written as 1 - exp(-x) it cancels: at the
+/// sand bed's x = h lambda = 0.014 an exp accurate to 1 ulp gives the gain
+/// 4e-6 off, one sign for every step, and on lavapipe that bias alone held
+/// the GPU's roll rate 1.7e-3 rad/s off f64 on the paper runs (1.7e-4 with
+/// the series).
+#[inline]
+pub fn exp_gain_series<T: Real>(x: T) -> T {
+    let k = |n: f64| T::c(1.0 / n);
+    T::one()
+        - x * k(2.0)
+            * (T::one()
+                - x * k(3.0) * (T::one() - x * k(4.0) * (T::one() - x * k(5.0) * (T::one() - x * k(6.0) * (T::one() - x * k(7.0))))))
+}
+
+/// The z_S mode at the step's start with the inputs of its midpoint, which
+/// lies `ahead` = z_S(mid) - z_S further: the midpoint's rate plus lambda
+/// times that (the rate is linear in z_S with slope -lambda). The exact step
+/// from the start with the midpoint's rate itself would count the mode's own
+/// relaxation twice, a first-order error that made the midpoint rule first
+/// order.
+#[inline]
+pub fn deformation_from_midpoint<T: Real>(c: &SoilContact<T>, ahead: T) -> SoilContact<T> {
+    SoilContact { zs_rate: c.zs_rate + c.lambda * ahead, ..*c }
 }
 
 /// soil_plasticity's memory: the largest sinkage so far.

@@ -68,7 +68,7 @@ pub struct Integration {
 impl Default for Integration {
     fn default() -> Self {
         Integration {
-            dt_s: 2.5e-4,
+            dt_s: 5e-4,
             t_end_s: 5.0,
             phi_roll_deg: 90.0,
             trace_dt_s: 1e-3,

@@ -13,10 +13,8 @@ pub fn params<T: rollmap::physics::real::Real>(v: &VehicleFile) -> VehicleParams
     VehicleParams::from_file(v)
 }
 
-/// How far an f32 soil trip's roll rate may stray from f64 (the paper's
-/// runs, both models; tests/rigid_body.rs for the CPU mirror,
-/// tests/gpu_crosscheck.rs for the GPU), against a gyro noise of 0.02 rad/s.
-pub const F32_GYRO_BOUND_RADPS: f64 = 2.5e-3;
+/// How far an f32 soil trip's roll rate may stray from f64 (src/analysis/crosscheck.rs).
+pub const F32_GYRO_BOUND_RADPS: f64 = rollmap::analysis::crosscheck::F32_GYRO_BOUND_RADPS;
 
 pub fn sandbed() -> SoilFile {
     default_soil().expect("default soil loads")
