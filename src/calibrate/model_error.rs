@@ -368,15 +368,25 @@ fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, with_noise: bool) 
     // depends on the speed, far from its threshold, says little about it).
     // A crossing time moves in whole samples: where +-1 % of the speed does
     // not move it, the slope is taken over a wider step.
+    // And no steeper than the secant from the recorded speed to the shift
+    // (g there is 0): where the margin is flat near the recorded speed and
+    // steep only far from it, the local slope at the shift would call a
+    // shift precise that the recording cannot tell from none. (On the
+    // 4-run bulldozing example remade with the midpoint integrator, a
+    // correct model, the time to 45 deg of v24-psi0 is 0.283 s at 24 km/h
+    // and 0.285 s at 19 km/h, the measured 0.284 s: the shift went to 19.15
+    // km/h with a local noise of 0.49 km/h and made a model error of 3.25
+    // km/h.) For a margin linear in the speed the two slopes agree.
     let shift_noise = |dv: f64| {
         if !with_noise {
             return f64::NAN;
         }
+        let secant = if dv != 0.0 { g0.abs() / dv.abs() } else { f64::INFINITY };
         for share in [0.01, 0.05, 0.2] {
             let h = share * v0;
             let slope = (g(dv + h) - g(dv - h)) / (2.0 * h);
             if slope.is_finite() && slope.abs() > 0.0 {
-                return noise / slope.abs();
+                return noise / slope.abs().min(secant);
             }
         }
         f64::INFINITY
