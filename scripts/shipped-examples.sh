@@ -53,7 +53,13 @@ for n in names:
         # An end outside the predicted grid (10-40 km/h) is None.
         lo, hi = v.get("p05_kmh"), v.get("p95_kmh")
         if lo is None and hi is None:
-            iv.append("none in grid")
+            # Most samples' thresholds beyond the grid, or none claimed.
+            if v.get("above_grid", 0) > 0.5:
+                iv.append(">40 (above the grid)")
+            elif v.get("below_grid", 0) > 0.5:
+                iv.append("<10 (below the grid)")
+            else:
+                iv.append("no threshold")
         else:
             iv.append(f"{'<10' if lo is None else f'{lo:.2f}'}-{'>40' if hi is None else f'{hi:.2f}'}")
     ho = (r.get("held_out_outcomes") or {}).get("final") or []

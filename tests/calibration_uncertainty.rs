@@ -395,7 +395,10 @@ fn predictions_carry_the_model_error_and_cover_the_generator() {
 /// effect, 4 runs, chi2/N 1): a held-out run's shift that the soil of the
 /// other three runs cannot pin down is not model error. Before the fold's
 /// own uncertainty entered the shifts' noise, v24-psi0's -1.27 m/s (against
-/// 0.13 m/s of recording noise) made a model error of +-2.81 km/h.
+/// 0.13 m/s of recording noise) made a model error of +-2.81 km/h; on the
+/// series remade with the midpoint integrator, before the shift's noise
+/// took the secant slope (model_error.rs `speed_shift`), v24-psi0's time to
+/// 45 deg, flat in speed near 24 km/h, gave -4.85 +- 0.49 km/h and 3.25.
 #[test]
 fn a_correct_model_is_not_charged_the_folds_own_uncertainty() {
     let tmp = tempfile::tempdir().unwrap();

@@ -213,16 +213,23 @@ pub fn predict_with(
     let (ns, ny) = (speeds_kmh.len(), yaws_deg.len());
     let at = |s: usize, iy: usize, iv: usize| &r.outcomes[(s * ny + iy) * ns + iv];
     // The critical speed of each soil at each yaw by the study's search
-    // (src/study/search.rs): a ladder of SEARCH_RUNGS speeds from half the
-    // slowest to 1.5 times the fastest of the grid and the measured runs (so
-    // that the distribution does not depend on the grid asked for), then
-    // bisection to the grid step / 2^rounds. A ladder with an undecided or
-    // diverged run, or that is not monotone, gives no threshold: that sample
-    // is counted apart, never as "no rollover".
+    // (src/study/search.rs): a ladder of SEARCH_RUNGS speeds over the grid
+    // and the measured runs, as a study's ladder spans the study's speed
+    // range, then bisection to the grid step / 2^rounds; a threshold beyond
+    // the range counts as below or above the grid. A ladder with an
+    // undecided or diverged run, or that is not monotone, gives no
+    // threshold: that sample is counted apart, never as "no rollover".
+    // (The ladder once reached from half the slowest to 1.5 times the
+    // fastest speed: at yaw 20 deg the paper's vehicle rolls over from 28.8
+    // to 46 km/h and no longer at 50, so every sample's ladder read
+    // non-monotone and a threshold inside the grid asked for, 8-36 km/h,
+    // went unreported.)
     let grid_mps: Vec<f64> = speeds_kmh.iter().map(|v| v / 3.6).collect();
     let run_speeds = c.runs.iter().map(|r| r.1);
-    let lo = grid_mps.iter().copied().chain(run_speeds.clone()).fold(f64::INFINITY, f64::min).max(0.05) * 0.5;
-    let hi = grid_mps.iter().copied().chain(run_speeds).fold(0.0, f64::max) * 1.5;
+    let lo = grid_mps.iter().copied().chain(run_speeds.clone()).fold(f64::INFINITY, f64::min).max(0.05);
+    let hi = grid_mps.iter().copied().chain(run_speeds).fold(0.0, f64::max);
+    // One speed asked for and no run elsewhere: a ladder around it.
+    let (lo, hi) = if hi > lo * 1.01 { (lo, hi) } else { (0.5 * lo, 1.5 * hi) };
     let ladder: Vec<f64> = (0..SEARCH_RUNGS).map(|k| lo + (hi - lo) * k as f64 / (SEARCH_RUNGS - 1) as f64).collect();
     let step_mps = grid_mps.windows(2).map(|w| w[1] - w[0]).fold(ladder[1] - ladder[0], f64::min);
     let resolution = step_mps / 2f64.powi(rounds as i32);
