@@ -36,7 +36,10 @@ fn a_threshold_inside_the_grid_is_found_whatever_happens_far_above_it() {
     let speeds: Vec<f64> = (8..=36).map(f64::from).collect();
     let p = predict(&c, &speeds, &[20.0], &backend, None).unwrap();
     let vc = &p.v_crit[0];
-    println!("truth {truth:.3} km/h; predicted {:?} [{:?}, {:?}], samples without a threshold {}", vc.median_kmh, vc.p05_kmh, vc.p95_kmh, vc.no_threshold);
+    println!(
+        "truth {truth:.3} km/h; predicted {:?} [{:?}, {:?}], samples without a threshold {}",
+        vc.median_kmh, vc.p05_kmh, vc.p95_kmh, vc.no_threshold
+    );
     assert_eq!(vc.no_threshold, 0, "samples without a threshold");
     let median = vc.median_kmh.expect("a critical speed at yaw 20 deg");
     assert!((median - truth).abs() < 0.2, "predicted {median:.3} km/h against the reference's {truth:.3}");
