@@ -574,7 +574,12 @@ fn full_half_step(soil: SoilParams, st: FullState, r: FullRates, half: f32) -> F
         advance_deformation(st.z_s.z, r.soil[2], half),
         advance_deformation(st.z_s.w, r.soil[3], half),
     );
-    m.z_max = max(st.z_max, m.z_s);
+    m.z_max = vec4<f32>(
+        track_max_sinkage(st.z_max.x, m.z_s.x),
+        track_max_sinkage(st.z_max.y, m.z_s.y),
+        track_max_sinkage(st.z_max.z, m.z_s.z),
+        track_max_sinkage(st.z_max.w, m.z_s.w),
+    );
     if (soil.effects.c_patch_npm != 0.0) {
         m.x_e = vec4<f32>(
             advance_lag(st.x_e.x, r.relax[0].x_ss, r.relax[0].lambda_x, half),

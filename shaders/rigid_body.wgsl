@@ -62,11 +62,9 @@ fn compensated_add4(x: vec4<f32>, c: vec4<f32>, d: vec4<f32>) -> Compensated4 {
     return Compensated4(t, (t - x) - y);
 }
 
-// The exponential-map step q exp(omega h / 2) as q plus an increment, cos
-// a - 1 as -2 sin^2(a / 2), renormalised by -q (|q|^2 - 1) / 2 (no square
-// root). A plain update (the midpoint stage of full_half_step),
-// rigid_body.rs `quat_stage`.
-fn quat_stage(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
+// q (exp(omega h / 2) - 1), cos a - 1 as -2 sin^2(a / 2) (rigid_body.rs
+// `quat_increment`): shared by quat_stage and quat_integrate_compensated.
+fn quat_increment(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
     let half = omega * (h * 0.5);
     let a = length(half);
     var s = 1.0;
@@ -76,23 +74,21 @@ fn quat_stage(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
         s = sin(a) / a;
         cm1 = -2.0 * sh * sh;
     }
-    let r = q + quat_mul(q, vec4<f32>(half * s, cm1));
+    return quat_mul(q, vec4<f32>(half * s, cm1));
+}
+
+// The midpoint stage's orientation: q plus quat_increment, renormalised by
+// -q (|q|^2 - 1) / 2 (no square root). A plain update (full_half_step),
+// rigid_body.rs `quat_stage`.
+fn quat_stage(q: vec4<f32>, omega: vec3<f32>, h: f32) -> vec4<f32> {
+    let r = q + quat_increment(q, omega, h);
     return r - r * ((dot(r, r) - 1.0) * 0.5);
 }
 
 // quat_integrate as a compensated update: q + q * (exp(omega h / 2) - 1),
 // cos a - 1 as -2 sin^2(a / 2), then the renormalisation -q (|q - c|^2 - 1) / 2.
 fn quat_integrate_compensated(q: vec4<f32>, c: vec4<f32>, omega: vec3<f32>, h: f32) -> Compensated4 {
-    let half = omega * (h * 0.5);
-    let a = length(half);
-    var s = 1.0;
-    var cm1 = 0.0;
-    if (a > 1e-12) {
-        let sh = sin(a * 0.5);
-        s = sin(a) / a;
-        cm1 = -2.0 * sh * sh;
-    }
-    let inc = quat_mul(q, vec4<f32>(half * s, cm1));
+    let inc = quat_increment(q, omega, h);
     let r = compensated_add4(q, c, inc);
     let e = (dot(r.x, r.x) - 2.0 * dot(r.x, r.c) - 1.0) * 0.5;
     return compensated_add4(r.x, r.c, -r.x * e);

@@ -345,7 +345,7 @@ fn simplified_half_step(st: SimplifiedState, r: SimplifiedRates, half: f32) -> S
     m.wz_dot = st.wz_dot + r.wz_ddot * half;
     m.wz = st.wz + st.wz_dot * half;
     m.z_s = vec2<f32>(advance_deformation(st.z_s.x, r.soil[0], half), advance_deformation(st.z_s.y, r.soil[1], half));
-    m.z_max = max(st.z_max, m.z_s);
+    m.z_max = vec2<f32>(track_max_sinkage(st.z_max.x, m.z_s.x), track_max_sinkage(st.z_max.y, m.z_s.y));
     return m;
 }
 

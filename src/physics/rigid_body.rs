@@ -51,13 +51,11 @@ pub fn quat_integrate<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T>
     r / r.norm()
 }
 
-/// The midpoint stage's orientation (full.rs `full_half_step`): q * exp(omega
-/// h / 2) as q plus an increment (cos a - 1 as -2 sin^2(a / 2)),
-/// renormalised by the increment -q (|q|^2 - 1) / 2 as quat_integrate_compensated
-/// does, without a square root (a GPU's is not correctly rounded, and an
-/// orientation off unit length scales every contact arm).
+/// q * (exp(omega h / 2) - 1), the exponential map's increment to q, with
+/// the scalar part's cos a - 1 as -2 sin^2(a / 2) (no cancellation): shared
+/// by [`quat_stage`] and [`quat_integrate_compensated`].
 #[inline]
-pub fn quat_stage<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
+pub fn quat_increment<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
     let half = omega * (h * T::c(0.5));
     let a = half.norm();
     let (s, cm1) = if a > T::c(1e-12) {
@@ -66,7 +64,17 @@ pub fn quat_stage<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
     } else {
         (T::one(), T::zero())
     };
-    let r = q + quat_mul(q, &Vector4::new(half.x * s, half.y * s, half.z * s, cm1));
+    quat_mul(q, &Vector4::new(half.x * s, half.y * s, half.z * s, cm1))
+}
+
+/// The midpoint stage's orientation (full.rs `full_half_step`): q plus
+/// [`quat_increment`], renormalised by the increment -q (|q|^2 - 1) / 2 as
+/// quat_integrate_compensated does, without a square root (a GPU's is not
+/// correctly rounded, and an orientation off unit length scales every
+/// contact arm).
+#[inline]
+pub fn quat_stage<T: Real>(q: &Quat<T>, omega: &Vector3<T>, h: T) -> Quat<T> {
+    let r = q + quat_increment(q, omega, h);
     r - r * ((r.norm_squared() - T::one()) * T::c(0.5))
 }
 
@@ -96,15 +104,7 @@ pub fn compensated_add3<T: Real>(x: &mut Vector3<T>, c: &mut Vector3<T>, d: &Vec
 /// `c`; the renormalisation too, as the increment -q (|q|^2 - 1) / 2.
 #[inline]
 pub fn quat_integrate_compensated<T: Real>(q: &mut Quat<T>, c: &mut Quat<T>, omega: &Vector3<T>, h: T) {
-    let half = omega * (h * T::c(0.5));
-    let a = half.norm();
-    let (s, cm1) = if a > T::c(1e-12) {
-        let sh = (a * T::c(0.5)).sin();
-        (a.sin() / a, -T::c(2.0) * sh * sh)
-    } else {
-        (T::one(), T::zero())
-    };
-    let inc = quat_mul(q, &Vector4::new(half.x * s, half.y * s, half.z * s, cm1));
+    let inc = quat_increment(q, omega, h);
     for k in 0..4 {
         (q[k], c[k]) = compensated_add(q[k], c[k], inc[k]);
     }

@@ -156,8 +156,9 @@ pub fn deformation_increment<T: Real>(c: &SoilContact<T>, h: T) -> T {
 /// x^7 / 40320, 2.5e-12). Written as 1 - exp(-x) it cancels: at the
 /// sand bed's x = h lambda = 0.014 an exp accurate to 1 ulp gives the gain
 /// 4e-6 off, one sign for every step, and on lavapipe that bias alone held
-/// the GPU's roll rate 1.7e-3 rad/s off f64 on the paper runs (1.7e-4 with
-/// the series).
+/// the GPU's roll rate about 2e-3 rad/s off f64 on the paper runs (with the
+/// series 2.0e-4 full and 1.5e-4 simplified: `rollmap crosscheck`'s f32
+/// precision line).
 #[inline]
 pub fn exp_gain_series<T: Real>(x: T) -> T {
     let k = |n: f64| T::c(1.0 / n);
