@@ -200,6 +200,20 @@ impl GpuEngine {
         })
     }
 
+    /// How many contiguous blocks the adapter splits a dispatch's workgroups
+    /// into, one per thread, or 1 where it schedules them dynamically (a
+    /// GPU). Mesa's llvmpipe (lavapipe) gives each of its threads
+    /// (`LP_NUM_THREADS`, else one per CPU) an equal run of consecutive
+    /// workgroups (lp_cs_tpool: iter_per_thread = workgroups / threads), so
+    /// a batch ordered longest first would put all the long instances on one thread.
+    pub fn contiguous_blocks(&self) -> usize {
+        if self.info.device_type != wgpu::DeviceType::Cpu {
+            return 1;
+        }
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        std::env::var("LP_NUM_THREADS").ok().and_then(|v| v.trim().parse::<usize>().ok()).filter(|&n| n > 0).unwrap_or(cpus)
+    }
+
     /// The pipeline of `kernel` specialized as `spec` (generic for a kernel
     /// that is not specialized per batch); built on first use and kept.
     fn pipeline(&self, kernel: Kernel, spec: Specialization) -> Result<wgpu::ComputePipeline, GpuError> {
