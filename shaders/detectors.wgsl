@@ -11,7 +11,8 @@ struct UnitState {
     acc_f: f32,
     sink: f32,     // soil observer: window mean of g - acc_z [m/s^2]
     shear: f32,    // ... of |acc_y| [m/s^2]
-    observed: f32, // 1 once the window has passed
+    tilt: f32,     // ... |phi_hat| at the tilt sample [rad]
+    observed: f32, // 1 once the window and the tilt sample have passed
     barrier_pos: f32, // derived per sample (unit_derive): dH on each side [m]
     barrier_neg: f32,
     ln_v_y: f32,      // ln |v_y_hat|, set once at event start
@@ -30,14 +31,16 @@ fn acc_stream(channel: u32) -> u32 {
     return 0x85ebca6bu * (channel + 1u);
 }
 
-fn observer_update(u: ptr<function, UnitState>, acc_y: f32, acc_z: f32, gravity: f32, n: u32, window: u32) {
-    if (n > window) {
-        return;
+fn observer_update(u: ptr<function, UnitState>, acc_y: f32, acc_z: f32, gravity: f32, n: u32, window: u32, tilt: u32) {
+    if (n <= window) {
+        let w = f32(window);
+        (*u).sink += (gravity - acc_z) / w;
+        (*u).shear += abs(acc_y) / w;
     }
-    let w = f32(window);
-    (*u).sink += (gravity - acc_z) / w;
-    (*u).shear += abs(acc_y) / w;
-    if (n == window) {
+    if (n == tilt) {
+        (*u).tilt = abs((*u).phi_hat);
+    }
+    if (n == max(window, tilt)) {
         (*u).observed = 1.0;
     }
 }
@@ -100,8 +103,7 @@ fn observer_precrash_fires(s: DetectorSetting, arm_ref: f32, u: UnitState, rate:
     if (u.sink >= s.sink_lo && u.sink <= s.sink_hi && phase_plane_fires(s.soil_p0, s.soil_phi0, rate, phi)) {
         return true;
     }
-    let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
-    return u.ln_v_y - z >= s.a && rate >= s.b;
+    return u.ln_v_y - arm_ref >= s.a && rate >= s.b;
 }
 
 fn time_to_rollover_fires(tip: Tip, horizon: f32, phi: f32, rate: f32, acc: f32) -> bool {

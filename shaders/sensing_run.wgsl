@@ -76,6 +76,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         o.acc_f = 0.0;
         o.sink = 0.0;
         o.shear = 0.0;
+        o.tilt = 0.0;
         o.observed = 0.0;
         for (var j = 0u; j < MAX_FIRE_VEC4S; j++) {
             o.fire[j] = vec4<f32>(-1.0);
@@ -86,7 +87,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     // The run's bookkeeping in its own variable: naga's SPIR-V writer fails on
     // a pointer to a member of `o` passed to a function ("not cached").
     var run = o.run;
-    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.observed, 0.0, 0.0, log(abs(p.v_y_hat)));
+    var u = UnitState(o.phi_hat, 0.0, o.rate_f, o.acc_f, o.sink, o.shear, o.tilt, o.observed, 0.0, 0.0, log(abs(p.v_y_hat)));
     let tip = tip_geometry();
     // Each detector's sweep (settings in slot order, ascending swept value)
     // and how many of it have fired: the fired ones are its firing end
@@ -141,10 +142,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let g = imu_gyro_x(obs.gyro.x, p.gyro_bias, p.gyro_sigma, p.gyro_range, p.seed, n);
             unit_update(&u, g, p.bias_hat, dt, p.alpha);
             // The accelerometer is read only while the observer's window lasts.
-            if (n <= p.observer_window) {
-                let a_y = imu_acc(obs.acc.y, p.acc_bias_y, p.acc_sigma, p.seed, n, 1u);
-                let a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
-                observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window);
+            if (n <= max(p.observer_window, p.observer_tilt)) {
+                var a_y = 0.0;
+                var a_z = 0.0;
+                if (n <= p.observer_window) {
+                    a_y = imu_acc(obs.acc.y, p.acc_bias_y, p.acc_sigma, p.seed, n, 1u);
+                    a_z = imu_acc(obs.acc.z, p.acc_bias_z, p.acc_sigma, p.seed, n, 2u);
+                }
+                observer_update(&u, a_y, a_z, vehicle.gravity, n, p.observer_window, p.observer_tilt);
             }
             unit_derive(&u, tip);
             for (var slot = 0u; slot < n_slots; slot++) {
@@ -171,6 +176,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.acc_f = u.acc_f;
     o.sink = u.sink;
     o.shear = u.shear;
+    o.tilt = u.tilt;
     o.observed = u.observed;
     states[i] = store_full(st);
     outcomes[i] = o;

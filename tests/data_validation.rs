@@ -122,7 +122,7 @@ fn bad_detector_files_name_the_file_and_field() {
     assert!(e.contains("field `soil_line`") && e.contains("not both"), "{e}");
     let e = detector_modified("observer-precrash.toml", "fallback = \"phase-plane\"\n", "");
     assert!(e.contains("field `p0_radps`") && e.contains("without `fallback`"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "confirm_radps = 2.0", "confirm_radps = 0.0");
+    let e = detector_modified("observer-precrash.toml", "confirm_radps = 0.2", "confirm_radps = 0.0");
     assert!(e.contains("field `confirm_radps`"), "{e}");
     let e = detector_modified("observer-precrash.toml", "map = \"../maps/soil-classes-yaw.csv\"", "map = \"../maps/none.csv\"");
     assert!(e.contains("field `map`") && e.contains("none.csv"), "{e}");

@@ -362,11 +362,20 @@ fn the_soil_observer_tells_damping_apart_on_soils_it_was_not_fitted_on_and_the_c
     );
     assert!(c.rollovers >= 10, "the evaluation part has rollovers");
     assert!(c.in_time >= p.in_time, "the combined detector (phase plane as fallback) detects no fewer in time");
+    // Armed from the map at the observer's soil estimate once it is complete
+    // (300 ms), it fires in the sliding phase, long before the roll builds up
+    // to the phase plane's line: most of its lead comes from there.
+    let l = s.leads.iter().find(|l| l.early == comb.name).expect("the combined detector's lead");
+    let median = rollmap::sensing::evaluate::quantile(&l.shares, 0.5).unwrap();
+    println!("lead over the phase plane: median {:.0} % of its fire time on {} rollovers", 100.0 * median, l.both);
+    assert!(l.both >= 10 && median >= 0.3, "the combined detector leads the phase plane by a median {:.0} %", 100.0 * median);
     // Kerb strikes jolt the vehicle at roll rates a soil trip reaches only
     // when it rolls; the observer tells them from soft-soil trips by their
     // sinkage, so the combined detector's soft-soil line never fires on one.
+    // (The detectors as fitted: the study arms the observer after the run.)
+    let fitted = study.with_observers(&info.checkpoint.observers);
     let (_, merged) =
-        rollmap::sensing::evaluate::evaluate(&info.checkpoint.events, &study.detectors, &rollmap::sensing::outputs::columns(&study));
+        rollmap::sensing::evaluate::evaluate(&info.checkpoint.events, &fitted.detectors, &rollmap::sensing::outputs::columns(&fitted));
     let comb_col = rollmap::sensing::outputs::columns(&study)[1][comb.tuned].0;
     let kerbs: Vec<_> = merged.iter().filter(|e| e.condition.maneuver == "kerb_strike").collect();
     assert_eq!(kerbs.len(), 6);

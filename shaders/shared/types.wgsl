@@ -232,7 +232,7 @@ struct SensingParams {
     acc_bias_y: f32,    // accelerometer bias left after the unit's estimate [m/s^2]
     acc_bias_z: f32,
     observer_window: u32, // soil observer's window [IMU samples]
-    pad0: u32,
+    observer_tilt: u32,   // ... and its tilt sample [IMU samples]
     pad1: u32,
     pad2: u32,
     v_crit_lat: array<vec4<f32>, 2>, // per detector slot: [m/s] (map-based), ln [m/s] reference (observer-armed)
@@ -244,8 +244,6 @@ struct DetectorSetting {
     slot: u32,
     a: f32,
     b: f32,
-    obs_sink: f32,      // observer-armed: weights of the soil features
-    obs_shear: f32,
     fallback_p0: f32,   // observer-armed: fallback phase plane [rad/s], [rad]
     fallback_phi0: f32,
     soil_p0: f32,       // observer-armed: soft-soil line [rad/s], [rad] ...
@@ -264,7 +262,7 @@ struct SensingOutcome {
     acc_f: f32,
     sink: f32,     // soil observer's features (UnitState)
     shear: f32,
+    tilt: f32,
     observed: f32,
-    pad0: f32,
     fire: array<vec4<f32>, MAX_FIRE_VEC4S>,
 }

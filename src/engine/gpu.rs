@@ -441,7 +441,7 @@ impl GpuEngine {
                     acc_bias_y: inst.acc_bias_mps2[0] as f32,
                     acc_bias_z: inst.acc_bias_mps2[1] as f32,
                     observer_window: u.observer_window,
-                    pad0: 0,
+                    observer_tilt: u.observer_tilt,
                     pad1: 0,
                     pad2: 0,
                     v_crit_lat: {
@@ -488,7 +488,7 @@ impl GpuEngine {
                             (f >= 0.0).then_some(f as f64)
                         })
                         .collect(),
-                    features: (o.observed > 0.5).then_some([o.sink as f64, o.shear as f64]),
+                    features: (o.observed > 0.5).then_some([o.sink as f64, o.shear as f64, (o.tilt as f64).to_degrees()]),
                 }
             })
             .collect();

@@ -27,18 +27,14 @@ pub const KIND_OBSERVER_PRECRASH: u32 = 4;
 /// [m/s], confirm rate [rad/s]); time to rollover (horizon T [s], -);
 /// observer-armed pre-crash (margin on ln v [-], confirm rate [rad/s]).
 /// `slot` is the detector's index (its pre-crash threshold in the instance).
-/// The observer-armed kind also reads the observer's weights of its two
-/// soil features and its fallback phase-plane line (0 for the other kinds).
+/// The observer-armed kind also reads its fallback phase-plane line and its
+/// soft-soil line (0 for the other kinds).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Setting<T> {
     pub kind: u32,
     pub slot: u32,
     pub a: T,
     pub b: T,
-    /// d ln v_crit / d (sinkage feature) [1 / (m/s^2)] ...
-    pub obs_sink: T,
-    /// ... and d ln v_crit / d (shear feature) [1 / (m/s^2)].
-    pub obs_shear: T,
     /// Fallback phase plane: p0 [rad/s], phi0 [rad] (both 1e9: none).
     pub fallback_p0: T,
     pub fallback_phi0: T,
@@ -55,20 +51,7 @@ impl<T: Real> Setting<T> {
     /// A setting of a kind that reads only `a` and `b`.
     pub fn simple(kind: u32, slot: u32, a: T, b: T) -> Self {
         let z = T::zero();
-        Setting {
-            kind,
-            slot,
-            a,
-            b,
-            obs_sink: z,
-            obs_shear: z,
-            fallback_p0: z,
-            fallback_phi0: z,
-            soil_p0: z,
-            soil_phi0: z,
-            sink_lo: z,
-            sink_hi: z,
-        }
+        Setting { kind, slot, a, b, fallback_p0: z, fallback_phi0: z, soil_p0: z, soil_phi0: z, sink_lo: z, sink_hi: z }
     }
     /// The setting in another precision.
     pub fn cast<U: Real>(&self) -> Setting<U> {
@@ -78,8 +61,6 @@ impl<T: Real> Setting<T> {
             slot: self.slot,
             a: c(self.a),
             b: c(self.b),
-            obs_sink: c(self.obs_sink),
-            obs_shear: c(self.obs_shear),
             fallback_p0: c(self.fallback_p0),
             fallback_phi0: c(self.fallback_phi0),
             soil_p0: c(self.soil_p0),
@@ -106,7 +87,10 @@ pub struct UnitState<T> {
     pub sink: T,
     /// ... and |acc_y| (the lateral deceleration) [m/s^2] ...
     pub shear: T,
-    /// ... complete (1) once the window has passed.
+    /// ... and |phi_hat| at the tilt sample (the roll the bed holds the
+    /// sliding vehicle at) [rad] ...
+    pub tilt: T,
+    /// ... complete (1) once the window and the tilt sample have passed.
     pub observed: T,
     /// Derived once per sample for every setting (unit_derive): the barrier
     /// dH on the positive and the negative side [m].
@@ -139,17 +123,21 @@ pub fn acc_stream(channel: u32) -> u32 {
     0x85eb_ca6b_u32.wrapping_mul(channel + 1)
 }
 
-/// Accumulates sample `n` (1-based) of the accelerometer into the soil
-/// observer's window means (`window` samples; nothing after it).
+/// Sample `n` (1-based, after unit_update) into the soil observer: the
+/// accelerometer into its window means (`window` samples; read only while
+/// the window lasts), |phi_hat| at sample `tilt` as the tilt feature; complete
+/// once both have passed.
 #[inline]
-pub fn observer_update<T: Real>(u: &mut UnitState<T>, acc_y: T, acc_z: T, gravity: T, n: u32, window: u32) {
-    if n > window {
-        return;
+pub fn observer_update<T: Real>(u: &mut UnitState<T>, acc_y: T, acc_z: T, gravity: T, n: u32, window: u32, tilt: u32) {
+    if n <= window {
+        let w = T::c(window as f64);
+        u.sink += (gravity - acc_z) / w;
+        u.shear += acc_y.abs() / w;
     }
-    let w = T::c(window as f64);
-    u.sink += (gravity - acc_z) / w;
-    u.shear += acc_y.abs() / w;
-    if n == window {
+    if n == tilt {
+        u.tilt = u.phi_hat.abs();
+    }
+    if n == window.max(tilt) {
         u.observed = T::one();
     }
 }
@@ -230,11 +218,13 @@ pub fn map_precrash_fires<T: Real>(v_y_hat: T, v_crit_lat: T, margin: T, confirm
 }
 
 /// Observer-armed pre-crash (docs/sensing.md "Soil observer"): the
-/// fallback line at any time; once the observer's window has passed, the
-/// soft-soil line where the observer recognised a soft-soil trip, and armed when ln |v_y_hat| exceeds its
-/// estimate of ln of the critical lateral speed, arm_ref + w_sink sink +
-/// w_shear shear, by the margin; then fires on a confirming roll rate. The
-/// fallback phase-plane line fires at any time.
+/// fallback line at any time; once the observer is complete, the soft-soil
+/// line where the observer recognised a soft-soil trip, and, armed when
+/// ln |v_y_hat| exceeds `arm_ref` (ln of the critical lateral speed at the
+/// observer's soil estimate, from the map once the observer is complete) by
+/// the margin, a confirming roll rate. A sensing study cannot read the map
+/// in the kernel: it runs with arm_ref minus infinity (every setting armed)
+/// and applies the margin after the run (evaluate.rs `arm_observers`).
 #[inline]
 pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, arm_ref: T, u: &UnitState<T>, rate: T, phi: T) -> bool {
     if phase_plane_fires(s.fallback_p0, s.fallback_phi0, rate, phi) {
@@ -246,8 +236,7 @@ pub fn observer_precrash_fires<T: Real>(s: &Setting<T>, arm_ref: T, u: &UnitStat
     if u.sink >= s.sink_lo && u.sink <= s.sink_hi && phase_plane_fires(s.soil_p0, s.soil_phi0, rate, phi) {
         return true;
     }
-    let z = arm_ref + s.obs_sink * u.sink + s.obs_shear * u.shear;
-    u.ln_v_y - z >= s.a && rate >= s.b
+    u.ln_v_y - arm_ref >= s.a && rate >= s.b
 }
 
 /// Time to rollover: the roll angle extrapolated with the filtered rate and
@@ -409,8 +398,6 @@ mod tests {
             (KIND_MAP_PRECRASH, |v| Setting::simple(KIND_MAP_PRECRASH, 0, v - 1.0, 1.5)),
             (KIND_TIME_TO_ROLLOVER, |v| Setting::simple(KIND_TIME_TO_ROLLOVER, 0, 0.02 * v, 0.0)),
             (KIND_OBSERVER_PRECRASH, |v| Setting {
-                obs_sink: -1.9,
-                obs_shear: 0.4,
                 fallback_p0: 5.0,
                 fallback_phi0: 1.5,
                 ..Setting::simple(KIND_OBSERVER_PRECRASH, 0, 0.3 * v - 1.0, 1.5)
@@ -432,12 +419,17 @@ mod tests {
                                 acc_f: acc,
                                 sink,
                                 shear: 6.0,
+                                tilt: 0.2,
                                 observed,
-                                ln_v_y: 5.0f64.ln(),
+                                ln_v_y: (4.0f64 + sink).ln(),
                                 ..Default::default()
                             };
                             unit_derive(&mut u, &t);
-                            let arm = if kind == KIND_MAP_PRECRASH { 4.5 } else { 1.2 };
+                            let arm = match kind {
+                                KIND_MAP_PRECRASH => 4.5,
+                                KIND_OBSERVER_PRECRASH => 1.5,
+                                _ => 1.2,
+                            };
                             let n = sweep_fired_count(&sweep, (0, 16), 0, &t, 5.0, arm, &u);
                             for k in 0..16 {
                                 let j = sweep_index(0, 16, k, prefix);

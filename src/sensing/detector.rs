@@ -243,8 +243,10 @@ impl Detector {
                 })?);
                 if let Some(o) = &spec.observer {
                     c.positive("observer.window_s", o.window_s)?;
-                    c.positive("observer.sigma", o.sigma)?;
-                    for x in o.ln_v_crit.iter().chain(o.soil.iter().flatten()) {
+                    c.positive("observer.tilt_s", o.tilt_s)?;
+                    c.positive("observer.censor_mps", o.censor_mps)?;
+                    c.non_negative("observer.sigma", o.sigma)?;
+                    for x in o.soil.iter().flatten() {
                         c.finite("observer", *x)?;
                     }
                 }
@@ -317,9 +319,6 @@ impl Detector {
         };
         let mut set = Setting::simple(s.kind.code(), slot as u32, a, b);
         if s.kind == DetectorKind::ObserverPrecrash {
-            let c = self.observer().map(|o| o.ln_v_crit).unwrap_or_default();
-            set.obs_sink = c[1];
-            set.obs_shear = c[2];
             // A study's fallback detector is merged after the run (evaluate::merge_fallbacks).
             set.fallback_p0 = if s.fallback.is_some() { 1.0e9 } else { s.p0_radps.unwrap_or_default() };
             set.fallback_phi0 = if s.fallback.is_some() { 1.0e9 } else { s.phi0_deg.unwrap_or_default().to_radians() };

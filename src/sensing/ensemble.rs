@@ -192,7 +192,10 @@ pub fn ensemble(study: &SensingStudy) -> Vec<Member> {
                     lookups[slot] = Some(l);
                 }
                 if d.soil_map.is_some() {
-                    v_crit[slot] = d.observer().map(|o| o.arm_ref(yaw_hat)).unwrap_or(super::map_lookup::ARM_SENTINEL_MPS);
+                    // Armed after the run, once the observer's features are
+                    // known (evaluate::arm_observers): a fitted detector's
+                    // settings all armed online, an unfitted one's never.
+                    v_crit[slot] = if d.observer().is_some() { -1.0 } else { 1.0 } * super::map_lookup::ARM_SENTINEL_MPS;
                 }
             }
             let (c_s, d_s, mu) = match soil {

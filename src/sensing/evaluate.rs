@@ -20,9 +20,9 @@ pub struct Event {
     pub phi_max_deg: f64,
     /// Per setting, in the study's order: the first fire [s from event start].
     pub fire_s: Vec<Option<f64>>,
-    /// The soil observer's features (sinkage, shear) [m/s^2], where the run outlasted its window.
+    /// The soil observer's features (sinkage, shear [m/s^2], tilt [deg]), where the run outlasted its window and tilt sample.
     #[serde(default)]
-    pub features: Option<[f64; 2]>,
+    pub features: Option<crate::sensing::observer::Features>,
 }
 
 /// The figures of one setting of one detector.
@@ -201,6 +201,8 @@ fn earlier(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 /// setting where the observer saw a soft-soil trip (soil_line_column).
 /// Returns the reports and the events so merged.
 pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> (Vec<DetectorReport>, Vec<Event>) {
+    let armed = arm_observers(events, detectors, columns);
+    let events = &armed[..];
     let mut reports: Vec<DetectorReport> = detectors.iter().zip(columns).map(|(d, cols)| report(d, cols, events)).collect();
     let mut merged = events.to_vec();
     let slot_of = |name: &Option<String>| name.as_ref().and_then(|n| detectors.iter().position(|x| x.name() == n));
@@ -227,6 +229,39 @@ pub fn evaluate(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize,
         });
     }
     (reports, merged)
+}
+
+/// The arming of every fitted observer-armed detector, applied after the
+/// run: the kernel ran its settings armed (it cannot read the map), so each
+/// setting's fire time stays only where the instance's arming margin
+/// (ObserverFit::arming_margin: ln |v_y_hat| over the map's critical lateral
+/// speed at the observer's soil estimate) reaches the setting's margin
+/// (value x sigma); an instance without the observer's features (it ended
+/// before the observer was complete) is never armed. This is the online
+/// criterion exactly: the margin is a function of what the unit holds once
+/// its observer is complete, and the arming criterion is the only line of
+/// the kernel's setting (a study merges the fallback and the soft-soil line
+/// after this; spec.rs refuses an observer-armed detector with lines of its own).
+pub fn arm_observers(events: &[Event], detectors: &[Detector], columns: &[Vec<(usize, f64)>]) -> Vec<Event> {
+    let mut out = events.to_vec();
+    for (d, cols) in detectors.iter().zip(columns) {
+        let Some(map) = &d.soil_map else { continue };
+        for e in out.iter_mut() {
+            let c = &e.condition;
+            // An unfitted detector (not the study's: it fits before it runs) never arms.
+            let margin = match (d.observer(), e.features) {
+                (Some(fit), Some(f)) => fit.arming_margin(map, f, c.v_y_hat_mps, c.yaw_hat_deg),
+                _ => f64::NEG_INFINITY,
+            };
+            let sigma = d.observer().map_or(0.0, |o| o.sigma);
+            for &(col, v) in cols {
+                if margin.is_nan() || margin < v * sigma {
+                    e.fire_s[col] = None;
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The tuned setting (see [`DetectorReport::tuned`]).

@@ -214,6 +214,36 @@ impl SoilMap {
             nearest.1
         }
     }
+
+    /// The critical sled speed at soil `soil` and |yaw| `yaw_deg` as a
+    /// number everywhere [m/s]: multilinear in ln of each soil parameter
+    /// and of the speed, a corner without a threshold counting as
+    /// `censor_mps` (it rolls, if at all, above the map's searched speeds)
+    /// and one that rolls at the lowest searched speed as the map's lowest
+    /// threshold; thresholds above `censor_mps` count as it. Where a soil
+    /// with a threshold borders one without, the speed rises smoothly
+    /// towards the censor instead of jumping at the nearer corner (the
+    /// observer's estimate, docs/sensing.md "Soil observer").
+    pub fn censored_speed(&self, soil: &SoilClass, yaw_deg: f64, censor_mps: f64) -> f64 {
+        let lowest = self.maps.iter().flat_map(|m| m.rows.iter().filter_map(|r| r.2)).fold(censor_mps, f64::min);
+        let b = [bracket(&self.axes[0], soil.c_s_npm), bracket(&self.axes[1], soil.d_s_nspm), bracket(&self.axes[2], soil.mu_sn)];
+        let idx = |ax: usize, hi: bool| (b[ax].0 + hi as usize).min(self.axes[ax].len() - 1);
+        let mut ln_v = 0.0;
+        for corner in 0..8usize {
+            let hi = [corner & 1 == 1, corner & 2 == 2, corner & 4 == 4];
+            let w: f64 = (0..3).map(|ax| if hi[ax] { b[ax].1 } else { 1.0 - b[ax].1 }).product();
+            if w == 0.0 {
+                continue;
+            }
+            let v = match self.at(idx(0, hi[0]), idx(1, hi[1]), idx(2, hi[2])).lookup(yaw_deg) {
+                Lookup::Threshold(x) => x.min(censor_mps),
+                Lookup::AlwaysArms => lowest,
+                Lookup::NeverArms => censor_mps,
+            };
+            ln_v += w * v.ln();
+        }
+        ln_v.exp()
+    }
 }
 
 #[cfg(test)]
@@ -277,6 +307,13 @@ mod tests {
         assert_eq!(m.lookup(&soil(1900.0, 390.0, 0.019), 0.0), Lookup::NeverArms);
         // Beyond the map's yaw: never armed.
         assert_eq!(m.lookup(&soil(1000.0, 200.0, 0.01), 12.0), Lookup::NeverArms);
+        // As a number everywhere: a grid soil's own threshold; halfway in ln
+        // mu towards the corner without one, the geometric mean of its
+        // threshold (4 + 2 + 4 = 10) and the censor 14.
+        assert!((m.censored_speed(&soil(1000.0, 200.0, 0.01), 0.0, 14.0) - 7.0).abs() < 1e-9);
+        let half = m.censored_speed(&soil(2000.0, 400.0, (0.01f64 * 0.02).sqrt()), 0.0, 14.0);
+        assert!((half - (10.0f64 * 14.0).sqrt()).abs() < 1e-9, "{half}");
+        assert!((m.censored_speed(&soil(2000.0, 400.0, 0.02), 0.0, 14.0) - 14.0).abs() < 1e-9);
         assert_eq!(m.yaw_max_deg(), 10.0);
     }
 }

@@ -77,11 +77,12 @@ pub fn write_events(dir: &Path, study: &SensingStudy, events: &[Event]) -> Resul
         "phi_max_deg",
         "obs_sink_mps2",
         "obs_shear_mps2",
+        "obs_tilt_deg",
     ]
     .map(String::from)
     .to_vec();
-    let observers: Vec<_> = study.detectors.iter().filter_map(|d| d.observer().map(|o| (d.name(), o))).collect();
-    for (name, _) in &observers {
+    let observers: Vec<_> = study.detectors.iter().filter_map(|d| Some((d.name(), d.observer()?, d.soil_map.as_ref()?))).collect();
+    for (name, _, _) in &observers {
         for col in ["v_crit_hat_mps", "c_s_hat_npm", "d_s_hat_nspm", "mu_sn_hat"] {
             header.push(format!("{col}_{name}"));
         }
@@ -115,12 +116,13 @@ pub fn write_events(dir: &Path, study: &SensingStudy, events: &[Event]) -> Resul
             format!("{:.2}", e.phi_max_deg),
             e.features.map(|f| format!("{:.4}", f[0])).unwrap_or_default(),
             e.features.map(|f| format!("{:.4}", f[1])).unwrap_or_default(),
+            e.features.map(|f| format!("{:.3}", f[2])).unwrap_or_default(),
         ];
-        for (_, o) in &observers {
+        for (_, o, map) in &observers {
             match e.features {
                 Some(f) if c.maneuver == "soil_trip" => {
                     let soil = o.soil_estimate(f);
-                    rec.push(format!("{:.3}", o.v_crit_mps(f, c.yaw_hat_deg)));
+                    rec.push(format!("{:.3}", o.v_crit_mps(map, f, c.yaw_hat_deg)));
                     rec.push(format!("{:.0}", soil.c_s_npm));
                     rec.push(format!("{:.1}", soil.d_s_nspm));
                     rec.push(format!("{:.5}", soil.mu_sn));
@@ -194,7 +196,7 @@ pub fn write_outputs(dir: &Path, study: &SensingStudy, cp: &SensingCheckpoint) -
         observers: study
             .detectors
             .iter()
-            .filter_map(|d| d.observer().map(|o| observer_errors(d.name(), o, &observer_samples(d, &eval_events))))
+            .filter_map(|d| Some(observer_errors(d.name(), d.observer()?, d.soil_map.as_ref()?, &observer_samples(d, &eval_events))))
             .collect(),
     };
     // Tuned detectors, loadable back; a map-based one gets its map beside it.
@@ -257,7 +259,7 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
     let _ = writeln!(o, "# Sensing study `{}`\n\n{}\n", s.study, study.spec.description);
     let _ = writeln!(
         o,
-        "{} instances: {} rollovers, {} misuse runs ({} soil trips that did not roll over, {} road maneuvers), {} undecided and {} diverged (in neither rate). Deadline: |roll| reaches {} deg. Unit: IMU at {:.0} Hz, gyro noise {} rad/s, bias within +-{} rad/s known to +-{} rad/s, range +-{} rad/s; accelerometer noise {} m/s^2, bias left after its estimate within +-{} m/s^2, soil observer window {:.0} ms; state observer errors {} m/s, {} deg (1 sigma). Backend {}: {:.3e} instance-steps in {:.1} s ({:.3e} instance-steps/s).\n",
+        "{} instances: {} rollovers, {} misuse runs ({} soil trips that did not roll over, {} road maneuvers), {} undecided and {} diverged (in neither rate). Deadline: |roll| reaches {} deg. Unit: IMU at {:.0} Hz, gyro noise {} rad/s, bias within +-{} rad/s known to +-{} rad/s, range +-{} rad/s; accelerometer noise {} m/s^2, bias left after its estimate within +-{} m/s^2, soil observer window {:.0} ms and tilt at {:.0} ms; state observer errors {} m/s, {} deg (1 sigma). Backend {}: {:.3e} instance-steps in {:.1} s ({:.3e} instance-steps/s).\n",
         s.instances,
         l.rollovers,
         l.misuse_soil_trips + l.misuse_road,
@@ -274,6 +276,7 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
         study.spec.unit.acc_noise_mps2,
         study.spec.unit.acc_bias_error_mps2,
         1000.0 * study.observer_window_s(),
+        1000.0 * study.observer_tilt_s(),
         study.spec.unit.v_y_error_mps,
         study.spec.unit.yaw_error_deg,
         s.backend,
@@ -358,16 +361,26 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
         let pct = |x: f64| format!("{:.0} %", 100.0 * x);
         let _ = writeln!(
             o,
-            "\n## Soil observer of `{}`\n\nFitted on {} soil trips of the tuning part (features: the means of g - acc_z and |acc_y| over the first {:.0} ms): ln v_crit = {:.3} {:+.3} sink {:+.3} shear {:+.4} |psi_hat| [deg], residual sd {:.3} (a factor {:.2} on v_crit); beyond yaw {:.0} deg (the map's range) it never arms. On the {} soil trips of the evaluation part (soils it was not fitted on), |estimate / truth - 1| median (90th percentile): v_crit {} ({}), c_S {} ({}), d_S {} ({}), mu_SN {} ({}).",
+            "\n## Soil observer of `{}`\n\nFitted on {} soil trips of the tuning part (features: the means of g - acc_z and |acc_y| over the first {:.0} ms and the tilt |phi_hat| at {:.0} ms): ln c_S = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt [deg], ln d_S = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt, ln mu_SN = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt; v_crit_hat is the map's at that soil and the observed yaw, residual sd of its ln {:.3} against the map at the true soil (a factor {:.2} on v_crit; both capped at {:.0} m/s); beyond yaw {:.0} deg (the map's range) it never arms. On the {} soil trips of the evaluation part (soils it was not fitted on), |estimate / truth - 1| median (90th percentile): v_crit {} ({}), c_S {} ({}), d_S {} ({}), mu_SN {} ({}).",
             ob.detector,
             f.n_fit,
             1000.0 * f.window_s,
-            f.ln_v_crit[0],
-            f.ln_v_crit[1],
-            f.ln_v_crit[2],
-            f.ln_v_crit[3],
+            1000.0 * f.tilt_s,
+            f.soil[0][0],
+            f.soil[0][1],
+            f.soil[0][2],
+            f.soil[0][3],
+            f.soil[1][0],
+            f.soil[1][1],
+            f.soil[1][2],
+            f.soil[1][3],
+            f.soil[2][0],
+            f.soil[2][1],
+            f.soil[2][2],
+            f.soil[2][3],
             f.sigma,
             f.sigma.exp(),
+            f.censor_mps,
             f.yaw_max_deg,
             ob.soil_trips,
             pct(ob.v_crit_median),

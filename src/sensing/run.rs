@@ -90,11 +90,12 @@ pub fn fit_observers(study: &SensingStudy, backend: &Backend) -> Result<Vec<Opti
     let refs: Vec<&Member> = members.iter().collect();
     let mut batch = batch_of(study, &refs);
     batch.settings.clear();
-    batch.integ.t_end_s = (study.unit.observer_window + 2) as f64 * study.unit.sample_every as f64 * study.integ.dt_s;
+    batch.integ.t_end_s = (study.unit.observer_end() + 2) as f64 * study.unit.sample_every as f64 * study.integ.dt_s;
     eprintln!(
-        "fitting the soil observer: {} soil trips of the tuning part over its {:.0} ms window",
+        "fitting the soil observer: {} soil trips of the tuning part over its {:.0} ms window and to its tilt at {:.0} ms",
         members.len(),
-        1000.0 * study.observer_window_s()
+        1000.0 * study.observer_window_s(),
+        1000.0 * study.observer_tilt_s()
     );
     let r = backend.sensing_runs(&batch, None)?;
     for slot in slots {
@@ -102,8 +103,8 @@ pub fn fit_observers(study: &SensingStudy, backend: &Backend) -> Result<Vec<Opti
         let (Some(map), Some(censor)) = (&d.soil_map, d.spec.map_speed_max_mps) else { continue };
         let samples: Vec<FitSample> =
             members.iter().zip(&r.outcomes).filter_map(|(m, o)| fit_sample(map, censor, &m.condition, o.features)).collect();
-        let fit =
-            ObserverFit::fit(&samples, study.observer_window_s(), map.yaw_max_deg()).with_context(|| format!("detector `{}`", d.name()))?;
+        let fit = ObserverFit::fit(&samples, study.observer_window_s(), study.observer_tilt_s(), map, censor)
+            .with_context(|| format!("detector `{}`", d.name()))?;
         fits[slot] = Some(fit);
     }
     Ok(fits)

@@ -61,17 +61,21 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
     }
     // The combined detector's fallback line alone, for its lead.
     let fallback = observer.map(|_| Setting::simple(KIND_PHASE_PLANE, 0, setting.fallback_p0, setting.fallback_phi0));
-    let window = observer.map(|o| (o.window_s * series.spec.sample_rate_hz).round().max(1.0) as u32).unwrap_or(0);
+    let samples_of = |t_s: f64| (t_s * series.spec.sample_rate_hz).round().max(1.0) as u32;
+    let window = observer.map(|o| samples_of(o.window_s)).unwrap_or(0);
+    let tilt = observer.map(|o| samples_of(o.tilt_s)).unwrap_or(0);
     let mut out = vec![];
     for run in &series.runs {
         let e = &run.entry;
         // What the observer reports at event start: the run's sled speed and yaw.
         let v_y_hat = e.sled_speed_mps * e.yaw_deg.to_radians().cos();
-        let v_crit = match (&det.map, observer) {
-            (Some(m), _) => m.critical_lateral_speed(e.yaw_deg).0,
-            (_, Some(o)) => o.arm_ref(e.yaw_deg),
-            _ => 0.0,
+        // The observer-armed detector's reference is set once its observer
+        // is complete: ln of the critical lateral speed at its soil estimate.
+        let mut v_crit = match &det.map {
+            Some(m) => m.critical_lateral_speed(e.yaw_deg).0,
+            None => crate::sensing::map_lookup::ARM_SENTINEL_MPS,
         };
+        let mut armed_ref = false;
         let mut n_acc = 0u32;
         let mut t_pp = None;
         let mut u = UnitState::<f64> { ln_v_y: v_y_hat.abs().ln(), ..Default::default() };
@@ -92,7 +96,14 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             unit_update(&mut u, g, unit.bias_hat_radps, dt, alpha);
             if let (Some(ay), Some(az)) = (run.channels[4][k], run.channels[5][k]) {
                 n_acc += 1;
-                observer_update(&mut u, ay, az, vp.gravity, n_acc, window);
+                observer_update(&mut u, ay, az, vp.gravity, n_acc, window, tilt);
+            }
+            if let (Some(o), Some(map), false) = (observer, &det.soil_map, armed_ref) {
+                if u.observed > 0.5 {
+                    let m = o.arming_margin(map, [u.sink, u.shear, u.tilt.to_degrees()], v_y_hat, e.yaw_deg);
+                    v_crit = if m.is_finite() { u.ln_v_y - m } else { crate::sensing::map_lookup::ARM_SENTINEL_MPS };
+                    armed_ref = true;
+                }
             }
             unit_derive(&mut u, &tip);
             if let Some(f) = &fallback {
@@ -121,8 +132,11 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             t_fire_s: fire,
             t_deadline_s: deadline,
             in_time,
-            soil_estimate: observer.filter(|_| u.observed > 0.5).map(|o| o.soil_estimate([u.sink, u.shear])),
-            v_crit_hat_mps: observer.filter(|_| u.observed > 0.5).map(|o| o.v_crit_mps([u.sink, u.shear], e.yaw_deg)),
+            soil_estimate: observer.filter(|_| u.observed > 0.5).map(|o| o.soil_estimate([u.sink, u.shear, u.tilt.to_degrees()])),
+            v_crit_hat_mps: match (observer, &det.soil_map) {
+                (Some(o), Some(map)) if u.observed > 0.5 => Some(o.v_crit_mps(map, [u.sink, u.shear, u.tilt.to_degrees()], e.yaw_deg)),
+                _ => None,
+            },
             t_phase_plane_s: t_pp,
         });
     }

@@ -230,6 +230,14 @@ pub struct UnitFile {
     /// The soil observer's window from event start [s]. ASSUMED.
     #[serde(default = "d_window")]
     pub observer_window_s: f64,
+    /// When the soil observer reads |phi_hat| as its tilt feature, from
+    /// event start [s]: the roll at which the bed holds the sliding vehicle
+    /// (docs/sensing.md "Soil observer"). ASSUMED.
+    #[serde(default = "d_tilt")]
+    pub observer_tilt_s: f64,
+}
+fn d_tilt() -> f64 {
+    0.3
 }
 fn d_acc_noise() -> f64 {
     0.15
@@ -317,6 +325,20 @@ impl SensingStudy {
             detectors.push(det);
         }
         for d in &detectors {
+            // The study arms an observer-armed detector after the run
+            // (evaluate::arm_observers), so its other lines must be merged
+            // after the run too: both named detectors of the study.
+            if d.spec.kind == super::detector::DetectorKind::ObserverPrecrash
+                && (d.spec.fallback.is_none() || d.spec.soil_p0_radps.is_some() || d.spec.soil_phi0_deg.is_some())
+            {
+                return Err(fail(
+                    "detectors",
+                    format!(
+                        "detector `{}`: in a sensing study an observer-armed detector names its fallback (`fallback`) and, if any, its soft-soil line (`soil_line`): phase-plane detectors of the study, not p0_radps / soil_p0_radps of its own",
+                        d.name()
+                    ),
+                ));
+            }
             for name in d.spec.soil_line.iter().chain(d.spec.fallback.iter()) {
                 if !detectors.iter().any(|x| x.name() == name && x.spec.kind == super::detector::DetectorKind::PhasePlane) {
                     return Err(fail(
@@ -434,6 +456,13 @@ impl SensingStudy {
                 format!("must be at least one IMU sample and at most 1 s, got {} s", u.observer_window_s),
             ));
         }
+        let tilt = (u.observer_tilt_s * u.sample_rate_hz).round();
+        if !(tilt >= 1.0 && u.observer_tilt_s <= 1.0) {
+            return Err(fail(
+                "unit.observer_tilt_s",
+                format!("must be at least one IMU sample and at most 1 s, got {} s", u.observer_tilt_s),
+            ));
+        }
         let deadline = spec.labels.deadline_roll_deg;
         if !(deadline > 0.0 && deadline <= integ.phi_roll_deg) {
             return Err(fail("labels.deadline_roll_deg", format!("must lie in (0, {}] deg (the rollover angle)", integ.phi_roll_deg)));
@@ -446,6 +475,7 @@ impl SensingStudy {
             deadline_roll_deg: deadline,
             acc_noise_mps2: u.acc_noise_mps2,
             observer_window: window as u32,
+            observer_tilt: tilt as u32,
         };
         let v_eps_mps = default_soil()?.v_eps_mps;
         Ok(SensingStudy { file: file.to_path_buf(), spec, vehicle, integ, unit, detectors, v_eps_mps })
@@ -454,6 +484,11 @@ impl SensingStudy {
     /// The soil observer's window as the unit runs it [s] (whole IMU samples).
     pub fn observer_window_s(&self) -> f64 {
         self.unit.observer_window as f64 / self.spec.unit.sample_rate_hz
+    }
+
+    /// When the soil observer reads its tilt feature [s] (a whole IMU sample).
+    pub fn observer_tilt_s(&self) -> f64 {
+        self.unit.observer_tilt as f64 / self.spec.unit.sample_rate_hz
     }
 
     /// Slots of the observer-armed detectors not yet fitted.

@@ -107,8 +107,17 @@ pub struct UnitSpec {
     pub deadline_roll_deg: f64,
     /// White noise of the accelerometer, 1 sigma [m/s^2].
     pub acc_noise_mps2: f64,
-    /// The soil observer's window from event start [IMU samples].
+    /// The soil observer's window from event start [IMU samples] ...
     pub observer_window: u32,
+    /// ... and the sample whose |phi_hat| is its tilt feature.
+    pub observer_tilt: u32,
+}
+
+impl UnitSpec {
+    /// The sample after which the observer is complete.
+    pub fn observer_end(&self) -> u32 {
+        self.observer_window.max(self.observer_tilt)
+    }
 }
 
 /// One instance: the maneuver and this unit's own errors.
@@ -166,8 +175,9 @@ pub struct SensingOutcome {
     pub phi_max_deg: f64,
     /// Per setting (in batch order): the first fire [s].
     pub fire_s: Vec<Option<f64>>,
-    /// The soil observer's features (sinkage, shear) [m/s^2], once its window passed.
-    pub features: Option<[f64; 2]>,
+    /// The soil observer's features, sinkage and shear [m/s^2] and tilt
+    /// [deg], once its window and tilt sample passed.
+    pub features: Option<[f64; 3]>,
 }
 
 /// Runs one instance with the unit evaluating `settings` at every IMU sample.
@@ -255,10 +265,13 @@ pub fn run_sensing<T: Real>(
             let g = imu_gyro_x(o.gyro.x, bias, sigma, range, inst.seed, n);
             unit_update(&mut u, g, bias_hat, dt, alpha);
             // The accelerometer is read only while the observer's window lasts.
-            if n <= unit.observer_window {
-                let a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
-                let a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
-                observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window);
+            if n <= unit.observer_window.max(unit.observer_tilt) {
+                let (mut a_y, mut a_z) = (T::zero(), T::zero());
+                if n <= unit.observer_window {
+                    a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
+                    a_z = imu_acc(o.acc.z, acc_bz, acc_sigma, inst.seed, n, 2);
+                }
+                observer_update(&mut u, a_y, a_z, vp.gravity, n, unit.observer_window, unit.observer_tilt);
             }
             unit_derive(&mut u, &tip);
             for (slot, &(first, n)) in sweeps.iter().enumerate() {
@@ -282,7 +295,7 @@ pub fn run_sensing<T: Real>(
         }
     }
     if u.observed > T::c(0.5) {
-        out.features = Some([u.sink.f64(), u.shear.f64()]);
+        out.features = Some([u.sink.f64(), u.shear.f64(), u.tilt.f64().to_degrees()]);
     }
     out
 }
