@@ -324,25 +324,20 @@ pub struct Problem<'a> {
 /// The default window angle [deg].
 pub const WINDOW_ROLL_DEG: f64 = 25.0;
 
-/// Runs residual jobs through `run` in an order that keeps a GPU busy and
-/// returns their sums in the jobs' order. A GPU steps a workgroup's
-/// invocations in lockstep until the longest of them ends (lavapipe: a
-/// workgroup is 8 SIMD lanes), and a population lists each candidate's runs
-/// in turn, so every workgroup would hold a long run and cost as much as one
-/// (own-model 6-run series: windows of 673 to 1500 samples). Sorted longest
-/// first, a workgroup holds jobs of about one length; dealt round-robin into
-/// `blocks` contiguous blocks (an adapter that gives each thread one block of
-/// consecutive workgroups: `Backend::contiguous_blocks`), every block gets
-/// the same mix of lengths.
+/// Runs residual jobs through `run` longest first and returns their sums in
+/// the jobs' order. A GPU steps a workgroup's invocations in lockstep until
+/// the longest of them ends (lavapipe: a workgroup is 8 SIMD lanes), and a
+/// population lists each candidate's runs in turn, so every workgroup would
+/// hold a long run and cost as much as one (own-model 6-run series: windows
+/// of 673 to 1500 samples). Sorted, a workgroup holds jobs of about one
+/// length (the engine then deals the workgroups over the adapter's threads:
+/// gpu.rs `dealt_order`).
 fn in_length_order(
     jobs: Vec<ResidualJob>,
-    blocks: usize,
     run: impl FnOnce(Vec<ResidualJob>) -> anyhow::Result<Vec<ResidualSums>>,
 ) -> anyhow::Result<Vec<ResidualSums>> {
-    let mut sorted: Vec<usize> = (0..jobs.len()).collect();
-    sorted.sort_by_key(|&j| std::cmp::Reverse(jobs[j].samples));
-    let blocks = blocks.clamp(1, sorted.len().max(1));
-    let order: Vec<usize> = (0..blocks).flat_map(|b| sorted.iter().skip(b).step_by(blocks).copied().collect::<Vec<_>>()).collect();
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    order.sort_by_key(|&j| std::cmp::Reverse(jobs[j].samples));
     let mut slots: Vec<Option<ResidualJob>> = jobs.into_iter().map(Some).collect();
     let sorted: Vec<ResidualJob> = order.iter().map(|&j| slots[j].take().expect("each job once")).collect();
     let sums = run(sorted)?;
@@ -731,7 +726,7 @@ impl<'a> Problem<'a> {
             let (gi, gj): (Vec<usize>, Vec<ResidualJob>) = gpu_jobs.into_iter().unzip();
             let (c, g) = rayon::join(
                 || Backend::Cpu { f64: true }.run(&batch(cj)),
-                || if gj.is_empty() { Ok(vec![]) } else { in_length_order(gj, gpu.contiguous_blocks(), |j| gpu.run(&batch(j))) },
+                || if gj.is_empty() { Ok(vec![]) } else { in_length_order(gj, |j| gpu.run(&batch(j))) },
             );
             let mut all: Vec<Option<ResidualSums>> = vec![None; ci.len() + gi.len()];
             for (i, r) in ci.into_iter().zip(c?).chain(gi.into_iter().zip(g?)) {
@@ -739,7 +734,7 @@ impl<'a> Problem<'a> {
             }
             all.into_iter().map(|r| r.expect("every job evaluated once")).collect()
         } else {
-            in_length_order(jobs, gpu.contiguous_blocks(), |j| gpu.run(&batch(j)))?
+            in_length_order(jobs, |j| gpu.run(&batch(j)))?
         };
         Ok(sums
             .chunks(self.runs.len().max(1))
@@ -781,28 +776,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn jobs_run_longest_first_dealt_into_blocks_and_come_back_in_their_order() {
+    fn jobs_run_longest_first_and_come_back_in_their_order() {
         let soil = crate::io::soil::default_soil().unwrap();
         let lens = [680, 1500, 1402, 673, 707, 1500, 680, 766];
         let jobs: Vec<ResidualJob> =
             lens.iter().enumerate().map(|(i, &n)| ResidualJob { instance: Instance::new(&soil, 6.0, 0.0), run: i, samples: n }).collect();
         let seen = std::cell::RefCell::new(vec![]);
         // The "kernel": each job's sums carry its run index, so the order they come back in shows.
-        let sums = in_length_order(jobs, 2, |j| {
+        let sums = in_length_order(jobs, |j| {
             *seen.borrow_mut() = j.iter().map(|j| j.samples).collect();
             Ok(j.iter().map(|j| ResidualSums { roll_n: j.run as f64, ..Default::default() }).collect())
         })
         .unwrap();
-        // Sorted 1500 1500 1402 766 707 680 680 673, dealt into two blocks.
-        assert_eq!(*seen.borrow(), vec![1500, 1402, 707, 680, 1500, 766, 680, 673]);
+        assert_eq!(*seen.borrow(), vec![1500, 1500, 1402, 766, 707, 680, 680, 673]);
         assert_eq!(sums.iter().map(|s| s.roll_n as usize).collect::<Vec<_>>(), (0..lens.len()).collect::<Vec<_>>());
-        // One block: plainly longest first.
-        let jobs: Vec<ResidualJob> =
-            lens.iter().enumerate().map(|(i, &n)| ResidualJob { instance: Instance::new(&soil, 6.0, 0.0), run: i, samples: n }).collect();
-        in_length_order(jobs, 1, |j| {
-            assert!(j.windows(2).all(|w| w[0].samples >= w[1].samples));
-            Ok(j.iter().map(|_| ResidualSums::default()).collect())
-        })
-        .unwrap();
     }
 }

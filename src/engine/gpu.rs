@@ -504,7 +504,44 @@ impl GpuEngine {
     /// the per-instance parameters, dispatches until every instance finished
     /// or the steps ran out, and reads back the outcomes and traces.
     #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)]
     fn run_kernel<P: bytemuck::Pod, O: bytemuck::Pod>(
+        &self,
+        kernel: Kernel,
+        spec: Specialization,
+        vehicle: &GpuVehicle,
+        params: &[P],
+        total_steps: u32,
+        trace_every: u32,
+        n_traced: usize,
+        progress: Option<ProgressFn>,
+        status: fn(&O) -> (u32, u32),
+        first: KernelInit<'_, O>,
+    ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
+        // The batch's workgroups dealt into one block per thread of an
+        // adapter that splits a dispatch into such blocks (dealt_order), the
+        // outcomes returned in the batch's order. Traces go by trace slot,
+        // which the parameters carry, so they need no reordering.
+        let order = dealt_order(params.len(), self.workgroup_size as usize, self.contiguous_blocks());
+        let params: Vec<P> = order.iter().map(|&i| params[i]).collect();
+        let init: Option<Vec<O>> = first.outcomes.map(|o| order.iter().map(|&i| o[i]).collect());
+        let first = KernelInit { outcomes: init.as_deref(), binding5: first.binding5 };
+        let (outs, traces) = self
+            .run_kernel_in_order(kernel, spec, vehicle, &params, total_steps, trace_every, n_traced, progress, status, first)
+            .map_err(|e| match e {
+                // An unfinished instance is named by its index in the batch.
+                GpuError::Device { adapter, message } => GpuError::Device { adapter, message: rename_instance(&message, &order) },
+                other => other,
+            })?;
+        let mut back: Vec<Option<O>> = vec![None; outs.len()];
+        for (&i, o) in order.iter().zip(outs) {
+            back[i] = Some(o);
+        }
+        Ok((back.into_iter().map(|o| o.expect("every instance once")).collect(), traces))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_kernel_in_order<P: bytemuck::Pod, O: bytemuck::Pod>(
         &self,
         kernel: Kernel,
         spec: Specialization,
@@ -638,6 +675,41 @@ impl GpuEngine {
     }
 }
 
+/// The order in which a batch of `n` instances goes to the kernel (new
+/// position -> index in the batch): its whole workgroups of `wg`, in turn,
+/// dealt round-robin into `blocks` contiguous blocks, the last partial
+/// workgroup at the end. A workgroup keeps its members (neighbours in a
+/// batch are alike, e.g. one candidate's runs sorted by length, or one soil
+/// at neighbouring speeds, and a workgroup costs as much as its longest
+/// member), while every block gets the same mix of the batch's workgroups:
+/// llvmpipe gives each thread one equal run of consecutive workgroups, so
+/// a batch whose long instances sit together (a calibration's runs sorted
+/// longest first; the road maneuvers after the soil trips of a sensing
+/// study) had put them on one thread. The identity for one block.
+pub fn dealt_order(n: usize, wg: usize, blocks: usize) -> Vec<usize> {
+    let wg = wg.max(1);
+    let full = n / wg;
+    let blocks = blocks.clamp(1, full.max(1));
+    let mut order = Vec::with_capacity(n);
+    for b in 0..blocks {
+        for g in (b..full).step_by(blocks) {
+            order.extend(g * wg..(g + 1) * wg);
+        }
+    }
+    order.extend(full * wg..n);
+    order
+}
+
+/// An error message's "instance K" with K the index in the batch, not the position in `order`.
+fn rename_instance(m: &str, order: &[usize]) -> String {
+    let Some(rest) = m.split("instance ").nth(1) else { return m.to_string() };
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    match digits.parse::<usize>().ok().and_then(|k| order.get(k)) {
+        Some(&i) => m.replacen(&format!("instance {digits}"), &format!("instance {i}"), 1),
+        None => m.to_string(),
+    }
+}
+
 /// Checks each storage buffer of a batch of `n` instances, as (label, bytes,
 /// bytes per instance; 0: shared by all), against the adapter's binding
 /// limit; the error names the buffer, the batch size and the largest batch
@@ -742,7 +814,26 @@ pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
 
 #[cfg(test)]
 mod tests {
-    use super::check_buffer_sizes;
+    use super::{check_buffer_sizes, dealt_order, rename_instance};
+
+    #[test]
+    fn a_batchs_workgroups_are_dealt_into_blocks_whole_and_every_instance_once() {
+        // 5 whole workgroups of 2 and a partial one, dealt into 2 blocks:
+        // groups 0, 2, 4 | 1, 3, then the partial group.
+        assert_eq!(dealt_order(11, 2, 2), vec![0, 1, 4, 5, 8, 9, 2, 3, 6, 7, 10]);
+        for (n, wg, blocks) in [(0, 8, 2), (7, 8, 2), (96, 8, 2), (3600, 8, 3), (100, 64, 1), (1000, 8, 16)] {
+            let o = dealt_order(n, wg, blocks);
+            let mut seen = o.clone();
+            seen.sort();
+            assert_eq!(seen, (0..n).collect::<Vec<_>>(), "n {n}, wg {wg}, blocks {blocks}");
+            // Whole workgroups stay whole.
+            for c in o.chunks(wg).filter(|c| c.len() == wg) {
+                assert!(c.windows(2).all(|w| w[1] == w[0] + 1) && c[0] % wg == 0, "{c:?}");
+            }
+        }
+        assert_eq!(dealt_order(100, 64, 1), (0..100).collect::<Vec<_>>());
+        assert_eq!(rename_instance("instance 2 did not finish", &[5, 9, 7]), "instance 7 did not finish");
+    }
 
     #[test]
     fn a_buffer_above_the_binding_limit_names_itself_and_the_largest_batch() {

@@ -220,16 +220,6 @@ impl Backend {
         }
     }
 
-    /// How many contiguous blocks of a batch run on separate threads
-    /// (gpu.rs `contiguous_blocks`; 1 on a GPU and for the CPU reference,
-    /// which schedule work dynamically).
-    pub fn contiguous_blocks(&self) -> usize {
-        match self {
-            Backend::Gpu(g) => g.contiguous_blocks(),
-            Backend::Cpu { .. } => 1,
-        }
-    }
-
     pub fn is_gpu(&self) -> bool {
         matches!(self, Backend::Gpu(_))
     }
