@@ -206,7 +206,7 @@ impl GpuEngine {
     /// (`LP_NUM_THREADS`, else one per CPU) an equal run of consecutive
     /// workgroups (lp_cs_tpool: iter_per_thread = workgroups / threads), so
     /// a batch ordered longest first would put all the long instances on one thread.
-    pub fn contiguous_blocks(&self) -> usize {
+    fn contiguous_blocks(&self) -> usize {
         if self.info.device_type != wgpu::DeviceType::Cpu {
             return 1;
         }
@@ -503,7 +503,11 @@ impl GpuEngine {
     /// The chunked dispatch loop shared by every kernel: uploads the vehicle and
     /// the per-instance parameters, dispatches until every instance finished
     /// or the steps ran out, and reads back the outcomes and traces.
-    #[allow(clippy::too_many_arguments)]
+    ///
+    /// The batch goes to the adapter with its workgroups dealt into one block
+    /// per thread of an adapter that splits a dispatch into such blocks
+    /// (dealt_order), and the outcomes come back in the batch's order. Traces
+    /// go by trace slot, which the parameters carry, so they need no reordering.
     #[allow(clippy::too_many_arguments)]
     fn run_kernel<P: bytemuck::Pod, O: bytemuck::Pod>(
         &self,
@@ -518,42 +522,10 @@ impl GpuEngine {
         status: fn(&O) -> (u32, u32),
         first: KernelInit<'_, O>,
     ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
-        // The batch's workgroups dealt into one block per thread of an
-        // adapter that splits a dispatch into such blocks (dealt_order), the
-        // outcomes returned in the batch's order. Traces go by trace slot,
-        // which the parameters carry, so they need no reordering.
         let order = dealt_order(params.len(), self.workgroup_size as usize, self.contiguous_blocks());
-        let params: Vec<P> = order.iter().map(|&i| params[i]).collect();
+        let params: &[P] = &order.iter().map(|&i| params[i]).collect::<Vec<P>>();
         let init: Option<Vec<O>> = first.outcomes.map(|o| order.iter().map(|&i| o[i]).collect());
         let first = KernelInit { outcomes: init.as_deref(), binding5: first.binding5 };
-        let (outs, traces) = self
-            .run_kernel_in_order(kernel, spec, vehicle, &params, total_steps, trace_every, n_traced, progress, status, first)
-            .map_err(|e| match e {
-                // An unfinished instance is named by its index in the batch.
-                GpuError::Device { adapter, message } => GpuError::Device { adapter, message: rename_instance(&message, &order) },
-                other => other,
-            })?;
-        let mut back: Vec<Option<O>> = vec![None; outs.len()];
-        for (&i, o) in order.iter().zip(outs) {
-            back[i] = Some(o);
-        }
-        Ok((back.into_iter().map(|o| o.expect("every instance once")).collect(), traces))
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn run_kernel_in_order<P: bytemuck::Pod, O: bytemuck::Pod>(
-        &self,
-        kernel: Kernel,
-        spec: Specialization,
-        vehicle: &GpuVehicle,
-        params: &[P],
-        total_steps: u32,
-        trace_every: u32,
-        n_traced: usize,
-        progress: Option<ProgressFn>,
-        status: fn(&O) -> (u32, u32),
-        first: KernelInit<'_, O>,
-    ) -> Result<(Vec<O>, Vec<GpuTraceSample>), GpuError> {
         let n = params.len();
         let pipeline = &self.pipeline(kernel, spec)?;
         let start = Instant::now();
@@ -667,11 +639,16 @@ impl GpuEngine {
         if let Some(bad) = outcomes.iter().position(|o| status(o).0 < STATUS_ROLLED_OVER) {
             let (st, step) = status(&outcomes[bad]);
             return Err(self.err(format!(
-                "instance {bad} did not finish (status {st} after {step} of {total_steps} steps): kernel and host disagree on the step count"
+                "instance {} did not finish (status {st} after {step} of {total_steps} steps): kernel and host disagree on the step count",
+                order[bad]
             )));
         }
         let traces_raw: Vec<GpuTraceSample> = if n_traced == 0 { vec![] } else { self.read_back(&trace_buf, trace_bytes)? };
-        Ok((outcomes, traces_raw))
+        let mut back: Vec<Option<O>> = vec![None; n];
+        for (&i, o) in order.iter().zip(outcomes) {
+            back[i] = Some(o);
+        }
+        Ok((back.into_iter().map(|o| o.expect("every instance once")).collect(), traces_raw))
     }
 }
 
@@ -698,16 +675,6 @@ pub fn dealt_order(n: usize, wg: usize, blocks: usize) -> Vec<usize> {
     }
     order.extend(full * wg..n);
     order
-}
-
-/// An error message's "instance K" with K the index in the batch, not the position in `order`.
-fn rename_instance(m: &str, order: &[usize]) -> String {
-    let Some(rest) = m.split("instance ").nth(1) else { return m.to_string() };
-    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
-    match digits.parse::<usize>().ok().and_then(|k| order.get(k)) {
-        Some(&i) => m.replacen(&format!("instance {digits}"), &format!("instance {i}"), 1),
-        None => m.to_string(),
-    }
 }
 
 /// Checks each storage buffer of a batch of `n` instances, as (label, bytes,
@@ -814,7 +781,7 @@ pub fn to_outcome(o: &GpuInstanceOutcome, h: f64) -> Outcome {
 
 #[cfg(test)]
 mod tests {
-    use super::{check_buffer_sizes, dealt_order, rename_instance};
+    use super::{check_buffer_sizes, dealt_order};
 
     #[test]
     fn a_batchs_workgroups_are_dealt_into_blocks_whole_and_every_instance_once() {
@@ -832,7 +799,6 @@ mod tests {
             }
         }
         assert_eq!(dealt_order(100, 64, 1), (0..100).collect::<Vec<_>>());
-        assert_eq!(rename_instance("instance 2 did not finish", &[5, 9, 7]), "instance 7 did not finish");
     }
 
     #[test]

@@ -100,6 +100,14 @@ pub struct UnitState<T> {
     pub ln_v_y: T,
 }
 
+impl<T: Real> UnitState<T> {
+    /// The soil observer's features as its fit reads them: sinkage and
+    /// shear [m/s^2], tilt [deg] (sensing/observer.rs `Features`).
+    pub fn observer_features(&self) -> [f64; 3] {
+        [self.sink.f64(), self.shear.f64(), self.tilt.f64().to_degrees()]
+    }
+}
+
 /// The simulated gyro x of sample `n` (docs/model.md "Sensors"): the true
 /// roll rate plus the unit's constant bias and white noise from the
 /// instance's stream, clipped at the sensor's range.

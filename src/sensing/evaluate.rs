@@ -246,6 +246,7 @@ pub fn arm_observers(events: &[Event], detectors: &[Detector], columns: &[Vec<(u
     let mut out = events.to_vec();
     for (d, cols) in detectors.iter().zip(columns) {
         let Some(map) = &d.soil_map else { continue };
+        let sigma = d.observer().map_or(0.0, |o| o.sigma);
         for e in out.iter_mut() {
             let c = &e.condition;
             // An unfitted detector (not the study's: it fits before it runs) never arms.
@@ -253,7 +254,6 @@ pub fn arm_observers(events: &[Event], detectors: &[Detector], columns: &[Vec<(u
                 (Some(fit), Some(f)) => fit.arming_margin(map, f, c.v_y_hat_mps, c.yaw_hat_deg),
                 _ => f64::NEG_INFINITY,
             };
-            let sigma = d.observer().map_or(0.0, |o| o.sigma);
             for &(col, v) in cols {
                 if margin.is_nan() || margin < v * sigma {
                     e.fire_s[col] = None;

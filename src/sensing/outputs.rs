@@ -359,25 +359,17 @@ fn summary_md(study: &SensingStudy, s: &SensingSummary, events: &[Event]) -> Str
     for ob in &s.observers {
         let f = &ob.fit;
         let pct = |x: f64| format!("{:.0} %", 100.0 * x);
+        let law = |c: &[f64; 4]| format!("{:.3} {:+.3} sink {:+.3} shear {:+.4} tilt", c[0], c[1], c[2], c[3]);
         let _ = writeln!(
             o,
-            "\n## Soil observer of `{}`\n\nFitted on {} soil trips of the tuning part (features: the means of g - acc_z and |acc_y| over the first {:.0} ms and the tilt |phi_hat| at {:.0} ms): ln c_S = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt [deg], ln d_S = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt, ln mu_SN = {:.3} {:+.3} sink {:+.3} shear {:+.4} tilt; v_crit_hat is the map's at that soil and the observed yaw, residual sd of its ln {:.3} against the map at the true soil (a factor {:.2} on v_crit; both capped at {:.0} m/s); beyond yaw {:.0} deg (the map's range) it never arms. On the {} soil trips of the evaluation part (soils it was not fitted on), |estimate / truth - 1| median (90th percentile): v_crit {} ({}), c_S {} ({}), d_S {} ({}), mu_SN {} ({}).",
+            "\n## Soil observer of `{}`\n\nFitted on {} soil trips of the tuning part (features: the means of g - acc_z and |acc_y| over the first {:.0} ms and the tilt |phi_hat| at {:.0} ms): ln c_S = {} [deg], ln d_S = {}, ln mu_SN = {}; v_crit_hat is the map's at that soil and the observed yaw, residual sd of its ln {:.3} against the map at the true soil (a factor {:.2} on v_crit; both capped at {:.0} m/s); beyond yaw {:.0} deg (the map's range) it never arms. On the {} soil trips of the evaluation part (soils it was not fitted on), |estimate / truth - 1| median (90th percentile): v_crit {} ({}), c_S {} ({}), d_S {} ({}), mu_SN {} ({}).",
             ob.detector,
             f.n_fit,
             1000.0 * f.window_s,
             1000.0 * f.tilt_s,
-            f.soil[0][0],
-            f.soil[0][1],
-            f.soil[0][2],
-            f.soil[0][3],
-            f.soil[1][0],
-            f.soil[1][1],
-            f.soil[1][2],
-            f.soil[1][3],
-            f.soil[2][0],
-            f.soil[2][1],
-            f.soil[2][2],
-            f.soil[2][3],
+            law(&f.soil[0]),
+            law(&f.soil[1]),
+            law(&f.soil[2]),
             f.sigma,
             f.sigma.exp(),
             f.censor_mps,

@@ -100,7 +100,7 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             }
             if let (Some(o), Some(map), false) = (observer, &det.soil_map, armed_ref) {
                 if u.observed > 0.5 {
-                    let m = o.arming_margin(map, [u.sink, u.shear, u.tilt.to_degrees()], v_y_hat, e.yaw_deg);
+                    let m = o.arming_margin(map, u.observer_features(), v_y_hat, e.yaw_deg);
                     v_crit = if m.is_finite() { u.ln_v_y - m } else { crate::sensing::map_lookup::ARM_SENTINEL_MPS };
                     armed_ref = true;
                 }
@@ -132,9 +132,9 @@ pub fn detect_on_series(series: &Series, det: &Detector, unit: &SeriesUnit) -> R
             t_fire_s: fire,
             t_deadline_s: deadline,
             in_time,
-            soil_estimate: observer.filter(|_| u.observed > 0.5).map(|o| o.soil_estimate([u.sink, u.shear, u.tilt.to_degrees()])),
+            soil_estimate: observer.filter(|_| u.observed > 0.5).map(|o| o.soil_estimate(u.observer_features())),
             v_crit_hat_mps: match (observer, &det.soil_map) {
-                (Some(o), Some(map)) if u.observed > 0.5 => Some(o.v_crit_mps(map, [u.sink, u.shear, u.tilt.to_degrees()], e.yaw_deg)),
+                (Some(o), Some(map)) if u.observed > 0.5 => Some(o.v_crit_mps(map, u.observer_features(), e.yaw_deg)),
                 _ => None,
             },
             t_phase_plane_s: t_pp,

@@ -295,7 +295,7 @@ pub fn run_sensing<T: Real>(
         }
     }
     if u.observed > T::c(0.5) {
-        out.features = Some([u.sink.f64(), u.shear.f64(), u.tilt.f64().to_degrees()]);
+        out.features = Some(u.observer_features());
     }
     out
 }
