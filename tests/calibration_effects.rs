@@ -9,7 +9,10 @@
 //! Velocity shear, bulldozing and tire relaxation are each found against
 //! the whole library (six families, any of which could be named wrongly),
 //! as are the control and the different-tire test, where nothing may be
-//! invented. To keep the default suite short, nonlinear soil and soil
+//! invented. Velocity shear on the paper pair (noise seed 3) is
+//! tests/calibration_robustness.rs `control_without_imperfections`: the
+//! same series and search, calibrated once in the suite, not twice. To
+//! keep the default suite short, nonlinear soil and soil
 //! plasticity (4-run series, the slowest) calibrate the baseline and their
 //! own family only, and the log law the library without its own law; the
 //! heavier versions (every family against the whole library, more runs) are
@@ -92,11 +95,6 @@ fn assert_traced(o: &Calibration, family: &str) {
 }
 
 #[test]
-fn velocity_shear_is_named_and_halves_the_error() {
-    assert_traced(&close_the_loop(Some("velocity_shear:k_v_spm=0.3"), PAPER, 3, &[]), "velocity_shear");
-}
-
-#[test]
 fn bulldozing_is_named_and_halves_the_error() {
     assert_traced(&close_the_loop(Some("bulldozing:k_b_npm2=150000"), WITH_YAW, 3, &[]), "bulldozing");
 }
@@ -105,6 +103,12 @@ fn bulldozing_is_named_and_halves_the_error() {
 fn a_control_series_without_an_effect_gets_none() {
     let o = close_the_loop(None, PAPER, 1, &[]);
     assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));
+    // With nothing to find, every family stops once its short-window rounds
+    // are done (search.rs `calibrate_or_stop`): no wider-window populations.
+    for c in &o.candidates {
+        let phases: Vec<&str> = c.calibrated.phase_s.iter().map(|p| p.0.as_str()).collect();
+        assert!(c.calibrated.stopped_early && !phases.contains(&"populations"), "{} searched on: {phases:?}", c.effect);
+    }
     let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
     assert!(chi2 < 1.3, "the baseline does not reach the noise level: chi2/N {chi2:.2}");
 }

@@ -123,7 +123,9 @@ fn generated_at_half_the_step() {
     assert_named(&case("half-step", Realism { dt_s: Some(1.25e-4), ..Default::default() }));
 }
 
-/// The same series recorded without any of these: the reference the cases compare with.
+/// The same series recorded without any of these: the reference the cases
+/// compare with, and tests/calibration_effects.rs's velocity-shear case
+/// (the effect found against the whole library on the paper pair).
 #[test]
 fn control_without_imperfections() {
     let r = case("control", Realism::default());

@@ -14,7 +14,7 @@
 use super::held_out::{cross_validate, fold_optima, held_out_outcomes, model_error_of};
 use super::nuisance::{keep_nuisance, lm_only, mount_rounds, nuisances_again, trigger_rounds};
 use super::objective::Problem;
-use super::search::{calibrate, calibrate_or_stop, polish_from, Calibrated, StopRule};
+use super::search::{calibrate, calibrate_or_stop, polish_from, within_a_step, Calibrated, StopRule};
 use super::space::{families, unit_of, Budget, Family};
 use super::{adequacy, posterior, rms_roll_rate, selection, systematic, Calibration, CandidateScore, Stage};
 use super::{MIN_ROLL_RATE_IMPROVEMENT, MIN_SYSTEMATIC_EXPLAINED};
@@ -229,8 +229,17 @@ fn selection(st: &mut State, _: &dyn Fn(Stage), _: usize) -> anyhow::Result<()> 
         let f = &st.families[k];
         ["c_s_npm", "d_s_nspm", "mu_sn"].iter().map(|n| x[f.index_of(n)]).collect()
     };
-    let starts: Vec<Vec<f64>> = st.fitted.iter().map(|(k, c)| unit_of(&base_fam, &soil_of(*k, &c.x))).collect();
-    st.cal.baseline = polish_from(&st.problem, &base_fam, st.cal.baseline.clone(), &starts, st.budget);
+    // A candidate's soil within a simplex step of the baseline optimum (a
+    // family stopped early, near its seed) gets Levenberg-Marquardt only: a
+    // Nelder-Mead walk from there would end where the baseline's own did
+    // (search.rs `distinct_starts`); the descent takes what small gain is left.
+    let here = unit_of(&base_fam, &st.cal.baseline.x);
+    let (near, far): (Vec<Vec<f64>>, Vec<Vec<f64>>) =
+        st.fitted.iter().map(|(k, c)| unit_of(&base_fam, &soil_of(*k, &c.x))).partition(|u| within_a_step(u, &here));
+    st.cal.baseline = polish_from(&st.problem, &base_fam, st.cal.baseline.clone(), &far, st.budget);
+    if !near.is_empty() {
+        st.cal.baseline = polish_from(&st.problem, &base_fam, st.cal.baseline.clone(), &near, &lm_only(st.budget));
+    }
     let mut base_cv = None;
     let fitted = std::mem::take(&mut st.fitted);
     for (k, c) in fitted {

@@ -511,6 +511,10 @@ pub fn write(dir: &Path, problem: &Problem, o: &Calibration, wall_s: f64) -> Res
     writeln!(md, "| --- | --- |")?;
     for t in &o.stage_times {
         writeln!(md, "| {} | {:.1} |", t.stage, t.wall_s)?;
+        if t.stage == "baseline" && !o.baseline.phase_s.is_empty() {
+            let parts: Vec<String> = o.baseline.phase_s.iter().map(|(n, s)| format!("{n} {s:.1}")).collect();
+            writeln!(md, "| - its search | {} |", parts.join(", "))?;
+        }
         if t.stage == "effect search" {
             // Each family's share, by the search's phases.
             for c in &o.candidates {

@@ -84,11 +84,17 @@ pub fn distinct_starts(points: impl Iterator<Item = Vec<f64>>, n: usize) -> Vec<
         if kept.len() >= n {
             break;
         }
-        if !kept.iter().any(|k| k.iter().zip(&u).all(|(a, b)| (a - b).abs() < SIMPLEX_STEP)) {
+        if !kept.iter().any(|k| within_a_step(k, &u)) {
             kept.push(u);
         }
     }
     kept
+}
+
+/// Whether two points (unit coordinates) are closer than SIMPLEX_STEP in
+/// every coordinate: Nelder-Mead walks from them span the same first simplex.
+pub fn within_a_step(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() < SIMPLEX_STEP)
 }
 
 /// The best candidate of a family and its fit.
@@ -144,11 +150,14 @@ pub struct StopRule {
     pub systematic_below: f64,
 }
 
-/// [`calibrate`], stopped before the Nelder-Mead polish (the costly CPU
-/// part) when `stop` says the family is not worth it: one that by then has
-/// not come near what the acceptance rule asks will not pass it. (The
-/// descent first: soil_plasticity's effect, its neutral value at a bound, is
-/// not found by the populations, only by the polish.)
+/// [`calibrate`], stopped when `stop` says the family is not worth it: one
+/// that has not come near what the acceptance rule asks will not pass it.
+/// Checked twice, each time on Levenberg-Marquardt descents (on the whole
+/// window) from the population's best: once the short-window rounds are
+/// done (before the wider windows, two thirds of the populations' cost),
+/// and before the Nelder-Mead polish (the costly CPU part). (The descents
+/// first: soil_plasticity's effect, its neutral value at a bound, is not
+/// found by the populations, only by the polish.)
 pub fn calibrate_or_stop(
     problem: &Problem,
     family: &Family,
@@ -193,11 +202,59 @@ pub fn calibrate_or_stop(
     let mut pop: Vec<Vec<f64>> = (0..n).map(|i| (0..d).map(|k| cols[k][i]).collect()).collect();
     let mut scores = eval(&pop)?;
     let mut evaluations = n;
+    let full = WINDOWS_S.len() - 1;
+    let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
+    // Down the valley by Levenberg-Marquardt (whole window) from the best two
+    // distinct points of `pop`: the end points and their chi2. (With a
+    // target, each descent gives up once its Gauss-Newton model says the
+    // target is out of reach and its steps have stalled.)
+    let lm_from_best = |pop: &[Vec<f64>], scores: &[f64], evaluations: &mut usize, target: f64| -> (Vec<Vec<f64>>, Vec<f64>) {
+        let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
+        idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
+        let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), 2);
+        let lm: Vec<Minimum> = starts.par_iter().map(|u| levenberg_marquardt_towards(&stages[full], family, u, target).0).collect();
+        *evaluations += lm.iter().map(|m| m.evaluations).sum::<usize>();
+        lm.into_iter().map(|m| (m.u, m.chi2)).unzip()
+    };
+    // Whether the best of `pop` (whole-window scores) falls short of `rule`.
+    let short_of = |rule: &StopRule, pop: &[Vec<f64>], scores: &[f64], evaluations: &mut usize| -> bool {
+        let bi = (0..pop.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+        match bi {
+            None => true,
+            Some(i) if scores[i] >= rule.chi2_below => true,
+            Some(i) => {
+                let fit = stages[full].fit(&family.candidate(&to_x(&pop[i])));
+                *evaluations += 1;
+                let n = fit.runs.len().max(1) as f64;
+                let rms = (fit.runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / n).sqrt();
+                rms.is_nan() || rms >= rule.rms_roll_rate_below || super::systematic(rms, problem.sigma[0]) >= rule.systematic_below
+            }
+        }
+    };
     // Local: cross-entropy method around the elite.
     let elite = (budget.local / 6).max(4);
     let mut stage = 0;
+    let mut stopped_early = false;
     for round in 0..budget.rounds {
         let want = stage_of(round);
+        if want != stage && stage == 0 {
+            if let Some(rule) = &stop {
+                // Before the wider windows (most of the populations' cost):
+                // a family whose descents from the short window's best do not
+                // reach the rule is not worth the rest. The population itself
+                // is left as it was, so that a family that goes on searches
+                // exactly as it would have without the check.
+                lap("short-window populations", &mut phase_s);
+                let ends = lm_from_best(&pop, &scores, &mut evaluations, rule.chi2_below);
+                let short = short_of(rule, &ends.0, &ends.1, &mut evaluations);
+                lap("early descent", &mut phase_s);
+                if short {
+                    (pop, scores) = ends;
+                    stopped_early = true;
+                    break;
+                }
+            }
+        }
         if want != stage {
             // A wider window: the scores of the population are re-evaluated in it.
             stage = want;
@@ -230,45 +287,21 @@ pub fn calibrate_or_stop(
         pop = next;
         scores = next_scores;
     }
-    let full = WINDOWS_S.len() - 1;
-    if stage != full {
-        scores = eval_in(full, &pop)?;
-        evaluations += pop.len();
-    }
-    lap("populations", &mut phase_s);
-    let f = |u: &[f64]| stages[full].fit(&family.candidate(&to_x(u))).objective;
-    // Down the valley by Levenberg-Marquardt from the best two distinct points.
-    // (With a target, each descent gives up once its Gauss-Newton model
-    // says the target is out of reach and its steps have stalled.)
-    let lm_from_best = |pop: &mut Vec<Vec<f64>>, scores: &mut Vec<f64>, evaluations: &mut usize, target: f64| {
-        let mut idx: Vec<usize> = (0..pop.len()).filter(|&i| scores[i].is_finite()).collect();
-        idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
-        let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), 2);
-        let lm: Vec<Minimum> = starts.par_iter().map(|u| levenberg_marquardt_towards(&stages[full], family, u, target).0).collect();
-        for m in lm {
-            *evaluations += m.evaluations;
-            pop.push(m.u);
-            scores.push(m.chi2);
+    if !stopped_early {
+        if stage != full {
+            scores = eval_in(full, &pop)?;
+            evaluations += pop.len();
         }
-    };
-    // With a chi2 to beat, Levenberg-Marquardt first (a few dozen
-    // evaluations): a family still not below it is not polished further.
-    let mut stopped_early = false;
-    if let Some(rule) = stop {
-        lm_from_best(&mut pop, &mut scores, &mut evaluations, rule.chi2_below);
-        let bi = (0..pop.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b]));
-        stopped_early = match bi {
-            None => true,
-            Some(i) if scores[i] >= rule.chi2_below => true,
-            Some(i) => {
-                let fit = stages[full].fit(&family.candidate(&to_x(&pop[i])));
-                evaluations += 1;
-                let n = fit.runs.len().max(1) as f64;
-                let rms = (fit.runs.iter().map(|r| r.rms_roll_rate_radps.powi(2)).sum::<f64>() / n).sqrt();
-                rms.is_nan() || rms >= rule.rms_roll_rate_below || super::systematic(rms, problem.sigma[0]) >= rule.systematic_below
-            }
-        };
-        lap("descent", &mut phase_s);
+        lap("populations", &mut phase_s);
+        // With a chi2 to beat, Levenberg-Marquardt first (a few dozen
+        // evaluations): a family still not below it is not polished further.
+        if let Some(rule) = &stop {
+            let (u, sc) = lm_from_best(&pop, &scores, &mut evaluations, rule.chi2_below);
+            pop.extend(u);
+            scores.extend(sc);
+            stopped_early = short_of(rule, &pop, &scores, &mut evaluations);
+            lap("descent", &mut phase_s);
+        }
     }
     if !stopped_early {
         // Final polish on the whole window: Nelder-Mead from the best few
@@ -283,7 +316,9 @@ pub fn calibrate_or_stop(
             pop.push(u);
             scores.push(sc);
         }
-        lm_from_best(&mut pop, &mut scores, &mut evaluations, f64::NEG_INFINITY);
+        let (u, sc) = lm_from_best(&pop, &scores, &mut evaluations, f64::NEG_INFINITY);
+        pop.extend(u);
+        scores.extend(sc);
         lap("polish", &mut phase_s);
     }
     // The seed (for an effect: the baseline optimum with the effect off) stays
