@@ -72,7 +72,7 @@ fn close_the_loop_with(
     let o = rollmap::calibrate::close_the_loop(&p, budget, seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
     println!("  stages [s]: {:?}", o.stage_times.iter().map(|t| format!("{} {:.1}", t.stage, t.wall_s)).collect::<Vec<_>>());
-    println!("  baseline: rms {:.4} rad/s, x {:?}", rms_roll_rate(&o.baseline), o.baseline.x);
+    println!("  baseline: rms {:.4} rad/s, x {:?}, search phases {:?}", rms_roll_rate(&o.baseline), o.baseline.x, o.baseline.phase_s);
     for c in &o.candidates {
         println!(
             "  {}: rms {:.4}, dBIC {:.1}, {:.0}% less error, accepted {}, x {:?}",
@@ -83,6 +83,7 @@ fn close_the_loop_with(
             c.accepted,
             c.calibrated.x
         );
+        println!("    search phases [s]: {:?}", c.calibrated.phase_s);
     }
     o
 }

@@ -152,10 +152,11 @@ pub struct StopRule {
 
 /// [`calibrate`], stopped when `stop` says the family is not worth it: one
 /// that has not come near what the acceptance rule asks will not pass it.
-/// Checked twice, each time on Levenberg-Marquardt descents (on the whole
-/// window) from the population's best: once the short-window rounds are
-/// done (before the wider windows, two thirds of the populations' cost),
-/// and before the Nelder-Mead polish (the costly CPU part). (The descents
+/// Checked on Levenberg-Marquardt descents (on the whole window) from the
+/// population's best once the short-window rounds are done (before the
+/// wider windows, two thirds of the populations' cost); where the rounds
+/// never widen the window, before the Nelder-Mead polish (the costly CPU
+/// part). (The descents
 /// first: soil_plasticity's effect, its neutral value at a bound, is not
 /// found by the populations, only by the polish.)
 pub fn calibrate_or_stop(
@@ -235,6 +236,8 @@ pub fn calibrate_or_stop(
     let elite = (budget.local / 6).max(4);
     let mut stage = 0;
     let mut stopped_early = false;
+    // The early descents' end points of a family that passed that check.
+    let mut passed: Option<(Vec<Vec<f64>>, Vec<f64>)> = None;
     for round in 0..budget.rounds {
         let want = stage_of(round);
         if want != stage && stage == 0 {
@@ -253,6 +256,7 @@ pub fn calibrate_or_stop(
                     stopped_early = true;
                     break;
                 }
+                passed = Some(ends);
             }
         }
         if want != stage {
@@ -295,7 +299,12 @@ pub fn calibrate_or_stop(
         lap("populations", &mut phase_s);
         // With a chi2 to beat, Levenberg-Marquardt first (a few dozen
         // evaluations): a family still not below it is not polished further.
-        if let Some(rule) = &stop {
+        // One that passed the early check is not checked again: its
+        // descents' end points join the population for the polish.
+        if let Some((u, sc)) = passed {
+            pop.extend(u);
+            scores.extend(sc);
+        } else if let Some(rule) = &stop {
             let (u, sc) = lm_from_best(&pop, &scores, &mut evaluations, rule.chi2_below);
             pop.extend(u);
             scores.extend(sc);
