@@ -154,11 +154,10 @@ pub struct StopRule {
 /// that has not come near what the acceptance rule asks will not pass it.
 /// Checked on Levenberg-Marquardt descents (on the whole window) from the
 /// population's best once the short-window rounds are done (before the
-/// wider windows, two thirds of the populations' cost); where the rounds
-/// never widen the window, before the Nelder-Mead polish (the costly CPU
-/// part). (The descents
-/// first: soil_plasticity's effect, its neutral value at a bound, is not
-/// found by the populations, only by the polish.)
+/// wider windows, more than half of the populations' cost); where the
+/// rounds never widen the window, before the Nelder-Mead polish (the costly
+/// CPU part). (The descents first: soil_plasticity's effect, its neutral
+/// value at a bound, is not found by the populations, only by the polish.)
 pub fn calibrate_or_stop(
     problem: &Problem,
     family: &Family,

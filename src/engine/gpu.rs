@@ -488,7 +488,8 @@ impl GpuEngine {
                             (f >= 0.0).then_some(f as f64)
                         })
                         .collect(),
-                    features: (o.observed > 0.5).then_some([o.sink as f64, o.shear as f64, (o.tilt as f64).to_degrees()]),
+                    features: (o.observed > 0.5)
+                        .then(|| crate::physics::detectors::observer_features(o.sink as f64, o.shear as f64, o.tilt as f64)),
                 }
             })
             .collect();

@@ -101,11 +101,17 @@ pub struct UnitState<T> {
 }
 
 impl<T: Real> UnitState<T> {
-    /// The soil observer's features as its fit reads them: sinkage and
-    /// shear [m/s^2], tilt [deg] (sensing/observer.rs `Features`).
+    /// The soil observer's features as its fit reads them ([`observer_features`]).
     pub fn observer_features(&self) -> [f64; 3] {
-        [self.sink.f64(), self.shear.f64(), self.tilt.f64().to_degrees()]
+        observer_features(self.sink.f64(), self.shear.f64(), self.tilt.f64())
     }
+}
+
+/// The soil observer's features as its fit reads them (sensing/observer.rs
+/// `Features`) from the unit's sinkage and shear [m/s^2] and tilt [rad]:
+/// sinkage, shear, tilt [deg].
+pub fn observer_features(sink: f64, shear: f64, tilt_rad: f64) -> [f64; 3] {
+    [sink, shear, tilt_rad.to_degrees()]
 }
 
 /// The simulated gyro x of sample `n` (docs/model.md "Sensors"): the true

@@ -449,20 +449,17 @@ impl SensingStudy {
         }
         c.positive("unit.gyro_range_radps", u.gyro_range_radps).map_err(|e| fail("unit.gyro_range_radps", e.to_string()))?;
         c.positive("unit.rate_filter_tau_s", u.rate_filter_tau_s).map_err(|e| fail("unit.rate_filter_tau_s", e.to_string()))?;
-        let window = (u.observer_window_s * u.sample_rate_hz).round();
-        if !(window >= 1.0 && u.observer_window_s <= 1.0) {
-            return Err(fail(
-                "unit.observer_window_s",
-                format!("must be at least one IMU sample and at most 1 s, got {} s", u.observer_window_s),
-            ));
-        }
-        let tilt = (u.observer_tilt_s * u.sample_rate_hz).round();
-        if !(tilt >= 1.0 && u.observer_tilt_s <= 1.0) {
-            return Err(fail(
-                "unit.observer_tilt_s",
-                format!("must be at least one IMU sample and at most 1 s, got {} s", u.observer_tilt_s),
-            ));
-        }
+        // A time of the soil observer from event start, in whole IMU samples.
+        let imu_samples = |field: &str, t_s: f64| {
+            let n = (t_s * u.sample_rate_hz).round();
+            if n >= 1.0 && t_s <= 1.0 {
+                Ok(n as u32)
+            } else {
+                Err(fail(field, format!("must be at least one IMU sample and at most 1 s, got {t_s} s")))
+            }
+        };
+        let window = imu_samples("unit.observer_window_s", u.observer_window_s)?;
+        let tilt = imu_samples("unit.observer_tilt_s", u.observer_tilt_s)?;
         let deadline = spec.labels.deadline_roll_deg;
         if !(deadline > 0.0 && deadline <= integ.phi_roll_deg) {
             return Err(fail("labels.deadline_roll_deg", format!("must lie in (0, {}] deg (the rollover angle)", integ.phi_roll_deg)));
@@ -474,8 +471,8 @@ impl SensingStudy {
             rate_filter_tau_s: u.rate_filter_tau_s,
             deadline_roll_deg: deadline,
             acc_noise_mps2: u.acc_noise_mps2,
-            observer_window: window as u32,
-            observer_tilt: tilt as u32,
+            observer_window: window,
+            observer_tilt: tilt,
         };
         let v_eps_mps = default_soil()?.v_eps_mps;
         Ok(SensingStudy { file: file.to_path_buf(), spec, vehicle, integ, unit, detectors, v_eps_mps })

@@ -265,7 +265,7 @@ pub fn run_sensing<T: Real>(
             let g = imu_gyro_x(o.gyro.x, bias, sigma, range, inst.seed, n);
             unit_update(&mut u, g, bias_hat, dt, alpha);
             // The accelerometer is read only while the observer's window lasts.
-            if n <= unit.observer_window.max(unit.observer_tilt) {
+            if n <= unit.observer_end() {
                 let (mut a_y, mut a_z) = (T::zero(), T::zero());
                 if n <= unit.observer_window {
                     a_y = imu_acc(o.acc.y, acc_by, acc_sigma, inst.seed, n, 1);
