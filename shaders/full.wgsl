@@ -371,20 +371,22 @@ fn contact_rates(st: FullState, c0: WheelContact, c1: WheelContact, c2: WheelCon
     var stiff_points = false;
     let n_points = vehicle.n_points;
     for (var j = 0u; j < n_points; j++) {
+        // A point above the ground does nothing: its height first.
         let point = vehicle.points[j].pos;
+        let z = st.pos.z + quat_rotate_z(st.q, point);
+        if (z >= 0.0) {
+            continue;
+        }
         let rp = quat_rotate(st.q, point);
-        let z = st.pos.z + rp.z;
         let v = st.vel + cross(omega_g, rp);
         let pc = chassis_point_contact(z, v, h);
         let f = pc.force;
         stiff_points = stiff_points || pc.k > 0.0;
         force += f;
         moment += cross(rp, f);
-        if (z < 0.0) {
-            // A chassis point on the ground slides with its horizontal speed.
-            touching = true;
-            slide = max(slide, sqrt(v.x * v.x + v.y * v.y));
-        }
+        // A chassis point on the ground slides with its horizontal speed.
+        touching = true;
+        slide = max(slide, sqrt(v.x * v.x + v.y * v.y));
     }
     // The CoG's speed across its heading (the chassis x axis in the ground plane).
     let ex = quat_rotate(st.q, vec3<f32>(1.0, 0.0, 0.0));
@@ -453,8 +455,12 @@ fn predict_velocity_change(st: FullState, c0: WheelContact, c1: WheelContact, c2
     let n_points = stiff_point_count(r);
     for (var j = 0u; j < n_points; j++) {
         let point = vehicle.points[j].pos;
+        let z = st.pos.z + quat_rotate_z(st.q, point);
+        if (z >= 0.0) {
+            continue;
+        }
         let rp = quat_rotate(st.q, point);
-        let pc = chassis_point_contact(st.pos.z + rp.z, st.vel + cross(omega_g, rp), h);
+        let pc = chassis_point_contact(z, st.vel + cross(omega_g, rp), h);
         if (pc.k > 0.0) {
             add_stiff(&sys, point_direction(st.q, point, pc.k, vec3<f32>(1.0, 0.0, 0.0)), h);
             add_stiff(&sys, point_direction(st.q, point, pc.k, vec3<f32>(0.0, 1.0, 0.0)), h);
@@ -514,8 +520,12 @@ fn corrected_rates(st: FullState, r: FullRates, d0: WheelContact, d1: WheelConta
     let n_points = stiff_point_count(r);
     for (var j = 0u; j < n_points; j++) {
         let point = vehicle.points[j].pos;
+        let z = st.pos.z + quat_rotate_z(st.q, point);
+        if (z >= 0.0) {
+            continue;
+        }
         let rp = quat_rotate(st.q, point);
-        let pc = chassis_point_contact(st.pos.z + rp.z, st.vel + cross(omega_g, rp), h);
+        let pc = chassis_point_contact(z, st.vel + cross(omega_g, rp), h);
         // Friction at the predicted velocity (implicit.wgsl), ground X and Y.
         let dv = quat_rotate(st.q, du.lin + cross(du.ang, point));
         let f = vec3<f32>(-pc.k * dv.x, -pc.k * dv.y, 0.0);

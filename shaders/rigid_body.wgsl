@@ -12,6 +12,14 @@ fn quat_rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     return v + t * q.w + cross(u, t);
 }
 
+// quat_rotate's z component alone, by the same operations (a chassis point's height).
+fn quat_rotate_z(q: vec4<f32>, v: vec3<f32>) -> f32 {
+    let tx = (q.y * v.z - q.z * v.y) * 2.0;
+    let ty = (q.z * v.x - q.x * v.z) * 2.0;
+    let tz = (q.x * v.y - q.y * v.x) * 2.0;
+    return v.z + tz * q.w + (q.x * ty - q.y * tx);
+}
+
 fn quat_rotate_inv(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     return quat_rotate(vec4<f32>(-q.xyz, q.w), v);
 }

@@ -90,3 +90,19 @@ fn soil_trips_in_f32_stay_on_the_f64_trace() {
         assert!(d < common::F32_GYRO_BOUND_RADPS, "{model:?} {kmh} km/h: f32 roll rate off f64 by {d} rad/s");
     }
 }
+
+/// quat_rotate_z, which decides whether a chassis point touches, is
+/// quat_rotate's z component to the bit (the contact force then uses the
+/// same height as before it existed), in f64 and f32.
+#[test]
+fn the_height_alone_is_the_rotations_z_to_the_bit() {
+    use rollmap::physics::rigid_body::quat_rotate_z;
+    let mut q = quat_identity::<f64>();
+    for k in 0..500 {
+        q = quat_integrate(&q, &Vector3::new(1.0 + k as f64 * 1e-2, -2.0, 0.5), 7e-3);
+        let v = Vector3::new(0.47 - k as f64 * 1e-3, -0.2, 0.224);
+        assert_eq!(quat_rotate_z(&q, &v).to_bits(), quat_rotate(&q, &v).z.to_bits(), "step {k}");
+        let (qf, vf) = (q.map(|x| x as f32), v.map(|x| x as f32));
+        assert_eq!(quat_rotate_z(&qf, &vf).to_bits(), quat_rotate(&qf, &vf).z.to_bits(), "f32, step {k}");
+    }
+}

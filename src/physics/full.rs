@@ -23,7 +23,7 @@ use super::implicit::{
 use super::params::{Corner, VehicleParams};
 use super::rigid_body::{
     angular_acceleration, compensated_add, compensated_add3, quat_identity, quat_integrate, quat_integrate_compensated, quat_rotate,
-    quat_rotate_inv, quat_stage, roll_angle, Quat,
+    quat_rotate_inv, quat_rotate_z, quat_stage, roll_angle, Quat,
 };
 use super::soil::{
     advance_deformation, bulldozing_force, deformation_from_midpoint, deformation_increment, shear_depths, shear_force, shear_velocity_x,
@@ -267,7 +267,10 @@ pub fn wheel_contact<T: Real>(
     let e_n = Vector3::z();
     // Wheel axis: the front wheels turn by the steer angle about chassis z.
     let delta = if i < 2 { drv.steer } else { T::zero() };
-    let e_yr = quat_rotate(&st.q, &Vector3::new(-delta.sin(), delta.cos(), T::zero()));
+    // sin 0 and cos 0 exactly, without libm's calls (on the CPU they were a
+    // twentieth of an unsteered step; the WGSL twin's are native).
+    let (sin_d, cos_d) = if delta == T::zero() { (T::zero(), T::one()) } else { (delta.sin(), delta.cos()) };
+    let e_yr = quat_rotate(&st.q, &Vector3::new(-sin_d, cos_d, T::zero()));
     let ex_raw = e_yr.cross(&e_n);
     let ex_len = ex_raw.norm();
     let e_x = ex_raw / ex_len.max(T::c(1e-9));
@@ -431,7 +434,7 @@ pub fn suspension_force<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, i: usi
 /// One wheel's force and moment on the chassis and what its own travel
 /// equation needs (full_rates calls it for each corner in turn).
 #[derive(Clone, Copy, Debug)]
-pub struct WheelTerms<T: Real> {
+pub struct WheelTerms<'w, T: Real> {
     /// Force on the chassis, ground frame [N].
     pub force: Vector3<T>,
     /// Moment on the chassis about the CoG, ground frame [N m].
@@ -441,10 +444,11 @@ pub struct WheelTerms<T: Real> {
     pub len: T,
     /// Suspension force per unit of z travel [N].
     pub susp: T,
-    pub wc: WheelContact<T>,
+    /// The contact (by reference here: a copy of it was a tenth of the CPU time).
+    pub wc: &'w WheelContact<T>,
 }
 
-pub fn wheel_terms<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &WheelContact<T>, i: usize) -> WheelTerms<T> {
+pub fn wheel_terms<'w, T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &'w WheelContact<T>, i: usize) -> WheelTerms<'w, T> {
     let ez_g = quat_rotate(&st.q, &Vector3::z());
     let g_vec = gravity_vector(p);
     let rg = wc.centre;
@@ -467,7 +471,7 @@ pub fn wheel_terms<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &WheelC
     let force = wc.force - e * f_along + e * fs_e + ez_g * g_perp.dot(&ez_g);
     // The wheel's spin takes its share of the angular momentum.
     let moment = wc.moment + rg.cross(&(e * (fs_e - f_along))) + rg.cross(&g_perp) - wc.axis * wc.spin_torque;
-    WheelTerms { force, moment, e, len, susp: fs, wc: *wc }
+    WheelTerms { force, moment, e, len, susp: fs, wc }
 }
 
 /// The wheel's travel acceleration z'' from its guide equation, once the
@@ -490,13 +494,25 @@ pub fn wheel_travel_acc<T: Real>(
 /// The rates of every coordinate: the contacts at this step's velocities,
 /// and where one is stiff, at the predicted next velocities (implicit.rs).
 pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
-    let wc: [WheelContact<T>; 4] = std::array::from_fn(|i| wheel_contact(p, soil, st, drv, i, h));
+    // Array literals, not std::array::from_fn: from_fn moved each contact
+    // (a few hundred bytes) through a temporary, a tenth of the CPU time.
+    let wc = [
+        wheel_contact(p, soil, st, drv, 0, h),
+        wheel_contact(p, soil, st, drv, 1, h),
+        wheel_contact(p, soil, st, drv, 2, h),
+        wheel_contact(p, soil, st, drv, 3, h),
+    ];
     let r = contact_rates(p, st, &wc, h);
     if !(r.stiff_points || wheel_is_stiff(&wc[0]) || wheel_is_stiff(&wc[1]) || wheel_is_stiff(&wc[2]) || wheel_is_stiff(&wc[3])) {
         return r;
     }
     let (du, dzw) = predict_velocity_change(p, st, &wc, &r, h);
-    let dc: [WheelContact<T>; 4] = std::array::from_fn(|i| contact_correction(&wc[i], &du, dzw[i].0, dzw[i].1));
+    let dc = [
+        contact_correction(&wc[0], &du, dzw[0].0, dzw[0].1),
+        contact_correction(&wc[1], &du, dzw[1].0, dzw[1].1),
+        contact_correction(&wc[2], &du, dzw[2].0, dzw[2].1),
+        contact_correction(&wc[3], &du, dzw[3].0, dzw[3].1),
+    ];
     corrected_rates(p, st, &r, &dc, &du, h)
 }
 
@@ -512,7 +528,7 @@ pub fn wheel_is_stiff<T: Real>(w: &WheelContact<T>) -> bool {
 pub fn contact_rates<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &[WheelContact<T>; 4], h: T) -> FullRates<T> {
     let omega_g = quat_rotate(&st.q, &st.omega);
     let g_vec = gravity_vector(p);
-    let w: [WheelTerms<T>; 4] = std::array::from_fn(|i| wheel_terms(p, st, &wc[i], i));
+    let w = [wheel_terms(p, st, &wc[0], 0), wheel_terms(p, st, &wc[1], 1), wheel_terms(p, st, &wc[2], 2), wheel_terms(p, st, &wc[3], 3)];
     let mut force = w[0].force + w[1].force + w[2].force + w[3].force;
     let mut moment = w[0].moment + w[1].moment + w[2].moment + w[3].moment;
     let zero = T::zero();
@@ -520,19 +536,22 @@ pub fn contact_rates<T: Real>(p: &VehicleParams<T>, st: &FullState<T>, wc: &[Whe
     let mut touching = w[0].wc.soil.fz > zero || w[1].wc.soil.fz > zero || w[2].wc.soil.fz > zero || w[3].wc.soil.fz > zero;
     let mut stiff_points = false;
     for j in 0..p.n_points {
+        // A point above the ground does nothing: its height first, the rest
+        // of its rotation only where it touches (most points, most steps, do not).
+        let z = st.pos.z + quat_rotate_z(&st.q, &p.points[j]);
+        if z >= zero {
+            continue;
+        }
         let rp = quat_rotate(&st.q, &p.points[j]);
-        let z = st.pos.z + rp.z;
         let v = st.vel + omega_g.cross(&rp);
         let pc = chassis_point_contact(p, z, &v, h);
         let f = pc.force;
         stiff_points = stiff_points || pc.k > zero;
         force += f;
         moment += rp.cross(&f);
-        if z < zero {
-            // A chassis point on the ground slides with its horizontal speed.
-            touching = true;
-            slide = slide.max((v.x * v.x + v.y * v.y).sqrt());
-        }
+        // A chassis point on the ground slides with its horizontal speed.
+        touching = true;
+        slide = slide.max((v.x * v.x + v.y * v.y).sqrt());
     }
     // The CoG's speed across its heading (the chassis x axis in the ground plane).
     let ex = quat_rotate(&st.q, &Vector3::x());
@@ -620,8 +639,12 @@ pub fn predict_velocity_change<T: Real>(
     let mut sys = implicit_system(&mass, &p.inertia.matrix(), &quat_rotate_inv(&st.q, &r.acc), &r.alpha, h);
     let omega_g = quat_rotate(&st.q, &st.omega);
     for j in 0..stiff_point_count(p, r) {
+        let z = st.pos.z + quat_rotate_z(&st.q, &p.points[j]);
+        if z >= T::zero() {
+            continue;
+        }
         let rp = quat_rotate(&st.q, &p.points[j]);
-        let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
+        let pc = chassis_point_contact(p, z, &(st.vel + omega_g.cross(&rp)), h);
         if pc.k > T::zero() {
             add_stiff(&mut sys, &point_direction(&st.q, &p.points[j], pc.k, &Vector3::x()), h);
             add_stiff(&mut sys, &point_direction(&st.q, &p.points[j], pc.k, &Vector3::y()), h);
@@ -675,8 +698,12 @@ pub fn corrected_rates<T: Real>(
     let mut moment = t[0].1 + t[1].1 + t[2].1 + t[3].1;
     let omega_g = quat_rotate(&st.q, &st.omega);
     for j in 0..stiff_point_count(p, r) {
+        let z = st.pos.z + quat_rotate_z(&st.q, &p.points[j]);
+        if z >= T::zero() {
+            continue;
+        }
         let rp = quat_rotate(&st.q, &p.points[j]);
-        let pc = chassis_point_contact(p, st.pos.z + rp.z, &(st.vel + omega_g.cross(&rp)), h);
+        let pc = chassis_point_contact(p, z, &(st.vel + omega_g.cross(&rp)), h);
         // Friction at the predicted velocity (implicit.rs), ground X and Y.
         let dv = quat_rotate(&st.q, &(du.lin + du.ang.cross(&p.points[j])));
         let f = Vector3::new(-pc.k * dv.x, -pc.k * dv.y, T::zero());

@@ -20,6 +20,18 @@ pub fn quat_rotate<T: Real>(q: &Quat<T>, v: &Vector3<T>) -> Vector3<T> {
     v + t * q.w + u.cross(&t)
 }
 
+/// The ground-frame z of R v alone: quat_rotate's z component by the same
+/// operations (a chassis point's height, before the rest of its rotation
+/// is known to be needed).
+#[inline]
+pub fn quat_rotate_z<T: Real>(q: &Quat<T>, v: &Vector3<T>) -> T {
+    let two = T::c(2.0);
+    let tx = (q.y * v.z - q.z * v.y) * two;
+    let ty = (q.z * v.x - q.x * v.z) * two;
+    let tz = (q.x * v.y - q.y * v.x) * two;
+    v.z + tz * q.w + (q.x * ty - q.y * tx)
+}
+
 /// Rotates a ground-frame vector into the chassis frame: R^T v.
 #[inline]
 pub fn quat_rotate_inv<T: Real>(q: &Quat<T>, v: &Vector3<T>) -> Vector3<T> {
