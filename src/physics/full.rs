@@ -267,8 +267,8 @@ pub fn wheel_contact<T: Real>(
     let e_n = Vector3::z();
     // Wheel axis: the front wheels turn by the steer angle about chassis z.
     let delta = if i < 2 { drv.steer } else { T::zero() };
-    // sin 0 and cos 0 exactly, without libm's calls (on the CPU they were a
-    // twentieth of an unsteered step; the WGSL twin's are native).
+    // sin 0 and cos 0 exactly, without libm's calls (they showed in the
+    // CPU profile; the WGSL twin's are native).
     let (sin_d, cos_d) = if delta == T::zero() { (T::zero(), T::one()) } else { (delta.sin(), delta.cos()) };
     let e_yr = quat_rotate(&st.q, &Vector3::new(-sin_d, cos_d, T::zero()));
     let ex_raw = e_yr.cross(&e_n);
@@ -444,7 +444,8 @@ pub struct WheelTerms<'w, T: Real> {
     pub len: T,
     /// Suspension force per unit of z travel [N].
     pub susp: T,
-    /// The contact (by reference here: a copy of it was a tenth of the CPU time).
+    /// The contact (by reference here: copying it per wheel and evaluation
+    /// was part of the memmove that perf found at a tenth of the CPU time).
     pub wc: &'w WheelContact<T>,
 }
 
@@ -495,7 +496,8 @@ pub fn wheel_travel_acc<T: Real>(
 /// and where one is stiff, at the predicted next velocities (implicit.rs).
 pub fn full_rates<T: Real>(p: &VehicleParams<T>, soil: &SoilParams<T>, st: &FullState<T>, drv: &Driver<T>, h: T) -> FullRates<T> {
     // Array literals, not std::array::from_fn: from_fn moved each contact
-    // (a few hundred bytes) through a temporary, a tenth of the CPU time.
+    // (a few hundred bytes) through a temporary, most of the memmove that
+    // perf found at a tenth of the CPU time.
     let wc = [
         wheel_contact(p, soil, st, drv, 0, h),
         wheel_contact(p, soil, st, drv, 1, h),
