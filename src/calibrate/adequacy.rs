@@ -86,7 +86,7 @@ pub fn assess(problem: &Problem, o: &Calibration) -> Adequacy {
             (!r.is_empty()).then(|| ChannelFit {
                 channel: CHANNELS[c].to_string(),
                 chi2_per_sample: r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64,
-                tau_samples: super::posterior::autocorrelation_time(&r),
+                tau_samples: super::tempering::autocorrelation_time(&r),
             })
         })
         .collect();

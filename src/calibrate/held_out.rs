@@ -50,7 +50,7 @@ pub fn fold_optimum<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], k: usize
 pub fn fold_optimum_without<'a>(problem: &Problem<'a>, fam: &Family, x: &[f64], held: &[usize]) -> (Problem<'a>, Vec<f64>) {
     let train: Vec<usize> = problem.runs.iter().copied().filter(|i| !held.contains(i)).collect();
     let pt = problem.subset(&train);
-    let u = least_squares::levenberg_marquardt(&pt, fam, &unit_of(fam, x)).u;
+    let u = least_squares::levenberg_marquardt_near(&pt, fam, &unit_of(fam, x)).u;
     (pt, u)
 }
 

@@ -20,13 +20,18 @@
 
 use super::objective::Problem;
 use super::space::Family;
+use super::tempering::tempering_of;
 use rayon::prelude::*;
 
 /// Step of the forward differences in unit coordinates (a relative
 /// change of about 7e-4 in a log-searched parameter over three decades).
 const STEP_UNIT: f64 = 1e-4;
-/// Iterations at most, and the decrease of chi2 that ends them (a hundredth
-/// of a unit: the posterior is some units wide).
+/// Iterations at most, and the decrease of chi2 that ends them: a
+/// hundredth of a unit (the posterior is some units wide); from an optimum
+/// ([`levenberg_marquardt_near`]) a hundredth of a unit of the tempered
+/// chi2, chi2 / s (tempering.rs: s = 1 for a model at the noise level,
+/// where a hundredth of a plain unit is 0.0003 tempered units at s = 35, a
+/// baseline that misses an effect).
 const MAX_ITERATIONS: usize = 25;
 const TOLERANCE_CHI2: f64 = 1e-2;
 /// A step that gains less than this share of the way to a target has
@@ -88,6 +93,17 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
     levenberg_marquardt_towards(problem, family, u0, f64::NEG_INFINITY).0
 }
 
+/// [`levenberg_marquardt`] from a point near the optimum (an optimum that a
+/// small change moved: a fold without one run, a new alignment, the end of
+/// a Nelder-Mead walk), which ends once a step gains less than a hundredth
+/// of the tempering scale s there, the start's standing for the optimum's.
+/// (Not from a far start: there chi2 and with it s are many times the
+/// optimum's, and so would the tolerance be; from starts 50 % off in c_S
+/// it stopped on plateaus at 50 times the minimum's chi2.)
+pub fn levenberg_marquardt_near(problem: &Problem, family: &Family, u0: &[f64]) -> Minimum {
+    descend(problem, family, u0, f64::NEG_INFINITY, BROYDEN_UPDATES_PER_DIM, true).0
+}
+
 /// [`levenberg_marquardt`] that gives up once it cannot get below `target`:
 /// when, for two iterations in a row, even the undamped Gauss-Newton model
 /// of the objective there (chi2 - J^T r (J^T J)^-1 J^T r, the least chi2 of
@@ -103,24 +119,28 @@ pub fn levenberg_marquardt(problem: &Problem, family: &Family, u0: &[f64]) -> Mi
 /// between, the effect search's descents gave up later and cost more
 /// simulations than they saved (on the `own` series of docs/calibration.md).
 pub fn levenberg_marquardt_towards(problem: &Problem, family: &Family, u0: &[f64], target: f64) -> (Minimum, bool) {
-    descend(problem, family, u0, target, if target.is_finite() { 0 } else { BROYDEN_UPDATES_PER_DIM })
+    descend(problem, family, u0, target, if target.is_finite() { 0 } else { BROYDEN_UPDATES_PER_DIM }, false)
 }
 
 /// [`levenberg_marquardt`] with the Jacobian differenced at every
 /// iteration (no Broyden updates): the reference the updates are tested against.
 pub fn levenberg_marquardt_differenced(problem: &Problem, family: &Family, u0: &[f64]) -> Minimum {
-    descend(problem, family, u0, f64::NEG_INFINITY, 0).0
+    descend(problem, family, u0, f64::NEG_INFINITY, 0, false).0
 }
 
 /// The iteration, the Jacobian differenced again after `updates_per_dim`
-/// times d Broyden updates.
-fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_per_dim: usize) -> (Minimum, bool) {
+/// times d Broyden updates; `tempered`: the tolerance in units of the
+/// start's tempering scale ([`levenberg_marquardt_near`]).
+fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_per_dim: usize, tempered: bool) -> (Minimum, bool) {
     let d = u0.len();
     let res = |u: &[f64]| problem.residual_vector(&family.candidate(&family.at_unit(u)));
     let mut u = u0.to_vec();
-    let Some(mut r) = res(&u) else {
+    // The start's simulation gives its residuals and the tempering scale.
+    let sims = problem.simulate_window(&family.candidate(&family.at_unit(&u)));
+    let Some(mut r) = problem.residual_vector_of(&sims) else {
         return (Minimum { u, chi2: f64::INFINITY, evaluations: 1 }, false);
     };
+    let tolerance = if tempered { TOLERANCE_CHI2 * tempering_of(problem, &sims).scale } else { TOLERANCE_CHI2 };
     let (mut out_of_reach, mut last_gain) = (0, f64::INFINITY);
     let mut chi2 = sum_sq(&r);
     let mut evaluations = 1;
@@ -175,7 +195,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
                     r = rt;
                     chi2 = c;
                     lambda = (lambda / 3.0).max(1e-9);
-                    improved = gain > TOLERANCE_CHI2;
+                    improved = gain > tolerance;
                     break;
                 }
                 _ => lambda *= 4.0,

@@ -25,6 +25,7 @@ pub mod report;
 pub mod search;
 pub mod selection;
 pub mod space;
+pub mod tempering;
 pub mod trigger;
 
 pub use held_out::{cross_validate, held_out_outcomes, HeldOutOutcome};

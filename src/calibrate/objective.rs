@@ -532,13 +532,18 @@ impl<'a> Problem<'a> {
     /// fixed order (the measured samples decide it, not the simulation). None
     /// when the simulation diverged.
     pub fn residual_vector(&self, c: &Candidate) -> Option<Vec<f64>> {
-        let sims = self.simulate_window(c);
-        let fit = self.fit_of(&sims);
+        self.residual_vector_of(&self.simulate_window(c))
+    }
+
+    /// [`Problem::residual_vector`] of simulated runs (the compared window
+    /// of each run, in the order of `runs`).
+    pub fn residual_vector_of(&self, sims: &[Simulated]) -> Option<Vec<f64>> {
+        let fit = self.fit_of(sims);
         if fit.diverged {
             return None;
         }
         let mut out = Vec::with_capacity(fit.samples);
-        for (&i, sim) in self.runs.iter().zip(&sims) {
+        for (&i, sim) in self.runs.iter().zip(sims) {
             let n = self.lens[i].min(sim.channels[0].len());
             for ch in 0..6 {
                 out.extend(self.normalised_residuals(i, sim, &fit.biases, ch).take(n).flatten());

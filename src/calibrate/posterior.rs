@@ -32,21 +32,11 @@
 
 use super::objective::Problem;
 use super::space::{Budget, Family};
+pub use super::tempering::{autocorrelation_time, tempering, Tempering};
 use super::{least_squares, psis};
 use crate::engine::Backend;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
-
-/// How the likelihood was tempered.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Tempering {
-    /// chi2 / N at the optimum.
-    pub chi2_per_sample: f64,
-    /// Integrated autocorrelation time of the normalised residuals [samples].
-    pub tau_samples: f64,
-    /// The scale s of chi2 in the tempered log-likelihood -chi2 / (2 s).
-    pub scale: f64,
-}
 
 /// Samples of the posterior of one family, in its search coordinates.
 #[derive(Clone, Debug, Serialize)]
@@ -157,51 +147,6 @@ pub fn gelman_rubin(chains: &[Vec<f64>]) -> f64 {
     }
     let var = (n as f64 - 1.0) / n as f64 * w + b / n as f64;
     (var / w).sqrt()
-}
-
-/// Integrated autocorrelation time of a series by Sokal's automatic window
-/// (the smallest M with M >= 5 tau(M)), as emcee estimates it.
-pub fn autocorrelation_time(x: &[f64]) -> f64 {
-    let n = x.len();
-    if n < 10 {
-        return 1.0;
-    }
-    let mean = x.iter().sum::<f64>() / n as f64;
-    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
-    if var <= 0.0 {
-        return 1.0;
-    }
-    let rho = |k: usize| (0..n - k).map(|i| (x[i] - mean) * (x[i + k] - mean)).sum::<f64>() / (n as f64 * var);
-    let mut tau = 1.0;
-    for m in 1..n / 2 {
-        tau += 2.0 * rho(m);
-        if m as f64 >= 5.0 * tau {
-            break;
-        }
-    }
-    tau.max(1.0)
-}
-
-/// The tempering of a family at its optimum `x`: the reduced chi-square and
-/// the autocorrelation time of the normalised residuals (the mean over runs
-/// and channels, weighted by their samples).
-pub fn tempering(problem: &Problem, family: &Family, x: &[f64]) -> Tempering {
-    // One simulation serves the fit and the residuals.
-    let sims = problem.simulate_window(&family.candidate(x));
-    let fit = problem.fit_of(&sims);
-    let (mut tau_sum, mut weight) = (0.0, 0.0);
-    for (&i, sim) in problem.runs.iter().zip(&sims) {
-        for c in 0..6 {
-            let r: Vec<f64> = problem.normalised_residuals(i, sim, &fit.biases, c).flatten().collect();
-            if r.len() >= 10 {
-                tau_sum += autocorrelation_time(&r) * r.len() as f64;
-                weight += r.len() as f64;
-            }
-        }
-    }
-    let tau = if weight > 0.0 { tau_sum / weight } else { 1.0 };
-    let chi2_per_sample = fit.objective / fit.samples.max(1) as f64;
-    Tempering { chi2_per_sample, tau_samples: tau, scale: chi2_per_sample.max(1.0) * tau }
 }
 
 /// How far the GPU residual kernel's f32 chi2 may be trusted for the
@@ -911,23 +856,6 @@ mod tests {
         assert_eq!(split_runs(&errors([3.0, 4.0, 5.0], &mut rng), evals, checked), vec![true, true, true]);
         // Where the reweighting costs more than keeping the fair run on the CPU, it stays there.
         assert_eq!(split_runs(&errors([0.01, 0.3, 5.0], &mut rng), 100, checked), vec![false, true, true]);
-    }
-
-    #[test]
-    fn autocorrelation_time_of_white_and_of_smoothed_noise() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let white: Vec<f64> = (0..4000).map(|_| rng.random::<f64>() - 0.5).collect();
-        let tau = autocorrelation_time(&white);
-        assert!((tau - 1.0).abs() < 0.3, "white noise: tau {tau}");
-        // An AR(1) process x_k = a x_{k-1} + e has tau = (1 + a) / (1 - a).
-        let a = 0.9;
-        let mut x = vec![0.0];
-        for k in 1..20000 {
-            let e = rng.random::<f64>() - 0.5;
-            x.push(a * x[k - 1] + e);
-        }
-        let tau = autocorrelation_time(&x);
-        assert!((tau / 19.0 - 1.0).abs() < 0.3, "AR(1) a = 0.9: tau {tau}, want 19");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! (rayon over candidates), a Nelder-Mead and a Levenberg-Marquardt polish
 //! (least_squares.rs), then a Gauss-Newton covariance at the optimum.
 
-use super::least_squares::{levenberg_marquardt, levenberg_marquardt_towards, Minimum};
+use super::least_squares::{levenberg_marquardt_near, levenberg_marquardt_towards, Minimum};
 use super::objective::{Candidate, Fit, Problem};
 use super::space::{Budget, Family};
 use crate::engine::Backend;
@@ -123,7 +123,7 @@ pub struct Calibrated {
 /// sensitive near a threshold).
 pub const WINDOWS_S: [f64; 3] = [0.3, 0.45, f64::INFINITY];
 
-/// Candidates of the final population whose rollover outcome is checked.
+/// Candidates of the final population whose rollover outcome is checked, at most.
 const OUTCOME_CHECKS: usize = 8;
 
 pub fn calibrate(
@@ -344,8 +344,16 @@ pub fn calibrate_or_stop(
     if idx.is_empty() {
         idx.push(0);
     }
-    let checked: Vec<(usize, Fit)> =
-        idx.par_iter().take(OUTCOME_CHECKS).map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>();
+    // In rank order, two at a time (the runs of each in parallel too): the
+    // first that matches every outcome is the choice, and the ranks after it
+    // need no check (mostly the best matches, where eight checks cost eight).
+    let mut checked: Vec<(usize, Fit)> = vec![];
+    for pair in idx[..idx.len().min(OUTCOME_CHECKS)].chunks(2) {
+        checked.extend(pair.par_iter().map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>());
+        if checked.iter().any(|(_, f)| Problem::outcome_mismatches(f) == 0) {
+            break;
+        }
+    }
     evaluations += checked.len();
     let (bi, fit) = checked.into_iter().min_by_key(|(i, f)| (Problem::outcome_mismatches(f), idx.iter().position(|j| j == i))).unwrap();
     let x = to_x(&pop[bi]);
@@ -397,37 +405,53 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
 }
 
 /// Refines a family's calibration by Nelder-Mead on the whole window from
-/// other starting points (in unit coordinates); returns the better of the two.
+/// other starting points (in unit coordinates), then Levenberg-Marquardt
+/// from the best of them; returns the best of all and `current`. With no
+/// Nelder-Mead budget (nuisance.rs `lm_only`) the descent starts from the
+/// best start itself: an empty walk still cost its first simplex (d + 1
+/// simulations), and its outcome check and covariance, for a start point a
+/// simplex step away.
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
     let to_x = |u: &[f64]| family.at_unit(u);
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
     let starts = distinct_starts(starts.iter().cloned(), starts.len());
-    let mut results: Vec<(Vec<f64>, f64, usize)> =
-        starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect();
-    // Then Levenberg-Marquardt from the best of them.
-    if let Some(b) = results.iter().filter(|r| r.1.is_finite()).min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal)) {
-        let m = levenberg_marquardt(problem, family, &b.0);
+    let mut spent = 0;
+    let mut results: Vec<(Vec<f64>, f64, usize)> = if budget.polish_evals > 0 {
+        starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect()
+    } else {
+        vec![]
+    };
+    // Then Levenberg-Marquardt from the best of them; where none walked,
+    // from the best start (a lone start unevaluated: the descent evaluates it).
+    let from = if budget.polish_evals > 0 {
+        results.iter().filter(|r| r.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)).map(|r| r.0.clone())
+    } else if starts.len() > 1 {
+        let scores: Vec<f64> = starts.par_iter().map(|u| f(u)).collect();
+        spent += starts.len();
+        (0..starts.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b])).map(|i| starts[i].clone())
+    } else {
+        starts.first().cloned()
+    };
+    if let Some(u0) = from {
+        let m = levenberg_marquardt_near(problem, family, &u0);
         results.push((m.u, m.chi2, m.evaluations));
     }
+    // The best by (outcome mismatches, chi2); its covariance computed once.
     let mut best = current;
+    best.evaluations += spent;
+    let mut improved = false;
     for (u, score, n) in results {
         best.evaluations += n;
         let x = to_x(&u);
         let candidate = family.candidate(&x);
         let fit = problem.assess(&candidate);
         if (Problem::outcome_mismatches(&fit), score) < (Problem::outcome_mismatches(&best.fit), best.fit.objective) {
-            let sigma = covariance(problem, family, &x, &fit);
-            best = Calibrated {
-                family: best.family.clone(),
-                x,
-                candidate,
-                fit,
-                sigma,
-                evaluations: best.evaluations,
-                stopped_early: false,
-                phase_s: best.phase_s.clone(),
-            };
+            best = Calibrated { x, candidate, fit, stopped_early: false, ..best };
+            improved = true;
         }
+    }
+    if improved {
+        best.sigma = covariance(problem, family, &best.x, &best.fit);
     }
     best
 }
