@@ -319,3 +319,48 @@ fn a_step_trace_gives_the_shifted_runs_samples_exactly() {
     // Past its end the trace says so instead of inventing samples.
     assert!(trace.at(run.t_s.iter().take(n).map(|t| t + 0.05)).is_none());
 }
+
+/// A descent from an optimum that a small change moved
+/// (least_squares.rs `levenberg_marquardt_near`) ends at a hundredth of
+/// the tempering scale s there, not of a plain chi2 unit: on a series made
+/// with another tire (s about 7), from four starts 5-15 % off the optimum,
+/// it costs fewer simulations in all than the plain descent and ends
+/// within a tenth of s of it from each. Measured: 49 against 64
+/// simulations, every end within 0.005 of the plain one's chi2.
+#[test]
+fn a_descent_near_an_optimum_stops_at_a_hundredth_of_the_tempering_scale() {
+    use rollmap::calibrate::least_squares::{levenberg_marquardt, levenberg_marquardt_near};
+    use rollmap::calibrate::space::{families, unit_of};
+    use rollmap::calibrate::tempering::tempering;
+    let soil = common::sandbed();
+    let mut v = common::suv();
+    v.tire.vertical_stiffness_at_nom_npm = 11000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 11500.0;
+    v.tire.vertical_damping_nspm = 25.0;
+    v.tire.lateral.fm_n = [36.0, 62.0];
+    v.tire.lateral.fs_n = [35.0, 61.0];
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
+    let spec = rollmap::measured::synth::SynthSpec { vehicle: v, ..common::synth_spec("near", soil.clone(), runs, 7) };
+    write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let base = families().into_iter().find(|f| f.name == "baseline").unwrap();
+    let opt = levenberg_marquardt(&p, &base, &unit_of(&base, &[soil.c_s_npm, soil.d_s_nspm, soil.mu_sn]));
+    let x = base.at_unit(&opt.u);
+    let t = tempering(&p, &base, &x);
+    assert!(t.scale > 3.0, "the other tire should temper the chi2: s {:.2}", t.scale);
+    let (mut sims_plain, mut sims_near) = (0, 0);
+    for (fc, fd, fm) in [(1.05, 1.0, 1.0), (1.15, 1.0, 1.1), (0.85, 1.1, 0.95), (1.1, 0.9, 1.05)] {
+        let u0 = unit_of(&base, &[fc * x[0], fd * x[1], fm * x[2]]);
+        let (plain, near) = (levenberg_marquardt(&p, &base, &u0), levenberg_marquardt_near(&p, &base, &u0));
+        println!(
+            "s {:.2}, optimum {:.3}; from ({fc}, {fd}, {fm}) x it: plain {:.3} ({} simulations), near {:.3} ({})",
+            t.scale, opt.chi2, plain.chi2, plain.evaluations, near.chi2, near.evaluations
+        );
+        assert!(near.chi2 <= plain.chi2 + 0.1 * t.scale, "near {:.3} vs plain {:.3} (s {:.2})", near.chi2, plain.chi2, t.scale);
+        (sims_plain, sims_near) = (sims_plain + plain.evaluations, sims_near + near.evaluations);
+    }
+    println!("simulations: plain {sims_plain}, near {sims_near}");
+    assert!(sims_near < sims_plain, "near {sims_near} vs plain {sims_plain} simulations");
+}
