@@ -69,8 +69,11 @@ fn close_the_loop_with(
     // The populations on the GPU residual kernel where there is an adapter
     // (faster than the CPU reference even on the software one).
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
+    let steps = rollmap::calibrate::objective::simulated_steps();
     let o = rollmap::calibrate::close_the_loop(&p, budget, seed, &library, &backend, &|_| {}).unwrap();
     println!("hidden effect {effect:?}, runs {runs:?}:");
+    // The CPU reference's work (its own alone with --test-threads=1).
+    println!("  CPU integration steps: {}", rollmap::calibrate::objective::simulated_steps() - steps);
     println!("  stages [s]: {:?}", o.stage_times.iter().map(|t| format!("{} {:.1}", t.stage, t.wall_s)).collect::<Vec<_>>());
     println!("  baseline: rms {:.4} rad/s, x {:?}, search phases {:?}", rms_roll_rate(&o.baseline), o.baseline.x, o.baseline.phase_s);
     for c in &o.candidates {

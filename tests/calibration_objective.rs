@@ -333,12 +333,7 @@ fn a_descent_near_an_optimum_stops_at_a_hundredth_of_the_tempering_scale() {
     use rollmap::calibrate::space::{families, unit_of};
     use rollmap::calibrate::tempering::tempering;
     let soil = common::sandbed();
-    let mut v = common::suv();
-    v.tire.vertical_stiffness_at_nom_npm = 11000.0;
-    v.tire.vertical_stiffness_at_2nom_npm = 11500.0;
-    v.tire.vertical_damping_nspm = 25.0;
-    v.tire.lateral.fm_n = [36.0, 62.0];
-    v.tire.lateral.fs_n = [35.0, 61.0];
+    let v = common::suv_with_another_tire();
     let tmp = tempfile::tempdir().unwrap();
     let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
     let spec = rollmap::measured::synth::SynthSpec { vehicle: v, ..common::synth_spec("near", soil.clone(), runs, 7) };

@@ -322,12 +322,7 @@ fn a_study_over_the_calibrated_soil_gives_the_critical_speed_of_that_soil() {
 /// mode (seeds 31-33, shared).
 #[test]
 fn predictions_carry_the_model_error_and_cover_the_generator() {
-    let mut v = common::suv();
-    v.tire.vertical_stiffness_at_nom_npm = 11000.0;
-    v.tire.vertical_stiffness_at_2nom_npm = 11500.0;
-    v.tire.vertical_damping_nspm = 25.0;
-    v.tire.lateral.fm_n = [36.0, 62.0];
-    v.tire.lateral.fs_n = [35.0, 61.0];
+    let v = common::suv_with_another_tire();
     let backend = common::gpu().unwrap_or(Backend::Cpu { f64: true });
     let integ = rollmap::simulation::soil_trip::Integration::default();
     let truth = |yaw: f64| match backend.critical_speed(

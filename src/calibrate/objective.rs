@@ -108,6 +108,16 @@ pub fn samples_until_roll(run: &Run, phi_deg: f64) -> usize {
     r.iter().position(|v| v.is_some_and(|x| x.abs() >= phi_deg)).map(|k| k + 1).unwrap_or(r.len())
 }
 
+/// Integration steps taken by [`simulate`] since the program started, over
+/// all threads: the CPU reference's work in a calibration, which its wall
+/// time (on a machine whose speed drifts) measures only roughly.
+static SIMULATED_STEPS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// [`SIMULATED_STEPS`] now (a difference of two readings is the work between them).
+pub fn simulated_steps() -> u64 {
+    SIMULATED_STEPS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Simulates `n` samples of a run; with `outcome`, goes on to the end of the
 /// integration (or the rollover) to tell whether it rolls over.
 pub fn simulate<T: Real>(
@@ -127,6 +137,11 @@ pub fn simulate<T: Real>(
     let mut t = 0.0;
     let mut last = None;
     // One step; None when it diverged. `end` keeps the first end condition met.
+    // Counted once per simulation (t / h steps), not per step.
+    let counted = |out: Simulated, t: f64| {
+        SIMULATED_STEPS.fetch_add((t / h).round() as u64, std::sync::atomic::Ordering::Relaxed);
+        out
+    };
     let step = |st: &mut _, t: &mut f64, end: &mut Option<EndReason>, check: &mut EndCheck| {
         let r = full_step(vp, soil, st, &Driver::none(), hh);
         *t += h;
@@ -141,7 +156,7 @@ pub fn simulate<T: Real>(
         while t + 0.5 * h < run.t_s[k] {
             let Some(o) = step(&mut st, &mut t, &mut end, &mut check) else {
                 out.diverged = true;
-                return out;
+                return counted(out, t);
             };
             last = Some(o);
         }
@@ -161,7 +176,7 @@ pub fn simulate<T: Real>(
         while end.is_none() && t < t_stop {
             if step(&mut st, &mut t, &mut end, &mut check).is_none() {
                 out.diverged = true;
-                return out;
+                return counted(out, t);
             }
         }
         out.rolled_over = match end {
@@ -170,7 +185,7 @@ pub fn simulate<T: Real>(
             None => None,
         };
     }
-    out
+    counted(out, t)
 }
 
 /// A run's observation after every integration step (index 0: the start,

@@ -345,8 +345,8 @@ pub fn calibrate_or_stop(
         idx.push(0);
     }
     // In rank order, two at a time (the runs of each in parallel too): the
-    // first that matches every outcome is the choice, and the ranks after it
-    // need no check (mostly the best matches, where eight checks cost eight).
+    // first that matches every outcome is the choice, so the ranks after it
+    // need no check (two checks instead of eight when one of the best two matches).
     let mut checked: Vec<(usize, Fit)> = vec![];
     for pair in idx[..idx.len().min(OUTCOME_CHECKS)].chunks(2) {
         checked.extend(pair.par_iter().map(|&i| (i, problem.assess(&family.candidate(&to_x(&pop[i]))))).collect::<Vec<_>>());

@@ -9,6 +9,19 @@ pub fn suv() -> VehicleFile {
     VehicleFile::load("scaled-suv").expect("scaled-suv loads")
 }
 
+/// The scaled SUV with another tire than the calibration assumes (vertical
+/// stiffness +10 %, damping +25 %, friction +3 %): a generator whose model
+/// error the calibration must carry.
+pub fn suv_with_another_tire() -> VehicleFile {
+    let mut v = suv();
+    v.tire.vertical_stiffness_at_nom_npm = 11000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 11500.0;
+    v.tire.vertical_damping_nspm = 25.0;
+    v.tire.lateral.fm_n = [36.0, 62.0];
+    v.tire.lateral.fs_n = [35.0, 61.0];
+    v
+}
+
 pub fn params<T: rollmap::physics::real::Real>(v: &VehicleFile) -> VehicleParams<T> {
     VehicleParams::from_file(v)
 }
