@@ -359,3 +359,32 @@ fn a_descent_near_an_optimum_stops_at_a_hundredth_of_the_tempering_scale() {
     println!("simulations: plain {sims_plain}, near {sims_near}");
     assert!(sims_near < sims_plain, "near {sims_near} vs plain {sims_plain} simulations");
 }
+
+/// Where Gauss-Newton crawls along a valley (soil plasticity: loading and
+/// unloading make the residuals kinked), the polish walks on from the best
+/// descent's end (search.rs `polish_descents`): from a start 30 % off in
+/// c_S and 10 % in mu_SN with the effect neutral, the descent ends at its
+/// iteration limit still gaining, and the walk and the descent after it
+/// end lower.
+#[test]
+fn the_polish_walks_on_where_the_descent_crawls() {
+    use rollmap::calibrate::least_squares::levenberg_marquardt;
+    use rollmap::calibrate::search::polish_descents;
+    use rollmap::calibrate::space::{families, unit_of};
+    let mut soil = common::sandbed();
+    soil.effects.apply("soil_plasticity:elastic_share=0.15").unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = [(24.0, 0.0), (20.0, 0.0), (24.0, 30.0), (20.0, 30.0)].iter().map(|&(v, y)| (format!("v{v}-psi{y}"), v / 3.6, y)).collect();
+    write_series(&common::synth_spec("plasticity", soil.clone(), runs, 3), tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let fam = families().into_iter().find(|f| f.name == "soil_plasticity").unwrap();
+    let start = unit_of(&fam, &fam.with_soil(&[1.3 * soil.c_s_npm, soil.d_s_nspm, 1.1 * soil.mu_sn], fam.neutral().unwrap()));
+    let lm = levenberg_marquardt(&p, &fam, &start);
+    let ends = polish_descents(&p, &fam, &[start], 160);
+    let best = ends.iter().map(|e| e.1).fold(f64::INFINITY, f64::min);
+    let spent: usize = ends.iter().map(|e| e.2).sum();
+    println!("descent: chi2 {:.1} ({} simulations, converged {}); polish: {best:.1} ({spent})", lm.chi2, lm.evaluations, lm.converged);
+    assert!(!lm.converged, "the descent converged: this start no longer shows a crawl");
+    assert!(best < 0.99 * lm.chi2, "the polish ends at {best:.1}, the descent at {:.1}", lm.chi2);
+}

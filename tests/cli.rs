@@ -129,8 +129,9 @@ fn bad_vehicle_file_on_the_command_line_names_file_and_field() {
 fn readme_example_commands_run_and_print_what_they_say() {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
     let mut in_block = false;
-    let mut n = 0;
     let tmp = tempfile::tempdir().unwrap();
+    // (the command as written, its arguments, what its comment checks)
+    let mut cmds: Vec<(String, Vec<String>, String)> = vec![];
     for line in readme.lines() {
         if line.starts_with("```") {
             in_block = line.starts_with("```sh");
@@ -142,27 +143,68 @@ fn readme_example_commands_run_and_print_what_they_say() {
         }
         let (cmd, checks) = rest.split_once('#').unwrap_or_else(|| panic!("README: `rollmap {rest}` says nothing it prints or writes"));
         let cmd = cmd.trim().replace("out/", &format!("{}/", tmp.path().display()));
-        let args: Vec<&str> = cmd.split_whitespace().collect();
-        let o = rollmap(&args);
-        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-        assert!(o.status.success(), "README: rollmap {cmd}: {text}");
-        let mut checked = 0;
-        for check in checks.split(';').map(str::trim) {
-            if let Some(want) = check.strip_prefix("expect:") {
-                assert!(text.contains(want.trim()), "README: rollmap {cmd}: output lacks `{}`:\n{text}", want.trim());
-                checked += 1;
-            } else if let Some(files) = check.strip_prefix("writes:") {
-                let out = args.iter().position(|a| *a == "--out").map(|i| args[i + 1]).expect("writes: needs --out");
-                for f in files.split(',').map(str::trim) {
-                    assert!(std::path::Path::new(out).join(f).is_file(), "README: rollmap {cmd}: did not write {f}");
-                }
-                checked += 1;
+        let args = cmd.split_whitespace().map(str::to_string).collect();
+        cmds.push((cmd, args, checks.to_string()));
+    }
+    assert!(cmds.len() >= 10, "found only {} README example commands", cmds.len());
+    // Chains of commands: one that reads what an earlier one wrote (names a
+    // path under its --out, other than its own --out) runs after it in the
+    // same chain, in the README's order; the chains run two at a time (the
+    // sequence took 43 s, most of it single-threaded start-up and I/O).
+    let out_of = |args: &[String]| args.iter().position(|a| a == "--out").map(|i| args[i + 1].clone());
+    let mut chain: Vec<usize> = (0..cmds.len()).collect();
+    for i in 0..cmds.len() {
+        let own = out_of(&cmds[i].1);
+        for j in 0..i {
+            let Some(dir) = out_of(&cmds[j].1) else { continue };
+            let reads = cmds[i].1.iter().any(|a| Some(a) != own.as_ref() && (a == &dir || a.starts_with(&format!("{dir}/"))));
+            if reads {
+                // The two chains merge under the earlier one's first command.
+                let (a, b) = (chain[i].min(chain[j]), chain[i].max(chain[j]));
+                chain.iter_mut().filter(|c| **c == b).for_each(|c| *c = a);
             }
         }
-        assert!(checked > 0, "README: `rollmap {rest}`: no expect: or writes: in its comment");
-        n += 1;
     }
-    assert!(n >= 10, "found only {n} README example commands");
+    let mut chains: Vec<Vec<usize>> = vec![];
+    for i in 0..cmds.len() {
+        if chain[i] == i {
+            chains.push((i..cmds.len()).filter(|&k| chain[k] == i).collect());
+        }
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| loop {
+                let c = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(chain) = chains.get(c) else { break };
+                for &i in chain {
+                    run_readme_command(&cmds[i].0, &cmds[i].1, &cmds[i].2);
+                }
+            });
+        }
+    });
+}
+
+/// Runs one README command and checks what its comment says it prints (`expect:`) or writes (`writes:`).
+fn run_readme_command(cmd: &str, args: &[String], checks: &str) {
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = rollmap(&args);
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "README: rollmap {cmd}: {text}");
+    let mut checked = 0;
+    for check in checks.split(';').map(str::trim) {
+        if let Some(want) = check.strip_prefix("expect:") {
+            assert!(text.contains(want.trim()), "README: rollmap {cmd}: output lacks `{}`:\n{text}", want.trim());
+            checked += 1;
+        } else if let Some(files) = check.strip_prefix("writes:") {
+            let out = args.iter().position(|a| *a == "--out").map(|i| args[i + 1]).expect("writes: needs --out");
+            for f in files.split(',').map(str::trim) {
+                assert!(std::path::Path::new(out).join(f).is_file(), "README: rollmap {cmd}: did not write {f}");
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "README: `rollmap {cmd}`: no expect: or writes: in its comment");
 }
 
 #[test]

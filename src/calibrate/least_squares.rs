@@ -47,6 +47,9 @@ pub struct Minimum {
     pub u: Vec<f64>,
     pub chi2: f64,
     pub evaluations: usize,
+    /// It ended on a step (from a differenced Jacobian) that gained less
+    /// than its tolerance, not at its iteration limit or by giving up.
+    pub converged: bool,
 }
 
 fn sum_sq(r: &[f64]) -> f64 {
@@ -138,7 +141,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
     // The start's simulation gives its residuals and the tempering scale.
     let sims = problem.simulate_window(&family.candidate(&family.at_unit(&u)));
     let Some(mut r) = problem.residual_vector_of(&sims) else {
-        return (Minimum { u, chi2: f64::INFINITY, evaluations: 1 }, false);
+        return (Minimum { u, chi2: f64::INFINITY, evaluations: 1, converged: false }, false);
     };
     let tolerance = if tempered { TOLERANCE_CHI2 * tempering_of(problem, &sims).scale } else { TOLERANCE_CHI2 };
     let (mut out_of_reach, mut last_gain) = (0, f64::INFINITY);
@@ -148,6 +151,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
     // The Jacobian and how many Broyden updates it has had since its
     // forward differences (None: to be differenced).
     let mut jac: Option<(Vec<Vec<f64>>, usize)> = None;
+    let mut converged = false;
     for _ in 0..MAX_ITERATIONS {
         if jac.as_ref().is_none_or(|j| j.1 >= updates_per_dim * d) {
             evaluations += d;
@@ -168,7 +172,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
             let stalled = last_gain < STALLED_SHARE * (chi2 - target);
             out_of_reach = if chi2 - reach > target && stalled { out_of_reach + 1 } else { 0 };
             if out_of_reach >= 2 {
-                return (Minimum { u, chi2, evaluations }, true);
+                return (Minimum { u, chi2, evaluations, converged: false }, true);
             }
         }
         // Damped steps, the damping raised until chi2 falls.
@@ -203,6 +207,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
         }
         if !improved {
             if fresh {
+                converged = true;
                 break;
             }
             // An updated Jacobian may be what failed: difference it again
@@ -216,7 +221,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
             *updates += 1;
         }
     }
-    (Minimum { u, chi2, evaluations }, false)
+    (Minimum { u, chi2, evaluations, converged }, false)
 }
 
 /// Broyden's rank-one update of the Jacobian (columns `cols`) after a step

@@ -1,10 +1,10 @@
 //! The search: a global stage (Latin hypercube over the bounds) and a local
 //! refinement (cross-entropy method: sample around the elite, refit the
 //! sampling distribution, repeat), both evaluating a whole population at once
-//! (rayon over candidates), a Nelder-Mead and a Levenberg-Marquardt polish
+//! (rayon over candidates), a Levenberg-Marquardt polish (Nelder-Mead where it crawls)
 //! (least_squares.rs), then a Gauss-Newton covariance at the optimum.
 
-use super::least_squares::{levenberg_marquardt_near, levenberg_marquardt_towards, Minimum};
+use super::least_squares::{levenberg_marquardt, levenberg_marquardt_near, levenberg_marquardt_towards, Minimum};
 use super::objective::{Candidate, Fit, Problem};
 use super::space::{Budget, Family};
 use crate::engine::Backend;
@@ -312,21 +312,16 @@ pub fn calibrate_or_stop(
         }
     }
     if !stopped_early {
-        // Final polish on the whole window: Nelder-Mead from the best few
-        // distinct points, in parallel.
+        // Final polish on the whole window: descents from the best few
+        // distinct points, in parallel (polish_descents).
         let mut idx: Vec<usize> = (0..pop.len()).collect();
         idx.sort_by(|&a, &b| scores[a].partial_cmp(&scores[b]).unwrap_or(std::cmp::Ordering::Equal));
         let starts = distinct_starts(idx.iter().map(|&i| pop[i].clone()), budget.polish_starts);
-        let polished: Vec<(Vec<f64>, f64, usize)> =
-            starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect();
-        for (u, sc, n) in polished {
+        for (u, sc, n) in polish_descents(&stages[full], family, &starts, budget.polish_evals) {
             evaluations += n;
             pop.push(u);
             scores.push(sc);
         }
-        let (u, sc) = lm_from_best(&pop, &scores, &mut evaluations, f64::NEG_INFINITY);
-        pop.extend(u);
-        scores.extend(sc);
         lap("polish", &mut phase_s);
     }
     // The seed (for an effect: the baseline optimum with the effect off) stays
@@ -404,27 +399,44 @@ fn covariance(problem: &Problem, family: &Family, x: &[f64], fit: &Fit) -> Vec<f
     }
 }
 
-/// Refines a family's calibration by Nelder-Mead on the whole window from
-/// other starting points (in unit coordinates), then Levenberg-Marquardt
-/// from the best of them; returns the best of all and `current`. With no
-/// Nelder-Mead budget (nuisance.rs `lm_only`) the descent starts from the
-/// best start itself: an empty walk still cost its first simplex (d + 1
-/// simulations), and its outcome check and covariance, for a start point a
-/// simplex step away.
+/// The polish from `starts` (unit coordinates): Levenberg-Marquardt from
+/// each, in parallel; where the best of them ends at its iteration limit
+/// still gaining (a valley that Gauss-Newton crawls along: soil plasticity's,
+/// whose loading and unloading make the residuals kinked), a Nelder-Mead walk
+/// of `walk_evals` from its end, then a descent near the walk's end. The end
+/// points, their chi2 and the simulations spent. (Nelder-Mead walks from
+/// every start first, then a descent from the best two, cost 22 % more CPU
+/// integration steps on calibration_effects' seven tests for the same
+/// decisions; docs/calibration.md.)
+pub fn polish_descents(problem: &Problem, family: &Family, starts: &[Vec<f64>], walk_evals: usize) -> Vec<(Vec<f64>, f64, usize)> {
+    let f = |u: &[f64]| problem.fit(&family.candidate(&family.at_unit(u))).objective;
+    let ends: Vec<Minimum> = starts.par_iter().map(|u0| levenberg_marquardt(problem, family, u0)).collect();
+    let best = ends.iter().filter(|m| m.chi2.is_finite()).min_by(|a, b| a.chi2.total_cmp(&b.chi2)).map(|m| (m.u.clone(), m.converged));
+    let mut out: Vec<(Vec<f64>, f64, usize)> = ends.into_iter().map(|m| (m.u, m.chi2, m.evaluations)).collect();
+    if let Some((u0, false)) = best {
+        let (u, sc, n) = nelder_mead(&f, &u0, SIMPLEX_STEP, walk_evals);
+        let m = levenberg_marquardt_near(problem, family, &u);
+        out.push((u, sc, n));
+        out.push((m.u, m.chi2, m.evaluations));
+    }
+    out
+}
+
+/// Refines a family's calibration on the whole window from other starting
+/// points (in unit coordinates) by [`polish_descents`]; returns the best of
+/// all and `current`. With no walk budget (nuisance.rs `lm_only`: near an
+/// optimum a small correction moved) one descent near the best start.
 pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, starts: &[Vec<f64>], budget: &Budget) -> Calibrated {
     let to_x = |u: &[f64]| family.at_unit(u);
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
     let starts = distinct_starts(starts.iter().cloned(), starts.len());
     let mut spent = 0;
-    let mut results: Vec<(Vec<f64>, f64, usize)> = if budget.polish_evals > 0 {
-        starts.par_iter().map(|u0| nelder_mead(&f, u0, SIMPLEX_STEP, budget.polish_evals)).collect()
-    } else {
-        vec![]
-    };
-    // Then Levenberg-Marquardt from the best of them; where none walked,
-    // from the best start (a lone start unevaluated: the descent evaluates it).
+    let mut results: Vec<(Vec<f64>, f64, usize)> = vec![];
+    // Without a walk budget, one descent near the best start (a lone start
+    // unevaluated: the descent evaluates it).
     let from = if budget.polish_evals > 0 {
-        results.iter().filter(|r| r.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)).map(|r| r.0.clone())
+        results = polish_descents(problem, family, &starts, budget.polish_evals);
+        None
     } else if starts.len() > 1 {
         let scores: Vec<f64> = starts.par_iter().map(|u| f(u)).collect();
         spent += starts.len();

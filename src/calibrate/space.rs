@@ -142,7 +142,10 @@ pub struct Budget {
     pub global: usize,
     pub local: usize,
     pub rounds: usize,
-    /// Nelder-Mead polish on the whole window: starts and evaluations per start.
+    /// The polish on the whole window (search.rs `polish_descents`): its
+    /// distinct starts, each a Levenberg-Marquardt descent, and the
+    /// evaluations of the Nelder-Mead walk from the best end where that
+    /// descent did not converge (0: one descent near the best start only).
     pub polish_starts: usize,
     pub polish_evals: usize,
     /// Posterior sampling of the final family (posterior.rs): walkers and
