@@ -388,3 +388,48 @@ fn the_polish_walks_on_where_the_descent_crawls() {
     assert!(!lm.converged, "the descent converged: this start no longer shows a crawl");
     assert!(best < 0.99 * lm.chi2, "the polish ends at {best:.1}, the descent at {:.1}", lm.chi2);
 }
+
+/// A descent towards a chi2 it crawls too slowly to reach gives up on its
+/// pace (least_squares.rs `levenberg_marquardt_towards`). The series:
+/// calibration_effects' model error outside the library (a stiffer tire
+/// with less grip, the paper pair, noise seed 8); the start: where that
+/// test's effect search began its early descent of velocity_shear (the best
+/// of its short-window populations); the target: 0.95 of the plain
+/// descent's end, 163 320. The Gauss-Newton model does not say "out of
+/// reach" there while each step gains a few per cent of the gap. Measured:
+/// from 227 313 it gives up after 51 simulations at 178 073; without the
+/// pace rule (tried) it ran its 25 iterations, 152 simulations, to 173 837,
+/// short of the target all the same (the plain descent: 171 916 after 81).
+#[test]
+fn a_descent_that_crawls_gives_up_on_a_target_its_pace_cannot_reach() {
+    use rollmap::calibrate::least_squares::{levenberg_marquardt, levenberg_marquardt_towards};
+    use rollmap::calibrate::space::families;
+    let mut v = common::suv();
+    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
+    v.tire.vertical_damping_nspm = 30.0;
+    v.tire.lateral.df0_n = [900.0, 1200.0];
+    v.tire.lateral.fm_n = [32.0, 58.0];
+    v.tire.lateral.fs_n = [31.0, 57.0];
+    let soil = common::sandbed();
+    let tmp = tempfile::tempdir().unwrap();
+    let runs = vec![("v24-psi0".into(), 24.0 / 3.6, 0.0), ("v20-psi0".into(), 20.0 / 3.6, 0.0)];
+    let spec = rollmap::measured::synth::SynthSpec { vehicle: v, ..common::synth_spec("hidden-effect", soil.clone(), runs, 8) };
+    write_series(&spec, tmp.path()).unwrap();
+    let s = Series::load(tmp.path()).unwrap();
+    let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
+    let fam = families().into_iter().find(|f| f.name == "velocity_shear").unwrap();
+    let start = [0.3882964440908773, 0.6460512124280742, 0.11632167723739929, 0.1754284609972569];
+    let lm = levenberg_marquardt(&p, &fam, &start);
+    let target = 0.95 * lm.chi2;
+    let (m, gave_up) = levenberg_marquardt_towards(&p, &fam, &start, target);
+    println!(
+        "start {:.1}; target {target:.1}: gave up {gave_up} at {:.1} after {} simulations (plain descent {:.1}, {})",
+        p.fit(&fam.candidate(&fam.at_unit(&start))).objective,
+        m.chi2,
+        m.evaluations,
+        lm.chi2,
+        lm.evaluations
+    );
+    assert!(gave_up && m.evaluations < lm.evaluations, "gave up {gave_up} after {} simulations", m.evaluations);
+}

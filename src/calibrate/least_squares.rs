@@ -144,7 +144,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
         return (Minimum { u, chi2: f64::INFINITY, evaluations: 1, converged: false }, false);
     };
     let tolerance = if tempered { TOLERANCE_CHI2 * tempering_of(problem, &sims).scale } else { TOLERANCE_CHI2 };
-    let (mut out_of_reach, mut last_gain) = (0, f64::INFINITY);
+    let (mut out_of_reach, mut last_gain, mut gain_before) = (0, f64::INFINITY, f64::INFINITY);
     let mut chi2 = sum_sq(&r);
     let mut evaluations = 1;
     let mut lambda = 1e-3;
@@ -152,7 +152,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
     // forward differences (None: to be differenced).
     let mut jac: Option<(Vec<Vec<f64>>, usize)> = None;
     let mut converged = false;
-    for _ in 0..MAX_ITERATIONS {
+    for iteration in 0..MAX_ITERATIONS {
         if jac.as_ref().is_none_or(|j| j.1 >= updates_per_dim * d) {
             evaluations += d;
             let Some(cols) = jacobian(&res, &u, &r) else { break };
@@ -170,7 +170,10 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
             }
             let reach = a.lu().solve(&jtr).map_or(f64::INFINITY, |s| jtr.dot(&s));
             let stalled = last_gain < STALLED_SHARE * (chi2 - target);
-            out_of_reach = if chi2 - reach > target && stalled { out_of_reach + 1 } else { 0 };
+            // The pace: at the better of its last two gains, the iterations
+            // left do not close the gap (gains shrink as a descent goes on).
+            let slow = last_gain.max(gain_before) * ((MAX_ITERATIONS - iteration) as f64) < chi2 - target;
+            out_of_reach = if (chi2 - reach > target && stalled) || slow { out_of_reach + 1 } else { 0 };
             if out_of_reach >= 2 {
                 return (Minimum { u, chi2, evaluations, converged: false }, true);
             }
@@ -193,6 +196,7 @@ fn descend(problem: &Problem, family: &Family, u0: &[f64], target: f64, updates_
                 Some(rt) if rt.len() == r.len() && sum_sq(&rt) < chi2 => {
                     let c = sum_sq(&rt);
                     let gain = chi2 - c;
+                    gain_before = last_gain;
                     last_gain = gain;
                     accepted = Some((trial.iter().zip(&u).map(|(a, b)| a - b).collect(), rt.iter().zip(&r).map(|(a, b)| a - b).collect()));
                     u = trial;
