@@ -124,14 +124,7 @@ fn a_control_series_without_an_effect_gets_none() {
 /// it, and the engine must say so rather than name one.
 #[test]
 fn a_model_error_outside_the_library_is_not_taken_for_an_effect() {
-    let mut v = common::suv();
-    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
-    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
-    v.tire.vertical_damping_nspm = 30.0;
-    v.tire.lateral.df0_n = [900.0, 1200.0];
-    v.tire.lateral.fm_n = [32.0, 58.0];
-    v.tire.lateral.fs_n = [31.0, 57.0];
-    let o = close_the_loop_with(v, None, PAPER, 8, &[], &QUICK);
+    let o = close_the_loop_with(common::suv_with_a_stiffer_tire(), None, PAPER, 8, &[], &QUICK);
     let chi2 = o.baseline.fit.objective / o.baseline.fit.samples as f64;
     assert!(chi2 > 2.0, "the tire difference should show (chi2/N {chi2:.2})");
     assert!(o.chosen.is_none(), "invented {:?}", o.chosen.map(|i| &o.candidates[i].effect));

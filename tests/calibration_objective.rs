@@ -392,9 +392,11 @@ fn the_polish_walks_on_where_the_descent_crawls() {
 /// A descent towards a chi2 it crawls too slowly to reach gives up on its
 /// pace (least_squares.rs `levenberg_marquardt_towards`). The series:
 /// calibration_effects' model error outside the library (a stiffer tire
-/// with less grip, the paper pair, noise seed 8); the start: where that
-/// test's effect search began its early descent of velocity_shear (the best
-/// of its short-window populations); the target: 0.95 of the plain
+/// with less grip, the paper pair, noise seed 8); the start: the unit
+/// coordinates at which that test's effect search began its early descent
+/// of velocity_shear (the best of its short-window populations; on the
+/// search's own stage of the problem, so the chi2 there differs from this
+/// problem's); the target: 0.95 of the plain
 /// descent's end, 163 320. The Gauss-Newton model does not say "out of
 /// reach" there while each step gains a few per cent of the gap. Measured:
 /// from 227 313 it gives up after 51 simulations at 178 073; without the
@@ -404,13 +406,7 @@ fn the_polish_walks_on_where_the_descent_crawls() {
 fn a_descent_that_crawls_gives_up_on_a_target_its_pace_cannot_reach() {
     use rollmap::calibrate::least_squares::{levenberg_marquardt, levenberg_marquardt_towards};
     use rollmap::calibrate::space::families;
-    let mut v = common::suv();
-    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
-    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
-    v.tire.vertical_damping_nspm = 30.0;
-    v.tire.lateral.df0_n = [900.0, 1200.0];
-    v.tire.lateral.fm_n = [32.0, 58.0];
-    v.tire.lateral.fs_n = [31.0, 57.0];
+    let v = common::suv_with_a_stiffer_tire();
     let soil = common::sandbed();
     let tmp = tempfile::tempdir().unwrap();
     let runs = vec![("v24-psi0".into(), 24.0 / 3.6, 0.0), ("v20-psi0".into(), 20.0 / 3.6, 0.0)];

@@ -74,10 +74,10 @@ pub const SIMPLEX_STEP: f64 = 0.02;
 
 /// Up to `n` starting points, in the order given (best first), without those
 /// closer than SIMPLEX_STEP in every coordinate to one kept before them: a
-/// walk from there spans the same first simplex and ends where the earlier
-/// one does (the last cross-entropy round samples with an sd floor of
-/// 0.02 x 0.7^11, about 4e-4, at the default 12 rounds, so its elite
-/// usually gives one start where six walks cost six times one).
+/// descent (or walk) from there ends where the earlier one's does (the last
+/// cross-entropy round samples with an sd floor of 0.02 x 0.7^11, about
+/// 4e-4, at the default 12 rounds, so its elite usually gives one start
+/// where six descents cost six times one).
 pub fn distinct_starts(points: impl Iterator<Item = Vec<f64>>, n: usize) -> Vec<Vec<f64>> {
     let mut kept: Vec<Vec<f64>> = vec![];
     for u in points {
@@ -92,7 +92,8 @@ pub fn distinct_starts(points: impl Iterator<Item = Vec<f64>>, n: usize) -> Vec<
 }
 
 /// Whether two points (unit coordinates) are closer than SIMPLEX_STEP in
-/// every coordinate: Nelder-Mead walks from them span the same first simplex.
+/// every coordinate: descents from them end alike, and Nelder-Mead walks
+/// from them span the same first simplex.
 pub fn within_a_step(a: &[f64], b: &[f64]) -> bool {
     a.iter().zip(b).all(|(x, y)| (x - y).abs() < SIMPLEX_STEP)
 }
@@ -431,23 +432,24 @@ pub fn polish_from(problem: &Problem, family: &Family, current: Calibrated, star
     let f = |u: &[f64]| problem.fit(&family.candidate(&to_x(u))).objective;
     let starts = distinct_starts(starts.iter().cloned(), starts.len());
     let mut spent = 0;
-    let mut results: Vec<(Vec<f64>, f64, usize)> = vec![];
-    // Without a walk budget, one descent near the best start (a lone start
-    // unevaluated: the descent evaluates it).
-    let from = if budget.polish_evals > 0 {
-        results = polish_descents(problem, family, &starts, budget.polish_evals);
-        None
-    } else if starts.len() > 1 {
-        let scores: Vec<f64> = starts.par_iter().map(|u| f(u)).collect();
-        spent += starts.len();
-        (0..starts.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b])).map(|i| starts[i].clone())
+    let results: Vec<(Vec<f64>, f64, usize)> = if budget.polish_evals > 0 {
+        polish_descents(problem, family, &starts, budget.polish_evals)
     } else {
-        starts.first().cloned()
+        // One descent near the best start (a lone start unevaluated: the descent evaluates it).
+        let from = if starts.len() > 1 {
+            let scores: Vec<f64> = starts.par_iter().map(|u| f(u)).collect();
+            spent += starts.len();
+            (0..starts.len()).filter(|&i| scores[i].is_finite()).min_by(|&a, &b| scores[a].total_cmp(&scores[b])).map(|i| starts[i].clone())
+        } else {
+            starts.first().cloned()
+        };
+        from.map(|u0| {
+            let m = levenberg_marquardt_near(problem, family, &u0);
+            (m.u, m.chi2, m.evaluations)
+        })
+        .into_iter()
+        .collect()
     };
-    if let Some(u0) = from {
-        let m = levenberg_marquardt_near(problem, family, &u0);
-        results.push((m.u, m.chi2, m.evaluations));
-    }
     // The best by (outcome mismatches, chi2); its covariance computed once.
     let mut best = current;
     best.evaluations += spent;

@@ -22,6 +22,20 @@ pub fn suv_with_another_tire() -> VehicleFile {
     v
 }
 
+/// The scaled SUV on a stiffer tire with less grip (vertical stiffness
+/// 13000 / 14000 N/m, damping 30 N s/m, lateral df0 [900, 1200] N, fm
+/// [32, 58] N, fs [31, 57] N): a model error outside the effects library.
+pub fn suv_with_a_stiffer_tire() -> VehicleFile {
+    let mut v = suv();
+    v.tire.vertical_stiffness_at_nom_npm = 13000.0;
+    v.tire.vertical_stiffness_at_2nom_npm = 14000.0;
+    v.tire.vertical_damping_nspm = 30.0;
+    v.tire.lateral.df0_n = [900.0, 1200.0];
+    v.tire.lateral.fm_n = [32.0, 58.0];
+    v.tire.lateral.fs_n = [31.0, 57.0];
+    v
+}
+
 pub fn params<T: rollmap::physics::real::Real>(v: &VehicleFile) -> VehicleParams<T> {
     VehicleParams::from_file(v)
 }
