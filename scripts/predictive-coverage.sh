@@ -56,7 +56,7 @@ for kind in ${KINDS//,/ }; do
   echo "== $kind: truth" >&2
   truths=()
   for yaw in 0 10 20 30; do
-    t=$("$R" critical --vehicle "$veh" --soil "$soil" "${dt[@]}" --model "$( [ "$kind" = simplified ] && echo simplified || echo full )" --yaw-deg $yaw --from-mps 2 --to-mps 11 --resolution-mps 0.01 --json | python3 -c 'import json,sys; j=json.load(sys.stdin); v=j.get("v_crit_mps"); print("" if v is None else v*3.6)')
+    t=$("$R" critical --vehicle "$veh" --soil "$soil" "${dt[@]}" --model "$( [ "$kind" = simplified ] && echo simplified || echo full )" --yaw-deg $yaw --from-mps 2 --to-mps 11 --resolution-mps 0.001 --json | python3 -c 'import json,sys; j=json.load(sys.stdin); v=j.get("v_crit_mps"); print("" if v is None else v*3.6)')
     truths+=("$t")
   done
   [ -n "${truths[0]}" ] || { echo "$kind: the generator does not roll over at yaw 0 up to 11 m/s; skipped" >&2; continue; }

@@ -98,16 +98,21 @@ fn tire_relaxation_pair(seed: u64, video: bool) -> (tempfile::TempDir, Series, S
     let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v20".into(), 20.0 / 3.6, 0.0)];
     let bias = write_series(&common::synth_spec("tire-relaxation-pair", soil.clone(), runs, seed), tmp.path()).unwrap();
     if !video {
-        for f in ["v24.csv", "v20.csv"] {
-            let path = tmp.path().join(f);
-            let text = std::fs::read_to_string(&path).unwrap();
-            let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
-            std::fs::write(&path, kept.join("\n") + "\n").unwrap();
-        }
+        drop_video(tmp.path(), &["v24.csv", "v20.csv"]);
     }
     let s = Series::load(tmp.path()).unwrap();
     assert_eq!(s.runs.iter().all(|r| r.roll_deg.is_some()), video, "the video column as asked");
     (tmp, s, soil, bias)
+}
+
+/// Drops the video roll column (the last) of the run files `files` in `dir`.
+fn drop_video(dir: &std::path::Path, files: &[&str]) {
+    for f in files {
+        let path = dir.join(f);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let kept: Vec<&str> = text.lines().map(|l| &l[..l.rfind(',').unwrap()]).collect();
+        std::fs::write(&path, kept.join("\n") + "\n").unwrap();
+    }
 }
 
 fn truth_of(soil: &SoilFile) -> Candidate {
@@ -173,31 +178,62 @@ fn imu_only_shifts_need_the_gyro_bias_out() {
 /// spread (30 draws give the spread to about 13 %).
 #[test]
 fn the_margins_noise_model_is_its_spread_over_seeds() {
+    for video in [true, false] {
+        margins_against_their_spread(&format!("peak, video {video}"), false, |seed| tire_relaxation_pair(seed, video));
+    }
+}
+
+/// The same for runs that roll over, whose margin is the time to
+/// TIMING_ROLL_DEG (model_error.rs `noisy_crossing`): a pair at 24 and 27
+/// km/h, yaw 0, on the sand bed, both rolling over. The recorded roll angle
+/// first reaches 45 deg early, when its noise lifts it there (at 0.2 deg/ms
+/// and 0.5 deg of video noise, a few samples early), so a crossing of the
+/// noise-free simulation biases the margin, and one sample interval is not
+/// its spread (before `noisy_crossing`: run 0's margin -1.97 ms, 5.5
+/// standard errors, its noise taken as 1.0 ms against a spread of 1.96).
+/// With the video only: without it the measured angle is the integrated
+/// gyro, whose random walk at 0.8 s is some 0.03 deg, and every seed's
+/// crossing falls on the same sample.
+#[test]
+fn the_timing_margins_noise_model_is_its_spread_over_seeds() {
+    margins_against_their_spread("crossing, video true", true, |seed| {
+        let soil = common::sandbed();
+        let tmp = tempfile::tempdir().unwrap();
+        let runs = vec![("v24".into(), 24.0 / 3.6, 0.0), ("v27".into(), 27.0 / 3.6, 0.0)];
+        let bias = write_series(&common::synth_spec("rolling-pair", soil.clone(), runs, seed), tmp.path()).unwrap();
+        let s = Series::load(tmp.path()).unwrap();
+        (tmp, s, soil, bias)
+    });
+}
+
+/// Over seeds 100-129 of `pair` (a two-run series, its generator's soil):
+/// each run's outcome margin at that soil unbiased and its modelled noise
+/// the margins' spread.
+fn margins_against_their_spread(what: &str, rolled: bool, pair: impl Fn(u64) -> (tempfile::TempDir, Series, SoilFile, [f64; 6])) {
     use rollmap::calibrate::model_error::{outcome_margin_and_noise, roll_rate_bias};
     use rollmap::calibrate::objective::measured_roll_deg_less;
     const SEEDS: u64 = 30;
-    for video in [true, false] {
-        let (mut margins, mut noises): ([Vec<f64>; 2], [Vec<f64>; 2]) = Default::default();
-        for seed in 100..100 + SEEDS {
-            let (_tmp, s, soil, _) = tire_relaxation_pair(seed, video);
-            let sp = rollmap::physics::soil::SoilParams::<f64>::from_file(&truth_of(&soil).soil(soil.v_eps_mps));
-            let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
-            for k in 0..2 {
-                let measured = measured_roll_deg_less(&s.runs[k], roll_rate_bias(&p, k, &sp));
-                let (g, noise) = outcome_margin_and_noise(&p, k, &sp, s.runs[k].entry.sled_speed_mps, &measured, false);
-                margins[k].push(g);
-                noises[k].push(noise);
-            }
-        }
+    let (mut margins, mut noises): ([Vec<f64>; 2], [Vec<f64>; 2]) = Default::default();
+    for seed in 100..100 + SEEDS {
+        let (_tmp, s, soil, _) = pair(seed);
+        let sp = rollmap::physics::soil::SoilParams::<f64>::from_file(&truth_of(&soil).soil(soil.v_eps_mps));
+        let p = Problem::new(&s, &common::suv(), soil.v_eps_mps, WINDOW_ROLL_DEG).unwrap();
         for k in 0..2 {
-            let n = SEEDS as f64;
-            let mean = margins[k].iter().sum::<f64>() / n;
-            let spread = rollmap::calibrate::posterior::sd(&margins[k]);
-            let modelled = noises[k].iter().sum::<f64>() / n;
-            println!("video {video}, run {k}: margin {mean:+.4} deg, spread {spread:.4}, modelled noise {modelled:.4}");
-            assert!(mean.abs() <= 3.0 * spread / n.sqrt(), "video {video}, run {k}: margin {mean:+.4} deg is biased");
-            assert!((0.7..=1.4).contains(&(modelled / spread)), "video {video}, run {k}: noise {modelled:.4} vs spread {spread:.4}");
+            assert_eq!(s.runs[k].entry.rolled_over, Some(rolled), "{what}, seed {seed}, run {k}: rolled over as meant");
+            let measured = measured_roll_deg_less(&s.runs[k], roll_rate_bias(&p, k, &sp));
+            let (g, noise) = outcome_margin_and_noise(&p, k, &sp, s.runs[k].entry.sled_speed_mps, &measured, rolled);
+            margins[k].push(g);
+            noises[k].push(noise);
         }
+    }
+    for k in 0..2 {
+        let n = SEEDS as f64;
+        let mean = margins[k].iter().sum::<f64>() / n;
+        let spread = rollmap::calibrate::posterior::sd(&margins[k]);
+        let modelled = noises[k].iter().sum::<f64>() / n;
+        println!("{what}, run {k}: margin {mean:+.5}, spread {spread:.5}, modelled noise {modelled:.5}");
+        assert!(mean.abs() <= 3.0 * spread / n.sqrt(), "{what}, run {k}: margin {mean:+.5} is biased (spread {spread:.5})");
+        assert!((0.7..=1.4).contains(&(modelled / spread)), "{what}, run {k}: noise {modelled:.5} vs spread {spread:.5}");
     }
 }
 

@@ -168,11 +168,11 @@ pub const TIMING_ROLL_DEG: f64 = 45.0;
 /// in what decides rollover, as a number that grows with the speed and is 0
 /// where they agree: for a run that did not roll over, the simulated peak
 /// roll angle minus the measured one [deg]; for one that did, the measured
-/// time to TIMING_ROLL_DEG minus the simulated one [s] (-1 s when the
-/// simulation never gets there within the record).
-/// With the margin's measurement noise: for a peak, the spread of the
-/// smoothed peaks of the simulated roll angle under the recording's noise
-/// ([`noisy_peak`]); for a crossing time, one sample interval.
+/// time to TIMING_ROLL_DEG minus the simulated one under the recording's
+/// noise [s] (-1 s when the simulation never gets there within the record).
+/// With the margin's measurement noise: the spread of the simulated
+/// smoothed peak ([`noisy_peak`]) or crossing time ([`noisy_crossing`])
+/// under the recording's noise.
 pub fn outcome_margin_and_noise(
     problem: &Problem,
     k: usize,
@@ -188,22 +188,19 @@ pub fn outcome_margin_and_noise(
     if sim.diverged {
         return (f64::NAN, f64::NAN);
     }
-    let dt = sample_interval(&run.t_s);
+    let noise = match problem.sigma_roll {
+        Some(sd) => RollNoise::White { sd_deg: sd },
+        None => RollNoise::IntegratedGyro { sd_radps: problem.sigma[0] },
+    };
     if rolled {
-        let cross = |r: &mut dyn Iterator<Item = Option<f64>>| {
-            r.enumerate().find(|(_, x)| x.is_some_and(|x| x.abs() >= TIMING_ROLL_DEG)).map(|(i, _)| i)
-        };
-        let Some(km) = cross(&mut measured.iter().copied()) else { return (f64::NAN, dt) };
-        let m = match cross(&mut sim.roll_deg.iter().map(|&x| Some(x))) {
-            Some(ks) => run.t_s[km] - run.t_s[ks.min(n - 1)],
-            None => -1.0,
-        };
-        (m, dt)
+        let dt = sample_interval(&run.t_s);
+        let Some(km) = crossing(measured.iter().copied()) else { return (f64::NAN, dt) };
+        if crossing(sim.roll_deg.iter().map(|&x| Some(x))).is_none() {
+            return (-1.0, dt);
+        }
+        let (mean, sd) = noisy_crossing(&run.t_s, &sim.roll_deg, measured, noise, k as u64);
+        (run.t_s[km] - mean, sd)
     } else {
-        let noise = match problem.sigma_roll {
-            Some(sd) => RollNoise::White { sd_deg: sd },
-            None => RollNoise::IntegratedGyro { sd_radps: problem.sigma[0] },
-        };
         let (mean, sd) = noisy_peak(&run.t_s, &sim.roll_deg, measured, noise, k as u64);
         (mean - smoothed_peak(&run.t_s, measured), sd)
     }
@@ -238,11 +235,49 @@ pub const PEAK_NOISE_DRAWS: usize = 32;
 /// The draws are the same at every speed (`seed`), so that the margin stays
 /// a smooth function of the speed for the bisection.
 pub fn noisy_peak(t: &[f64], sim: &[f64], measured: &[Option<f64>], noise: RollNoise, seed: u64) -> (f64, f64) {
+    mean_and_sd(&under_noise(t, sim, measured, noise, seed, |x| smoothed_peak(t, x)))
+}
+
+/// The time [s] at which the recording would first show the simulated roll
+/// angle `sim` at TIMING_ROLL_DEG: mean and sd over PEAK_NOISE_DRAWS draws
+/// of the recording's noise, as [`noisy_peak`] (a draw that never gets there
+/// counts at the record's end). A noisy angle first reaches the threshold
+/// early, when its noise lifts it there: at 0.2 deg/ms and 0.5 deg of video
+/// noise, 2 ms early on average with a spread of 2 ms, where the crossing
+/// of the noise-free simulation against the recorded one biased the margin
+/// by that and one sample interval was taken for its spread (the generator's
+/// own soil then needed a shift of 3.3 of that noise: a model error of 0.12
+/// km/h on its own model, `tests/calibration_objective.rs`
+/// `the_timing_margins_noise_model_is_its_spread_over_seeds`). Floored at the
+/// sd of a whole-sample rounding, for a recording without noise.
+pub fn noisy_crossing(t: &[f64], sim: &[f64], measured: &[Option<f64>], noise: RollNoise, seed: u64) -> (f64, f64) {
+    let n = t.len().min(sim.len()).min(measured.len());
+    let (mean, sd) =
+        mean_and_sd(&under_noise(t, sim, measured, noise, seed, |x| crossing(x.iter().copied()).map_or(t[n.max(1) - 1], |i| t[i])));
+    (mean, sd.max(sample_interval(t) / 12f64.sqrt()))
+}
+
+/// The index of the first sample at or beyond TIMING_ROLL_DEG (missing samples skipped).
+fn crossing(x: impl Iterator<Item = Option<f64>>) -> Option<usize> {
+    x.enumerate().find(|(_, x)| x.is_some_and(|x| x.abs() >= TIMING_ROLL_DEG)).map(|(i, _)| i)
+}
+
+/// `stat` of PEAK_NOISE_DRAWS draws of the recording's noise added to the
+/// simulated roll angle `sim` at the samples `measured` has, the same draws
+/// for the same `seed`.
+fn under_noise(
+    t: &[f64],
+    sim: &[f64],
+    measured: &[Option<f64>],
+    noise: RollNoise,
+    seed: u64,
+    stat: impl Fn(&[Option<f64>]) -> f64,
+) -> Vec<f64> {
     use rand::{Rng, SeedableRng};
     let n = t.len().min(sim.len()).min(measured.len());
     let mut rng = rand::rngs::StdRng::seed_from_u64(0x9ea4_0000 ^ seed);
     let dt = sample_interval(t);
-    let peaks: Vec<f64> = (0..PEAK_NOISE_DRAWS)
+    (0..PEAK_NOISE_DRAWS)
         .map(|_| {
             let mut walk = 0.0;
             let x: Vec<Option<f64>> = (0..n)
@@ -259,11 +294,14 @@ pub fn noisy_peak(t: &[f64], sim: &[f64], measured: &[Option<f64>], noise: RollN
                     measured[i].map(|_| sim[i] + e)
                 })
                 .collect();
-            smoothed_peak(&t[..n], &x)
+            stat(&x)
         })
-        .collect();
-    let mean = peaks.iter().sum::<f64>() / peaks.len() as f64;
-    let sd = (peaks.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / (peaks.len() - 1) as f64).sqrt();
+        .collect()
+}
+
+fn mean_and_sd(x: &[f64]) -> (f64, f64) {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let sd = (x.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / (x.len() - 1) as f64).sqrt();
     (mean, sd)
 }
 
@@ -391,8 +429,9 @@ fn speed_shift(problem: &Problem, k: usize, cand: &Candidate, with_noise: bool) 
         }
         f64::INFINITY
     };
-    // A crossing time is a whole number of samples, so a rollover run the
-    // model reproduces to the sample has a margin of exactly 0: no shift
+    // A crossing time is a whole number of samples, and under little noise
+    // every draw's is the same: a rollover run the model reproduces to the
+    // sample can have a margin of exactly 0: no shift
     // (signum would read 0 as positive and search to the limit for a sign
     // change that is already there).
     if g0 == 0.0 {

@@ -5,7 +5,7 @@
 //! x conditions, on any backend.
 
 use super::model_error::ModelError;
-use super::predictive::Predictive;
+use super::predictive::{Atom, Predictive};
 use crate::engine::{Backend, Batch, Instance, ProgressFn};
 use crate::io::{SoilFile, VehicleFile};
 use crate::simulation::soil_trip::{Integration, ModelKind};
@@ -276,24 +276,28 @@ pub fn predict_with(
             states[s][iy] = bisect_step(&states[s][iy], o, resolution);
         }
     }
-    // In km/h: -inf rolls over at the lowest grid speed, +inf not within the
-    // grid, NaN no threshold (undecided, diverged or not monotone).
-    let vc: Vec<Vec<f64>> = states
+    // In km/h, the bisection's last bracket (lo, hi]: the critical speed
+    // lies in it, and hi is the cell's v_crit; -inf rolls over at the lowest
+    // grid speed, +inf not within the grid, NaN no threshold (undecided,
+    // diverged or not monotone).
+    let bracket = |x: f64| (x, x);
+    let brackets: Vec<Vec<(f64, f64)>> = states
         .iter()
         .map(|row| {
             row.iter()
                 .map(|st| match st {
-                    CellState::Done(r) => match r.status {
-                        Status::Threshold => r.v_crit_mps.map_or(f64::NAN, |v| v * 3.6),
-                        Status::RollsAtMin => f64::NEG_INFINITY,
-                        Status::NoneInRange => f64::INFINITY,
-                        _ => f64::NAN,
+                    CellState::Done(r) => match (r.status, r.v_crit_mps) {
+                        (Status::Threshold, Some(hi)) => (r.v_below_mps.unwrap_or(hi) * 3.6, hi * 3.6),
+                        (Status::RollsAtMin, _) => bracket(f64::NEG_INFINITY),
+                        (Status::NoneInRange, _) => bracket(f64::INFINITY),
+                        _ => bracket(f64::NAN),
                     },
-                    _ => f64::NAN,
+                    _ => bracket(f64::NAN),
                 })
                 .collect()
         })
         .collect();
+    let vc: Vec<Vec<f64>> = brackets.iter().map(|row| row.iter().map(|b| b.1).collect()).collect();
     let me = c.model_error.as_ref();
     let mut cells = vec![];
     let mut v_crit = vec![];
@@ -302,10 +306,11 @@ pub fn predict_with(
         let at_yaw = c.runs.iter().filter(|r| (r.2 - yaw).abs() < YAW_MATCH_DEG);
         let lower = at_yaw.clone().filter(|r| r.3 == Some(false)).map(|r| r.1 * 3.6).fold(f64::NEG_INFINITY, f64::max);
         let upper = at_yaw.filter(|r| r.3 == Some(true)).map(|r| r.1 * 3.6).fold(f64::INFINITY, f64::min);
-        let atoms: Vec<(f64, f64)> = if soils.len() > 1 {
-            (1..soils.len()).filter(|&s| !vc[s][iy].is_nan()).map(|s| (vc[s][iy], soils[s].0)).collect()
+        let atom = |s: usize, weight: f64| Atom { lo: brackets[s][iy].0, hi: brackets[s][iy].1, weight };
+        let atoms: Vec<Atom> = if soils.len() > 1 {
+            (1..soils.len()).filter(|&s| !vc[s][iy].is_nan()).map(|s| atom(s, soils[s].0)).collect()
         } else {
-            [(vc[0][iy], 1.0)].into_iter().filter(|a| !a.0.is_nan()).collect()
+            [atom(0, 1.0)].into_iter().filter(|a| !a.hi.is_nan()).collect()
         };
         let no_threshold = if soils.len() > 1 { (1..soils.len()).filter(|&s| vc[s][iy].is_nan()).count() } else { 0 };
         let posterior = Predictive { atoms: atoms.clone(), scale: 0.0, dof: 1.0, lower: f64::NEG_INFINITY, upper: f64::INFINITY };
@@ -353,8 +358,8 @@ pub fn predict_with(
                 undecided: und,
             });
         }
-        let wsum: f64 = atoms.iter().map(|p| p.1).sum::<f64>().max(1e-300);
-        let share = |f: fn(f64) -> bool| atoms.iter().filter(|p| f(p.0)).map(|p| p.1).sum::<f64>() / wsum;
+        let wsum: f64 = atoms.iter().map(|p| p.weight).sum::<f64>().max(1e-300);
+        let share = |f: fn(f64) -> bool| atoms.iter().filter(|p| f(p.hi)).map(|p| p.weight).sum::<f64>() / wsum;
         let (below_grid, above_grid) = (share(|v| v == f64::NEG_INFINITY), share(|v| v == f64::INFINITY));
         let fin = |x: f64| x.is_finite().then_some(x);
         let q = |d: &Predictive, p: f64| if atoms.is_empty() { None } else { fin(d.quantile(p)) };

@@ -10,13 +10,59 @@
 
 use super::model_error::student_t_cdf;
 
+/// One posterior sample's critical speed as its search left it: in the
+/// bisection's last bracket (lo, hi] (the vehicle did not roll over at lo,
+/// did at hi), taken as uniform there; lo = hi = -inf: rolls over below the
+/// searched range, +inf: none within it (neither is widened).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Atom {
+    pub lo: f64,
+    pub hi: f64,
+    pub weight: f64,
+}
+
+impl Atom {
+    /// A critical speed known exactly (or off the range).
+    pub fn point(v: f64, weight: f64) -> Self {
+        Atom { lo: v, hi: v, weight }
+    }
+
+    /// P(this sample's critical speed, widened by the discrepancy, <= v):
+    /// the uniform over the bracket, convolved with the Student t by the
+    /// midpoint rule over BRACKET_POINTS points.
+    fn cdf(&self, v: f64, scale: f64, dof: f64) -> f64 {
+        let point = |x: f64| {
+            if !x.is_finite() || scale <= 0.0 {
+                if x <= v {
+                    1.0
+                } else {
+                    0.0
+                }
+            } else {
+                student_t_cdf((v - x) / scale, dof)
+            }
+        };
+        if self.hi.is_nan() || self.hi <= self.lo || !self.lo.is_finite() {
+            return point(self.hi);
+        }
+        if scale <= 0.0 {
+            return ((v - self.lo) / (self.hi - self.lo)).clamp(0.0, 1.0);
+        }
+        let w = self.hi - self.lo;
+        (0..BRACKET_POINTS).map(|i| point(self.lo + w * (i as f64 + 0.5) / BRACKET_POINTS as f64)).sum::<f64>() / BRACKET_POINTS as f64
+    }
+}
+
+/// Points of the midpoint rule over a bracket ([`Atom::cdf`]); the brackets
+/// are a grid step / 2^6 wide, far below any discrepancy scale that matters.
+const BRACKET_POINTS: usize = 8;
+
 /// One yaw's predictive distribution of the critical speed (any speed unit,
 /// the same for every field).
 #[derive(Clone, Debug)]
 pub struct Predictive {
-    /// (critical speed, weight) per posterior sample; -inf: rolls over below
-    /// the searched range, +inf: none within it (neither is widened).
-    pub atoms: Vec<(f64, f64)>,
+    /// The posterior samples' critical speeds with their weights.
+    pub atoms: Vec<Atom>,
     /// Scale of the discrepancy (0: the posterior alone).
     pub scale: f64,
     /// Its degrees of freedom.
@@ -29,26 +75,11 @@ pub struct Predictive {
 impl Predictive {
     /// Mass at or below `v` before the outcomes restrict it.
     fn raw_cdf(&self, v: f64) -> f64 {
-        let total: f64 = self.atoms.iter().map(|a| a.1).sum();
+        let total: f64 = self.atoms.iter().map(|a| a.weight).sum();
         if total <= 0.0 {
             return f64::NAN;
         }
-        let mass: f64 = self
-            .atoms
-            .iter()
-            .map(|&(x, w)| {
-                let p = if !x.is_finite() || self.scale <= 0.0 {
-                    if x <= v {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                } else {
-                    student_t_cdf((v - x) / self.scale, self.dof)
-                };
-                p * w
-            })
-            .sum();
+        let mass: f64 = self.atoms.iter().map(|a| a.cdf(v, self.scale, self.dof) * a.weight).sum();
         mass / total
     }
 
@@ -80,7 +111,7 @@ impl Predictive {
     /// The q-quantile; -inf or +inf when it lies in the mass below or above
     /// the searched range.
     pub fn quantile(&self, q: f64) -> f64 {
-        let finite: Vec<f64> = self.atoms.iter().map(|a| a.0).filter(|x| x.is_finite()).collect();
+        let finite: Vec<f64> = self.atoms.iter().flat_map(|a| [a.lo, a.hi]).filter(|x| x.is_finite()).collect();
         let spread = 60.0 * self.scale.max(1e-6) * (1.0 + 10.0 / self.dof.max(1.0));
         let mut lo = finite.iter().cloned().fold(f64::INFINITY, f64::min) - spread;
         let mut hi = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + spread;
@@ -117,7 +148,22 @@ mod tests {
     use super::*;
 
     fn p(atoms: &[f64], scale: f64, dof: f64, lower: f64, upper: f64) -> Predictive {
-        Predictive { atoms: atoms.iter().map(|&x| (x, 1.0)).collect(), scale, dof, lower, upper }
+        Predictive { atoms: atoms.iter().map(|&x| Atom::point(x, 1.0)).collect(), scale, dof, lower, upper }
+    }
+
+    /// A search's bracket is all it knows of a sample's critical speed: a
+    /// posterior whose samples all end in the same bracket (narrower than
+    /// the search's resolution) spans that bracket, not a point.
+    #[test]
+    fn a_sample_spans_its_search_bracket() {
+        let b = |lo: f64, hi: f64| Atom { lo, hi, weight: 1.0 };
+        let d = Predictive { atoms: vec![b(10.0, 10.016); 4], scale: 0.0, dof: 1.0, lower: f64::NEG_INFINITY, upper: f64::INFINITY };
+        assert!((d.quantile(0.05) - 10.0008).abs() < 1e-6 && (d.quantile(0.95) - 10.0152).abs() < 1e-6);
+        assert!((d.cdf(10.008) - 0.5).abs() < 1e-9);
+        // Widened by a discrepancy far wider than the bracket: as the bracket's middle.
+        let w = Predictive { scale: 0.5, dof: 4.0, ..d.clone() };
+        let m = Predictive { atoms: vec![Atom::point(10.008, 1.0)], ..w.clone() };
+        assert!((w.quantile(0.95) - m.quantile(0.95)).abs() < 1e-4, "{} {}", w.quantile(0.95), m.quantile(0.95));
     }
 
     #[test]
