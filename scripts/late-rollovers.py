@@ -5,7 +5,7 @@ in time, on the evaluation part of a sensing study's output
 (their arming margin against the tuned margin, in observer sd), on which
 soils, how late the fallback lines fired and when their deadlines came.
 
-    python3 scripts/late-rollovers.py DIR [--detector observer-precrash]
+    python3 scripts/late-rollovers.py DIR [--detector combined]
 
 DIR is what `rollmap sensing STUDY --out DIR` wrote (report.json, events.csv).
 """
@@ -20,7 +20,7 @@ import statistics
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dir")
-    ap.add_argument("--detector", default="observer-precrash")
+    ap.add_argument("--detector", default="combined")
     a = ap.parse_args()
     report = json.load(open(f"{a.dir}/report.json"))
     det = next(d for d in report["detectors"] if d["name"] == a.detector)

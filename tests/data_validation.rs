@@ -98,7 +98,7 @@ fn detector_modified(name: &str, find: &str, replace: &str) -> String {
 
 #[test]
 fn bad_detector_files_name_the_file_and_field() {
-    for f in ["phase-plane.toml", "energy.toml", "map-precrash.toml", "time-to-rollover.toml", "observer-precrash.toml"] {
+    for f in ["phase-plane.toml", "energy.toml", "map-precrash.toml", "time-to-rollover.toml", "combined.toml"] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("studies/detectors").join(f);
         rollmap::sensing::detector::Detector::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
     }
@@ -110,21 +110,21 @@ fn bad_detector_files_name_the_file_and_field() {
     assert!(e.contains("field `map`") && e.contains("no rows of model full at soil class") && e.contains("0.05"), "{e}");
     let e = detector_modified("time-to-rollover.toml", "horizon_s = 0.2\n", "");
     assert!(e.contains("horizon_s") && e.contains("required"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "map_speed_max_mps = 14.0\n", "");
+    let e = detector_modified("combined.toml", "map_speed_max_mps = 14.0\n", "");
     assert!(e.contains("map_speed_max_mps") && e.contains("required"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "soil_line = \"phase-plane\"\n", "soil_p0_radps = 4.7\n");
+    let e = detector_modified("combined.toml", "soil_line = \"phase-plane\"\n", "soil_p0_radps = 4.7\n");
     assert!(e.contains("field `soil_p0_radps`") && e.contains("both soil_p0_radps and soil_phi0_deg"), "{e}");
     let e = detector_modified(
-        "observer-precrash.toml",
+        "combined.toml",
         "soil_line = \"phase-plane\"\n",
         "soil_line = \"phase-plane\"\nsoil_p0_radps = 4.7\nsoil_phi0_deg = 85.0\n",
     );
     assert!(e.contains("field `soil_line`") && e.contains("not both"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "fallback = \"phase-plane\"\n", "");
+    let e = detector_modified("combined.toml", "fallback = \"phase-plane\"\n", "");
     assert!(e.contains("field `p0_radps`") && e.contains("without `fallback`"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "confirm_radps = 0.2", "confirm_radps = 0.0");
+    let e = detector_modified("combined.toml", "confirm_radps = 0.2", "confirm_radps = 0.0");
     assert!(e.contains("field `confirm_radps`"), "{e}");
-    let e = detector_modified("observer-precrash.toml", "map = \"../maps/soil-classes-yaw.csv\"", "map = \"../maps/none.csv\"");
+    let e = detector_modified("combined.toml", "map = \"../maps/soil-classes-yaw.csv\"", "map = \"../maps/none.csv\"");
     assert!(e.contains("field `map`") && e.contains("none.csv"), "{e}");
 }
 

@@ -321,12 +321,12 @@ fn the_shipped_soil_class_map_is_what_its_study_gives() {
 fn observer_study(dir: &Path) -> SensingStudy {
     let pp = std::fs::read_to_string(studies().join("detectors/phase-plane.toml")).unwrap();
     let map = studies().join("maps/soil-classes-yaw.csv");
-    let ob = std::fs::read_to_string(studies().join("detectors/observer-precrash.toml"))
+    let ob = std::fs::read_to_string(studies().join("detectors/combined.toml"))
         .unwrap()
         .replace("\"../maps/soil-classes-yaw.csv\"", &format!("{:?}", map.to_str().unwrap()));
     std::fs::write(dir.join("phase-plane.toml"), pp).unwrap();
-    std::fs::write(dir.join("observer-precrash.toml"), ob).unwrap();
-    let text = "name = \"observer\"\nvehicle = \"scaled-suv\"\ndetectors = [\"phase-plane.toml\", \"observer-precrash.toml\"]\n\n\
+    std::fs::write(dir.join("combined.toml"), ob).unwrap();
+    let text = "name = \"observer\"\nvehicle = \"scaled-suv\"\ndetectors = [\"phase-plane.toml\", \"combined.toml\"]\n\n\
         [soil_trips]\nc_s_npm = [2800.0, 5600.0]\nd_s_nspm = [350.0, 500.0, 700.0]\nmu_sn = [0.0115, 0.0195]\n\
         speed_mps = [3.5, 4.5, 5.5, 7.0, 8.5]\nyaw_deg = [0.0, 15.0]\n\n\
         [misuse.step_steer]\nspeed_mps = [3.0, 5.0]\nsteer_deg = [-25.0, 25.0]\nt_end_s = 1.5\n\n\
@@ -410,7 +410,7 @@ fn the_tuned_combined_detector_on_a_series_reports_its_soil_estimate_and_lead() 
     let series_dir = tmp.path().join("series");
     write_series(&rollmap::measured::synth::SynthSpec { t_end_s: 2.0, ..common::synth_spec("off-grid", soil, runs, 4) }, &series_dir)
         .unwrap();
-    let v = series_json(&series_dir, &out.join("detector-observer-precrash.toml"));
+    let v = series_json(&series_dir, &out.join("detector-combined.toml"));
     println!("{}", serde_json::to_string_pretty(&v).unwrap());
     for r in v["runs"].as_array().unwrap() {
         // The bed's damping is 500 N s/m; the unit reads it through
