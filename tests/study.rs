@@ -251,3 +251,60 @@ fn paper_sandbed_study_shows_the_documented_trends() {
     assert!(pairs > 1000);
     println!("{} full-model cells checked for monotone trends in mu_SN and yaw", full.len());
 }
+
+/// The trend test's low-shear corner traced (docs/studies.md "The paper's
+/// sand bed, mapped"): the roll-plane model at c_S 1640.67 N/m, d_S 500 N
+/// s/m, 9.1 m/s, yaw 0, with mu_SN 0.002 and 0.00384475. Prints the outer
+/// (right) side's contact every 50 ms (`physics::simplified::side_contact`):
+/// the same slide to 1.0 s, the contact pinned as the slide ends (its
+/// lateral force reversed), then the lower shear's outer wheels unloading
+/// and the vehicle going over, the higher shear's staying loaded and the
+/// vehicle coming to rest leaning on its body. Run by `cargo test --release
+/// --test study -- --ignored --nocapture low_shear`.
+#[test]
+#[ignore]
+fn the_low_shear_corner_pins_the_outer_contact() {
+    use rollmap::physics::simplified::{side_contact, simplified_initial_state, simplified_step};
+    let p = common::params::<f64>(&common::suv());
+    let h = 5e-4;
+    let mut outer_fz_at_1_3 = vec![];
+    let mut peaks = vec![];
+    for mu in [0.002, 0.00384475] {
+        let mut sf = common::sandbed();
+        (sf.c_s_npm, sf.d_s_nspm, sf.mu_sn) = (1640.67, 500.0, mu);
+        let soil = common::soil::<f64>(&sf);
+        let mut st = simplified_initial_state(&p, 9.1, 0.0);
+        let mut peak: f64 = 0.0;
+        println!("mu_SN {mu}");
+        for k in 0..8000 {
+            if k % 100 == 0 {
+                let sc = side_contact(&p, &soil, &st, st.phi.sin(), st.phi.cos(), 1, h);
+                println!(
+                    "t {:.2} s  roll {:6.2} deg  rate {:6.3} rad/s  v_y {:6.3} m/s | outer F_z {:6.1} N  F_y {:6.1} N  moment {:6.2} N m  sliding {:.3} m/s  z_S {:.4} m",
+                    k as f64 * h,
+                    st.phi.to_degrees(),
+                    st.wx,
+                    st.vy,
+                    sc.fz,
+                    sc.fy,
+                    sc.moment,
+                    sc.slide,
+                    st.z_s[1]
+                );
+                if k == 2600 {
+                    outer_fz_at_1_3.push(sc.fz);
+                }
+            }
+            simplified_step(&p, &soil, &mut st, h);
+            peak = peak.max(st.phi.abs().to_degrees());
+            if peak >= 90.0 {
+                println!("rolled over at {:.3} s", (k + 1) as f64 * h);
+                break;
+            }
+        }
+        println!("largest roll {peak:.1} deg");
+        peaks.push(peak);
+    }
+    assert!(peaks[0] >= 90.0 && peaks[1] < 90.0, "the lower shear rolls over and the higher does not: {peaks:?}");
+    assert!(outer_fz_at_1_3[1] > 3.0 * outer_fz_at_1_3[0], "outer F_z at 1.3 s: {outer_fz_at_1_3:?}");
+}

@@ -297,7 +297,6 @@ pub fn predict_with(
                 .collect()
         })
         .collect();
-    let vc: Vec<Vec<f64>> = brackets.iter().map(|row| row.iter().map(|b| b.1).collect()).collect();
     let me = c.model_error.as_ref();
     let mut cells = vec![];
     let mut v_crit = vec![];
@@ -308,11 +307,11 @@ pub fn predict_with(
         let upper = at_yaw.filter(|r| r.3 == Some(true)).map(|r| r.1 * 3.6).fold(f64::INFINITY, f64::min);
         let atom = |s: usize, weight: f64| Atom { lo: brackets[s][iy].0, hi: brackets[s][iy].1, weight };
         let atoms: Vec<Atom> = if soils.len() > 1 {
-            (1..soils.len()).filter(|&s| !vc[s][iy].is_nan()).map(|s| atom(s, soils[s].0)).collect()
+            (1..soils.len()).map(|s| atom(s, soils[s].0)).filter(|a| !a.hi.is_nan()).collect()
         } else {
             [atom(0, 1.0)].into_iter().filter(|a| !a.hi.is_nan()).collect()
         };
-        let no_threshold = if soils.len() > 1 { (1..soils.len()).filter(|&s| vc[s][iy].is_nan()).count() } else { 0 };
+        let no_threshold = if soils.len() > 1 { (1..soils.len()).filter(|&s| brackets[s][iy].1.is_nan()).count() } else { 0 };
         let posterior = Predictive { atoms: atoms.clone(), scale: 0.0, dof: 1.0, lower: f64::NEG_INFINITY, upper: f64::INFINITY };
         // The model error grows with the distance to the nearest measured yaw.
         let yaw_distance = c.runs.iter().map(|r| (r.2 - yaw).abs()).fold(f64::INFINITY, f64::min);
@@ -363,7 +362,7 @@ pub fn predict_with(
         let (below_grid, above_grid) = (share(|v| v == f64::NEG_INFINITY), share(|v| v == f64::INFINITY));
         let fin = |x: f64| x.is_finite().then_some(x);
         let q = |d: &Predictive, p: f64| if atoms.is_empty() { None } else { fin(d.quantile(p)) };
-        let est = vc[0][iy];
+        let est = brackets[0][iy].1;
         v_crit.push(VCrit {
             yaw_deg: yaw,
             median_kmh: q(&predictive, 0.5),
